@@ -1,0 +1,58 @@
+cmake_minimum_required(VERSION 3.25)
+project(retarget VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
+option(RETARGET_BUILD_TESTS "Build the unit tests" ON)
+option(RETARGET_BUILD_FUZZERS "Build libFuzzer targets (needs clang)" OFF)
+option(RETARGET_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
+add_compile_options(-Wall -Wextra)
+if(RETARGET_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(absl REQUIRED)
+find_package(glm REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(TinyGLTF REQUIRED)
+
+add_subdirectory(model)
+
+if(RETARGET_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()
+
+# The shared motion data (never part of the repository) is read where it lies;
+# its archives are unpacked into build/data when present. Tests that need it
+# skip with a message when it is absent; .ci/run insists on it.
+get_filename_component(RETARGET_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
+set(RETARGET_UNPACKED_DATA "${CMAKE_BINARY_DIR}/data")
+if(EXISTS "${RETARGET_SHARED_DATA}/mixamo.tar.gz")
+  set(data_stamps)
+  foreach(archive mixamo peer-san)
+    set(stamp "${RETARGET_UNPACKED_DATA}/.${archive}.stamp")
+    add_custom_command(
+      OUTPUT "${stamp}"
+      COMMAND ${CMAKE_COMMAND} -E make_directory "${RETARGET_UNPACKED_DATA}"
+      COMMAND ${CMAKE_COMMAND} -E rm -rf "${RETARGET_UNPACKED_DATA}/${archive}"
+      COMMAND tar -xzf "${RETARGET_SHARED_DATA}/${archive}.tar.gz" -C "${RETARGET_UNPACKED_DATA}"
+      COMMAND ${CMAKE_COMMAND} -E touch "${stamp}"
+      DEPENDS "${RETARGET_SHARED_DATA}/${archive}.tar.gz"
+      COMMENT "Unpacking ${archive}.tar.gz into ${RETARGET_UNPACKED_DATA}")
+    list(APPEND data_stamps "${stamp}")
+  endforeach()
+  add_custom_target(unpack_data ALL DEPENDS ${data_stamps})
+endif()

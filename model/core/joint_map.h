@@ -1,0 +1,57 @@
+// Mapping a file's skeleton onto the 22 canonical joints.
+#pragma once
+
+#include <array>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "absl/status/statusor.h"
+#include "model/core/canonical_skeleton.h"
+#include "model/core/motion.h"
+#include "model/core/skeleton.h"
+
+namespace retarget {
+
+// Where one canonical joint sits in a file's skeleton.
+struct CanonicalBinding {
+  // The skeleton joint whose world transform this canonical joint follows.
+  int joint = -1;
+  // A point in that joint's local frame: zero for a joint the file has; for a
+  // joint the file lacks (a second spine joint in a two-spine rig, toes placed
+  // at the foot's End Site) the synthesized position.
+  glm::dvec3 local_offset{0.0};
+  bool synthesized = false;
+};
+
+struct JointMap {
+  std::array<CanonicalBinding, kCanonicalJointCount> bindings;
+  // Human-readable notes on choices made (folded joints, synthesized joints).
+  std::vector<std::string> notes;
+};
+
+// Maps a humanoid skeleton automatically (Mixamo with or without namespace,
+// CMU-style, Bandai, Reallusion CC3, pirouette/DAZ-style names). A skeleton that
+// cannot be mapped gives InvalidArgument listing the missing canonical joints
+// and how to pass a JSON map.
+absl::StatusOr<JointMap> MapToCanonical(const Skeleton& skeleton);
+
+// A user map: canonical name -> joint name in the file. Joints not named fall
+// back to the automatic rules.
+using UserJointMap = std::map<std::string, std::string>;
+absl::StatusOr<JointMap> MapToCanonical(const Skeleton& skeleton, const UserJointMap& user_map);
+
+// Reads a JSON object {"Hips": "mixamorig:Hips", ...}; errors name the file.
+absl::StatusOr<UserJointMap> ReadUserJointMap(const std::string& path);
+
+// World positions of the 22 canonical joints at every frame, frame-major
+// (frame f, canonical joint c at f * 22 + c), by FK over the full hierarchy.
+std::vector<glm::dvec3> CanonicalWorldPositions(const Skeleton& skeleton, const JointMap& map,
+                                                const Motion& motion);
+// The same for the rest pose.
+std::array<glm::dvec3, kCanonicalJointCount> CanonicalRestPositions(const Skeleton& skeleton,
+                                                                     const JointMap& map);
+
+}  // namespace retarget

@@ -1,0 +1,16 @@
+include(GoogleTest)
+
+# Tests mirror the source tree: tests/model/core/foo_test.cc tests model/core/foo.cc.
+file(GLOB RETARGET_CORE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/core/*_test.cc)
+add_executable(retarget_core_tests ${RETARGET_CORE_TESTS} test_data.cc)
+target_include_directories(retarget_core_tests PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(retarget_core_tests PRIVATE retarget_core GTest::gtest_main GTest::gmock
+  nlohmann_json::nlohmann_json)
+target_compile_definitions(retarget_core_tests PRIVATE
+  RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
+  RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
+  RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+if(TARGET unpack_data)
+  add_dependencies(retarget_core_tests unpack_data)
+endif()
+gtest_discover_tests(retarget_core_tests DISCOVERY_TIMEOUT 60)
