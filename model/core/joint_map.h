@@ -12,6 +12,7 @@
 #include "model/core/canonical_skeleton.h"
 #include "model/core/motion.h"
 #include "model/core/skeleton.h"
+#include "model/core/transform.h"
 
 namespace retarget {
 
@@ -46,12 +47,14 @@ absl::StatusOr<JointMap> MapToCanonical(const Skeleton& skeleton, const UserJoin
 // Reads a JSON object {"Hips": "mixamorig:Hips", ...}; errors name the file.
 absl::StatusOr<UserJointMap> ReadUserJointMap(const std::string& path);
 
-// World positions of the 22 canonical joints at every frame, frame-major
-// (frame f, canonical joint c at f * 22 + c), by FK over the full hierarchy.
-std::vector<glm::dvec3> CanonicalWorldPositions(const Skeleton& skeleton, const JointMap& map,
+// World transforms of the 22 canonical joints at every frame, frame-major
+// (frame f, canonical joint c at f * 22 + c), by FK over the full hierarchy:
+// rotation = the bound joint's world rotation, translation = its world transform
+// applied to the binding's local_offset.
+std::vector<Transform> CanonicalWorldTransforms(const Skeleton& skeleton, const JointMap& map,
                                                 const Motion& motion);
 // The same for the rest pose.
-std::array<glm::dvec3, kCanonicalJointCount> CanonicalRestPositions(const Skeleton& skeleton,
+std::array<Transform, kCanonicalJointCount> CanonicalRestTransforms(const Skeleton& skeleton,
                                                                      const JointMap& map);
 
 }  // namespace retarget
