@@ -1,0 +1,73 @@
+#include "model/core/apply_job.h"
+
+#include <filesystem>
+
+#include "absl/strings/str_format.h"
+#include "model/core/copy_retarget.h"
+#include "model/core/status_macros.h"
+
+namespace retarget {
+
+absl::StatusOr<RetargetMethod> ParseRetargetMethod(const std::string& name) {
+  if (name == "copy") return RetargetMethod::kCopy;
+  return absl::InvalidArgumentError(
+      absl::StrFormat("unknown method '%s' (available: copy)", name));
+}
+
+absl::Status ApplyJob::Validate() const {
+  const std::pair<const char*, const std::string*> inputs[] = {{"source", &source_path},
+                                                               {"target", &target_path}};
+  for (const auto& [label, path] : inputs) {
+    if (path->empty()) return absl::InvalidArgumentError(absl::StrFormat("no %s file given", label));
+    if (!std::filesystem::is_regular_file(*path)) {
+      return absl::NotFoundError(absl::StrFormat("%s file '%s' does not exist", label, *path));
+    }
+    RETURN_IF_ERROR(FormatOfPath(*path).status());
+  }
+  if (out_path.empty()) return absl::InvalidArgumentError("no output file given");
+  RETURN_IF_ERROR(FormatOfPath(out_path).status());
+  return absl::OkStatus();
+}
+
+absl::StatusOr<JointMap> MapSkeleton(const Skeleton& skeleton, const std::string& joint_map_path,
+                                     const std::string& label) {
+  absl::StatusOr<JointMap> map;
+  if (joint_map_path.empty()) {
+    map = MapToCanonical(skeleton);
+  } else {
+    ASSIGN_OR_RETURN(const UserJointMap user_map, ReadUserJointMap(joint_map_path));
+    map = MapToCanonical(skeleton, user_map);
+  }
+  if (!map.ok()) {
+    return absl::Status(map.status().code(),
+                        absl::StrFormat("%s: %s", label, map.status().message()));
+  }
+  return map;
+}
+
+absl::StatusOr<Animation> ApplyJob::Run() const {
+  RETURN_IF_ERROR(Validate());
+  ASSIGN_OR_RETURN(const Animation source, ReadMotionFile(source_path, source_options));
+  ASSIGN_OR_RETURN(const Animation target, ReadMotionFile(target_path, target_options));
+  ASSIGN_OR_RETURN(const JointMap source_map,
+                   MapSkeleton(source.skeleton, source_joint_map_path, source_path));
+  ASSIGN_OR_RETURN(const JointMap target_map,
+                   MapSkeleton(target.skeleton, target_joint_map_path, target_path));
+  Animation result;
+  result.skeleton = target.skeleton;
+  result.source = source_path;
+  switch (method) {
+    case RetargetMethod::kCopy: {
+      ASSIGN_OR_RETURN(result.motion,
+                       CopyRetarget(source, source_map, target.skeleton, target_map));
+      break;
+    }
+  }
+  const std::filesystem::path out_dir = std::filesystem::path(out_path).parent_path();
+  std::error_code ec;
+  if (!out_dir.empty()) std::filesystem::create_directories(out_dir, ec);
+  RETURN_IF_ERROR(WriteMotionFile(result, out_path, target_path));
+  return result;
+}
+
+}  // namespace retarget

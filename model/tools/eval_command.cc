@@ -1,0 +1,134 @@
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_format.h"
+#include "model/core/metrics.h"
+#include "model/core/motion_io.h"
+#include "model/core/status_macros.h"
+#include "model/tools/command_line.h"
+#include "model/tools/commands.h"
+
+namespace retarget {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct FilePair {
+  std::string pred;
+  std::string truth;
+};
+
+// Motion files directly in `dir`, by file name.
+std::map<std::string, std::string> MotionFilesIn(const std::string& dir) {
+  std::map<std::string, std::string> files;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (entry.is_regular_file() && FormatOfPath(entry.path().string()).ok()) {
+      files[entry.path().filename().string()] = entry.path().string();
+    }
+  }
+  return files;
+}
+
+// Pairs files, or the files of two folders by name. Names only in one folder
+// are reported on stderr.
+absl::StatusOr<std::vector<FilePair>> PairInputs(const std::string& pred,
+                                                 const std::string& truth) {
+  for (const std::string& path : {pred, truth}) {
+    if (!fs::exists(path)) return absl::NotFoundError(absl::StrFormat("'%s' does not exist", path));
+  }
+  if (fs::is_directory(pred) != fs::is_directory(truth)) {
+    return absl::InvalidArgumentError("--pred and --truth must both be files or both be folders");
+  }
+  if (!fs::is_directory(pred)) return std::vector<FilePair>{{pred, truth}};
+  const auto pred_files = MotionFilesIn(pred);
+  const auto truth_files = MotionFilesIn(truth);
+  std::vector<FilePair> pairs;
+  for (const auto& [name, path] : pred_files) {
+    auto it = truth_files.find(name);
+    if (it == truth_files.end()) {
+      std::fprintf(stderr, "warning: %s has no ground truth in %s; skipped\n", path.c_str(),
+                   truth.c_str());
+      continue;
+    }
+    pairs.push_back({path, it->second});
+  }
+  if (pairs.empty()) {
+    return absl::NotFoundError(
+        absl::StrFormat("no motion file names in common between '%s' and '%s'", pred, truth));
+  }
+  return pairs;
+}
+
+nlohmann::json MeanSeJson(const MeanSe& v) { return nlohmann::json::array({v.mean, v.se}); }
+
+void PrintTable(const ScoreSummary& s, int pairs, int skipped) {
+  std::printf("pairs scored: %d (skipped %d), windows: %d\n", pairs, skipped, s.windows);
+  std::printf("%-22s %14s %12s\n", "metric", "mean", "+- SE");
+  const std::pair<const char*, const MeanSe*> rows[] = {{"local MSE", &s.local_mse},
+                                                        {"global MSE", &s.global_mse},
+                                                        {"normalised error", &s.norm},
+                                                        {"foot skate", &s.skate}};
+  for (const auto& [name, value] : rows) {
+    std::printf("%-22s %14.6f %12.6f\n", name, value->mean, value->se);
+  }
+  std::printf("(foot skate over %d windows with ground-truth contact)\n\n", s.skate.count);
+  std::printf("%-16s %14s %10s %14s %10s\n", "joint", "global MSE", "+- SE", "local MSE", "+- SE");
+  for (int c = 0; c < kCanonicalJointCount; ++c) {
+    std::printf("%-16s %14.6f %10.6f %14.6f %10.6f\n", std::string(kCanonicalNames[c]).c_str(),
+                s.per_joint_global[c].mean, s.per_joint_global[c].se, s.per_joint_local[c].mean,
+                s.per_joint_local[c].se);
+  }
+}
+
+}  // namespace
+
+absl::Status RunEvalCommand(const std::vector<std::string>& args) {
+  FlagSpec spec;
+  spec.value_flags = {"pred", "truth", "fps"};
+  spec.switch_flags = {"json"};
+  spec.required = {"pred", "truth"};
+  ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
+  MotionReadOptions options;
+  ASSIGN_OR_RETURN(options.gltf.fps, cl.GetDouble("fps", 30.0));
+  ASSIGN_OR_RETURN(const std::vector<FilePair> pairs, PairInputs(cl.Get("pred"), cl.Get("truth")));
+
+  std::vector<WindowScores> windows;
+  int scored = 0;
+  std::vector<std::string> skipped;
+  for (const FilePair& pair : pairs) {
+    ASSIGN_OR_RETURN(const Animation pred, ReadMotionFile(pair.pred, options));
+    ASSIGN_OR_RETURN(const Animation truth, ReadMotionFile(pair.truth, options));
+    if (pred.motion.frame_count() != truth.motion.frame_count()) {
+      std::fprintf(stderr, "warning: %s has %d frames but %s has %d; pair skipped\n",
+                   pair.pred.c_str(), pred.motion.frame_count(), pair.truth.c_str(),
+                   truth.motion.frame_count());
+      skipped.push_back(pair.pred);
+      continue;
+    }
+    ASSIGN_OR_RETURN(std::vector<WindowScores> clip_windows, ScoreAnimations(pred, truth));
+    windows.insert(windows.end(), clip_windows.begin(), clip_windows.end());
+    ++scored;
+  }
+  if (windows.empty()) return absl::InvalidArgumentError("no pair could be scored");
+  const ScoreSummary summary = Summarize(windows);
+  if (cl.Switch("json")) {
+    nlohmann::json out = {{"global_mse", MeanSeJson(summary.global_mse)},
+                          {"local_mse", MeanSeJson(summary.local_mse)},
+                          {"norm", MeanSeJson(summary.norm)},
+                          {"skate", MeanSeJson(summary.skate)},
+                          {"windows", summary.windows},
+                          {"pairs", scored},
+                          {"skipped", skipped}};
+    std::printf("%s\n", out.dump().c_str());
+  } else {
+    PrintTable(summary, scored, static_cast<int>(skipped.size()));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace retarget

@@ -1,0 +1,88 @@
+#include <cstdio>
+#include <string>
+
+#include "absl/strings/str_join.h"
+#include "model/core/joint_map.h"
+#include "model/core/motion_io.h"
+#include "model/core/status_macros.h"
+#include "model/tools/command_line.h"
+#include "model/tools/commands.h"
+
+namespace retarget {
+namespace {
+
+std::string ChannelList(const Joint& joint) {
+  std::vector<std::string> names;
+  for (Channel c : joint.channels) names.emplace_back(ChannelName(c));
+  return absl::StrJoin(names, " ");
+}
+
+void PrintGltfContents(const std::string& path) {
+  absl::StatusOr<GltfContents> contents = ListGltf(path);
+  if (!contents.ok()) return;
+  std::printf("skins:\n");
+  for (size_t i = 0; i < contents->skins.size(); ++i) {
+    std::printf("  [%zu] %s (%d joints)\n", i, contents->skins[i].name.c_str(),
+                contents->skins[i].joint_count);
+  }
+  std::printf("animations:\n");
+  for (size_t i = 0; i < contents->animations.size(); ++i) {
+    std::printf("  [%zu] %s (%.3f s)\n", i, contents->animations[i].name.c_str(),
+                contents->animations[i].duration_seconds);
+  }
+}
+
+}  // namespace
+
+absl::Status RunInspectCommand(const std::vector<std::string>& args) {
+  FlagSpec spec;
+  spec.value_flags = {"fps", "skin", "animation", "joint-map"};
+  ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
+  if (cl.positional.size() != 1) {
+    return absl::InvalidArgumentError("inspect takes exactly one FILE");
+  }
+  const std::string& path = cl.positional[0];
+  MotionReadOptions options;
+  ASSIGN_OR_RETURN(options.gltf.fps, cl.GetDouble("fps", 30.0));
+  options.gltf.skin = cl.Get("skin");
+  options.gltf.animation = cl.Get("animation");
+  ASSIGN_OR_RETURN(const MotionFormat format, FormatOfPath(path));
+  ASSIGN_OR_RETURN(const Animation animation, ReadMotionFile(path, options));
+
+  std::printf("file: %s\n", path.c_str());
+  if (format == MotionFormat::kGltf) PrintGltfContents(path);
+  std::printf("fps: %g\nframes: %d (%.3f s)\njoints: %d\n", animation.motion.fps,
+              animation.motion.frame_count(),
+              animation.motion.frame_count() / animation.motion.fps, animation.skeleton.size());
+  for (int j = 0; j < animation.skeleton.size(); ++j) {
+    const Joint& joint = animation.skeleton.joints[j];
+    const std::string parent =
+        joint.parent < 0 ? "-" : animation.skeleton.joints[joint.parent].name;
+    std::printf("  %3d %-32s parent %-32s %s\n", j, joint.name.c_str(), parent.c_str(),
+                ChannelList(joint).c_str());
+  }
+
+  absl::StatusOr<JointMap> map;
+  if (cl.Has("joint-map")) {
+    ASSIGN_OR_RETURN(const UserJointMap user_map, ReadUserJointMap(cl.Get("joint-map")));
+    map = MapToCanonical(animation.skeleton, user_map);
+  } else {
+    map = MapToCanonical(animation.skeleton);
+  }
+  if (!map.ok()) {
+    std::printf("mapping to canonical joints: not possible\n  %s\n",
+                std::string(map.status().message()).c_str());
+    return absl::OkStatus();
+  }
+  std::printf("mapping to canonical joints:\n");
+  for (int c = 0; c < kCanonicalJointCount; ++c) {
+    const CanonicalBinding& b = map->bindings[c];
+    std::printf("  %-14s <- %s%s\n", std::string(kCanonicalNames[c]).c_str(),
+                animation.skeleton.joints[b.joint].name.c_str(),
+                b.synthesized ? " (synthesized)" : "");
+  }
+  for (const std::string& note : map->notes) std::printf("  note: %s\n", note.c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace retarget

@@ -1,0 +1,57 @@
+// `retarget`: the offline tool. Subcommands: apply, eval, inspect, generate.
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "model/tools/commands.h"
+
+namespace {
+
+constexpr char kUsage[] =
+    "usage: retarget COMMAND [flags]\n"
+    "\n"
+    "commands:\n"
+    "  apply    --source IN --target REF --out OUT [--method copy]\n"
+    "           [--source-joint-map F.json] [--target-joint-map F.json]\n"
+    "           [--fps N] [--source-skin S] [--source-animation A] [--target-skin S]\n"
+    "           retarget IN's motion onto REF's skeleton (REF's motion is ignored);\n"
+    "           IN/REF/OUT are .bvh, .glb or .gltf\n"
+    "  eval     --pred P --truth T [--json]\n"
+    "           score predictions against ground truth (files, or folders matched\n"
+    "           by file name): local/global MSE, normalised error, foot skate\n"
+    "  inspect  FILE [--fps N] [--skin S] [--animation A]\n"
+    "           joints, mapping to the 22 canonical joints, fps, frames, clips\n"
+    "  generate --out DIR [--frames N] [--fps N]\n"
+    "           write procedural humanoids and motions as BVH (DIR/<character>/<motion>.bvh)\n";
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h" ||
+      std::string(argv[1]) == "help") {
+    std::fputs(kUsage, argc < 2 ? stderr : stdout);
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string command = argv[1];
+  const std::vector<std::string> args(argv + 2, argv + argc);
+  absl::Status status;
+  if (command == "apply") {
+    status = retarget::RunApplyCommand(args);
+  } else if (command == "eval") {
+    status = retarget::RunEvalCommand(args);
+  } else if (command == "inspect") {
+    status = retarget::RunInspectCommand(args);
+  } else if (command == "generate") {
+    status = retarget::RunGenerateCommand(args);
+  } else {
+    std::fprintf(stderr, "retarget: unknown command '%s'\n\n%s", command.c_str(), kUsage);
+    return 2;
+  }
+  if (!status.ok()) {
+    std::fprintf(stderr, "retarget %s: error: %s\n", command.c_str(),
+                 std::string(status.message()).c_str());
+    return status.code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
+  }
+  return 0;
+}
