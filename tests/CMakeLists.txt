@@ -4,7 +4,7 @@ include(GoogleTest)
 file(GLOB RETARGET_CORE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/core/*_test.cc)
 add_executable(retarget_core_tests ${RETARGET_CORE_TESTS} test_data.cc)
 target_include_directories(retarget_core_tests PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(retarget_core_tests PRIVATE retarget_core GTest::gtest_main GTest::gmock
+target_link_libraries(retarget_core_tests PRIVATE retarget_core GTest::gtest_main GTest::gmock tinygltf
   nlohmann_json::nlohmann_json)
 target_compile_definitions(retarget_core_tests PRIVATE
   RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
