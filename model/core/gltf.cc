@@ -519,6 +519,23 @@ void Sample(const Track& tr, double t, double* out) {
   }
 }
 
+// Whether every key of `tr` equals the node's rest value.
+bool HoldsRest(const Track& tr, const Transform& rest) {
+  constexpr double kEps = 1e-5;
+  const int blocks = tr.interp == Interp::kCubic ? 3 : 1;
+  for (size_t k = 0; k < tr.times.size(); ++k) {
+    const double* v = &tr.values[(k * blocks + (blocks == 3 ? 1 : 0)) * tr.comps];
+    if (tr.path == Path::kRotation) {
+      const glm::dquat q = glm::normalize(glm::dquat(v[3], v[0], v[1], v[2]));
+      if (std::abs(glm::dot(q, rest.rotation)) < 1.0 - kEps) return false;
+    } else {
+      const glm::dvec3 want = tr.path == Path::kScale ? rest.scale : rest.translation;
+      if (glm::length(glm::dvec3(v[0], v[1], v[2]) - want) > kEps) return false;
+    }
+  }
+  return true;
+}
+
 std::string AnimationLabel(const tinygltf::Model& model, int index) {
   const std::string& name = model.animations[index].name;
   return name.empty() ? absl::StrCat("animation ", index)
@@ -690,10 +707,30 @@ absl::StatusOr<Animation> ReadGltfImpl(const std::string& path, const GltfReadOp
           absl::StrFormat("%s lists node %d '%s' twice", skin_label, node, tree.names[node]));
     }
   }
+  // The skeleton also takes the nodes between a skin joint and its highest
+  // ancestor that is a joint of any skin: Soldier's visor skin holds only Neck
+  // and Head, and the spine above them moves. Nodes above that (armatures)
+  // stay out and become root_parent.
+  std::set<int> any_skin_joint;
+  for (const tinygltf::Skin& other : model.skins) {
+    any_skin_joint.insert(other.joints.begin(), other.joints.end());
+  }
+  std::set<int> joint_nodes;
+  for (const auto& [node, unused] : in_skin) {
+    joint_nodes.insert(node);
+    std::vector<int> path;
+    for (int p = tree.parent[node]; p >= 0; p = tree.parent[p]) {
+      path.push_back(p);
+      if (in_skin.count(p) || any_skin_joint.count(p)) {
+        joint_nodes.insert(path.begin(), path.end());
+        path.clear();
+      }
+    }
+  }
   // Nearest ancestor that is a joint, per joint node.
   auto joint_parent = [&](int node) {
     for (int p = tree.parent[node]; p >= 0; p = tree.parent[p]) {
-      if (in_skin.count(p)) return p;
+      if (joint_nodes.count(p)) return p;
     }
     return -1;
   };
@@ -756,6 +793,12 @@ absl::StatusOr<Animation> ReadGltfImpl(const std::string& path, const GltfReadOp
                                                options.animation, ListNames(anim_names)));
   }
   const tinygltf::Animation& anim = model.animations[anim_index];
+  std::set<int> above_joints;  // non-joint ancestors of joints
+  for (int node : order) {
+    for (int p = tree.parent[node]; p >= 0; p = tree.parent[p]) {
+      if (!joint_of_node.count(p)) above_joints.insert(p);
+    }
+  }
   // Per joint, its tracks by path (null = keep rest).
   std::vector<std::array<std::optional<Track>, 3>> tracks(order.size());
   double first = 0.0, last = 0.0;
@@ -774,7 +817,19 @@ absl::StatusOr<Animation> ReadGltfImpl(const std::string& path, const GltfReadOp
     last = any ? std::max(last, tr.times.back()) : tr.times.back();
     any = true;
     const auto joint = joint_of_node.find(channel.target_node);
-    if (tr.path == Path::kWeights || joint == joint_of_node.end()) continue;
+    if (tr.path == Path::kWeights) continue;
+    if (joint == joint_of_node.end()) {
+      // Motion of a node above the joints (an armature) would be lost; the
+      // exporters seen key such nodes at their rest, which is harmless.
+      if (channel.target_node >= 0 && above_joints.count(channel.target_node) &&
+          !HoldsRest(tr, tree.local[channel.target_node])) {
+        return absl::UnimplementedError(absl::StrFormat(
+            "%s animates node %d '%s' above the skin's joints away from its rest; only "
+            "joint nodes may be animated",
+            label, channel.target_node, tree.names[channel.target_node]));
+      }
+      continue;
+    }
     if (tr.path == Path::kScale) scale_animated = true;
     tracks[joint->second][static_cast<int>(tr.path)] = std::move(tr);
   }

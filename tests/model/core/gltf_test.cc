@@ -294,6 +294,23 @@ TEST(GltfTest, NonFiniteValueIsInvalid) {
               {"channel 0", absl::StrCat("accessor ", output), "non-finite"});
 }
 
+TEST(GltfTest, AnimatedArmatureIsRefusedUnlessAtRest) {
+  tinygltf::Model model = SmallModel("LINEAR");
+  const int times = model.animations[0].samplers[0].input;
+  const glm::dquat a = kArmature;
+  std::vector<float> keys;
+  for (int k = 0; k < 3; ++k) {
+    for (double c : {a.x, a.y, a.z, a.w}) keys.push_back(static_cast<float>(c));
+  }
+  AddChannel(&model, 3, "rotation", times, AddFloats(&model, keys, TINYGLTF_TYPE_VEC4, 3),
+             "LINEAR");
+  EXPECT_TRUE(ReadGltf(Save(model, "rest.gltf"), {}).ok());  // keyed at its rest
+  keys[0] = 0.5f;                                            // now it turns
+  model.animations[0].samplers.back().output = AddFloats(&model, keys, TINYGLTF_TYPE_VEC4, 3);
+  ExpectError(ReadGltf(Save(model, "moving.gltf"), {}), absl::StatusCode::kUnimplemented,
+              {"channel 2", "node 3 'armature'"});
+}
+
 TEST(GltfTest, UnknownSkinOrAnimationIsNotFoundAndListsChoices) {
   const std::string path = Save(SmallModel("LINEAR"), "small.gltf");
   GltfReadOptions options;
