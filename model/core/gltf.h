@@ -48,8 +48,10 @@ absl::StatusOr<GltfContents> ListGltf(const std::string& path);
 // Reads a skin's joints and one animation resampled at options.fps.
 //  - Joints are ordered parents first; names are the node names, or
 //    "joint_<node>" for unnamed nodes (a repeated name gets "_<node>" appended).
-//  - A joint's parent is its nearest ancestor node that is a joint of the skin;
-//    non-joint nodes in between are folded into the child's rest and motion.
+//  - The skeleton holds the skin's joints plus the nodes between them and up to
+//    their highest ancestor that is a joint of any skin (so a partial skin,
+//    e.g. Soldier's visor, keeps the moving spine above it). Channels moving a
+//    node above all joints away from its rest give Unimplemented.
 //  - Skeleton::root_parent is the world transform of the first root joint's
 //    parent node (e.g. a Z-up armature node); other roots with a different
 //    ancestor transform get the difference folded into their rest and motion.
