@@ -1,0 +1,102 @@
+#include "model/core/copy_retarget.h"
+
+#include <algorithm>
+#include <vector>
+
+#include "absl/strings/str_format.h"
+#include "model/core/canonical_skeleton.h"
+#include "model/core/forward_kinematics.h"
+#include "model/core/status_macros.h"
+
+namespace retarget {
+namespace {
+
+absl::Status CheckMap(const Skeleton& skeleton, const JointMap& map, const char* which) {
+  for (int c = 0; c < kCanonicalJointCount; ++c) {
+    const int joint = map.bindings[c].joint;
+    if (joint < 0 || joint >= skeleton.size()) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "%s joint map binds %s to joint %d, but the %s skeleton has %d joints; map the skeleton "
+          "with MapToCanonical first",
+          which, std::string(kCanonicalNames[c]), joint, which, skeleton.size()));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// Lowest rest height of the feet and toes.
+double Ground(const std::array<Transform, kCanonicalJointCount>& rest) {
+  double ground = rest[kLeftFoot].translation.y;
+  for (int c : {kLeftFoot, kLeftToeBase, kRightFoot, kRightToeBase}) {
+    ground = std::min(ground, rest[c].translation.y);
+  }
+  return ground;
+}
+
+}  // namespace
+
+absl::StatusOr<Motion> CopyRetarget(const Animation& source, const JointMap& source_map,
+                                    const Skeleton& target, const JointMap& target_map) {
+  RETURN_IF_ERROR(source.motion.Validate(source.skeleton));
+  RETURN_IF_ERROR(CheckMap(source.skeleton, source_map, "source"));
+  RETURN_IF_ERROR(CheckMap(target, target_map, "target"));
+
+  const auto src_rest = CanonicalRestTransforms(source.skeleton, source_map);
+  const auto tgt_rest = CanonicalRestTransforms(target, target_map);
+  const double src_ground = Ground(src_rest);
+  const double tgt_ground = Ground(tgt_rest);
+  const double src_height = src_rest[kHips].translation.y - src_ground;
+  const double tgt_height = tgt_rest[kHips].translation.y - tgt_ground;
+  if (!(src_height > 0.0) || !(tgt_height > 0.0)) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "copy retargeting needs the hips above the feet in the rest pose (Y up): the %s hips "
+        "are %g above its lowest foot/toe joint",
+        src_height > 0.0 ? "target" : "source", src_height > 0.0 ? tgt_height : src_height));
+  }
+  const double ratio = tgt_height / src_height;
+
+  // Which canonical joint drives each target joint (-1: keeps its rest rotation).
+  std::vector<int> driver(target.size(), -1);
+  for (int c = 0; c < kCanonicalJointCount; ++c) {
+    if (!target_map.bindings[c].synthesized) driver[target_map.bindings[c].joint] = c;
+  }
+  const std::vector<Transform> tgt_rest_world = RestWorld(target);
+  std::array<glm::dquat, kCanonicalJointCount> src_rest_inverse;
+  for (int c = 0; c < kCanonicalJointCount; ++c) {
+    src_rest_inverse[c] = glm::inverse(src_rest[c].rotation);
+  }
+  const int hips = target_map.bindings[kHips].joint;
+
+  const std::vector<Transform> src_world =
+      CanonicalWorldTransforms(source.skeleton, source_map, source.motion);
+  const int frames = source.motion.frame_count();
+  Motion out = RestMotion(target, frames, source.motion.fps);
+  std::vector<Transform> world(target.size());
+  for (int f = 0; f < frames; ++f) {
+    const Transform* src = &src_world[static_cast<size_t>(f) * kCanonicalJointCount];
+    for (int j = 0; j < target.size(); ++j) {
+      const Joint& joint = target.joints[j];
+      const Transform& parent = joint.parent < 0 ? target.root_parent : world[joint.parent];
+      Transform local = joint.rest;
+      const int c = driver[j];
+      if (c >= 0) {
+        const glm::dquat delta = src[c].rotation * src_rest_inverse[c];
+        local.rotation =
+            glm::normalize(glm::inverse(parent.rotation) * delta * tgt_rest_world[j].rotation);
+      }
+      if (j == hips) {
+        glm::dvec3 p = ratio * src[kHips].translation;
+        p.y = tgt_ground + ratio * (src[kHips].translation.y - src_ground);
+        // The hips' own binding offset is zero; solve through the ancestors.
+        local.translation =
+            (glm::inverse(parent.rotation) * (p - parent.translation)) / parent.scale;
+      }
+      out.rotation(f, j) = local.rotation;
+      out.translation(f, j) = local.translation;
+      world[j] = Compose(parent, local);
+    }
+  }
+  return out;
+}
+
+}  // namespace retarget
