@@ -29,12 +29,6 @@ find_package(TinyGLTF REQUIRED)
 
 add_subdirectory(model)
 
-if(RETARGET_BUILD_TESTS)
-  enable_testing()
-  find_package(GTest REQUIRED)
-  add_subdirectory(tests)
-endif()
-
 # The shared motion data (never part of the repository) is read where it lies;
 # its archives are unpacked into build/data when present. Tests that need it
 # skip with a message when it is absent; .ci/run insists on it.
@@ -56,3 +50,15 @@ if(EXISTS "${RETARGET_SHARED_DATA}/mixamo.tar.gz")
   endforeach()
   add_custom_target(unpack_data ALL DEPENDS ${data_stamps})
 endif()
+
+# After the data variables above: the tests compile their paths in.
+if(RETARGET_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()
+
+if(RETARGET_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
+endif()
+

@@ -1,0 +1,23 @@
+// libFuzzer target: ParseBvh must return a value for any input, and whatever it
+// accepts must format and parse again.
+#include <cstddef>
+#include <cstdint>
+#include <cstdlib>
+#include <string_view>
+
+#include "model/core/bvh.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  const std::string_view text(reinterpret_cast<const char*>(data), size);
+  absl::StatusOr<retarget::Animation> animation = retarget::ParseBvh(text, "fuzz.bvh");
+  if (!animation.ok()) return 0;
+  absl::StatusOr<std::string> written = retarget::FormatBvh(*animation);
+  // A parsed animation is always writable; anything else is a bug.
+  if (!written.ok()) std::abort();
+  absl::StatusOr<retarget::Animation> again = retarget::ParseBvh(*written, "fuzz-rewritten.bvh");
+  if (!again.ok() || again->skeleton.size() != animation->skeleton.size() ||
+      again->motion.frame_count() != animation->motion.frame_count()) {
+    std::abort();
+  }
+  return 0;
+}
