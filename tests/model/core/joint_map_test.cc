@@ -1,10 +1,12 @@
 #include "model/core/joint_map.h"
 
+#include <filesystem>
 #include <fstream>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "model/core/bvh.h"
 #include "model/core/forward_kinematics.h"
 #include "tests/model/core/humanoid_fixtures.h"
 #include "tests/test_data.h"
@@ -357,6 +359,61 @@ TEST(JointMapTest, CanonicalWorldTransformsFollowFk) {
   }
   const auto rest = CanonicalRestTransforms(s, *map);
   EXPECT_NEAR(rest[kLeftFoot].translation.y, 100 - 5 - 45 - 42, 1e-9);
+}
+
+}  // namespace
+}  // namespace retarget
+
+namespace retarget {
+namespace {
+
+// Maps a BVH file; prints what each canonical joint became (for the report).
+void ExpectMaps(const std::string& path) {
+  const absl::StatusOr<Animation> a = ReadBvh(path);
+  ASSERT_TRUE(a.ok()) << a.status();
+  const absl::StatusOr<JointMap> map = MapToCanonical(a->skeleton);
+  ASSERT_TRUE(map.ok()) << path << ": " << map.status();
+  std::string line;
+  for (int c = 0; c < kCanonicalJointCount; ++c) {
+    const CanonicalBinding& b = map->bindings[c];
+    const std::string& name = a->skeleton.joints[b.joint].name;
+    if (b.synthesized || StripNamespace(name) != kCanonicalNames[c]) {
+      line += std::string(kCanonicalNames[c]) + "=" + (b.synthesized ? "synth@" : "") + name + " ";
+    }
+  }
+  std::printf("%s: %s\n", path.c_str(), line.empty() ? "(all by canonical name)" : line.c_str());
+  for (const std::string& note : map->notes) std::printf("    %s\n", note.c_str());
+}
+
+TEST(JointMapDataTest, EveryMixamoCharacterMaps) {
+  REQUIRE_UNPACKED_DATA();
+  const std::string dir = ::retarget::testing::UnpackedDataDir() + "/mixamo/rest";
+  int count = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+    ExpectMaps(entry.path().string());
+    ++count;
+  }
+  EXPECT_EQ(count, 6);
+}
+
+TEST(JointMapDataTest, PeerSanSkeletonsMap) {
+  REQUIRE_UNPACKED_DATA();
+  const std::string dir = ::retarget::testing::UnpackedDataDir() + "/peer-san";
+  for (const char* folder : {"input", "target", "results"}) {
+    ExpectMaps(dir + "/" + folder + "/0.bvh");
+  }
+}
+
+TEST(JointMapDataTest, EverySharedBvhMaps) {
+  REQUIRE_SHARED_DATA();
+  int count = 0;
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(
+           ::retarget::testing::SharedDataDir() + "/bvh")) {
+    if (entry.path().extension() != ".bvh") continue;
+    ExpectMaps(entry.path().string());
+    ++count;
+  }
+  EXPECT_EQ(count, 1 + 9 + 15 + 2);
 }
 
 }  // namespace
