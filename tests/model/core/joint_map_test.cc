@@ -8,6 +8,7 @@
 
 #include "model/core/bvh.h"
 #include "model/core/forward_kinematics.h"
+#include "model/core/gltf.h"
 #include "tests/model/core/humanoid_fixtures.h"
 #include "tests/test_data.h"
 
@@ -414,6 +415,39 @@ TEST(JointMapDataTest, EverySharedBvhMaps) {
     ++count;
   }
   EXPECT_EQ(count, 1 + 9 + 15 + 2);
+}
+
+}  // namespace
+}  // namespace retarget
+
+namespace retarget {
+namespace {
+
+TEST(JointMapDataTest, GltfHumanoidsMapAndFoxIsRefused) {
+  REQUIRE_SHARED_DATA();
+  const std::string dir = ::retarget::testing::SharedDataDir() + "/gltf/";
+  for (const char* file : {"Xbot-threejs.glb", "Soldier.glb", "Michelle.glb",
+                           "xbot-ybot-dance/Xbot.glb", "xbot-ybot-dance/Ybot.glb"}) {
+    const absl::StatusOr<Animation> a = ReadGltf(dir + file);
+    ASSERT_TRUE(a.ok()) << file << ": " << a.status();
+    const absl::StatusOr<JointMap> map = MapToCanonical(a->skeleton);
+    ASSERT_TRUE(map.ok()) << file << ": " << map.status();
+    for (int c = 0; c < kCanonicalJointCount; ++c) {
+      EXPECT_FALSE(map->bindings[c].synthesized) << file;
+      EXPECT_EQ(std::string(StripNamespace(a->skeleton.joints[map->bindings[c].joint].name)),
+                kCanonicalNames[c])
+          << file;
+    }
+    const auto rest = CanonicalRestTransforms(a->skeleton, *map);
+    EXPECT_GT(rest[kHead].translation.y, rest[kHips].translation.y) << file << " is not Y-up";
+    std::printf("%s: maps by name; %zu notes\n", file, map->notes.size());
+  }
+  const absl::StatusOr<Animation> fox = ReadGltf(dir + "Fox.glb");
+  ASSERT_TRUE(fox.ok()) << fox.status();
+  const absl::StatusOr<JointMap> map = MapToCanonical(fox->skeleton);
+  ASSERT_EQ(map.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(map.status().message()), HasSubstr("--joint-map FILE.json"));
+  std::printf("Fox.glb: %s\n", std::string(map.status().message()).c_str());
 }
 
 }  // namespace
