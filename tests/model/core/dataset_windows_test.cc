@@ -45,8 +45,8 @@ TEST(DatasetWindowsTest, DatasetWindowsCoverEveryClip) {
   EXPECT_EQ(train.size(), 4u + 0u + 9u);
   const auto test = TestWindows(dataset);  // 120
   ASSERT_EQ(test.size(), 2u + 1u + 3u);
-  EXPECT_EQ(test[1].clip, 1);
-  EXPECT_EQ(test[1].range.length, 40);
+  EXPECT_EQ(test[2].clip, 1);
+  EXPECT_EQ(test[2].range.length, 40);
 }
 
 }  // namespace
