@@ -21,7 +21,12 @@ absl::StatusOr<Motion> ResampleMotion(const Motion& motion, double fps) {
   out.fps = fps;
   out.joint_count = joints;
   if (n == 0) return out;
-  const double ratio = motion.fps / fps;  // source frames per output frame
+  double ratio = motion.fps / fps;  // source frames per output frame
+  // BVH frame times are written rounded (0.016667 s -> 59.9988 fps): a ratio
+  // within 1e-4 of a whole number is taken as that number, so 60 -> 30 fps
+  // picks every second frame exactly instead of drifting.
+  const double whole = std::round(ratio);
+  if (whole >= 1.0 && std::abs(ratio - whole) < 1e-4 * whole) ratio = whole;
   const int count = static_cast<int>(std::floor((n - 1) / ratio + 1e-9)) + 1;
   const bool has_scales = !motion.scales.empty();
   out.translations.reserve(static_cast<size_t>(count) * joints);

@@ -38,6 +38,16 @@ TEST(ResampleTest, SixtyToThirtyHalvesAndCopiesEvenFrames) {
   }
 }
 
+TEST(ResampleTest, RoundedBvhFrameTimeStillDecimatesExactly) {
+  const Motion m = Ramp(217, 1.0 / 0.016667);  // 59.9988 fps as Mixamo files say
+  auto r = ResampleMotion(m, 30);
+  ASSERT_TRUE(r.ok());
+  ASSERT_EQ(r->frame_count(), 109);
+  for (int k = 0; k < r->frame_count(); ++k) {
+    EXPECT_EQ(r->translation(k, 0), m.translation(2 * k, 0)) << k;
+  }
+}
+
 TEST(ResampleTest, UpsamplingInterpolates) {
   Motion m = Ramp(3, 30);
   // Frame 2 stores the same rotation with flipped sign: slerp must take the short arc.
