@@ -2,6 +2,7 @@
 // accepts must format and parse again.
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <string_view>
 
@@ -13,10 +14,15 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (!animation.ok()) return 0;
   absl::StatusOr<std::string> written = retarget::FormatBvh(*animation);
   // A parsed animation is always writable; anything else is a bug.
-  if (!written.ok()) std::abort();
+  if (!written.ok()) {
+    std::fprintf(stderr, "FormatBvh failed on parsed input: %s\n",
+                 written.status().ToString().c_str());
+    std::abort();
+  }
   absl::StatusOr<retarget::Animation> again = retarget::ParseBvh(*written, "fuzz-rewritten.bvh");
   if (!again.ok() || again->skeleton.size() != animation->skeleton.size() ||
       again->motion.frame_count() != animation->motion.frame_count()) {
+    std::fprintf(stderr, "re-parse failed: %s\n", again.status().ToString().c_str());
     std::abort();
   }
   return 0;

@@ -510,10 +510,12 @@ absl::StatusOr<std::string> FormatBvh(const Animation& animation) {
   RETURN_IF_ERROR(skeleton.Validate());
   RETURN_IF_ERROR(motion.Validate(skeleton));
   for (const Joint& joint : skeleton.joints) {
-    if (joint.name.find_first_of("\r\n{}") != std::string::npos || Trim(joint.name) != joint.name) {
+    // The reader takes the rest of the line as the name, less a trailing "{".
+    if (joint.name.find_first_of("\r\n") != std::string::npos || Trim(joint.name) != joint.name ||
+        (!joint.name.empty() && joint.name.back() == '{')) {
       return absl::InvalidArgumentError(
           absl::StrCat("joint name ", Quote(joint.name),
-                       " cannot be written to BVH (line breaks, braces or "
+                       " cannot be written to BVH (line breaks, a trailing brace or "
                        "surrounding spaces)"));
     }
     if (!IsUnit(joint.rest.scale)) {

@@ -136,6 +136,19 @@ TEST(BvhParseTest, AcceptsDialects) {
   EXPECT_EQ(b->skeleton.joints[1].name, "newVegas:Left Arm");
 }
 
+// Found by the fuzzer: a brace inside a name must survive writing.
+TEST(BvhParseTest, BraceInsideANameRoundTrips) {
+  absl::StatusOr<Animation> a = ParseBvh(
+      "HIERARCHY\nROOT rightE{e}\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n}\nMOTION\nFrames: "
+      "1\nFrame Time: 0.1\n5\n",
+      "brace.bvh");
+  ASSERT_TRUE(a.ok()) << a.status();
+  EXPECT_EQ(a->skeleton.joints[0].name, "rightE{e}");
+  absl::StatusOr<Animation> b = RoundTrip(*a);
+  ASSERT_TRUE(b.ok()) << b.status();
+  EXPECT_EQ(b->skeleton.joints[0].name, "rightE{e}");
+}
+
 TEST(BvhParseTest, ZeroFramesAndBom) {
   const std::string text = std::string("\xEF\xBB\xBF") +
                            "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 3 Zrotation Xrotation "
@@ -326,6 +339,8 @@ TEST(BvhWriteTest, RejectsWhatBvhCannotHold) {
   a = HandBuilt();
   a.skeleton.joints[2].name = "two\nlines";
   EXPECT_EQ(FormatBvh(a).status().code(), absl::StatusCode::kInvalidArgument);
+  a.skeleton.joints[2].name = "ends in {";
+  EXPECT_EQ(FormatBvh(a).status().code(), absl::StatusCode::kInvalidArgument);
   a = HandBuilt();
   a.motion.rotations.pop_back();
   EXPECT_EQ(FormatBvh(a).status().code(), absl::StatusCode::kInvalidArgument);
@@ -364,6 +379,56 @@ TEST(BvhWriteTest, GimbalLockedFramesRoundTrip) {
   for (int f = 0; f < 3; ++f) {
     const glm::dvec3 v(3, 4, 5);
     EXPECT_LT(glm::length(a->motion.rotation(f, 0) * v - b->motion.rotation(f, 0) * v), 1e-6);
+  }
+}
+
+// Spread over frames of the lowest joint's height (Y up): small when feet stay
+// planted, which only the right rotation convention achieves.
+double FloorSpread(const Animation& a) {
+  const std::vector<glm::dvec3> p = WorldPositions(a.skeleton, a.motion);
+  const int n = a.skeleton.size();
+  double lowest_min = INFINITY, lowest_max = -INFINITY;
+  for (int f = 0; f < a.motion.frame_count(); ++f) {
+    double lowest = INFINITY;
+    for (int j = 0; j < n; ++j) {
+      // Roots are skipped: bandai's joint_Root sits on the floor whatever the pose.
+      if (a.skeleton.joints[j].parent >= 0) {
+        lowest = std::min(lowest, p[static_cast<size_t>(f) * n + j].y);
+      }
+    }
+    lowest_min = std::min(lowest_min, lowest);
+    lowest_max = std::max(lowest_max, lowest);
+  }
+  return lowest_max - lowest_min;
+}
+
+// Standing clips from two sources: with R = R1 * R2 * R3 (file order) the feet
+// stay on the floor; the reversed product (R3 * R2 * R1) lifts them by many cm.
+TEST(BvhDataTest, FileOrderConventionKeepsFeetOnTheFloor) {
+  REQUIRE_SHARED_DATA();
+  for (const char* name :
+       {"/bvh/bandai/dataset-1_byebye_happy_001.bvh", "/bvh/xia-cmu-style/depressed_18_000.bvh"}) {
+    SCOPED_TRACE(name);
+    absl::StatusOr<Animation> a = ReadBvh(testing::SharedDataDir() + name);
+    ASSERT_TRUE(a.ok()) << a.status();
+    Animation reversed = *a;
+    for (int f = 0; f < a->motion.frame_count(); ++f) {
+      for (int j = 0; j < a->skeleton.size(); ++j) {
+        EulerOrder order;
+        int k = 0;
+        for (Channel c : a->skeleton.joints[j].channels) {
+          if (c >= Channel::kXrotation) order[k++] = static_cast<int>(c) % 3;
+        }
+        ASSERT_EQ(k, 3);
+        const glm::dvec3 angles = QuatToEuler(a->motion.rotation(f, j), order);
+        reversed.motion.rotation(f, j) =
+            EulerToQuat({angles[2], angles[1], angles[0]}, {order[2], order[1], order[0]});
+      }
+    }
+    EXPECT_LT(FloorSpread(*a), 0.5);
+    EXPECT_GT(FloorSpread(reversed), 3.0);
+    std::cout << name << ": floor spread " << FloorSpread(*a) << " (file order) vs "
+              << FloorSpread(reversed) << " (reversed)\n";
   }
 }
 
