@@ -1,5 +1,6 @@
 #include "model/core/bvh.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
