@@ -8,6 +8,7 @@ packages=(
   libabsl-dev libglm-dev libtinygltf-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   clang-14 libclang-rt-14-dev
+  libtorch-dev libopenblas0-pthread
 )
 
 missing=()
