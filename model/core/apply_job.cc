@@ -10,15 +10,15 @@ namespace retarget {
 
 absl::StatusOr<RetargetMethod> ParseRetargetMethod(const std::string& name) {
   if (name == "copy") return RetargetMethod::kCopy;
-  return absl::InvalidArgumentError(
-      absl::StrFormat("unknown method '%s' (available: copy)", name));
+  return absl::InvalidArgumentError(absl::StrFormat("unknown method '%s' (available: copy)", name));
 }
 
 absl::Status ApplyJob::Validate() const {
   const std::pair<const char*, const std::string*> inputs[] = {{"source", &source_path},
                                                                {"target", &target_path}};
   for (const auto& [label, path] : inputs) {
-    if (path->empty()) return absl::InvalidArgumentError(absl::StrFormat("no %s file given", label));
+    if (path->empty())
+      return absl::InvalidArgumentError(absl::StrFormat("no %s file given", label));
     if (!std::filesystem::is_regular_file(*path)) {
       return absl::NotFoundError(absl::StrFormat("%s file '%s' does not exist", label, *path));
     }

@@ -19,9 +19,9 @@ absl::StatusOr<RetargetMethod> ParseRetargetMethod(const std::string& name);
 
 struct ApplyJob {
   RetargetMethod method = RetargetMethod::kCopy;
-  std::string source_path;  // the motion to move (.bvh/.glb/.gltf)
-  std::string target_path;  // any file of the target character: only its skeleton is used
-  std::string out_path;     // result; glTF output onto a glTF target keeps its meshes
+  std::string source_path;            // the motion to move (.bvh/.glb/.gltf)
+  std::string target_path;            // any file of the target character: only its skeleton is used
+  std::string out_path;               // result; glTF output onto a glTF target keeps its meshes
   std::string source_joint_map_path;  // optional JSON maps when names are not recognised
   std::string target_joint_map_path;
   MotionReadOptions source_options;

@@ -1,6 +1,8 @@
 #include "model/core/copy_retarget.h"
 
 #include <algorithm>
+#include <optional>
+#include <string_view>
 #include <vector>
 
 #include "absl/strings/str_format.h"
@@ -60,6 +62,24 @@ absl::StatusOr<Motion> CopyRetarget(const Animation& source, const JointMap& sou
   for (int c = 0; c < kCanonicalJointCount; ++c) {
     if (!target_map.bindings[c].synthesized) driver[target_map.bindings[c].joint] = c;
   }
+  // Non-canonical target joints whose name (namespace stripped) the source also
+  // has follow that joint's world rotation: folded joints that carry motion
+  // (SAN's animated Hips between Pelvis and Spine, Mixamo's Pelvis) keep it.
+  std::vector<int> same_name(target.size(), -1);
+  bool any_same_name = false;
+  for (int j = 0; j < target.size(); ++j) {
+    if (driver[j] >= 0) continue;
+    const std::string_view name = StripNamespace(target.joints[j].name);
+    for (int s = 0; s < source.skeleton.size(); ++s) {
+      if (StripNamespace(source.skeleton.joints[s].name) == name) {
+        same_name[j] = s;
+        any_same_name = true;
+        break;
+      }
+    }
+  }
+  const std::vector<Transform> src_rest_world = RestWorld(source.skeleton);
+  std::vector<Transform> src_frame_world;
   const std::vector<Transform> tgt_rest_world = RestWorld(target);
   std::array<glm::dquat, kCanonicalJointCount> src_rest_inverse;
   for (int c = 0; c < kCanonicalJointCount; ++c) {
@@ -74,15 +94,21 @@ absl::StatusOr<Motion> CopyRetarget(const Animation& source, const JointMap& sou
   std::vector<Transform> world(target.size());
   for (int f = 0; f < frames; ++f) {
     const Transform* src = &src_world[static_cast<size_t>(f) * kCanonicalJointCount];
+    if (any_same_name) FrameWorld(source.skeleton, source.motion, f, &src_frame_world);
     for (int j = 0; j < target.size(); ++j) {
       const Joint& joint = target.joints[j];
       const Transform& parent = joint.parent < 0 ? target.root_parent : world[joint.parent];
       Transform local = joint.rest;
-      const int c = driver[j];
-      if (c >= 0) {
-        const glm::dquat delta = src[c].rotation * src_rest_inverse[c];
+      // The world rotation relative to rest this joint copies, if any.
+      std::optional<glm::dquat> delta;
+      if (const int c = driver[j]; c >= 0) {
+        delta = src[c].rotation * src_rest_inverse[c];
+      } else if (const int s = same_name[j]; s >= 0) {
+        delta = src_frame_world[s].rotation * glm::inverse(src_rest_world[s].rotation);
+      }
+      if (delta) {
         local.rotation =
-            glm::normalize(glm::inverse(parent.rotation) * delta * tgt_rest_world[j].rotation);
+            glm::normalize(glm::inverse(parent.rotation) * *delta * tgt_rest_world[j].rotation);
       }
       if (j == hips) {
         glm::dvec3 p = ratio * src[kHips].translation;

@@ -15,7 +15,10 @@ namespace retarget {
 // For each non-synthesized canonical joint c of the target:
 //   world rotation(t) = W_src_c(t).rotation * inverse(W_src_c(rest).rotation)
 //                       * W_tgt_c(rest).rotation;
-// other target joints keep their rest local rotation and every joint but the
+// a non-canonical target joint whose name (namespace stripped) the source also
+// has copies that joint's world rotation relative to rest the same way (folded
+// joints that carry motion, e.g. SAN's Hips under Pelvis, keep it); all other
+// target joints keep their rest local rotation, and every joint but the
 // target's Hips keeps its rest translation. The Hips world position is
 //   ground_tgt + ratio * (P_src(t) - ground_src),
 // ground = the lowest rest height (Y) of the feet and toes, applied to Y only;

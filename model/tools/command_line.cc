@@ -3,9 +3,9 @@
 #include <cmath>
 #include <cstdlib>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
-#include "absl/strings/numbers.h"
 
 namespace retarget {
 
@@ -63,8 +63,8 @@ absl::StatusOr<CommandLine> ParseCommandLine(const std::vector<std::string>& arg
     if (!spec.value_flags.count(name)) {
       std::set<std::string> all = spec.value_flags;
       all.insert(spec.switch_flags.begin(), spec.switch_flags.end());
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "unknown flag --%s (known: --%s)", name, absl::StrJoin(all, ", --")));
+      return absl::InvalidArgumentError(
+          absl::StrFormat("unknown flag --%s (known: --%s)", name, absl::StrJoin(all, ", --")));
     }
     if (!has_inline_value) {
       if (i + 1 >= args.size()) {

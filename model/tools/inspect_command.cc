@@ -52,8 +52,8 @@ absl::Status RunInspectCommand(const std::vector<std::string>& args) {
   std::printf("file: %s\n", path.c_str());
   if (format == MotionFormat::kGltf) PrintGltfContents(path);
   std::printf("fps: %g\nframes: %d (%.3f s)\njoints: %d\n", animation.motion.fps,
-              animation.motion.frame_count(),
-              animation.motion.frame_count() / animation.motion.fps, animation.skeleton.size());
+              animation.motion.frame_count(), animation.motion.frame_count() / animation.motion.fps,
+              animation.skeleton.size());
   for (int j = 0; j < animation.skeleton.size(); ++j) {
     const Joint& joint = animation.skeleton.joints[j];
     const std::string parent =

@@ -132,30 +132,13 @@ TEST(CopyRetargetDataTest, MixamoSelfCopyReproducesPositions) {
     ASSERT_TRUE(map.ok()) << character << ": " << map.status();
     const absl::StatusOr<Motion> out = CopyRetarget(*a, *map, a->skeleton, *map);
     ASSERT_TRUE(out.ok()) << out.status();
-    const double raw = MaxDistance(CanonicalPositions(a->skeleton, *map, *out),
-                                   CanonicalPositions(a->skeleton, *map, a->motion));
-    // Non-canonical joints keep their rest rotation (method.md). Aj, Kaya and
-    // BigVegas store ~1e-7 rad of rounding noise on the folded `Pelvis`, which
-    // shifts the legs by ~2e-6 cm. With the folded joints held at rest in the
-    // source, the copy must reproduce every joint exactly.
-    Animation still = *a;
-    std::vector<bool> canonical(a->skeleton.size(), false);
-    for (const CanonicalBinding& b : map->bindings) canonical[b.joint] = true;
-    for (int f = 0; f < still.motion.frame_count(); ++f) {
-      for (int j = 0; j < a->skeleton.size(); ++j) {
-        if (!canonical[j]) still.motion.rotation(f, j) = a->skeleton.joints[j].rest.rotation;
-      }
-    }
-    const absl::StatusOr<Motion> still_out = CopyRetarget(still, *map, a->skeleton, *map);
-    ASSERT_TRUE(still_out.ok()) << still_out.status();
-    const double err = MaxDistance(WorldPositions(a->skeleton, *still_out),
-                                   WorldPositions(a->skeleton, still.motion));
+    // Folded joints (Pelvis, *_split) copy their own rotation by name, so the
+    // self copy reproduces every joint of the file as read, not just the 22.
+    const double err =
+        MaxDistance(WorldPositions(a->skeleton, *out), WorldPositions(a->skeleton, a->motion));
     EXPECT_LT(err, 1e-6) << character;
-    EXPECT_LT(raw, 1e-5) << character;
-    std::printf(
-        "self copy %s: max position error %.3g cm with folded joints at rest, %.3g cm on the "
-        "canonical joints of the file as read, over %d frames\n",
-        character, err, raw, a->motion.frame_count());
+    std::printf("self copy %s: max position error %.3g cm over %d frames, all joints\n", character,
+                err, a->motion.frame_count());
   }
 }
 
