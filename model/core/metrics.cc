@@ -75,7 +75,9 @@ std::vector<std::pair<int, int>> ScoreWindows(int frame_count) {
 double CanonicalHeight(const std::array<Transform, kCanonicalJointCount>& rest) {
   static constexpr int kChain[] = {kSpine, kSpine1,  kSpine2,   kNeck,
                                    kHead,  kLeftLeg, kLeftFoot, kLeftToeBase};
-  double h = glm::length(rest[kLeftUpLeg].translation - rest[kHips].translation);
+  // The two chains of method.md, literally: Hips..Head (5 bones) and
+  // LeftUpLeg..LeftToeBase (3 bones); the Hips-LeftUpLeg bone is in neither.
+  double h = 0.0;
   for (int joint : kChain) {
     h += glm::length(rest[joint].translation - rest[kCanonicalParents[joint]].translation);
   }

@@ -42,6 +42,20 @@ Animation Procedural(std::string_view kind, int frames) {
   return *std::move(a);
 }
 
+glm::dvec3& P(CanonicalClip& clip, int frame, int joint);
+
+// The rest pose with the ankles lowered onto the toes' height, so all four foot
+// joints are on the floor (the rest ankle stands ~0.05 h high, at the contact
+// threshold, which would make these tests depend on the proportions).
+CanonicalClip FlatFootedClip(int frames) {
+  CanonicalClip clip = StaticClip(frames);
+  for (int f = 0; f < frames; ++f) {
+    P(clip, f, kLeftFoot).y = P(clip, f, kLeftToeBase).y;
+    P(clip, f, kRightFoot).y = P(clip, f, kRightToeBase).y;
+  }
+  return clip;
+}
+
 glm::dvec3& P(CanonicalClip& clip, int frame, int joint) {
   return clip.world[static_cast<size_t>(frame) * kJ + joint].translation;
 }
@@ -157,8 +171,7 @@ TEST(MetricsTest, HeightIsTheSpineAndLeftLegChain) {
   const CanonicalClip clip = StaticClip(1);
   const Skeleton s = MakeHumanoid({});
   double h = 0.0;
-  for (int j :
-       {kSpine, kSpine1, kSpine2, kNeck, kHead, kLeftUpLeg, kLeftLeg, kLeftFoot, kLeftToeBase}) {
+  for (int j : {kSpine, kSpine1, kSpine2, kNeck, kHead, kLeftLeg, kLeftFoot, kLeftToeBase}) {
     h += glm::length(s.joints[j].rest.translation);
   }
   EXPECT_NEAR(CanonicalHeight(clip.rest), h, 1e-9);
@@ -213,7 +226,7 @@ TEST(MetricsTest, SkateCountsOnlyContactHeight) {
   // the floor. Prediction: all four foot joints slide 2 cm/frame along X and
   // 1 cm/frame up (vertical motion is not skate).
   const int n = 30;
-  CanonicalClip truth = StaticClip(n);
+  CanonicalClip truth = FlatFootedClip(n);
   for (int f = 0; f < n; ++f) {
     P(truth, f, kRightFoot).y += 20.0;
     P(truth, f, kRightToeBase).y += 20.0;
@@ -234,7 +247,7 @@ TEST(MetricsTest, SkateCountsOnlyContactSpeed) {
   // Truth: the left foot moves 1 cm/frame (> 0.005 h) on the floor: not in
   // contact; the other three are. The prediction slides every foot joint.
   const int n = 40;
-  CanonicalClip truth = StaticClip(n);
+  CanonicalClip truth = FlatFootedClip(n);
   for (int f = 0; f < n; ++f) P(truth, f, kLeftFoot).z += 1.0 * f;
   CanonicalClip pred = truth;
   for (int f = 0; f < n; ++f) {
