@@ -15,6 +15,23 @@ if(TARGET unpack_data)
 endif()
 gtest_discover_tests(retarget_core_tests DISCOVERY_TIMEOUT 60)
 
+# Tests of the command-line tools (tests/model/tools/foo_test.cc tests model/tools/foo.cc);
+# some run the real `retarget` binary, so it is built first.
+file(GLOB RETARGET_TOOLS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/tools/*_test.cc)
+add_executable(retarget_tools_tests ${RETARGET_TOOLS_TESTS} test_data.cc)
+target_include_directories(retarget_tools_tests PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(retarget_tools_tests PRIVATE retarget_cli GTest::gtest_main GTest::gmock
+  nlohmann_json::nlohmann_json)
+target_compile_definitions(retarget_tools_tests PRIVATE
+  RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
+  RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
+  RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+add_dependencies(retarget_tools_tests retarget)
+if(TARGET unpack_data)
+  add_dependencies(retarget_tools_tests unpack_data)
+endif()
+gtest_discover_tests(retarget_tools_tests DISCOVERY_TIMEOUT 60)
+
 if(TARGET retarget_nn)
   file(GLOB RETARGET_NN_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/*_test.cc)
   if(RETARGET_NN_TESTS)

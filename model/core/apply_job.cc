@@ -3,6 +3,7 @@
 #include <filesystem>
 
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_replace.h"
 #include "model/core/copy_retarget.h"
 #include "model/core/status_macros.h"
 
@@ -10,15 +11,15 @@ namespace retarget {
 
 absl::StatusOr<RetargetMethod> ParseRetargetMethod(const std::string& name) {
   if (name == "copy") return RetargetMethod::kCopy;
-  return absl::InvalidArgumentError(
-      absl::StrFormat("unknown method '%s' (available: copy)", name));
+  return absl::InvalidArgumentError(absl::StrFormat("unknown method '%s' (available: copy)", name));
 }
 
 absl::Status ApplyJob::Validate() const {
   const std::pair<const char*, const std::string*> inputs[] = {{"source", &source_path},
                                                                {"target", &target_path}};
   for (const auto& [label, path] : inputs) {
-    if (path->empty()) return absl::InvalidArgumentError(absl::StrFormat("no %s file given", label));
+    if (path->empty())
+      return absl::InvalidArgumentError(absl::StrFormat("no %s file given", label));
     if (!std::filesystem::is_regular_file(*path)) {
       return absl::NotFoundError(absl::StrFormat("%s file '%s' does not exist", label, *path));
     }
@@ -30,7 +31,7 @@ absl::Status ApplyJob::Validate() const {
 }
 
 absl::StatusOr<JointMap> MapSkeleton(const Skeleton& skeleton, const std::string& joint_map_path,
-                                     const std::string& label) {
+                                     const std::string& label, const std::string& joint_map_flag) {
   absl::StatusOr<JointMap> map;
   if (joint_map_path.empty()) {
     map = MapToCanonical(skeleton);
@@ -40,7 +41,9 @@ absl::StatusOr<JointMap> MapSkeleton(const Skeleton& skeleton, const std::string
   }
   if (!map.ok()) {
     return absl::Status(map.status().code(),
-                        absl::StrFormat("%s: %s", label, map.status().message()));
+                        absl::StrFormat("%s: %s", label,
+                                        absl::StrReplaceAll(map.status().message(),
+                                                            {{"--joint-map", joint_map_flag}})));
   }
   return map;
 }
@@ -49,10 +52,14 @@ absl::StatusOr<Animation> ApplyJob::Run() const {
   RETURN_IF_ERROR(Validate());
   ASSIGN_OR_RETURN(const Animation source, ReadMotionFile(source_path, source_options));
   ASSIGN_OR_RETURN(const Animation target, ReadMotionFile(target_path, target_options));
-  ASSIGN_OR_RETURN(const JointMap source_map,
-                   MapSkeleton(source.skeleton, source_joint_map_path, source_path));
-  ASSIGN_OR_RETURN(const JointMap target_map,
-                   MapSkeleton(target.skeleton, target_joint_map_path, target_path));
+  ASSIGN_OR_RETURN(
+      const JointMap source_map,
+      MapSkeleton(source.skeleton, source_joint_map_path,
+                  absl::StrFormat("source file '%s'", source_path), "--source-joint-map"));
+  ASSIGN_OR_RETURN(
+      const JointMap target_map,
+      MapSkeleton(target.skeleton, target_joint_map_path,
+                  absl::StrFormat("target file '%s'", target_path), "--target-joint-map"));
   Animation result;
   result.skeleton = target.skeleton;
   result.source = source_path;

@@ -16,6 +16,10 @@ absl::StatusOr<MotionFormat> FormatOfPath(const std::string& path) {
                  [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   if (ext == ".bvh") return MotionFormat::kBvh;
   if (ext == ".glb" || ext == ".gltf") return MotionFormat::kGltf;
+  if (ext.empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("%s: no file extension (expected .bvh, .glb or .gltf)", path));
+  }
   return absl::InvalidArgumentError(absl::StrFormat(
       "%s: unsupported file extension '%s' (expected .bvh, .glb or .gltf)", path, ext));
 }

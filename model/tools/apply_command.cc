@@ -9,8 +9,8 @@ namespace retarget {
 
 absl::Status RunApplyCommand(const std::vector<std::string>& args) {
   FlagSpec spec;
-  spec.value_flags = {"method",       "source",           "target",          "out",
-                      "source-joint-map", "target-joint-map", "fps",         "source-skin",
+  spec.value_flags = {"method",           "source",           "target", "out",
+                      "source-joint-map", "target-joint-map", "fps",    "source-skin",
                       "source-animation", "target-skin"};
   spec.required = {"source", "target", "out"};
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));

@@ -3,9 +3,9 @@
 #include <cmath>
 #include <cstdlib>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
-#include "absl/strings/numbers.h"
 
 namespace retarget {
 
@@ -63,11 +63,14 @@ absl::StatusOr<CommandLine> ParseCommandLine(const std::vector<std::string>& arg
     if (!spec.value_flags.count(name)) {
       std::set<std::string> all = spec.value_flags;
       all.insert(spec.switch_flags.begin(), spec.switch_flags.end());
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "unknown flag --%s (known: --%s)", name, absl::StrJoin(all, ", --")));
+      return absl::InvalidArgumentError(
+          absl::StrFormat("unknown flag --%s (known: --%s)", name, absl::StrJoin(all, ", --")));
     }
     if (!has_inline_value) {
-      if (i + 1 >= args.size()) {
+      // A following "--flag" is not taken as the value: "--out --json" would
+      // otherwise write to a file called "--json". Such values can still be
+      // given as --name=--value.
+      if (i + 1 >= args.size() || args[i + 1].rfind("--", 0) == 0) {
         return absl::InvalidArgumentError(absl::StrFormat("--%s needs a value", name));
       }
       value = args[++i];

@@ -30,7 +30,8 @@ struct CommandLine {
 };
 
 // Parses args (without the program and command words). Unknown flags, missing
-// values and missing required flags are InvalidArgument naming the flag.
+// values (a value flag last, or followed by a "--" word: use --name=--value for
+// such values) and missing required flags are InvalidArgument naming the flag.
 absl::StatusOr<CommandLine> ParseCommandLine(const std::vector<std::string>& args,
                                              const FlagSpec& spec);
 

@@ -95,6 +95,7 @@ absl::Status RunEvalCommand(const std::vector<std::string>& args) {
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
   MotionReadOptions options;
   ASSIGN_OR_RETURN(options.gltf.fps, cl.GetDouble("fps", 30.0));
+  if (!(options.gltf.fps > 0.0)) return absl::InvalidArgumentError("--fps must be positive");
   ASSIGN_OR_RETURN(const std::vector<FilePair> pairs, PairInputs(cl.Get("pred"), cl.Get("truth")));
 
   std::vector<WindowScores> windows;

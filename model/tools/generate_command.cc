@@ -17,6 +17,8 @@ absl::Status RunGenerateCommand(const std::vector<std::string>& args) {
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
   ASSIGN_OR_RETURN(const int frames, cl.GetInt("frames", 240));
   ASSIGN_OR_RETURN(const double fps, cl.GetDouble("fps", 30.0));
+  if (frames < 1) return absl::InvalidArgumentError("--frames must be at least 1");
+  if (!(fps > 0.0)) return absl::InvalidArgumentError("--fps must be positive");
   const std::filesystem::path out = cl.Get("out");
   int written = 0;
   for (const std::string& preset : HumanoidPresetNames()) {

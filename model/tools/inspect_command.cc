@@ -44,6 +44,7 @@ absl::Status RunInspectCommand(const std::vector<std::string>& args) {
   const std::string& path = cl.positional[0];
   MotionReadOptions options;
   ASSIGN_OR_RETURN(options.gltf.fps, cl.GetDouble("fps", 30.0));
+  if (!(options.gltf.fps > 0.0)) return absl::InvalidArgumentError("--fps must be positive");
   options.gltf.skin = cl.Get("skin");
   options.gltf.animation = cl.Get("animation");
   ASSIGN_OR_RETURN(const MotionFormat format, FormatOfPath(path));
@@ -52,8 +53,8 @@ absl::Status RunInspectCommand(const std::vector<std::string>& args) {
   std::printf("file: %s\n", path.c_str());
   if (format == MotionFormat::kGltf) PrintGltfContents(path);
   std::printf("fps: %g\nframes: %d (%.3f s)\njoints: %d\n", animation.motion.fps,
-              animation.motion.frame_count(),
-              animation.motion.frame_count() / animation.motion.fps, animation.skeleton.size());
+              animation.motion.frame_count(), animation.motion.frame_count() / animation.motion.fps,
+              animation.skeleton.size());
   for (int j = 0; j < animation.skeleton.size(); ++j) {
     const Joint& joint = animation.skeleton.joints[j];
     const std::string parent =

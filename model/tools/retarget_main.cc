@@ -17,10 +17,10 @@ constexpr char kUsage[] =
     "           [--fps N] [--source-skin S] [--source-animation A] [--target-skin S]\n"
     "           retarget IN's motion onto REF's skeleton (REF's motion is ignored);\n"
     "           IN/REF/OUT are .bvh, .glb or .gltf\n"
-    "  eval     --pred P --truth T [--json]\n"
+    "  eval     --pred P --truth T [--json] [--fps N]\n"
     "           score predictions against ground truth (files, or folders matched\n"
     "           by file name): local/global MSE, normalised error, foot skate\n"
-    "  inspect  FILE [--fps N] [--skin S] [--animation A]\n"
+    "  inspect  FILE [--fps N] [--skin S] [--animation A] [--joint-map F.json]\n"
     "           joints, mapping to the 22 canonical joints, fps, frames, clips\n"
     "  generate --out DIR [--frames N] [--fps N]\n"
     "           write procedural humanoids and motions as BVH (DIR/<character>/<motion>.bvh)\n";

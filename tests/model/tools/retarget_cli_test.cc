@@ -1,0 +1,347 @@
+// End-to-end tests of the `retarget` binary (model/tools/retarget_main.cc): runs
+// it as a user would and checks exit codes, messages and written files.
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <initializer_list>
+#include <string>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "tests/test_data.h"
+
+namespace retarget {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::AllOf;
+using ::testing::ContainsRegex;
+using ::testing::HasSubstr;
+using ::testing::Not;
+
+struct RunResult {
+  int exit_code = -1;
+  std::string output;  // stdout and stderr together
+};
+
+std::string Quote(const std::string& arg) {
+  std::string out = "'";
+  for (char c : arg) {
+    if (c == '\'') {
+      out += "'\\''";
+    } else {
+      out += c;
+    }
+  }
+  return out + "'";
+}
+
+// Runs `retarget ARGS...` and captures its exit code and output.
+RunResult Retarget(std::initializer_list<std::string> args) {
+  std::string command = Quote(testing::BinDir() + "/retarget");
+  for (const std::string& arg : args) command += " " + Quote(arg);
+  command += " 2>&1";
+  RunResult result;
+  FILE* pipe = popen(command.c_str(), "r");
+  if (pipe == nullptr) {
+    ADD_FAILURE() << "popen failed for " << command;
+    return result;
+  }
+  char buffer[4096];
+  size_t n;
+  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) result.output.append(buffer, n);
+  const int status = pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return result;
+}
+
+// Parses the single JSON line `eval --json` prints.
+nlohmann::json EvalJson(const RunResult& run) {
+  const size_t start = run.output.find('{');
+  const size_t end = run.output.rfind('}');
+  if (start == std::string::npos || end == std::string::npos || end < start) {
+    ADD_FAILURE() << "no JSON object in: " << run.output;
+    return nlohmann::json::object();
+  }
+  nlohmann::json json = nlohmann::json::parse(run.output.substr(start, end - start + 1), nullptr,
+                                              /*allow_exceptions=*/false);
+  EXPECT_FALSE(json.is_discarded()) << run.output;
+  return json;
+}
+
+int CountFiles(const std::string& dir, const std::string& extension) {
+  int count = 0;
+  for (const auto& entry : fs::recursive_directory_iterator(dir)) {
+    if (entry.is_regular_file() && entry.path().extension() == extension) ++count;
+  }
+  return count;
+}
+
+// One `generate` run shared by the tests of this suite.
+class RetargetCliTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    generated_ = new std::string(testing::MakeTempDir());
+    generate_run_ = new RunResult(Retarget({"generate", "--out", *generated_, "--frames", "40"}));
+  }
+  static void TearDownTestSuite() {
+    delete generated_;
+    delete generate_run_;
+  }
+  void SetUp() override {
+    ASSERT_TRUE(fs::exists(testing::BinDir() + "/retarget"))
+        << "the retarget binary is missing from " << testing::BinDir();
+    ASSERT_EQ(generate_run_->exit_code, 0) << generate_run_->output;
+  }
+  static std::string Clip(const std::string& preset, const std::string& kind) {
+    return *generated_ + "/" + preset + "/" + kind + ".bvh";
+  }
+
+  static std::string* generated_;
+  static RunResult* generate_run_;
+  std::string dir_ = testing::MakeTempDir();
+};
+
+std::string* RetargetCliTest::generated_ = nullptr;
+RunResult* RetargetCliTest::generate_run_ = nullptr;
+
+TEST_F(RetargetCliTest, GenerateWrites25Clips) {
+  EXPECT_EQ(CountFiles(*generated_, ".bvh"), 25);
+  EXPECT_THAT(generate_run_->output, HasSubstr("wrote 25 procedural clips (40 frames"));
+  EXPECT_TRUE(fs::is_regular_file(Clip("child", "jump")));
+}
+
+TEST_F(RetargetCliTest, SelfCopyEvaluatesToZero) {
+  const std::string out = dir_ + "/pred/walk.bvh";
+  const RunResult apply = Retarget({"apply", "--source", Clip("average", "walk"), "--target",
+                                    Clip("average", "walk"), "--out", out});
+  ASSERT_EQ(apply.exit_code, 0) << apply.output;
+  EXPECT_THAT(apply.output, HasSubstr("wrote " + out + ": 40 frames at 30 fps, 22 joints"));
+
+  const RunResult eval =
+      Retarget({"eval", "--pred", out, "--truth", Clip("average", "walk"), "--json"});
+  ASSERT_EQ(eval.exit_code, 0) << eval.output;
+  const nlohmann::json json = EvalJson(eval);
+  ASSERT_TRUE(json.contains("global_mse")) << eval.output;
+  EXPECT_LT(json["global_mse"][0].get<double>(), 1e-6);
+  EXPECT_LT(json["local_mse"][0].get<double>(), 1e-6);
+  EXPECT_EQ(json["pairs"].get<int>(), 1);
+  EXPECT_GT(json["windows"].get<int>(), 0);
+
+  // The table form prints the same numbers.
+  const RunResult table = Retarget({"eval", "--pred", out, "--truth", Clip("average", "walk")});
+  ASSERT_EQ(table.exit_code, 0) << table.output;
+  EXPECT_THAT(table.output, AllOf(HasSubstr("pairs scored: 1 (skipped 0)"), HasSubstr("global MSE"),
+                                  HasSubstr("LeftToeBase")));
+}
+
+TEST_F(RetargetCliTest, EvalMatchesFoldersByNameAndWarnsOnUnmatched) {
+  const std::string pred = dir_ + "/pred";
+  for (const std::string kind : {"walk", "squat"}) {
+    const RunResult apply = Retarget({"apply", "--source", Clip("tall", kind), "--target",
+                                      Clip("tall", "walk"), "--out", pred + "/" + kind + ".bvh"});
+    ASSERT_EQ(apply.exit_code, 0) << apply.output;
+  }
+  fs::copy_file(Clip("tall", "walk"), pred + "/moonwalk.bvh");
+  const RunResult eval =
+      Retarget({"eval", "--pred", pred, "--truth", *generated_ + "/tall", "--json"});
+  ASSERT_EQ(eval.exit_code, 0) << eval.output;
+  EXPECT_THAT(eval.output,
+              AllOf(HasSubstr("warning"), HasSubstr("moonwalk.bvh"), HasSubstr("no ground truth")));
+  const nlohmann::json json = EvalJson(eval);
+  EXPECT_EQ(json["pairs"].get<int>(), 2);
+  EXPECT_LT(json["global_mse"][0].get<double>(), 1e-6);
+}
+
+TEST_F(RetargetCliTest, EvalSkipsPairsWithDifferentFrameCounts) {
+  const std::string short_dir = dir_ + "/short";
+  const RunResult generate = Retarget({"generate", "--out", short_dir, "--frames", "12"});
+  ASSERT_EQ(generate.exit_code, 0) << generate.output;
+  const std::string pred = dir_ + "/pred";
+  fs::create_directories(pred);
+  fs::copy_file(Clip("average", "walk"), pred + "/walk.bvh");
+  fs::copy_file(short_dir + "/average/squat.bvh", pred + "/squat.bvh");
+
+  const RunResult eval =
+      Retarget({"eval", "--pred", pred, "--truth", *generated_ + "/average", "--json"});
+  ASSERT_EQ(eval.exit_code, 0) << eval.output;
+  EXPECT_THAT(eval.output,
+              AllOf(HasSubstr("warning"), HasSubstr("squat.bvh has 12 frames"), HasSubstr("40")));
+  const nlohmann::json json = EvalJson(eval);
+  EXPECT_EQ(json["pairs"].get<int>(), 1);
+  ASSERT_EQ(json["skipped"].size(), 1u);
+  EXPECT_THAT(json["skipped"][0].get<std::string>(), HasSubstr("squat.bvh"));
+
+  // With nothing left to score it fails.
+  const RunResult none = Retarget(
+      {"eval", "--pred", short_dir + "/average/squat.bvh", "--truth", Clip("average", "squat")});
+  EXPECT_NE(none.exit_code, 0);
+  EXPECT_THAT(none.output, HasSubstr("no pair could be scored"));
+}
+
+TEST_F(RetargetCliTest, EvalMixingFileAndFolderIsAnError) {
+  const RunResult eval =
+      Retarget({"eval", "--pred", Clip("average", "walk"), "--truth", *generated_ + "/average"});
+  EXPECT_EQ(eval.exit_code, 2);
+  EXPECT_THAT(eval.output, HasSubstr("both be files or both be folders"));
+}
+
+TEST_F(RetargetCliTest, InspectPrintsTheMapping) {
+  const RunResult inspect = Retarget({"inspect", Clip("short_legs", "jump")});
+  ASSERT_EQ(inspect.exit_code, 0) << inspect.output;
+  EXPECT_THAT(inspect.output,
+              AllOf(HasSubstr("frames: 40"), HasSubstr("joints: 22"),
+                    HasSubstr("mapping to canonical joints:"), ContainsRegex("Hips +<- Hips"),
+                    ContainsRegex("RightToeBase +<- RightToeBase")));
+}
+
+TEST_F(RetargetCliTest, NoArgumentsPrintsUsage) {
+  const RunResult run = Retarget({});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, AllOf(HasSubstr("usage: retarget COMMAND"), HasSubstr("apply"),
+                                HasSubstr("eval"), HasSubstr("inspect"), HasSubstr("generate")));
+  const RunResult help = Retarget({"--help"});
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_THAT(help.output, HasSubstr("usage: retarget COMMAND"));
+}
+
+TEST_F(RetargetCliTest, UnknownCommand) {
+  const RunResult run = Retarget({"frobnicate"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, AllOf(HasSubstr("unknown command 'frobnicate'"), HasSubstr("usage:")));
+}
+
+TEST_F(RetargetCliTest, UnknownFlag) {
+  const RunResult run = Retarget({"apply", "--sorce", "a.bvh"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, AllOf(HasSubstr("retarget apply: error: unknown flag --sorce"),
+                                HasSubstr("--source")));
+}
+
+TEST_F(RetargetCliTest, MissingSource) {
+  const RunResult run = Retarget({"apply", "--target", Clip("average", "walk"), "--out", "x.bvh"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("missing required flag --source"));
+}
+
+TEST_F(RetargetCliTest, BadNumber) {
+  const RunResult run = Retarget({"generate", "--out", dir_, "--frames", "many"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("--frames expects an integer, got 'many'"));
+  const RunResult fps = Retarget({"apply", "--source", Clip("average", "walk"), "--target",
+                                  Clip("average", "walk"), "--out", dir_ + "/o.bvh", "--fps", "0"});
+  EXPECT_EQ(fps.exit_code, 2);
+  EXPECT_THAT(fps.output, HasSubstr("--fps must be positive"));
+  const RunResult eval_fps = Retarget({"eval", "--pred", Clip("average", "walk"), "--truth",
+                                       Clip("average", "walk"), "--fps", "-1"});
+  EXPECT_EQ(eval_fps.exit_code, 2);
+  EXPECT_THAT(eval_fps.output, HasSubstr("retarget eval: error: --fps must be positive"));
+  const RunResult inspect_fps = Retarget({"inspect", Clip("average", "walk"), "--fps=0"});
+  EXPECT_EQ(inspect_fps.exit_code, 2);
+  EXPECT_THAT(inspect_fps.output, HasSubstr("retarget inspect: error: --fps must be positive"));
+  const RunResult frames = Retarget({"generate", "--out", dir_, "--frames", "0"});
+  EXPECT_EQ(frames.exit_code, 2);
+  EXPECT_THAT(frames.output, HasSubstr("--frames must be at least 1"));
+  const RunResult generate_fps = Retarget({"generate", "--out", dir_, "--fps", "0"});
+  EXPECT_EQ(generate_fps.exit_code, 2);
+  EXPECT_THAT(generate_fps.output, HasSubstr("retarget generate: error: --fps must be positive"));
+}
+
+TEST_F(RetargetCliTest, FlagWithoutValueBeforeAnotherFlag) {
+  const RunResult run = Retarget({"apply", "--source", Clip("average", "walk"), "--target",
+                                  Clip("average", "walk"), "--out", "--method", "copy"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("--out needs a value"));
+}
+
+TEST_F(RetargetCliTest, OutputWithoutExtension) {
+  const RunResult run = Retarget({"apply", "--source", Clip("average", "walk"), "--target",
+                                  Clip("average", "walk"), "--out", dir_ + "/result/"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("no file extension (expected .bvh, .glb or .gltf)"));
+}
+
+TEST_F(RetargetCliTest, NonexistentFile) {
+  const std::string missing = dir_ + "/nope.bvh";
+  const RunResult apply = Retarget({"apply", "--source", missing, "--target",
+                                    Clip("average", "walk"), "--out", dir_ + "/o.bvh"});
+  EXPECT_EQ(apply.exit_code, 1);
+  EXPECT_THAT(apply.output, AllOf(HasSubstr(missing), HasSubstr("does not exist")));
+  const RunResult inspect = Retarget({"inspect", missing});
+  EXPECT_NE(inspect.exit_code, 0);
+  EXPECT_THAT(inspect.output, HasSubstr(missing));
+  const RunResult eval = Retarget({"eval", "--pred", missing, "--truth", Clip("average", "walk")});
+  EXPECT_NE(eval.exit_code, 0);
+  EXPECT_THAT(eval.output, AllOf(HasSubstr(missing), HasSubstr("does not exist")));
+}
+
+TEST_F(RetargetCliTest, GarbageBvhGivesFileAndLine) {
+  const std::string garbage = dir_ + "/garbage.bvh";
+  {
+    std::ofstream out(garbage);
+    out << "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 zero 0\n}\n";
+  }
+  const RunResult inspect = Retarget({"inspect", garbage});
+  EXPECT_EQ(inspect.exit_code, 2);
+  EXPECT_THAT(inspect.output, ContainsRegex(garbage + ":[0-9]+: "));
+  const RunResult apply = Retarget({"apply", "--source", garbage, "--target",
+                                    Clip("average", "walk"), "--out", dir_ + "/o.bvh"});
+  EXPECT_EQ(apply.exit_code, 2);
+  EXPECT_THAT(apply.output, ContainsRegex(garbage + ":[0-9]+: "));
+  EXPECT_FALSE(fs::exists(dir_ + "/o.bvh"));
+}
+
+TEST_F(RetargetCliTest, InspectNeedsOneFile) {
+  const RunResult run = Retarget({"inspect"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("inspect takes exactly one FILE"));
+}
+
+// Real data: Aj's Running onto the three.js X Bot (a glTF character), then
+// back onto Aj's rest skeleton, scored against the original.
+TEST_F(RetargetCliTest, RealDataRoundTripThroughGltfCharacter) {
+  REQUIRE_SHARED_DATA();
+  REQUIRE_UNPACKED_DATA();
+  const std::string running = testing::UnpackedDataDir() + "/mixamo/Aj/Running.bvh";
+  const std::string aj_rest = testing::UnpackedDataDir() + "/mixamo/rest/Aj.bvh";
+  const std::string xbot = testing::SharedDataDir() + "/gltf/Xbot-threejs.glb";
+  const std::string on_xbot = dir_ + "/running_on_xbot.glb";
+  const RunResult forward =
+      Retarget({"apply", "--source", running, "--target", xbot, "--out", on_xbot});
+  ASSERT_EQ(forward.exit_code, 0) << forward.output;
+
+  const RunResult listed = Retarget({"inspect", on_xbot});
+  ASSERT_EQ(listed.exit_code, 0) << listed.output;
+  EXPECT_THAT(listed.output, AllOf(HasSubstr("retargeted"), HasSubstr("mapping to canonical")));
+
+  const std::string back = dir_ + "/back/Running.bvh";
+  const RunResult backward =
+      Retarget({"apply", "--source", on_xbot, "--source-animation", "retargeted", "--fps",
+                "59.9988", "--target", aj_rest, "--out", back});
+  ASSERT_EQ(backward.exit_code, 0) << backward.output;
+
+  const RunResult eval = Retarget({"eval", "--pred", back, "--truth", running, "--json"});
+  ASSERT_EQ(eval.exit_code, 0) << eval.output;
+  const nlohmann::json json = EvalJson(eval);
+  ASSERT_TRUE(json.contains("global_mse")) << eval.output;
+  EXPECT_LT(json["global_mse"][0].get<double>(), 1e-4) << eval.output;
+}
+
+TEST_F(RetargetCliTest, RealDataFoxTargetIsRefused) {
+  REQUIRE_SHARED_DATA();
+  const std::string fox = testing::SharedDataDir() + "/gltf/Fox.glb";
+  const std::string out = dir_ + "/fox.glb";
+  const RunResult run =
+      Retarget({"apply", "--source", Clip("average", "walk"), "--target", fox, "--out", out});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, AllOf(HasSubstr("target file '" + fox + "'"), HasSubstr("missing"),
+                                HasSubstr("--target-joint-map"), Not(HasSubstr("--joint-map "))));
+  EXPECT_FALSE(fs::exists(out));
+}
+
+}  // namespace
+}  // namespace retarget
