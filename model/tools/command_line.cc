@@ -67,7 +67,10 @@ absl::StatusOr<CommandLine> ParseCommandLine(const std::vector<std::string>& arg
           absl::StrFormat("unknown flag --%s (known: --%s)", name, absl::StrJoin(all, ", --")));
     }
     if (!has_inline_value) {
-      if (i + 1 >= args.size()) {
+      // A following "--flag" is not taken as the value: "--out --json" would
+      // otherwise write to a file called "--json". Such values can still be
+      // given as --name=--value.
+      if (i + 1 >= args.size() || args[i + 1].rfind("--", 0) == 0) {
         return absl::InvalidArgumentError(absl::StrFormat("--%s needs a value", name));
       }
       value = args[++i];

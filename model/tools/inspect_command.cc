@@ -44,6 +44,7 @@ absl::Status RunInspectCommand(const std::vector<std::string>& args) {
   const std::string& path = cl.positional[0];
   MotionReadOptions options;
   ASSIGN_OR_RETURN(options.gltf.fps, cl.GetDouble("fps", 30.0));
+  if (!(options.gltf.fps > 0.0)) return absl::InvalidArgumentError("--fps must be positive");
   options.gltf.skin = cl.Get("skin");
   options.gltf.animation = cl.Get("animation");
   ASSIGN_OR_RETURN(const MotionFormat format, FormatOfPath(path));
