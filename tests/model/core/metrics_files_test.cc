@@ -5,6 +5,7 @@
 #include "model/core/forward_kinematics.h"
 #include "model/core/metrics.h"
 #include "model/core/procedural.h"
+#include "tests/model/core/procedural_clip_fixture.h"
 
 namespace retarget {
 namespace {
@@ -39,18 +40,8 @@ TEST(ScoreAnimationsTest, MatchesScoringTheCanonicalSkeletonDirectly) {
   absl::StatusOr<std::vector<WindowScores>> mapped = ScoreAnimations(pred, truth);
   ASSERT_TRUE(mapped.ok()) << mapped.status();
 
-  auto clip_of = [](const Animation& a) {
-    CanonicalClip clip;
-    std::vector<Transform> frame;
-    for (int f = 0; f < a.motion.frame_count(); ++f) {
-      FrameWorld(a.skeleton, a.motion, f, &frame);
-      clip.world.insert(clip.world.end(), frame.begin(), frame.end());
-    }
-    const auto rest = RestWorld(a.skeleton);
-    std::copy(rest.begin(), rest.end(), clip.rest.begin());
-    return clip;
-  };
-  absl::StatusOr<ClipScores> direct = ScoreClip(clip_of(pred), clip_of(truth));
+  absl::StatusOr<ClipScores> direct = ScoreClip(::retarget::testing::ProceduralClipOf(pred),
+                                                ::retarget::testing::ProceduralClipOf(truth));
   ASSERT_TRUE(direct.ok()) << direct.status();
   ASSERT_EQ(mapped->size(), direct->windows.size());
   for (size_t i = 0; i < mapped->size(); ++i) {

@@ -8,24 +8,15 @@
 
 #include "model/core/forward_kinematics.h"
 #include "model/core/procedural.h"
+#include "tests/model/core/procedural_clip_fixture.h"
 
 namespace retarget {
 namespace {
 
 constexpr int kJ = kCanonicalJointCount;
 
-// The procedural humanoid's joints are the canonical ones in canonical order,
-// so its FK world transforms are its canonical transforms.
 CanonicalClip ClipOf(const Animation& animation) {
-  CanonicalClip clip;
-  std::vector<Transform> frame;
-  for (int f = 0; f < animation.motion.frame_count(); ++f) {
-    FrameWorld(animation.skeleton, animation.motion, f, &frame);
-    clip.world.insert(clip.world.end(), frame.begin(), frame.end());
-  }
-  const auto rest = RestWorld(animation.skeleton);
-  std::copy(rest.begin(), rest.end(), clip.rest.begin());
-  return clip;
+  return ::retarget::testing::ProceduralClipOf(animation);
 }
 
 // A clip holding the average humanoid's rest pose for `frames` frames.
