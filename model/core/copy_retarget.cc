@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "absl/strings/str_format.h"
+#include "model/core/canonical_pose.h"
 #include "model/core/canonical_skeleton.h"
 #include "model/core/forward_kinematics.h"
 #include "model/core/status_macros.h"
@@ -57,18 +58,21 @@ absl::StatusOr<Motion> CopyRetarget(const Animation& source, const JointMap& sou
   }
   const double ratio = tgt_height / src_height;
 
-  // Which canonical joint drives each target joint (-1: keeps its rest rotation).
-  std::vector<int> driver(target.size(), -1);
+  ASSIGN_OR_RETURN(const TargetPoseWriter writer, TargetPoseWriter::Create(target, target_map));
+  std::array<glm::dquat, kCanonicalJointCount> src_rest_inverse;
   for (int c = 0; c < kCanonicalJointCount; ++c) {
-    if (!target_map.bindings[c].synthesized) driver[target_map.bindings[c].joint] = c;
+    src_rest_inverse[c] = glm::inverse(src_rest[c].rotation);
   }
+
   // Non-canonical target joints whose name (namespace stripped) the source also
   // has follow that joint's world rotation: folded joints that carry motion
   // (SAN's animated Hips between Pelvis and Spine, Mixamo's Pelvis) keep it.
+  std::vector<bool> canonical(target.size(), false);
+  for (const CanonicalBinding& b : target_map.bindings) canonical[b.joint] = true;
   std::vector<int> same_name(target.size(), -1);
   bool any_same_name = false;
   for (int j = 0; j < target.size(); ++j) {
-    if (driver[j] >= 0) continue;
+    if (canonical[j]) continue;
     const std::string_view name = StripNamespace(target.joints[j].name);
     for (int s = 0; s < source.skeleton.size(); ++s) {
       if (StripNamespace(source.skeleton.joints[s].name) == name) {
@@ -80,47 +84,29 @@ absl::StatusOr<Motion> CopyRetarget(const Animation& source, const JointMap& sou
   }
   const std::vector<Transform> src_rest_world = RestWorld(source.skeleton);
   std::vector<Transform> src_frame_world;
-  const std::vector<Transform> tgt_rest_world = RestWorld(target);
-  std::array<glm::dquat, kCanonicalJointCount> src_rest_inverse;
-  for (int c = 0; c < kCanonicalJointCount; ++c) {
-    src_rest_inverse[c] = glm::inverse(src_rest[c].rotation);
-  }
-  const int hips = target_map.bindings[kHips].joint;
+  std::vector<std::optional<glm::dquat>> other_deltas(target.size());
 
   const std::vector<Transform> src_world =
       CanonicalWorldTransforms(source.skeleton, source_map, source.motion);
   const int frames = source.motion.frame_count();
   Motion out = RestMotion(target, frames, source.motion.fps);
-  std::vector<Transform> world(target.size());
+  CanonicalPose pose;
   for (int f = 0; f < frames; ++f) {
     const Transform* src = &src_world[static_cast<size_t>(f) * kCanonicalJointCount];
-    if (any_same_name) FrameWorld(source.skeleton, source.motion, f, &src_frame_world);
-    for (int j = 0; j < target.size(); ++j) {
-      const Joint& joint = target.joints[j];
-      const Transform& parent = joint.parent < 0 ? target.root_parent : world[joint.parent];
-      Transform local = joint.rest;
-      // The world rotation relative to rest this joint copies, if any.
-      std::optional<glm::dquat> delta;
-      if (const int c = driver[j]; c >= 0) {
-        delta = src[c].rotation * src_rest_inverse[c];
-      } else if (const int s = same_name[j]; s >= 0) {
-        delta = src_frame_world[s].rotation * glm::inverse(src_rest_world[s].rotation);
-      }
-      if (delta) {
-        local.rotation =
-            glm::normalize(glm::inverse(parent.rotation) * *delta * tgt_rest_world[j].rotation);
-      }
-      if (j == hips) {
-        glm::dvec3 p = ratio * src[kHips].translation;
-        p.y = tgt_ground + ratio * (src[kHips].translation.y - src_ground);
-        // The hips' own binding offset is zero; solve through the ancestors.
-        local.translation =
-            (glm::inverse(parent.rotation) * (p - parent.translation)) / parent.scale;
-      }
-      out.rotation(f, j) = local.rotation;
-      out.translation(f, j) = local.translation;
-      world[j] = Compose(parent, local);
+    for (int c = 0; c < kCanonicalJointCount; ++c) {
+      pose.world_delta[c] = src[c].rotation * src_rest_inverse[c];
     }
+    pose.hips_position = ratio * src[kHips].translation;
+    pose.hips_position.y = tgt_ground + ratio * (src[kHips].translation.y - src_ground);
+    if (any_same_name) {
+      FrameWorld(source.skeleton, source.motion, f, &src_frame_world);
+      for (int j = 0; j < target.size(); ++j) {
+        if (const int s = same_name[j]; s >= 0) {
+          other_deltas[j] = src_frame_world[s].rotation * glm::inverse(src_rest_world[s].rotation);
+        }
+      }
+    }
+    writer.Write(pose, any_same_name ? &other_deltas : nullptr, f, &out);
   }
   return out;
 }
