@@ -11,13 +11,13 @@ add_subdirectory(tools)
 
 # model/nn: network, FK layer, discriminator, losses (LibTorch). Built when
 # LibTorch is found (Debian's libtorch-dev here; a CUDA LibTorch on GPU hosts).
-find_package(Torch QUIET)
+find_package(Torch QUIET GLOBAL)  # GLOBAL: tests/ and bench/ link its targets too
 if(Torch_FOUND)
   file(GLOB RETARGET_NN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/nn/*.cc)
   if(RETARGET_NN_SOURCES)
     add_library(retarget_nn STATIC ${RETARGET_NN_SOURCES})
     target_include_directories(retarget_nn PUBLIC ${PROJECT_SOURCE_DIR})
-    target_link_libraries(retarget_nn PUBLIC retarget_core ${TORCH_LIBRARIES})
+    target_link_libraries(retarget_nn PUBLIC retarget_core nlohmann_json::nlohmann_json ${TORCH_LIBRARIES})
     # LibTorch's headers trip -Wextra; keep our own warnings on.
     target_include_directories(retarget_nn SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
   endif()

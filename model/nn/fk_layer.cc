@@ -1,0 +1,74 @@
+#include "model/nn/fk_layer.h"
+
+#include <array>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "model/core/canonical_skeleton.h"
+
+namespace retarget {
+namespace {
+
+constexpr int kJ = kCanonicalJointCount;
+
+// Whether a joint has children (its world rotation is needed).
+constexpr std::array<bool, kJ> HasChild() {
+  std::array<bool, kJ> has{};
+  for (int c = 1; c < kJ; ++c) has[kCanonicalParents[c]] = true;
+  return has;
+}
+
+}  // namespace
+
+torch::Tensor QuaternionToMatrix(const torch::Tensor& q) {
+  TORCH_CHECK(q.dim() >= 1 && q.size(-1) == 4, "QuaternionToMatrix: expected (..., 4), got ",
+              q.sizes());
+  const torch::Tensor w = q.select(-1, 0), x = q.select(-1, 1), y = q.select(-1, 2),
+                      z = q.select(-1, 3);
+  const torch::Tensor xx = x * x, yy = y * y, zz = z * z;
+  const torch::Tensor xy = x * y, xz = x * z, yz = y * z;
+  const torch::Tensor wx = w * x, wy = w * y, wz = w * z;
+  torch::Tensor m = torch::stack({1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),  //
+                                  2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),  //
+                                  2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)},
+                                 -1);
+  std::vector<int64_t> shape = q.sizes().vec();
+  shape.back() = 3;
+  shape.push_back(3);
+  return m.reshape(shape);
+}
+
+torch::Tensor ForwardKinematicsLayer(const torch::Tensor& q, const torch::Tensor& offsets,
+                                     const torch::Tensor& height) {
+  TORCH_CHECK(q.dim() == 4 && q.size(2) == kJ && q.size(3) == 4,
+              "ForwardKinematicsLayer: q must be (B, T, 22, 4), got ", q.sizes());
+  const int64_t batch = q.size(0), frames = q.size(1);
+  TORCH_CHECK(offsets.dim() == 3 && offsets.size(0) == batch && offsets.size(1) == kJ &&
+                  offsets.size(2) == 3,
+              "ForwardKinematicsLayer: offsets must be (B, 22, 3) with B = ", batch, ", got ",
+              offsets.sizes());
+  TORCH_CHECK(height.dim() == 2 && height.size(0) == batch && height.size(1) == frames,
+              "ForwardKinematicsLayer: height must be (B, T) = (", batch, ", ", frames, "), got ",
+              height.sizes());
+  static constexpr std::array<bool, kJ> kHasChild = HasChild();
+
+  const torch::Tensor local = QuaternionToMatrix(q);            // (B, T, J, 3, 3)
+  const torch::Tensor offset = offsets.unsqueeze(1).unsqueeze(-1);  // (B, 1, J, 3, 1)
+  std::array<torch::Tensor, kJ> world_rotation;
+  std::vector<torch::Tensor> position(kJ);
+  const torch::Tensor zero = torch::zeros_like(height);
+  position[0] = torch::stack({zero, height, zero}, -1);  // (B, T, 3)
+  world_rotation[0] = local.select(2, 0);
+  // kCanonicalParents lists every parent before its children.
+  for (int c = 1; c < kJ; ++c) {
+    const int parent = kCanonicalParents[c];
+    const torch::Tensor& parent_rotation = world_rotation[parent];  // (B, T, 3, 3)
+    position[c] =
+        position[parent] + torch::matmul(parent_rotation, offset.select(2, c)).squeeze(-1);
+    if (kHasChild[c]) world_rotation[c] = torch::matmul(parent_rotation, local.select(2, c));
+  }
+  return torch::stack(position, 2);
+}
+
+}  // namespace retarget

@@ -1,0 +1,79 @@
+#include "model/nn/network_config.h"
+
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_format.h"
+
+namespace retarget {
+namespace {
+
+constexpr int kMaxHiddenSize = 1 << 16;
+constexpr int kMaxLayers = 16;
+
+absl::Status FieldError(const char* field, const std::string& what) {
+  return absl::InvalidArgumentError(absl::StrFormat("NetworkConfig field '%s' %s", field, what));
+}
+
+}  // namespace
+
+absl::Status NetworkConfig::Validate() const {
+  if (hidden_size < 1 || hidden_size > kMaxHiddenSize) {
+    return FieldError("hidden_size",
+                      absl::StrFormat("is %d, must be in [1, %d]", hidden_size, kMaxHiddenSize));
+  }
+  if (layers < 1 || layers > kMaxLayers) {
+    return FieldError("layers", absl::StrFormat("is %d, must be in [1, %d]", layers, kMaxLayers));
+  }
+  if (!std::isfinite(dropout) || dropout < 0.0 || dropout >= 1.0) {
+    return FieldError("dropout", absl::StrFormat("is %g, must be in [0, 1)", dropout));
+  }
+  if (!std::isfinite(head_init_std) || head_init_std < 0.0) {
+    return FieldError("head_init_std",
+                      absl::StrFormat("is %g, must be finite and >= 0", head_init_std));
+  }
+  return absl::OkStatus();
+}
+
+nlohmann::json NetworkConfigToJson(const NetworkConfig& config) {
+  nlohmann::json j = nlohmann::json::object();
+  j["hidden_size"] = config.hidden_size;
+  j["layers"] = config.layers;
+  j["dropout"] = config.dropout;
+  j["head_init_std"] = config.head_init_std;
+  return j;
+}
+
+absl::StatusOr<NetworkConfig> NetworkConfigFromJson(const nlohmann::json& json) {
+  if (!json.is_object()) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("NetworkConfig: expected a JSON object, got %s", json.type_name()));
+  }
+  NetworkConfig config;
+  for (auto it = json.begin(); it != json.end(); ++it) {
+    const std::string& key = it.key();
+    const nlohmann::json& value = it.value();
+    if (key == "hidden_size" || key == "layers") {
+      if (!value.is_number_integer() ||
+          value.get<int64_t>() < std::numeric_limits<int>::min() ||
+          value.get<int64_t>() > std::numeric_limits<int>::max()) {
+        return FieldError(key.c_str(), "is not an integer (" + value.dump() + ")");
+      }
+      (key == "hidden_size" ? config.hidden_size : config.layers) = value.get<int>();
+    } else if (key == "dropout" || key == "head_init_std") {
+      if (!value.is_number()) {
+        return FieldError(key.c_str(), "is not a number (" + value.dump() + ")");
+      }
+      (key == "dropout" ? config.dropout : config.head_init_std) = value.get<double>();
+    } else {
+      return FieldError(key.c_str(), "is unknown");
+    }
+  }
+  if (absl::Status status = config.Validate(); !status.ok()) return status;
+  return config;
+}
+
+}  // namespace retarget

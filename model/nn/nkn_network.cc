@@ -1,0 +1,221 @@
+#include "model/nn/nkn_network.h"
+
+#include <string>
+#include <utility>
+
+#include <torch/torch.h>
+
+#include "model/nn/fk_layer.h"
+
+namespace retarget {
+namespace {
+
+constexpr int kJ = kCanonicalJointCount;
+constexpr int kRootOutputs = kVelocityFeatureSize + 1;  // v_t and the root height
+constexpr int kRootHeightIndex = 1;                     // y of the root's entry in p_t and s
+
+torch::Tensor ToTensor(const std::vector<double>& values) {
+  return torch::tensor(values, torch::kFloat64).to(torch::kFloat32);
+}
+
+torch::nn::GRU MakeGru(int input_size, const NetworkConfig& config) {
+  return torch::nn::GRU(torch::nn::GRUOptions(input_size, config.hidden_size)
+                            .num_layers(config.layers)
+                            .dropout(config.layers > 1 ? config.dropout : 0.0)
+                            .batch_first(true));
+}
+
+}  // namespace
+
+RecurrentState StackStates(const std::vector<RecurrentState>& states) {
+  TORCH_CHECK(!states.empty(), "StackStates: no states");
+  std::vector<torch::Tensor> encoder, decoder, previous;
+  for (const RecurrentState& s : states) {
+    encoder.push_back(s.encoder_hidden);
+    decoder.push_back(s.decoder_hidden);
+    previous.push_back(s.previous_output);
+  }
+  return {torch::cat(encoder, 1), torch::cat(decoder, 1), torch::cat(previous, 0)};
+}
+
+RecurrentState SliceState(const RecurrentState& state, int64_t i) {
+  return {state.encoder_hidden.narrow(1, i, 1), state.decoder_hidden.narrow(1, i, 1),
+          state.previous_output.narrow(0, i, 1)};
+}
+
+NknNetwork::NknNetwork(const NetworkConfig& config, const Normalization& normalization)
+    : config_(config) {
+  const absl::Status config_status = config.Validate();
+  TORCH_CHECK(config_status.ok(), "NknNetwork: ", std::string(config_status.message()));
+  const absl::Status norm_status = normalization.Validate();
+  TORCH_CHECK(norm_status.ok(), "NknNetwork: ", std::string(norm_status.message()));
+  const int hidden = config.hidden_size;
+  encoder_ = register_module("encoder", MakeGru(kFrameFeatureSize, config));
+  decoder_ = register_module("decoder",
+                             MakeGru(kFrameFeatureSize + hidden + kPoseFeatureSize, config));
+  rotation_head_ = register_module("rotation_head", torch::nn::Linear(hidden, 4 * kJ));
+  root_head_ = register_module("root_head", torch::nn::Linear(hidden, kRootOutputs));
+  {
+    torch::NoGradGuard no_grad;
+    rotation_head_->weight.normal_(0.0, config.head_init_std);
+    rotation_head_->bias.zero_();
+    rotation_head_->bias.view({kJ, 4}).select(1, 0).fill_(1.0);  // identity quaternions
+    root_head_->weight.normal_(0.0, config.head_init_std);
+    root_head_->bias.zero_();
+  }
+  pose_mean_ = register_buffer("pose_mean", ToTensor(normalization.pose_mean));
+  pose_std_ = register_buffer("pose_std", ToTensor(normalization.pose_std));
+  velocity_mean_ = register_buffer("velocity_mean", ToTensor(normalization.velocity_mean));
+  velocity_std_ = register_buffer("velocity_std", ToTensor(normalization.velocity_std));
+}
+
+Normalization NknNetwork::normalization() const {
+  auto to_vector = [](const torch::Tensor& t) {
+    const torch::Tensor cpu = t.detach().to(torch::kCPU, torch::kFloat64).contiguous();
+    return std::vector<double>(cpu.data_ptr<double>(), cpu.data_ptr<double>() + cpu.numel());
+  };
+  Normalization n;
+  n.pose_mean = to_vector(pose_mean_);
+  n.pose_std = to_vector(pose_std_);
+  n.velocity_mean = to_vector(velocity_mean_);
+  n.velocity_std = to_vector(velocity_std_);
+  return n;
+}
+
+torch::Tensor NknNetwork::NormalizePose(const torch::Tensor& p) const {
+  return (p - pose_mean_) / pose_std_;
+}
+
+torch::Tensor NknNetwork::NormalizeFrames(const torch::Tensor& x) const {
+  return torch::cat({NormalizePose(x.narrow(-1, 0, kPoseFeatureSize)),
+                     (x.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize) - velocity_mean_) /
+                         velocity_std_},
+                    -1);
+}
+
+RecurrentState NknNetwork::InitialState(int64_t batch) const {
+  const torch::TensorOptions options = pose_mean_.options();
+  const int64_t layers = config_.layers, hidden = config_.hidden_size;
+  return {torch::zeros({layers, batch, hidden}, options),
+          torch::zeros({layers, batch, hidden}, options),
+          torch::zeros({batch, kFrameFeatureSize}, options)};
+}
+
+NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top,
+                                          const torch::Tensor& s_target_raw,
+                                          const torch::Tensor& s_target_norm,
+                                          const torch::Tensor& previous_output,
+                                          torch::Tensor* decoder_hidden) {
+  const int64_t batch = encoder_top.size(0);
+  const torch::Tensor input =
+      torch::cat({previous_output, encoder_top, s_target_norm}, -1).unsqueeze(1);
+  auto [out, hidden] = decoder_->forward(input, *decoder_hidden);
+  *decoder_hidden = hidden;
+  const torch::Tensor h = out.squeeze(1);  // (B, H)
+  Frame f;
+  const torch::Tensor raw_q = rotation_head_->forward(h).view({batch, kJ, 4});
+  f.rotations = raw_q / raw_q.norm(2, -1, /*keepdim=*/true).clamp_min(1e-8);
+  const torch::Tensor root = root_head_->forward(h);  // (B, 5)
+  const torch::Tensor v_norm = root.narrow(1, 0, kVelocityFeatureSize);
+  f.velocity = velocity_mean_ + velocity_std_ * v_norm;
+  f.height = s_target_raw.select(1, kRootHeightIndex) +
+             pose_std_[kRootHeightIndex] * root.select(1, kVelocityFeatureSize);
+  f.positions = ForwardKinematicsLayer(f.rotations.unsqueeze(1), s_target_raw.view({batch, kJ, 3}),
+                                       f.height.unsqueeze(1))
+                    .squeeze(1);  // (B, J, 3)
+  f.x_hat = torch::cat({NormalizePose(f.positions.reshape({batch, kPoseFeatureSize})), v_norm}, -1);
+  return f;
+}
+
+NknNetwork::Frame NknNetwork::StepFrame(const torch::Tensor& x_norm,
+                                        const torch::Tensor& s_target_raw,
+                                        const torch::Tensor& s_target_norm,
+                                        RecurrentState* state) {
+  // GRU wants contiguous hidden states; stacked or sliced states may be views.
+  auto [encoder_out, encoder_hidden] =
+      encoder_->forward(x_norm.unsqueeze(1), state->encoder_hidden.contiguous());
+  torch::Tensor decoder_hidden = state->decoder_hidden.contiguous();
+  Frame f = DecodeFrame(encoder_out.squeeze(1), s_target_raw, s_target_norm,
+                        state->previous_output, &decoder_hidden);
+  state->encoder_hidden = encoder_hidden;
+  state->decoder_hidden = decoder_hidden;
+  state->previous_output = f.x_hat;
+  return f;
+}
+
+NknOutput NknNetwork::Forward(const torch::Tensor& x, const torch::Tensor& s_source,
+                              const torch::Tensor& s_target) {
+  TORCH_CHECK(x.dim() == 3 && x.size(2) == kFrameFeatureSize,
+              "NknNetwork::Forward: x must be (B, T, 70), got ", x.sizes());
+  const int64_t batch = x.size(0), frames = x.size(1);
+  TORCH_CHECK(s_source.dim() == 2 && s_source.size(0) == batch &&
+                  s_source.size(1) == kPoseFeatureSize,
+              "NknNetwork::Forward: s_source must be (B, 66) with B = ", batch, ", got ",
+              s_source.sizes());
+  TORCH_CHECK(s_target.dim() == 2 && s_target.size(0) == batch &&
+                  s_target.size(1) == kPoseFeatureSize,
+              "NknNetwork::Forward: s_target must be (B, 66) with B = ", batch, ", got ",
+              s_target.sizes());
+  // Frame by frame through the same code as Step, so a clip and a stream give
+  // the same numbers bit for bit (running the encoder over the whole sequence
+  // in one call batches its input projection differently: ~1e-7 relative).
+  RecurrentState state = InitialState(batch);
+  const torch::Tensor x_norm = NormalizeFrames(x);
+  const torch::Tensor s_norm = NormalizePose(s_target);
+  std::vector<torch::Tensor> positions, velocity, rotations, height;
+  for (int64_t t = 0; t < frames; ++t) {
+    Frame f = StepFrame(x_norm.select(1, t), s_target, s_norm, &state);
+    positions.push_back(f.positions);
+    velocity.push_back(f.velocity);
+    rotations.push_back(f.rotations);
+    height.push_back(f.height);
+  }
+  NknOutput output;
+  if (frames > 0) {
+    output.positions = torch::stack(positions, 1);
+    output.velocity = torch::stack(velocity, 1);
+    output.rotations = torch::stack(rotations, 1);
+    output.height = torch::stack(height, 1);
+  } else {
+    const torch::TensorOptions options = pose_mean_.options();
+    output.positions = torch::zeros({batch, 0, kJ, 3}, options);
+    output.velocity = torch::zeros({batch, 0, kVelocityFeatureSize}, options);
+    output.rotations = torch::zeros({batch, 0, kJ, 4}, options);
+    output.height = torch::zeros({batch, 0}, options);
+  }
+  output.final_state = state;
+  return output;
+}
+
+StepResult NknNetwork::Step(const torch::Tensor& x_t, const torch::Tensor& s_target,
+                            const RecurrentState& state) {
+  TORCH_CHECK(x_t.dim() == 2 && x_t.size(1) == kFrameFeatureSize,
+              "NknNetwork::Step: x_t must be (B, 70), got ", x_t.sizes());
+  const int64_t batch = x_t.size(0);
+  TORCH_CHECK(s_target.dim() == 2 && s_target.size(0) == batch &&
+                  s_target.size(1) == kPoseFeatureSize,
+              "NknNetwork::Step: s_target must be (B, 66) with B = ", batch, ", got ",
+              s_target.sizes());
+  const int64_t layers = config_.layers, hidden = config_.hidden_size;
+  for (const torch::Tensor* h : {&state.encoder_hidden, &state.decoder_hidden}) {
+    TORCH_CHECK(h->dim() == 3 && h->size(0) == layers && h->size(1) == batch &&
+                    h->size(2) == hidden,
+                "NknNetwork::Step: hidden states must be (", layers, ", ", batch, ", ", hidden,
+                "), got ", h->sizes());
+  }
+  TORCH_CHECK(state.previous_output.dim() == 2 && state.previous_output.size(0) == batch &&
+                  state.previous_output.size(1) == kFrameFeatureSize,
+              "NknNetwork::Step: previous_output must be (B, 70), got ",
+              state.previous_output.sizes());
+  RecurrentState next = state;
+  Frame f = StepFrame(NormalizeFrames(x_t), s_target, NormalizePose(s_target), &next);
+  StepResult result;
+  result.positions = f.positions;
+  result.velocity = f.velocity;
+  result.rotations = f.rotations;
+  result.height = f.height;
+  result.state = std::move(next);
+  return result;
+}
+
+}  // namespace retarget

@@ -1,0 +1,123 @@
+// The NKN retargeting network (method.md, "Network"): an encoder GRU over the
+// source features x_t, a decoder GRU run in lockstep, quaternion and root heads
+// and the FK layer. One input frame in, one output frame out, so the same
+// module serves whole clips (Forward) and live streams (Step) with the same
+// numbers.
+//
+// Inputs are RAW features (model/core/features.h): x (.., 70) = [p_t (66),
+// v_t (4)], s (.., 66). The module holds the normalisation statistics as
+// buffers (pose_mean, pose_std, velocity_mean, velocity_std; saved with the
+// module's parameters) and normalises inside.
+//
+// Per frame t:
+//   h_enc_t = EncoderGRU(norm(x_t), h_enc_{t-1})
+//   h_dec_t = DecoderGRU([x_hat_{t-1} (normalised, 70), h_enc_t top layer (H),
+//                         norm(s_target) (66)], h_dec_{t-1}),   x_hat_0 = 0
+//   q_hat_t = normalise_each_joint(W^p h_dec_t)                    (22 x 4)
+//   r_t     = W^v h_dec_t                                          (5)
+//   v_hat_t = velocity_mean + velocity_std * r_t[0..3]   (raw v_t convention)
+//   height_t = s_target[root y] + pose_std[root y] * r_t[4]
+//   p_hat_t = FK(q_hat_t, s_target offsets, height_t)
+//   x_hat_t = [norm(p_hat_t), r_t[0..3]]  (what the next frame's decoder sees)
+// Root height: the FK layer needs the root's height above the ground (the p_t
+// root entry is (0, height, 0)) and v_t carries no absolute height, so the root
+// head has a fifth output, read as a residual from the target's rest root
+// height in units of the data's root-height std: a fresh network (head weights
+// ~0) stands the target at its rest hip height.
+// Dropout (NetworkConfig::dropout) acts between stacked GRU layers in training
+// mode only; call eval() for inference.
+#pragma once
+
+#include <vector>
+
+#include <torch/nn/module.h>
+#include <torch/nn/modules/linear.h>
+#include <torch/nn/modules/rnn.h>
+#include <torch/types.h>
+
+#include "model/core/normalization.h"
+#include "model/nn/network_config.h"
+
+namespace retarget {
+
+// The per-stream recurrent state between frames.
+struct RecurrentState {
+  torch::Tensor encoder_hidden;   // (layers, B, H)
+  torch::Tensor decoder_hidden;   // (layers, B, H)
+  torch::Tensor previous_output;  // (B, 70): normalised x_hat_{t-1}; zeros before frame 0
+};
+
+// Concatenates single- or multi-stream states along the batch (in order).
+RecurrentState StackStates(const std::vector<RecurrentState>& states);
+// Stream i of a batched state, as a batch of one (views, no copy).
+RecurrentState SliceState(const RecurrentState& state, int64_t i);
+
+// Outputs of the network, raw units.
+struct NknOutput {
+  torch::Tensor positions;   // p_hat (B, T, 22, 3)
+  torch::Tensor velocity;    // v_hat (B, T, 4)
+  torch::Tensor rotations;   // q_hat (B, T, 22, 4), unit quaternions (w, x, y, z)
+  torch::Tensor height;      // (B, T) root height used by the FK layer
+  RecurrentState final_state;  // state after the last frame (continue with Step)
+};
+
+// One frame of outputs for B streams, raw units.
+struct StepResult {
+  torch::Tensor positions;  // (B, 22, 3)
+  torch::Tensor velocity;   // (B, 4)
+  torch::Tensor rotations;  // (B, 22, 4)
+  torch::Tensor height;     // (B)
+  RecurrentState state;     // the new state
+};
+
+class NknNetwork : public torch::nn::Module {
+ public:
+  // `config` and `normalization` must be valid (checked; throws c10::Error
+  // otherwise — validate them first at a Status boundary).
+  NknNetwork(const NetworkConfig& config, const Normalization& normalization);
+
+  // Whole sequences: x (B, T, 70) raw features of the source clip, s_source
+  // and s_target (B, 66) raw skeleton vectors. The reference design's encoder
+  // does not see s_source; it is checked for shape and otherwise unused.
+  // Starts from InitialState(B) and runs the same per-frame code as Step, so
+  // the two agree bit for bit on the same device.
+  NknOutput Forward(const torch::Tensor& x, const torch::Tensor& s_source,
+                    const torch::Tensor& s_target);
+
+  // One frame for B independent streams: x_t (B, 70) raw, s_target (B, 66)
+  // raw, `state` batched the same way (InitialState, StackStates). Step-by-step
+  // over a sequence gives Forward's numbers.
+  StepResult Step(const torch::Tensor& x_t, const torch::Tensor& s_target,
+                  const RecurrentState& state);
+
+  // Zeros for `batch` streams, on the module's device and dtype.
+  RecurrentState InitialState(int64_t batch) const;
+
+  const NetworkConfig& config() const { return config_; }
+  // The statistics the buffers were created from (the buffers are what
+  // Forward/Step use; after torch::load they hold the loaded values).
+  Normalization normalization() const;
+
+ private:
+  struct Frame {
+    torch::Tensor positions, velocity, rotations, height, x_hat;
+  };
+  // One decoder frame; advances *decoder_hidden.
+  Frame DecodeFrame(const torch::Tensor& encoder_top, const torch::Tensor& s_target_raw,
+                    const torch::Tensor& s_target_norm, const torch::Tensor& previous_output,
+                    torch::Tensor* decoder_hidden);
+  // Encoder + decoder for one frame of normalised x; advances *state.
+  Frame StepFrame(const torch::Tensor& x_norm, const torch::Tensor& s_target_raw,
+                  const torch::Tensor& s_target_norm, RecurrentState* state);
+  torch::Tensor NormalizeFrames(const torch::Tensor& x) const;  // (..., 70)
+  torch::Tensor NormalizePose(const torch::Tensor& p) const;    // (..., 66)
+
+  NetworkConfig config_;
+  torch::nn::GRU encoder_{nullptr};
+  torch::nn::GRU decoder_{nullptr};
+  torch::nn::Linear rotation_head_{nullptr};
+  torch::nn::Linear root_head_{nullptr};
+  torch::Tensor pose_mean_, pose_std_, velocity_mean_, velocity_std_;
+};
+
+}  // namespace retarget

@@ -1,0 +1,161 @@
+#include "model/nn/fk_layer.h"
+
+#include <array>
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "model/core/canonical_skeleton.h"
+#include "model/core/transform.h"
+
+namespace retarget {
+namespace {
+
+constexpr int kJ = kCanonicalJointCount;
+
+class FkLayerTest : public testing::Test {
+ protected:
+  void SetUp() override {
+    torch::set_num_threads(1);
+    torch::manual_seed(7);
+  }
+};
+
+torch::Tensor RandomUnitQuaternions(std::vector<int64_t> shape) {
+  shape.push_back(4);
+  torch::Tensor q = torch::randn(shape, torch::kFloat64);
+  return q / q.norm(2, -1, true);
+}
+
+// CPU reference with GLM (model/core/transform.h), one frame.
+std::array<glm::dvec3, kJ> GlmReference(const torch::Tensor& q /*(J,4)*/,
+                                        const torch::Tensor& offsets /*(J,3)*/, double height) {
+  std::array<Transform, kJ> world;
+  for (int c = 0; c < kJ; ++c) {
+    Transform local;
+    local.rotation = glm::dquat(q[c][0].item<double>(), q[c][1].item<double>(),
+                                q[c][2].item<double>(), q[c][3].item<double>());
+    if (c == 0) {
+      local.translation = glm::dvec3(0.0, height, 0.0);
+      world[c] = local;
+    } else {
+      local.translation = glm::dvec3(offsets[c][0].item<double>(), offsets[c][1].item<double>(),
+                                     offsets[c][2].item<double>());
+      world[c] = Compose(world[kCanonicalParents[c]], local);
+    }
+  }
+  std::array<glm::dvec3, kJ> out;
+  for (int c = 0; c < kJ; ++c) out[c] = world[c].translation;
+  return out;
+}
+
+TEST_F(FkLayerTest, QuaternionToMatrixMatchesGlm) {
+  const torch::Tensor q = RandomUnitQuaternions({16});
+  const torch::Tensor m = QuaternionToMatrix(q);
+  ASSERT_EQ(m.sizes(), (std::vector<int64_t>{16, 3, 3}));
+  for (int i = 0; i < 16; ++i) {
+    const glm::dquat g(q[i][0].item<double>(), q[i][1].item<double>(), q[i][2].item<double>(),
+                       q[i][3].item<double>());
+    const glm::dvec3 v(0.3, -1.2, 2.5);
+    const glm::dvec3 expected = g * v;
+    const torch::Tensor got =
+        torch::matmul(m[i], torch::tensor({v.x, v.y, v.z}, torch::kFloat64));
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(got[k].item<double>(), expected[k], 1e-12);
+  }
+}
+
+TEST_F(FkLayerTest, RestPoseAccumulatesOffsets) {
+  const torch::Tensor q = torch::zeros({1, 2, kJ, 4}, torch::kFloat64);
+  q.select(-1, 0).fill_(1.0);
+  const torch::Tensor offsets = torch::randn({1, kJ, 3}, torch::kFloat64) * 10;
+  const torch::Tensor height = torch::tensor({{90.0, 95.0}}, torch::kFloat64);
+  const torch::Tensor p = ForwardKinematicsLayer(q, offsets, height);
+  ASSERT_EQ(p.sizes(), (std::vector<int64_t>{1, 2, kJ, 3}));
+  for (int t = 0; t < 2; ++t) {
+    std::array<torch::Tensor, kJ> expected;
+    expected[0] = torch::tensor({0.0, height[0][t].item<double>(), 0.0}, torch::kFloat64);
+    for (int c = 1; c < kJ; ++c) expected[c] = expected[kCanonicalParents[c]] + offsets[0][c];
+    for (int c = 0; c < kJ; ++c) {
+      EXPECT_LT((p[0][t][c] - expected[c]).abs().max().item<double>(), 1e-12) << c;
+    }
+  }
+}
+
+TEST_F(FkLayerTest, MatchesGlmReferenceOnRandomInputs) {
+  const int64_t batch = 3, frames = 4;
+  const torch::Tensor q = RandomUnitQuaternions({batch, frames, kJ});
+  const torch::Tensor offsets = torch::randn({batch, kJ, 3}, torch::kFloat64) * 15;
+  const torch::Tensor height = torch::rand({batch, frames}, torch::kFloat64) * 100;
+  const torch::Tensor p = ForwardKinematicsLayer(q, offsets, height);
+  for (int64_t b = 0; b < batch; ++b) {
+    for (int64_t t = 0; t < frames; ++t) {
+      const auto ref = GlmReference(q[b][t], offsets[b], height[b][t].item<double>());
+      for (int c = 0; c < kJ; ++c) {
+        for (int k = 0; k < 3; ++k) {
+          EXPECT_NEAR(p[b][t][c][k].item<double>(), ref[c][k], 1e-9)
+              << "b=" << b << " t=" << t << " joint " << kCanonicalNames[c];
+        }
+      }
+    }
+  }
+  // Float32 gives the same answer to float precision.
+  const torch::Tensor p32 = ForwardKinematicsLayer(q.to(torch::kFloat32),
+                                                   offsets.to(torch::kFloat32),
+                                                   height.to(torch::kFloat32));
+  EXPECT_EQ(p32.scalar_type(), torch::kFloat32);
+  EXPECT_LT((p32.to(torch::kFloat64) - p).abs().max().item<double>(), 1e-3);
+}
+
+TEST_F(FkLayerTest, GradientsFlowAndMatchFiniteDifferences) {
+  const int64_t batch = 2, frames = 2;
+  torch::Tensor q = RandomUnitQuaternions({batch, frames, kJ}).requires_grad_(true);
+  torch::Tensor offsets = (torch::randn({batch, kJ, 3}, torch::kFloat64) * 10).requires_grad_(true);
+  torch::Tensor height = (torch::rand({batch, frames}, torch::kFloat64) * 100).requires_grad_(true);
+  const torch::Tensor weights = torch::randn({batch, frames, kJ, 3}, torch::kFloat64);
+  auto loss_of = [&](const torch::Tensor& qq, const torch::Tensor& oo, const torch::Tensor& hh) {
+    return (ForwardKinematicsLayer(qq, oo, hh) * weights).sum();
+  };
+  const torch::Tensor loss = loss_of(q, offsets, height);
+  const auto grads = torch::autograd::grad({loss}, {q, offsets, height});
+  ASSERT_EQ(grads.size(), 3u);
+  for (const torch::Tensor& g : grads) {
+    ASSERT_TRUE(g.defined());
+    EXPECT_GT(g.abs().sum().item<double>(), 0.0);
+  }
+  // Central differences on a few entries of each input.
+  torch::NoGradGuard no_grad;
+  const double eps = 1e-6;
+  auto check = [&](int which, const torch::Tensor& input, const torch::Tensor& grad) {
+    const torch::Tensor flat_grad = grad.reshape(-1);
+    for (int64_t index : {int64_t{0}, input.numel() / 3, input.numel() / 2, input.numel() - 1}) {
+      torch::Tensor plus = input.detach().clone(), minus = input.detach().clone();
+      plus.view(-1)[index] += eps;
+      minus.view(-1)[index] -= eps;
+      std::array<torch::Tensor, 3> a{q.detach(), offsets.detach(), height.detach()};
+      std::array<torch::Tensor, 3> b = a;
+      a[which] = plus;
+      b[which] = minus;
+      const double numeric =
+          (loss_of(a[0], a[1], a[2]) - loss_of(b[0], b[1], b[2])).item<double>() / (2 * eps);
+      EXPECT_NEAR(flat_grad[index].item<double>(), numeric, 1e-5 * (1 + std::abs(numeric)))
+          << "input " << which << " index " << index;
+    }
+  };
+  check(0, q, grads[0]);
+  check(1, offsets, grads[1]);
+  check(2, height, grads[2]);
+  // The root's offset is not used (the height replaces it).
+  EXPECT_EQ(grads[1][0][0].abs().sum().item<double>(), 0.0);
+}
+
+TEST_F(FkLayerTest, RejectsBadShapes) {
+  const torch::Tensor q = RandomUnitQuaternions({2, 3, kJ});
+  const torch::Tensor offsets = torch::zeros({2, kJ, 3}, torch::kFloat64);
+  const torch::Tensor height = torch::zeros({2, 3}, torch::kFloat64);
+  EXPECT_THROW(ForwardKinematicsLayer(q.narrow(2, 0, 21), offsets, height), c10::Error);
+  EXPECT_THROW(ForwardKinematicsLayer(q, offsets.narrow(0, 0, 1), height), c10::Error);
+  EXPECT_THROW(ForwardKinematicsLayer(q, offsets, height.narrow(1, 0, 2)), c10::Error);
+}
+
+}  // namespace
+}  // namespace retarget

@@ -1,0 +1,360 @@
+#include "model/nn/nkn_network.h"
+
+#include <algorithm>
+#include <memory>
+#include <sstream>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include "model/nn/device.h"
+#include "model/nn/network_config.h"
+
+namespace retarget {
+namespace {
+
+using ::testing::HasSubstr;
+
+constexpr int kJ = kCanonicalJointCount;
+
+double MaxAbsDiff(const torch::Tensor& a, const torch::Tensor& b) {
+  return (a - b).abs().max().item<double>();
+}
+
+// ---------------------------------------------------------------- NetworkConfig
+
+TEST(NetworkConfigTest, DefaultsArePaperSizeAndValid) {
+  NetworkConfig config;
+  EXPECT_EQ(config.hidden_size, 512);
+  EXPECT_EQ(config.layers, 2);
+  EXPECT_DOUBLE_EQ(config.dropout, 0.1);
+  EXPECT_TRUE(config.Validate().ok());
+}
+
+TEST(NetworkConfigTest, ValidateNamesTheField) {
+  NetworkConfig c;
+  c.hidden_size = 0;
+  EXPECT_THAT(std::string(c.Validate().message()), HasSubstr("hidden_size"));
+  c = NetworkConfig();
+  c.layers = 0;
+  EXPECT_THAT(std::string(c.Validate().message()), HasSubstr("layers"));
+  c = NetworkConfig();
+  c.dropout = 1.0;
+  EXPECT_THAT(std::string(c.Validate().message()), HasSubstr("dropout"));
+  c = NetworkConfig();
+  c.head_init_std = -1;
+  EXPECT_EQ(c.Validate().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(c.Validate().message()), HasSubstr("head_init_std"));
+}
+
+TEST(NetworkConfigTest, JsonRoundTrip) {
+  NetworkConfig c;
+  c.hidden_size = 256;
+  c.layers = 3;
+  c.dropout = 0.25;
+  c.head_init_std = 0.01;
+  const nlohmann::json j = NetworkConfigToJson(c);
+  EXPECT_EQ(j["hidden_size"], 256);
+  const auto back = NetworkConfigFromJson(nlohmann::json::parse(j.dump()));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->hidden_size, 256);
+  EXPECT_EQ(back->layers, 3);
+  EXPECT_DOUBLE_EQ(back->dropout, 0.25);
+  EXPECT_DOUBLE_EQ(back->head_init_std, 0.01);
+  // Absent fields keep their defaults.
+  const auto partial = NetworkConfigFromJson(nlohmann::json::parse(R"({"layers": 1})"));
+  ASSERT_TRUE(partial.ok());
+  EXPECT_EQ(partial->hidden_size, 512);
+  EXPECT_EQ(partial->layers, 1);
+}
+
+TEST(NetworkConfigTest, JsonErrorsNameTheField) {
+  auto error = [](const char* text) {
+    return std::string(NetworkConfigFromJson(nlohmann::json::parse(text)).status().message());
+  };
+  EXPECT_THAT(error(R"({"hidden_size": "big"})"), HasSubstr("hidden_size"));
+  EXPECT_THAT(error(R"({"layers": 1.5})"), HasSubstr("layers"));
+  EXPECT_THAT(error(R"({"dropout": null})"), HasSubstr("dropout"));
+  EXPECT_THAT(error(R"({"dropout": 2})"), HasSubstr("dropout"));
+  EXPECT_THAT(error(R"({"hiden_size": 5})"), HasSubstr("hiden_size"));
+  EXPECT_THAT(error(R"({"hidden_size": 99999999999})"), HasSubstr("hidden_size"));
+  EXPECT_FALSE(NetworkConfigFromJson(nlohmann::json::array()).ok());
+}
+
+// ---------------------------------------------------------------- Device
+
+TEST(DeviceTest, ParsesCpuAndAuto) {
+  auto cpu = ParseDevice("cpu");
+  ASSERT_TRUE(cpu.ok());
+  EXPECT_TRUE(cpu->is_cpu());
+  auto autodevice = ParseDevice("auto");
+  ASSERT_TRUE(autodevice.ok());
+  EXPECT_EQ(autodevice->is_cuda(), torch::cuda::is_available());
+}
+
+TEST(DeviceTest, RejectsUnknownSpellings) {
+  for (const char* spec : {"", "gpu", "CPU", "cuda:", "cuda:x", "cuda:-1", "cuda: 1", "cuda:1a",
+                           "cuda0"}) {
+    auto d = ParseDevice(spec);
+    EXPECT_EQ(d.status().code(), absl::StatusCode::kInvalidArgument) << spec;
+    EXPECT_THAT(std::string(d.status().message()), HasSubstr(spec));
+  }
+}
+
+TEST(DeviceTest, CudaNeedsCudaAndAValidIndex) {
+  auto out_of_range = ParseDevice("cuda:99");
+  EXPECT_EQ(out_of_range.status().code(), absl::StatusCode::kFailedPrecondition);
+  if (!torch::cuda::is_available()) {
+    auto cuda = ParseDevice("cuda");
+    EXPECT_EQ(cuda.status().code(), absl::StatusCode::kFailedPrecondition);
+    EXPECT_THAT(std::string(cuda.status().message()), HasSubstr("CUDA is not available"));
+    EXPECT_EQ(ParseDevice("cuda:0").status().code(), absl::StatusCode::kFailedPrecondition);
+  } else {
+    auto cuda = ParseDevice("cuda:0");
+    ASSERT_TRUE(cuda.ok());
+    EXPECT_TRUE(cuda->is_cuda());
+    EXPECT_EQ(cuda->index(), 0);
+  }
+}
+
+// ---------------------------------------------------------------- NknNetwork
+
+class NknNetworkTest : public testing::Test {
+ protected:
+  void SetUp() override {
+    torch::set_num_threads(1);
+    torch::manual_seed(1);
+    // Non-trivial statistics so that normalisation matters.
+    const torch::Tensor pm = torch::randn({kPoseFeatureSize}, torch::kFloat64) * 20;
+    const torch::Tensor ps = torch::rand({kPoseFeatureSize}, torch::kFloat64) * 10 + 0.5;
+    const torch::Tensor vm = torch::randn({kVelocityFeatureSize}, torch::kFloat64) * 0.1;
+    const torch::Tensor vs = torch::rand({kVelocityFeatureSize}, torch::kFloat64) + 0.2;
+    auto vec = [](const torch::Tensor& t) {
+      return std::vector<double>(t.data_ptr<double>(), t.data_ptr<double>() + t.numel());
+    };
+    normalization_.pose_mean = vec(pm);
+    normalization_.pose_std = vec(ps);
+    normalization_.velocity_mean = vec(vm);
+    normalization_.velocity_std = vec(vs);
+    config_.hidden_size = 48;
+    config_.layers = 2;
+    config_.dropout = 0.1;
+  }
+
+  std::shared_ptr<NknNetwork> MakeNetwork() {
+    auto net = std::make_shared<NknNetwork>(config_, normalization_);
+    net->eval();
+    return net;
+  }
+
+  // Raw-looking inputs drawn around the statistics.
+  torch::Tensor RandomFrames(int64_t batch, int64_t frames) {
+    const torch::Tensor mean = torch::cat({torch::tensor(normalization_.pose_mean),
+                                           torch::tensor(normalization_.velocity_mean)})
+                                   .to(torch::kFloat32);
+    const torch::Tensor std = torch::cat({torch::tensor(normalization_.pose_std),
+                                          torch::tensor(normalization_.velocity_std)})
+                                  .to(torch::kFloat32);
+    return mean + std * torch::randn({batch, frames, kFrameFeatureSize});
+  }
+  torch::Tensor RandomSkeletons(int64_t batch) {
+    return torch::tensor(normalization_.pose_mean).to(torch::kFloat32) +
+           torch::tensor(normalization_.pose_std).to(torch::kFloat32) *
+               torch::randn({batch, kPoseFeatureSize});
+  }
+
+  NetworkConfig config_;
+  Normalization normalization_;
+};
+
+TEST_F(NknNetworkTest, ForwardShapesUnitQuaternionsAndFkConsistency) {
+  auto net = MakeNetwork();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor x = RandomFrames(2, 5);
+  const torch::Tensor s = RandomSkeletons(2);
+  const NknOutput out = net->Forward(x, s, s);
+  EXPECT_EQ(out.positions.sizes(), (std::vector<int64_t>{2, 5, kJ, 3}));
+  EXPECT_EQ(out.velocity.sizes(), (std::vector<int64_t>{2, 5, 4}));
+  EXPECT_EQ(out.rotations.sizes(), (std::vector<int64_t>{2, 5, kJ, 4}));
+  EXPECT_EQ(out.height.sizes(), (std::vector<int64_t>{2, 5}));
+  EXPECT_LT(MaxAbsDiff(out.rotations.norm(2, -1), torch::ones({2, 5, kJ})), 1e-5);
+  // Root at (0, height, 0).
+  EXPECT_LT(out.positions.select(2, 0).select(-1, 0).abs().max().item<double>(), 1e-6);
+  EXPECT_LT(MaxAbsDiff(out.positions.select(2, 0).select(-1, 1), out.height), 1e-4);
+  // Freshly initialised heads: near-identity rotations, rest root height.
+  EXPECT_LT(MaxAbsDiff(out.rotations.select(-1, 0).abs(), torch::ones({2, 5, kJ})), 0.05);
+  const torch::Tensor rest_height = s.select(1, 1).unsqueeze(1).expand({2, 5});
+  EXPECT_LT(MaxAbsDiff(out.height, rest_height),
+            0.1 * normalization_.pose_std[1]);
+  // Zero-length input.
+  const NknOutput empty = net->Forward(RandomFrames(2, 0), s, s);
+  EXPECT_EQ(empty.positions.sizes(), (std::vector<int64_t>{2, 0, kJ, 3}));
+  EXPECT_THROW(net->Forward(RandomFrames(2, 5).narrow(2, 0, 69), s, s), c10::Error);
+  EXPECT_THROW(net->Forward(x, s, RandomSkeletons(3)), c10::Error);
+}
+
+TEST_F(NknNetworkTest, StepMatchesForwardOverSixtyFrames) {
+  auto net = MakeNetwork();
+  torch::NoGradGuard no_grad;
+  const int64_t batch = 3, frames = 60;
+  const torch::Tensor x = RandomFrames(batch, frames);
+  const torch::Tensor s_source = RandomSkeletons(batch);
+  const torch::Tensor s_target = RandomSkeletons(batch);
+  const NknOutput whole = net->Forward(x, s_source, s_target);
+  RecurrentState state = net->InitialState(batch);
+  double worst = 0.0;
+  for (int64_t t = 0; t < frames; ++t) {
+    StepResult r = net->Step(x.select(1, t), s_target, state);
+    worst = std::max({worst, MaxAbsDiff(r.positions, whole.positions.select(1, t)),
+                      MaxAbsDiff(r.velocity, whole.velocity.select(1, t)),
+                      MaxAbsDiff(r.rotations, whole.rotations.select(1, t)),
+                      MaxAbsDiff(r.height, whole.height.select(1, t))});
+    state = r.state;
+  }
+  EXPECT_LT(worst, 1e-5);
+  EXPECT_LT(MaxAbsDiff(state.encoder_hidden, whole.final_state.encoder_hidden), 1e-5);
+  EXPECT_LT(MaxAbsDiff(state.decoder_hidden, whole.final_state.decoder_hidden), 1e-5);
+  EXPECT_LT(MaxAbsDiff(state.previous_output, whole.final_state.previous_output), 1e-5);
+  std::cout << "max |Step - Forward| over " << frames << " frames, B=" << batch << ": " << worst
+            << "\n";
+}
+
+TEST_F(NknNetworkTest, StackedStreamsAtDifferentTimesMatchEachAlone) {
+  auto net = MakeNetwork();
+  torch::NoGradGuard no_grad;
+  const std::vector<int64_t> start = {0, 3, 7, 12};
+  const std::vector<int64_t> length = {20, 15, 18, 10};
+  const int streams = 4;
+  std::vector<torch::Tensor> x, s_target;
+  std::vector<NknOutput> alone;
+  for (int i = 0; i < streams; ++i) {
+    x.push_back(RandomFrames(1, length[i]));
+    s_target.push_back(RandomSkeletons(1));
+    alone.push_back(net->Forward(x[i], RandomSkeletons(1), s_target[i]));
+  }
+  std::vector<RecurrentState> state;
+  for (int i = 0; i < streams; ++i) state.push_back(net->InitialState(1));
+  double worst = 0.0;
+  int stacked_steps = 0;
+  for (int64_t tick = 0; tick < 30; ++tick) {
+    std::vector<int> active;
+    for (int i = 0; i < streams; ++i) {
+      if (tick >= start[i] && tick < start[i] + length[i]) active.push_back(i);
+    }
+    if (active.empty()) continue;
+    std::vector<RecurrentState> states;
+    std::vector<torch::Tensor> frames, skeletons;
+    for (int i : active) {
+      states.push_back(state[i]);
+      frames.push_back(x[i].select(1, tick - start[i]));
+      skeletons.push_back(s_target[i]);
+    }
+    StepResult r = net->Step(torch::cat(frames), torch::cat(skeletons), StackStates(states));
+    stacked_steps += active.size() > 1;
+    for (size_t k = 0; k < active.size(); ++k) {
+      const int i = active[k];
+      const int64_t t = tick - start[i];
+      state[i] = SliceState(r.state, k);
+      worst = std::max({worst, MaxAbsDiff(r.positions[k], alone[i].positions[0][t]),
+                        MaxAbsDiff(r.velocity[k], alone[i].velocity[0][t]),
+                        MaxAbsDiff(r.rotations[k], alone[i].rotations[0][t]),
+                        MaxAbsDiff(r.height[k], alone[i].height[0][t])});
+    }
+  }
+  EXPECT_GT(stacked_steps, 10);
+  EXPECT_LT(worst, 1e-5);
+}
+
+TEST_F(NknNetworkTest, ForwardThenStepContinuesTheSequence) {
+  auto net = MakeNetwork();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor x = RandomFrames(2, 12);
+  const torch::Tensor s = RandomSkeletons(2);
+  const NknOutput whole = net->Forward(x, s, s);
+  const NknOutput head = net->Forward(x.narrow(1, 0, 8), s, s);
+  RecurrentState state = head.final_state;
+  for (int64_t t = 8; t < 12; ++t) {
+    StepResult r = net->Step(x.select(1, t), s, state);
+    EXPECT_LT(MaxAbsDiff(r.positions, whole.positions.select(1, t)), 1e-5);
+    state = r.state;
+  }
+}
+
+TEST_F(NknNetworkTest, GradientsReachEveryParameter) {
+  auto net = MakeNetwork();
+  net->train();
+  const torch::Tensor x = RandomFrames(2, 6);
+  const torch::Tensor s = RandomSkeletons(2);
+  const NknOutput out = net->Forward(x, s, RandomSkeletons(2));
+  const torch::Tensor loss = out.positions.square().mean() + out.velocity.square().mean() +
+                             out.height.square().mean();
+  loss.backward();
+  for (const auto& p : net->named_parameters()) {
+    ASSERT_TRUE(p.value().grad().defined()) << p.key();
+    EXPECT_GT(p.value().grad().abs().sum().item<double>(), 0.0) << p.key();
+  }
+  // The statistics are buffers, not parameters.
+  EXPECT_EQ(net->named_buffers().size(), 4u);
+  EXPECT_EQ(net->named_parameters().find("pose_mean"), nullptr);
+}
+
+TEST_F(NknNetworkTest, DropoutOnlyInTrainingMode) {
+  auto net = MakeNetwork();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor x = RandomFrames(2, 10);
+  const torch::Tensor s = RandomSkeletons(2);
+  net->train();
+  const double train_diff =
+      MaxAbsDiff(net->Forward(x, s, s).positions, net->Forward(x, s, s).positions);
+  net->eval();
+  const double eval_diff =
+      MaxAbsDiff(net->Forward(x, s, s).positions, net->Forward(x, s, s).positions);
+  EXPECT_GT(train_diff, 0.0);
+  EXPECT_EQ(eval_diff, 0.0);
+}
+
+TEST_F(NknNetworkTest, SaveLoadCarriesWeightsAndStatistics) {
+  auto net = MakeNetwork();
+  std::stringstream stream;
+  {
+    torch::serialize::OutputArchive archive;
+    net->save(archive);
+    archive.save_to(stream);
+  }
+  // A fresh network with other weights and default statistics.
+  torch::manual_seed(99);
+  auto loaded = std::make_shared<NknNetwork>(config_, Normalization());
+  {
+    torch::serialize::InputArchive archive;
+    archive.load_from(stream);
+    loaded->load(archive);
+  }
+  loaded->eval();
+  const Normalization n = loaded->normalization();
+  for (int i = 0; i < kPoseFeatureSize; ++i) {
+    EXPECT_NEAR(n.pose_mean[i], normalization_.pose_mean[i], 1e-4);
+    EXPECT_NEAR(n.pose_std[i], normalization_.pose_std[i], 1e-4);
+  }
+  torch::NoGradGuard no_grad;
+  const torch::Tensor x = RandomFrames(1, 8);
+  const torch::Tensor s = RandomSkeletons(1);
+  EXPECT_EQ(MaxAbsDiff(net->Forward(x, s, s).positions, loaded->Forward(x, s, s).positions), 0.0);
+}
+
+TEST_F(NknNetworkTest, RejectsInvalidConfigAndBadStepShapes) {
+  NetworkConfig bad = config_;
+  bad.layers = 0;
+  EXPECT_THROW(NknNetwork(bad, normalization_), c10::Error);
+  auto net = MakeNetwork();
+  torch::NoGradGuard no_grad;
+  const RecurrentState state = net->InitialState(2);
+  EXPECT_EQ(state.encoder_hidden.sizes(), (std::vector<int64_t>{2, 2, 48}));
+  EXPECT_EQ(state.previous_output.sizes(), (std::vector<int64_t>{2, kFrameFeatureSize}));
+  EXPECT_THROW(net->Step(RandomFrames(3, 1).squeeze(1), RandomSkeletons(3), state), c10::Error);
+}
+
+}  // namespace
+}  // namespace retarget
