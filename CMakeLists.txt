@@ -62,3 +62,7 @@ if(RETARGET_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()
 
+
+if(EXISTS "${PROJECT_SOURCE_DIR}/bench/CMakeLists.txt")
+  add_subdirectory(bench)
+endif()

@@ -12,14 +12,15 @@ namespace retarget {
 absl::StatusOr<torch::Device> ParseDevice(const std::string& spec) {
   if (spec == "cpu") return torch::Device(torch::kCPU);
   if (spec == "auto") {
-    return torch::cuda::is_available() ? torch::Device(torch::kCUDA, 0) : torch::Device(torch::kCPU);
+    return torch::cuda::is_available() ? torch::Device(torch::kCUDA, 0)
+                                       : torch::Device(torch::kCPU);
   }
   int index = 0;
   if (spec != "cuda") {
     absl::string_view s(spec);
     if (!absl::ConsumePrefix(&s, "cuda:")) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "unknown device '%s' (expected auto, cpu, cuda or cuda:N)", spec));
+      return absl::InvalidArgumentError(
+          absl::StrFormat("unknown device '%s' (expected auto, cpu, cuda or cuda:N)", spec));
     }
     // SimpleAtoi accepts a sign and surrounding spaces; a device index is digits only.
     bool digits = !s.empty() && s.size() <= 9;
@@ -38,8 +39,8 @@ absl::StatusOr<torch::Device> ParseDevice(const std::string& spec) {
   const int count = static_cast<int>(torch::cuda::device_count());
   if (index >= count) {
     return absl::FailedPreconditionError(absl::StrFormat(
-        "device '%s' requested but only %d CUDA device(s) are visible (indices 0..%d)", spec,
-        count, count - 1));
+        "device '%s' requested but only %d CUDA device(s) are visible (indices 0..%d)", spec, count,
+        count - 1));
   }
   return torch::Device(torch::kCUDA, static_cast<c10::DeviceIndex>(index));
 }

@@ -53,7 +53,7 @@ torch::Tensor ForwardKinematicsLayer(const torch::Tensor& q, const torch::Tensor
               height.sizes());
   static constexpr std::array<bool, kJ> kHasChild = HasChild();
 
-  const torch::Tensor local = QuaternionToMatrix(q);            // (B, T, J, 3, 3)
+  const torch::Tensor local = QuaternionToMatrix(q);                // (B, T, J, 3, 3)
   const torch::Tensor offset = offsets.unsqueeze(1).unsqueeze(-1);  // (B, 1, J, 3, 1)
   std::array<torch::Tensor, kJ> world_rotation;
   std::vector<torch::Tensor> position(kJ);

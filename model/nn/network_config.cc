@@ -57,8 +57,7 @@ absl::StatusOr<NetworkConfig> NetworkConfigFromJson(const nlohmann::json& json) 
     const std::string& key = it.key();
     const nlohmann::json& value = it.value();
     if (key == "hidden_size" || key == "layers") {
-      if (!value.is_number_integer() ||
-          value.get<int64_t>() < std::numeric_limits<int>::min() ||
+      if (!value.is_number_integer() || value.get<int64_t>() < std::numeric_limits<int>::min() ||
           value.get<int64_t>() > std::numeric_limits<int>::max()) {
         return FieldError(key.c_str(), "is not an integer (" + value.dump() + ")");
       }

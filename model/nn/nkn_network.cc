@@ -51,8 +51,8 @@ NknNetwork::NknNetwork(const NetworkConfig& config, const Normalization& normali
   TORCH_CHECK(norm_status.ok(), "NknNetwork: ", std::string(norm_status.message()));
   const int hidden = config.hidden_size;
   encoder_ = register_module("encoder", MakeGru(kFrameFeatureSize, config));
-  decoder_ = register_module("decoder",
-                             MakeGru(kFrameFeatureSize + hidden + kPoseFeatureSize, config));
+  decoder_ =
+      register_module("decoder", MakeGru(kFrameFeatureSize + hidden + kPoseFeatureSize, config));
   rotation_head_ = register_module("rotation_head", torch::nn::Linear(hidden, 4 * kJ));
   root_head_ = register_module("root_head", torch::nn::Linear(hidden, kRootOutputs));
   {
@@ -87,10 +87,10 @@ torch::Tensor NknNetwork::NormalizePose(const torch::Tensor& p) const {
 }
 
 torch::Tensor NknNetwork::NormalizeFrames(const torch::Tensor& x) const {
-  return torch::cat({NormalizePose(x.narrow(-1, 0, kPoseFeatureSize)),
-                     (x.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize) - velocity_mean_) /
-                         velocity_std_},
-                    -1);
+  return torch::cat(
+      {NormalizePose(x.narrow(-1, 0, kPoseFeatureSize)),
+       (x.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize) - velocity_mean_) / velocity_std_},
+      -1);
 }
 
 RecurrentState NknNetwork::InitialState(int64_t batch) const {
@@ -129,14 +129,13 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top,
 
 NknNetwork::Frame NknNetwork::StepFrame(const torch::Tensor& x_norm,
                                         const torch::Tensor& s_target_raw,
-                                        const torch::Tensor& s_target_norm,
-                                        RecurrentState* state) {
+                                        const torch::Tensor& s_target_norm, RecurrentState* state) {
   // GRU wants contiguous hidden states; stacked or sliced states may be views.
   auto [encoder_out, encoder_hidden] =
       encoder_->forward(x_norm.unsqueeze(1), state->encoder_hidden.contiguous());
   torch::Tensor decoder_hidden = state->decoder_hidden.contiguous();
-  Frame f = DecodeFrame(encoder_out.squeeze(1), s_target_raw, s_target_norm,
-                        state->previous_output, &decoder_hidden);
+  Frame f = DecodeFrame(encoder_out.squeeze(1), s_target_raw, s_target_norm, state->previous_output,
+                        &decoder_hidden);
   state->encoder_hidden = encoder_hidden;
   state->decoder_hidden = decoder_hidden;
   state->previous_output = f.x_hat;
@@ -148,14 +147,12 @@ NknOutput NknNetwork::Forward(const torch::Tensor& x, const torch::Tensor& s_sou
   TORCH_CHECK(x.dim() == 3 && x.size(2) == kFrameFeatureSize,
               "NknNetwork::Forward: x must be (B, T, 70), got ", x.sizes());
   const int64_t batch = x.size(0), frames = x.size(1);
-  TORCH_CHECK(s_source.dim() == 2 && s_source.size(0) == batch &&
-                  s_source.size(1) == kPoseFeatureSize,
-              "NknNetwork::Forward: s_source must be (B, 66) with B = ", batch, ", got ",
-              s_source.sizes());
-  TORCH_CHECK(s_target.dim() == 2 && s_target.size(0) == batch &&
-                  s_target.size(1) == kPoseFeatureSize,
-              "NknNetwork::Forward: s_target must be (B, 66) with B = ", batch, ", got ",
-              s_target.sizes());
+  TORCH_CHECK(
+      s_source.dim() == 2 && s_source.size(0) == batch && s_source.size(1) == kPoseFeatureSize,
+      "NknNetwork::Forward: s_source must be (B, 66) with B = ", batch, ", got ", s_source.sizes());
+  TORCH_CHECK(
+      s_target.dim() == 2 && s_target.size(0) == batch && s_target.size(1) == kPoseFeatureSize,
+      "NknNetwork::Forward: s_target must be (B, 66) with B = ", batch, ", got ", s_target.sizes());
   // Frame by frame through the same code as Step, so a clip and a stream give
   // the same numbers bit for bit (running the encoder over the whole sequence
   // in one call batches its input projection differently: ~1e-7 relative).
@@ -192,16 +189,15 @@ StepResult NknNetwork::Step(const torch::Tensor& x_t, const torch::Tensor& s_tar
   TORCH_CHECK(x_t.dim() == 2 && x_t.size(1) == kFrameFeatureSize,
               "NknNetwork::Step: x_t must be (B, 70), got ", x_t.sizes());
   const int64_t batch = x_t.size(0);
-  TORCH_CHECK(s_target.dim() == 2 && s_target.size(0) == batch &&
-                  s_target.size(1) == kPoseFeatureSize,
-              "NknNetwork::Step: s_target must be (B, 66) with B = ", batch, ", got ",
-              s_target.sizes());
+  TORCH_CHECK(
+      s_target.dim() == 2 && s_target.size(0) == batch && s_target.size(1) == kPoseFeatureSize,
+      "NknNetwork::Step: s_target must be (B, 66) with B = ", batch, ", got ", s_target.sizes());
   const int64_t layers = config_.layers, hidden = config_.hidden_size;
   for (const torch::Tensor* h : {&state.encoder_hidden, &state.decoder_hidden}) {
-    TORCH_CHECK(h->dim() == 3 && h->size(0) == layers && h->size(1) == batch &&
-                    h->size(2) == hidden,
-                "NknNetwork::Step: hidden states must be (", layers, ", ", batch, ", ", hidden,
-                "), got ", h->sizes());
+    TORCH_CHECK(
+        h->dim() == 3 && h->size(0) == layers && h->size(1) == batch && h->size(2) == hidden,
+        "NknNetwork::Step: hidden states must be (", layers, ", ", batch, ", ", hidden, "), got ",
+        h->sizes());
   }
   TORCH_CHECK(state.previous_output.dim() == 2 && state.previous_output.size(0) == batch &&
                   state.previous_output.size(1) == kFrameFeatureSize,

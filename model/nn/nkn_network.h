@@ -54,10 +54,10 @@ RecurrentState SliceState(const RecurrentState& state, int64_t i);
 
 // Outputs of the network, raw units.
 struct NknOutput {
-  torch::Tensor positions;   // p_hat (B, T, 22, 3)
-  torch::Tensor velocity;    // v_hat (B, T, 4)
-  torch::Tensor rotations;   // q_hat (B, T, 22, 4), unit quaternions (w, x, y, z)
-  torch::Tensor height;      // (B, T) root height used by the FK layer
+  torch::Tensor positions;     // p_hat (B, T, 22, 3)
+  torch::Tensor velocity;      // v_hat (B, T, 4)
+  torch::Tensor rotations;     // q_hat (B, T, 22, 4), unit quaternions (w, x, y, z)
+  torch::Tensor height;        // (B, T) root height used by the FK layer
   RecurrentState final_state;  // state after the last frame (continue with Step)
 };
 

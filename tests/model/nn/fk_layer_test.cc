@@ -58,8 +58,7 @@ TEST_F(FkLayerTest, QuaternionToMatrixMatchesGlm) {
                        q[i][3].item<double>());
     const glm::dvec3 v(0.3, -1.2, 2.5);
     const glm::dvec3 expected = g * v;
-    const torch::Tensor got =
-        torch::matmul(m[i], torch::tensor({v.x, v.y, v.z}, torch::kFloat64));
+    const torch::Tensor got = torch::matmul(m[i], torch::tensor({v.x, v.y, v.z}, torch::kFloat64));
     for (int k = 0; k < 3; ++k) EXPECT_NEAR(got[k].item<double>(), expected[k], 1e-12);
   }
 }
@@ -99,9 +98,8 @@ TEST_F(FkLayerTest, MatchesGlmReferenceOnRandomInputs) {
     }
   }
   // Float32 gives the same answer to float precision.
-  const torch::Tensor p32 = ForwardKinematicsLayer(q.to(torch::kFloat32),
-                                                   offsets.to(torch::kFloat32),
-                                                   height.to(torch::kFloat32));
+  const torch::Tensor p32 = ForwardKinematicsLayer(
+      q.to(torch::kFloat32), offsets.to(torch::kFloat32), height.to(torch::kFloat32));
   EXPECT_EQ(p32.scalar_type(), torch::kFloat32);
   EXPECT_LT((p32.to(torch::kFloat64) - p).abs().max().item<double>(), 1e-3);
 }

@@ -7,8 +7,8 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 #include <torch/torch.h>
+#include <nlohmann/json.hpp>
 
 #include "model/nn/device.h"
 #include "model/nn/network_config.h"
@@ -96,8 +96,8 @@ TEST(DeviceTest, ParsesCpuAndAuto) {
 }
 
 TEST(DeviceTest, RejectsUnknownSpellings) {
-  for (const char* spec : {"", "gpu", "CPU", "cuda:", "cuda:x", "cuda:-1", "cuda: 1", "cuda:1a",
-                           "cuda0"}) {
+  for (const char* spec :
+       {"", "gpu", "CPU", "cuda:", "cuda:x", "cuda:-1", "cuda: 1", "cuda:1a", "cuda0"}) {
     auto d = ParseDevice(spec);
     EXPECT_EQ(d.status().code(), absl::StatusCode::kInvalidArgument) << spec;
     EXPECT_THAT(std::string(d.status().message()), HasSubstr(spec));
@@ -187,8 +187,7 @@ TEST_F(NknNetworkTest, ForwardShapesUnitQuaternionsAndFkConsistency) {
   // Freshly initialised heads: near-identity rotations, rest root height.
   EXPECT_LT(MaxAbsDiff(out.rotations.select(-1, 0).abs(), torch::ones({2, 5, kJ})), 0.05);
   const torch::Tensor rest_height = s.select(1, 1).unsqueeze(1).expand({2, 5});
-  EXPECT_LT(MaxAbsDiff(out.height, rest_height),
-            0.1 * normalization_.pose_std[1]);
+  EXPECT_LT(MaxAbsDiff(out.height, rest_height), 0.1 * normalization_.pose_std[1]);
   // Zero-length input.
   const NknOutput empty = net->Forward(RandomFrames(2, 0), s, s);
   EXPECT_EQ(empty.positions.sizes(), (std::vector<int64_t>{2, 0, kJ, 3}));
@@ -289,8 +288,8 @@ TEST_F(NknNetworkTest, GradientsReachEveryParameter) {
   const torch::Tensor x = RandomFrames(2, 6);
   const torch::Tensor s = RandomSkeletons(2);
   const NknOutput out = net->Forward(x, s, RandomSkeletons(2));
-  const torch::Tensor loss = out.positions.square().mean() + out.velocity.square().mean() +
-                             out.height.square().mean();
+  const torch::Tensor loss =
+      out.positions.square().mean() + out.velocity.square().mean() + out.height.square().mean();
   loss.backward();
   for (const auto& p : net->named_parameters()) {
     ASSERT_TRUE(p.value().grad().defined()) << p.key();
