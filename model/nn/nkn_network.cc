@@ -1,6 +1,7 @@
 #include "model/nn/nkn_network.h"
 
 #include <string>
+#include <tuple>
 #include <utility>
 
 #include <torch/torch.h>
@@ -129,21 +130,25 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top,
 
 NknNetwork::Frame NknNetwork::StepFrame(const torch::Tensor& x_norm,
                                         const torch::Tensor& s_target_raw,
-                                        const torch::Tensor& s_target_norm, RecurrentState* state) {
-  // GRU wants contiguous hidden states; stacked or sliced states may be views.
-  auto [encoder_out, encoder_hidden] =
-      encoder_->forward(x_norm.unsqueeze(1), state->encoder_hidden.contiguous());
+                                        const torch::Tensor& s_target_norm, RecurrentState* state,
+                                        const torch::Tensor& encoder_top) {
+  torch::Tensor top = encoder_top;
+  if (!top.defined()) {
+    // GRU wants contiguous hidden states; stacked or sliced states may be views.
+    auto [encoder_out, encoder_hidden] =
+        encoder_->forward(x_norm.unsqueeze(1), state->encoder_hidden.contiguous());
+    state->encoder_hidden = encoder_hidden;
+    top = encoder_out.squeeze(1);
+  }
   torch::Tensor decoder_hidden = state->decoder_hidden.contiguous();
-  Frame f = DecodeFrame(encoder_out.squeeze(1), s_target_raw, s_target_norm, state->previous_output,
-                        &decoder_hidden);
-  state->encoder_hidden = encoder_hidden;
+  Frame f = DecodeFrame(top, s_target_raw, s_target_norm, state->previous_output, &decoder_hidden);
   state->decoder_hidden = decoder_hidden;
   state->previous_output = f.x_hat;
   return f;
 }
 
 NknOutput NknNetwork::Forward(const torch::Tensor& x, const torch::Tensor& s_source,
-                              const torch::Tensor& s_target) {
+                              const torch::Tensor& s_target, EncoderPass encoder_pass) {
   TORCH_CHECK(x.dim() == 3 && x.size(2) == kFrameFeatureSize,
               "NknNetwork::Forward: x must be (B, T, 70), got ", x.sizes());
   const int64_t batch = x.size(0), frames = x.size(1);
@@ -153,15 +158,19 @@ NknOutput NknNetwork::Forward(const torch::Tensor& x, const torch::Tensor& s_sou
   TORCH_CHECK(
       s_target.dim() == 2 && s_target.size(0) == batch && s_target.size(1) == kPoseFeatureSize,
       "NknNetwork::Forward: s_target must be (B, 66) with B = ", batch, ", got ", s_target.sizes());
-  // Frame by frame through the same code as Step, so a clip and a stream give
-  // the same numbers bit for bit (running the encoder over the whole sequence
-  // in one call batches its input projection differently: ~1e-7 relative).
+  // kPerFrame: frame by frame through the same code as Step, so a clip and a
+  // stream give the same numbers bit for bit.
   RecurrentState state = InitialState(batch);
   const torch::Tensor x_norm = NormalizeFrames(x);
   const torch::Tensor s_norm = NormalizePose(s_target);
+  torch::Tensor encoder_out;  // (B, T, H) for kWholeSequence
+  if (encoder_pass == EncoderPass::kWholeSequence && frames > 0) {
+    std::tie(encoder_out, state.encoder_hidden) = encoder_->forward(x_norm, state.encoder_hidden);
+  }
   std::vector<torch::Tensor> positions, velocity, rotations, height;
   for (int64_t t = 0; t < frames; ++t) {
-    Frame f = StepFrame(x_norm.select(1, t), s_target, s_norm, &state);
+    Frame f = StepFrame(x_norm.select(1, t), s_target, s_norm, &state,
+                        encoder_out.defined() ? encoder_out.select(1, t) : torch::Tensor());
     positions.push_back(f.positions);
     velocity.push_back(f.velocity);
     rotations.push_back(f.rotations);

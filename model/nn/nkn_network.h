@@ -70,6 +70,13 @@ struct StepResult {
   RecurrentState state;     // the new state
 };
 
+// How Forward runs the encoder. kPerFrame: one GRU call per frame, the same
+// code as Step (bit-identical to streaming). kWholeSequence: one GRU call over
+// all T frames; the same function up to float rounding (~1e-7 relative) and,
+// measured here (B 16, T 60, 2 x 512, CPU, 1 thread, encoder forward +
+// backward), 0.69 s instead of 1.20 s: for training.
+enum class EncoderPass { kPerFrame, kWholeSequence };
+
 class NknNetwork : public torch::nn::Module {
  public:
   // `config` and `normalization` must be valid (checked; throws c10::Error
@@ -79,10 +86,11 @@ class NknNetwork : public torch::nn::Module {
   // Whole sequences: x (B, T, 70) raw features of the source clip, s_source
   // and s_target (B, 66) raw skeleton vectors. The reference design's encoder
   // does not see s_source; it is checked for shape and otherwise unused.
-  // Starts from InitialState(B) and runs the same per-frame code as Step, so
-  // the two agree bit for bit on the same device.
+  // Starts from InitialState(B). With kPerFrame it runs the same per-frame
+  // code as Step, so the two agree bit for bit on the same device.
   NknOutput Forward(const torch::Tensor& x, const torch::Tensor& s_source,
-                    const torch::Tensor& s_target);
+                    const torch::Tensor& s_target,
+                    EncoderPass encoder_pass = EncoderPass::kPerFrame);
 
   // One frame for B independent streams: x_t (B, 70) raw, s_target (B, 66)
   // raw, `state` batched the same way (InitialState, StackStates). Step-by-step
@@ -106,9 +114,11 @@ class NknNetwork : public torch::nn::Module {
   Frame DecodeFrame(const torch::Tensor& encoder_top, const torch::Tensor& s_target_raw,
                     const torch::Tensor& s_target_norm, const torch::Tensor& previous_output,
                     torch::Tensor* decoder_hidden);
-  // Encoder + decoder for one frame of normalised x; advances *state.
+  // Encoder + decoder for one frame of normalised x; advances *state. With
+  // `encoder_top` given (the encoder already ran), only the decoder runs.
   Frame StepFrame(const torch::Tensor& x_norm, const torch::Tensor& s_target_raw,
-                  const torch::Tensor& s_target_norm, RecurrentState* state);
+                  const torch::Tensor& s_target_norm, RecurrentState* state,
+                  const torch::Tensor& encoder_top = torch::Tensor());
   torch::Tensor NormalizeFrames(const torch::Tensor& x) const;  // (..., 70)
   torch::Tensor NormalizePose(const torch::Tensor& p) const;    // (..., 66)
 

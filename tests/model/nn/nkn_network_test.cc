@@ -267,6 +267,21 @@ TEST_F(NknNetworkTest, StackedStreamsAtDifferentTimesMatchEachAlone) {
   EXPECT_LT(worst, 1e-5);
 }
 
+TEST_F(NknNetworkTest, WholeSequenceEncoderMatchesPerFrameToRounding) {
+  auto net = MakeNetwork();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor x = RandomFrames(3, 60);
+  const torch::Tensor s = RandomSkeletons(3);
+  const NknOutput exact = net->Forward(x, s, s);
+  const NknOutput fast = net->Forward(x, s, s, EncoderPass::kWholeSequence);
+  const double scale = exact.positions.abs().max().item<double>();
+  EXPECT_LT(MaxAbsDiff(fast.positions, exact.positions), 1e-6 * scale);
+  EXPECT_LT(MaxAbsDiff(fast.velocity, exact.velocity), 1e-5);
+  EXPECT_LT(MaxAbsDiff(fast.rotations, exact.rotations), 1e-5);
+  EXPECT_LT(MaxAbsDiff(fast.final_state.encoder_hidden, exact.final_state.encoder_hidden), 1e-5);
+  EXPECT_EQ(net->Forward(RandomFrames(3, 0), s, s, EncoderPass::kWholeSequence).height.size(1), 0);
+}
+
 TEST_F(NknNetworkTest, ForwardThenStepContinuesTheSequence) {
   auto net = MakeNetwork();
   torch::NoGradGuard no_grad;
