@@ -1,0 +1,230 @@
+#include "model/nn/losses.h"
+
+#include <cmath>
+#include <limits>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "model/core/canonical_skeleton.h"
+#include "model/core/euler.h"
+#include "model/nn/joint_weights.h"
+
+namespace retarget {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+double Rad(double degrees) { return degrees * kPi / 180.0; }
+
+// Unit quaternion (w, x, y, z) of `degrees` about a unit axis.
+torch::Tensor AxisAngle(double ax, double ay, double az, double degrees) {
+  const double h = Rad(degrees) / 2;
+  return torch::tensor({std::cos(h), ax * std::sin(h), ay * std::sin(h), az * std::sin(h)},
+                       torch::kFloat);
+}
+
+torch::Tensor IdentityQuats(int64_t b, int64_t t) {
+  torch::Tensor q = torch::zeros({b, t, 22, 4});
+  q.select(3, 0).fill_(1.0);
+  return q;
+}
+
+class LossTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    torch::set_num_threads(1);
+    torch::manual_seed(7);
+  }
+};
+
+TEST_F(LossTest, PositionErrorWithoutMaskIsMse) {
+  torch::Tensor p = torch::randn({2, 5, 22, 3});
+  torch::Tensor r = torch::randn({2, 5, 22, 3});
+  const double mse = (p - r).square().mean().item<double>();
+  EXPECT_NEAR(MaskedPositionError(p, r, torch::Tensor()).item<double>(), mse, 1e-6);
+  EXPECT_NEAR(MaskedPositionError(p, r, torch::ones({22})).item<double>(), mse, 1e-6);
+}
+
+TEST_F(LossTest, MaskMultipliesEachJointsThreeCoordinates) {
+  const torch::Tensor mask = JointWeightMask(JointWeightConfig{});  // n = 2
+  const double m_hand = mask[kLeftHand].item<double>();
+  const double m_spine = mask[kSpine].item<double>();
+  torch::Tensor r = torch::zeros({1, 2, 22, 3});
+  // An error of 1 on every coordinate of one joint, in both frames.
+  torch::Tensor p = r.clone();
+  p.select(2, kLeftHand).fill_(1.0);
+  // Paper: ||M∘p - M∘p_ref||^2 -> each element weighted M_j^2, mean over 2*22*3.
+  EXPECT_NEAR(MaskedPositionError(p, r, mask).item<double>(), m_hand * m_hand * 6 / 132, 1e-6);
+  p = r.clone();
+  p.select(2, kSpine).select(2, 1).fill_(2.0);  // y only
+  EXPECT_NEAR(MaskedPositionError(p, r, mask).item<double>(), m_spine * m_spine * 4 * 2 / 132,
+              1e-6);
+  // Weighted joints now cost n^2 times more than the others.
+  torch::Tensor ph = r.clone();
+  ph.select(2, kHead).fill_(1.0);
+  torch::Tensor pn = r.clone();
+  pn.select(2, kNeck).fill_(1.0);
+  EXPECT_NEAR(MaskedPositionError(ph, r, mask).item<double>() /
+                  MaskedPositionError(pn, r, mask).item<double>(),
+              4.0, 1e-4);
+}
+
+TEST_F(LossTest, ScaleMeasuresInNormalisedUnits) {
+  torch::Tensor mean = torch::randn({66});
+  torch::Tensor std = torch::rand({66}) + 0.5;
+  torch::Tensor p = torch::randn({3, 4, 22, 3});
+  torch::Tensor r = torch::randn({3, 4, 22, 3});
+  auto normalise = [&](const torch::Tensor& x) {
+    return (x - mean.reshape({22, 3})) / std.reshape({22, 3});
+  };
+  const torch::Tensor mask = JointWeightMask(JointWeightConfig{});
+  EXPECT_NEAR(MaskedPositionError(p, r, mask, std).item<double>(),
+              MaskedPositionError(normalise(p), normalise(r), mask).item<double>(), 1e-5);
+
+  torch::Tensor v = torch::randn({3, 4, 4});
+  torch::Tensor w = torch::randn({3, 4, 4});
+  torch::Tensor vstd = torch::tensor({2.0f, 0.5f, 1.0f, 0.1f});
+  EXPECT_NEAR(VelocityError(v, w, vstd).item<double>(),
+              ((v - w) / vstd).square().mean().item<double>(), 1e-5);
+}
+
+TEST_F(LossTest, CycleAndSelfReconstructionArePositionsPlusVelocity) {
+  torch::Tensor p = torch::randn({2, 6, 22, 3}), pi = torch::randn({2, 6, 22, 3});
+  torch::Tensor v = torch::randn({2, 6, 4}), vi = torch::randn({2, 6, 4});
+  const torch::Tensor mask = JointWeightMask(JointWeightConfig{});
+  const double expected =
+      MaskedPositionError(p, pi, mask).item<double>() + (v - vi).square().mean().item<double>();
+  EXPECT_NEAR(CycleLoss(p, v, pi, vi, mask).item<double>(), expected, 1e-5);
+  EXPECT_NEAR(SelfReconstructionLoss(p, v, pi, vi, mask).item<double>(), expected, 1e-5);
+  EXPECT_NEAR(CycleLoss(pi, vi, pi, vi, mask).item<double>(), 0.0, 1e-12);
+
+  torch::Tensor pg = p.clone().requires_grad_(true);
+  CycleLoss(pg, v, pi, vi, mask).backward();
+  ASSERT_TRUE(pg.grad().defined());
+  EXPECT_GT(pg.grad().abs().sum().item<double>(), 0.0);
+}
+
+TEST_F(LossTest, ShapeMismatchThrows) {
+  EXPECT_THROW(MaskedPositionError(torch::zeros({1, 2, 22, 3}), torch::zeros({1, 3, 22, 3}),
+                                   torch::Tensor()),
+               c10::Error);
+  EXPECT_THROW(MaskedPositionError(torch::zeros({1, 2, 21, 3}), torch::zeros({1, 2, 21, 3}),
+                                   torch::Tensor()),
+               c10::Error);
+  EXPECT_THROW(VelocityError(torch::zeros({1, 2, 3}), torch::zeros({1, 2, 3})), c10::Error);
+}
+
+TEST_F(LossTest, TwistAngleIsYOfYzxEuler) {
+  EXPECT_NEAR(TwistAngles(AxisAngle(0, 1, 0, 120)).item<double>(), Rad(120), 1e-6);
+  EXPECT_NEAR(TwistAngles(AxisAngle(0, 1, 0, -170)).item<double>(), Rad(-170), 1e-6);
+  EXPECT_NEAR(TwistAngles(AxisAngle(1, 0, 0, 150)).item<double>(), 0.0, 1e-6);
+  EXPECT_NEAR(TwistAngles(AxisAngle(0, 0, 1, 60)).item<double>(), 0.0, 1e-6);
+  // Sign and length of the quaternion do not matter.
+  EXPECT_NEAR(TwistAngles(-3 * AxisAngle(0, 1, 0, 120)).item<double>(), Rad(120), 1e-6);
+
+  // Matches the core's Euler decomposition R = Ry(a) Rz(b) Rx(c).
+  const EulerOrder yzx = {1, 2, 0};
+  for (const glm::dvec3& deg : {glm::dvec3(120, 30, -40), glm::dvec3(-150, -60, 170),
+                                glm::dvec3(10, 80, 90), glm::dvec3(179, -5, 0)}) {
+    const glm::dquat g = EulerToQuat(deg, yzx);
+    torch::Tensor q = torch::tensor({g.w, g.x, g.y, g.z}, torch::kDouble);
+    EXPECT_NEAR(TwistAngles(q).item<double>(), Rad(QuatToEuler(g, yzx)[0]), 1e-9);
+    EXPECT_NEAR(TwistAngles(q).item<double>(), Rad(deg[0]), 1e-9);
+  }
+}
+
+TEST_F(LossTest, TwistLossPenalisesBeyondHundredDegrees) {
+  torch::Tensor q = IdentityQuats(1, 1);
+  EXPECT_NEAR(TwistLoss(q).item<double>(), 0.0, 1e-12);
+  // 120 deg about Y on one joint: (20 deg in rad)^2, averaged over 22 joints.
+  q[0][0][kLeftForeArm] = AxisAngle(0, 1, 0, 120);
+  EXPECT_NEAR(TwistLoss(q).item<double>(), Rad(20) * Rad(20) / 22, 1e-7);
+  q[0][0][kLeftForeArm] = AxisAngle(0, 1, 0, -120);
+  EXPECT_NEAR(TwistLoss(q).item<double>(), Rad(20) * Rad(20) / 22, 1e-7);
+  // Within the limit, or a large bend about another axis: no penalty.
+  q[0][0][kLeftForeArm] = AxisAngle(0, 1, 0, 95);
+  q[0][0][kRightLeg] = AxisAngle(1, 0, 0, 150);
+  EXPECT_NEAR(TwistLoss(q).item<double>(), 0.0, 1e-12);
+  // Mean over batch and time too: one joint of one of 2 x 3 frames at 160 deg.
+  torch::Tensor q2 = IdentityQuats(2, 3);
+  q2[1][2][kHead] = AxisAngle(0, 1, 0, 160);
+  EXPECT_NEAR(TwistLoss(q2).item<double>(), Rad(60) * Rad(60) / (22 * 6), 1e-7);
+  // A different limit.
+  EXPECT_NEAR(TwistLoss(q2, 150.0).item<double>(), Rad(10) * Rad(10) / (22 * 6), 1e-7);
+}
+
+TEST_F(LossTest, TwistLossGradientIsFiniteEverywhere) {
+  torch::Tensor q = IdentityQuats(1, 2);
+  q[0][0][kSpine] = AxisAngle(0, 1, 0, 130);
+  q[0][1][kSpine] = AxisAngle(0, 0, 1, 90);  // gimbal lock of yzx
+  q.requires_grad_(true);
+  torch::Tensor loss = TwistLoss(q);
+  loss.backward();
+  ASSERT_TRUE(q.grad().defined());
+  EXPECT_TRUE(torch::isfinite(q.grad()).all().item<bool>());
+  EXPECT_GT(q.grad()[0][0][kSpine].abs().sum().item<double>(), 0.0);
+  EXPECT_NEAR(TwistAngles(q.detach()[0][1][kSpine]).item<double>(), 0.0, 1e-6);
+}
+
+TEST_F(LossTest, SmoothingLossIsSquaredFrameDifference) {
+  torch::Tensor constant = torch::ones({2, 10, 4}) * 3;
+  EXPECT_NEAR(SmoothingLoss(constant).item<double>(), 0.0, 1e-12);
+  // v[t] = 0.5 t on every component: every difference is 0.5.
+  torch::Tensor ramp =
+      (torch::arange(10, torch::kFloat) * 0.5).reshape({1, 10, 1}).expand({2, 10, 4});
+  EXPECT_NEAR(SmoothingLoss(ramp).item<double>(), 0.25, 1e-6);
+  torch::Tensor v = torch::zeros({1, 3, 4});
+  v[0][1][3] = 1.0;  // yaw spike: diffs +1 and -1 on one of 4 components
+  EXPECT_NEAR(SmoothingLoss(v).item<double>(), 2.0 / 8, 1e-6);
+  EXPECT_NEAR(SmoothingLoss(torch::ones({1, 1, 4})).item<double>(), 0.0, 1e-12);
+}
+
+TEST_F(LossTest, LossWeightsDefaultsAndValidate) {
+  LossWeights w;
+  EXPECT_EQ(w.lambda, 10.0);
+  EXPECT_EQ(w.omega, 0.01);
+  EXPECT_EQ(w.adversarial, 0.001);
+  EXPECT_EQ(w.identity, 1.0);
+  EXPECT_TRUE(w.Validate().ok());
+  w.omega = -1;
+  EXPECT_EQ(w.Validate().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(w.Validate().message()), ::testing::HasSubstr("omega"));
+  w = LossWeights{};
+  w.lambda = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THAT(std::string(w.Validate().message()), ::testing::HasSubstr("lambda"));
+}
+
+TEST_F(LossTest, CombineLossesWeightsAndReportsEachTerm) {
+  LossTerms terms;
+  terms.cycle = torch::tensor(2.0);
+  terms.adversarial = torch::tensor(0.7);
+  terms.twist = torch::tensor(0.1);
+  terms.smoothing = torch::tensor(5.0);
+  LossTerms out = CombineLosses(terms, LossWeights{});
+  EXPECT_NEAR(out.total.item<double>(), 2.0 + 0.001 * 0.7 + 10 * 0.1 + 0.01 * 5.0, 1e-6);
+  auto scalars = out.Scalars();
+  ASSERT_EQ(scalars.size(), 6u);
+  EXPECT_EQ(scalars[0].first, "cycle");
+  EXPECT_NEAR(scalars[0].second, 2.0, 1e-6);
+  EXPECT_EQ(scalars[2].first, "identity");
+  EXPECT_EQ(scalars[2].second, 0.0);  // undefined on an A != B step
+  EXPECT_NEAR(scalars[5].second, out.total.item<double>(), 1e-9);
+
+  // An A = B step: identity replaces the adversarial term, weighted 1.
+  LossTerms same;
+  same.cycle = torch::tensor(1.0);
+  same.identity = torch::tensor(0.5);
+  EXPECT_NEAR(CombineLosses(same, LossWeights{}).total.item<double>(), 1.5, 1e-6);
+  EXPECT_THROW(CombineLosses(LossTerms{}, LossWeights{}), c10::Error);
+
+  // Gradients reach every term through the total.
+  torch::Tensor x = torch::tensor(1.0).requires_grad_(true);
+  LossTerms g;
+  g.cycle = x * 1;
+  g.twist = x * 1;
+  CombineLosses(g, LossWeights{}).total.backward();
+  EXPECT_NEAR(x.grad().item<double>(), 11.0, 1e-6);
+}
+
+}  // namespace
+}  // namespace retarget
