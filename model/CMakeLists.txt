@@ -13,12 +13,6 @@ add_subdirectory(tools)
 # LibTorch is found (Debian's libtorch-dev here; a CUDA LibTorch on GPU hosts).
 find_package(Torch QUIET GLOBAL)  # GLOBAL: tests/ and bench/ link its targets too
 if(Torch_FOUND)
-  # TorchConfig's imported targets (torch, torch_cpu, c10, and the CUDA ones on GPU
-  # hosts) are local to this directory; tests/ links retarget_nn and needs them too.
-  get_directory_property(RETARGET_TORCH_TARGETS IMPORTED_TARGETS)
-  foreach(target IN LISTS RETARGET_TORCH_TARGETS)
-    set_target_properties(${target} PROPERTIES IMPORTED_GLOBAL TRUE)
-  endforeach()
   file(GLOB RETARGET_NN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/nn/*.cc)
   if(RETARGET_NN_SOURCES)
     add_library(retarget_nn STATIC ${RETARGET_NN_SOURCES})
