@@ -7,6 +7,15 @@ target_link_libraries(retarget_core
   PUBLIC absl::status absl::statusor absl::strings absl::str_format glm::glm
   PRIVATE nlohmann_json::nlohmann_json tinygltf)
 
+# model/checkpoint: checkpoint folders, manifests, checksums. No LibTorch, so the
+# server's model repository and the tools can use it cheaply.
+file(GLOB RETARGET_CHECKPOINT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/checkpoint/*.cc)
+add_library(retarget_checkpoint STATIC ${RETARGET_CHECKPOINT_SOURCES})
+target_include_directories(retarget_checkpoint PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(retarget_checkpoint
+  PUBLIC retarget_core nlohmann_json::nlohmann_json absl::status absl::statusor absl::strings
+         absl::str_format)
+
 add_subdirectory(tools)
 
 # model/nn: network, FK layer, discriminator, losses (LibTorch). Built when

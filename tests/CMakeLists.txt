@@ -32,6 +32,14 @@ if(TARGET unpack_data)
 endif()
 gtest_discover_tests(retarget_tools_tests DISCOVERY_TIMEOUT 60)
 
+# Tests of model/checkpoint (no LibTorch).
+file(GLOB RETARGET_CHECKPOINT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/checkpoint/*_test.cc)
+add_executable(retarget_checkpoint_tests ${RETARGET_CHECKPOINT_TESTS})
+target_include_directories(retarget_checkpoint_tests PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(retarget_checkpoint_tests PRIVATE retarget_checkpoint GTest::gtest_main
+  GTest::gmock nlohmann_json::nlohmann_json)
+gtest_discover_tests(retarget_checkpoint_tests DISCOVERY_TIMEOUT 60)
+
 if(TARGET retarget_nn)
   file(GLOB RETARGET_NN_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/*_test.cc)
   if(RETARGET_NN_TESTS)
