@@ -26,7 +26,8 @@ if(Torch_FOUND)
   if(RETARGET_NN_SOURCES)
     add_library(retarget_nn STATIC ${RETARGET_NN_SOURCES})
     target_include_directories(retarget_nn PUBLIC ${PROJECT_SOURCE_DIR})
-    target_link_libraries(retarget_nn PUBLIC retarget_core nlohmann_json::nlohmann_json ${TORCH_LIBRARIES})
+    target_link_libraries(retarget_nn PUBLIC retarget_core retarget_checkpoint nlohmann_json::nlohmann_json
+      ${TORCH_LIBRARIES})
     # LibTorch's headers trip -Wextra; keep our own warnings on.
     target_include_directories(retarget_nn SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
   endif()
