@@ -47,7 +47,8 @@ absl::StatusOr<std::vector<int64_t>> VersionsIn(const fs::path& model_dir) {
   std::vector<int64_t> versions;
   fs::directory_iterator it(model_dir, ec);
   if (ec) {
-    return absl::UnavailableError(absl::StrCat(model_dir.string(), ": cannot list: ", ec.message()));
+    return absl::UnavailableError(
+        absl::StrCat(model_dir.string(), ": cannot list: ", ec.message()));
   }
   for (const fs::directory_entry& entry : it) {
     const std::optional<int64_t> version = ParseVersionName(entry.path().filename().string());
@@ -188,9 +189,9 @@ absl::StatusOr<std::string> ResolveModelPath(const std::string& path) {
   if (fs::exists(fs::path(path) / kManifestFileName, ec)) return path;
   ASSIGN_OR_RETURN(std::vector<int64_t> versions, VersionsIn(path));
   if (versions.empty()) {
-    return absl::NotFoundError(absl::StrCat(
-        path, ": no complete checkpoint version (expected numeric folders holding ",
-        kManifestFileName, ")"));
+    return absl::NotFoundError(
+        absl::StrCat(path, ": no complete checkpoint version (expected numeric folders holding ",
+                     kManifestFileName, ")"));
   }
   return (fs::path(path) / std::to_string(versions.back())).string();
 }
@@ -234,14 +235,14 @@ absl::StatusOr<LoadedCheckpoint> ReadCheckpoint(const std::string& version_dir) 
   }
   const fs::path weights = dir / m.weights_file;
   if (!IsRegularFile(weights)) {
-    return absl::NotFoundError(
-        absl::StrCat(weights.string(), ": weights file missing (named by ", kManifestFileName, ")"));
+    return absl::NotFoundError(absl::StrCat(weights.string(), ": weights file missing (named by ",
+                                            kManifestFileName, ")"));
   }
   ASSIGN_OR_RETURN(FileDigest digest, Sha256File(weights.string()));
   if (digest.size_bytes != m.weights_size_bytes) {
     return absl::DataLossError(absl::StrCat(weights.string(), ": ", digest.size_bytes,
-                                            " bytes, but the manifest says ",
-                                            m.weights_size_bytes, " (truncated or replaced)"));
+                                            " bytes, but the manifest says ", m.weights_size_bytes,
+                                            " (truncated or replaced)"));
   }
   if (digest.sha256 != m.weights_sha256) {
     return absl::DataLossError(absl::StrCat(weights.string(), ": SHA-256 ", digest.sha256,
@@ -260,13 +261,13 @@ absl::StatusOr<std::string> CheckpointWriter::WriteVersion(const std::string& mo
   ASSIGN_OR_RETURN(const std::string model_dir_string, ModelDir(models_dir, name));
   const fs::path model_dir(model_dir_string);
   if (version.has_value() && *version < 1) {
-    return absl::InvalidArgumentError(absl::StrCat("checkpoint version must be >= 1, got ",
-                                                   *version));
+    return absl::InvalidArgumentError(
+        absl::StrCat("checkpoint version must be >= 1, got ", *version));
   }
   if (manifest.weights_file.empty() || manifest.weights_file == kManifestFileName ||
       !ValidateModelName(manifest.weights_file).ok()) {
-    return absl::InvalidArgumentError(absl::StrCat("weights_file '", manifest.weights_file,
-                                                   "' must be a plain file name"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("weights_file '", manifest.weights_file, "' must be a plain file name"));
   }
   std::error_code ec;
   if (!IsDir(models_dir)) {
@@ -289,8 +290,8 @@ absl::StatusOr<std::string> CheckpointWriter::WriteVersion(const std::string& mo
     target = versions.empty() ? 1 : versions.back() + 1;
   }
 
-  const fs::path temp = model_dir / absl::StrCat(kTempVersionPrefix, target, "-", ::getpid(), "-",
-                                                 RandomSuffix());
+  const fs::path temp =
+      model_dir / absl::StrCat(kTempVersionPrefix, target, "-", ::getpid(), "-", RandomSuffix());
   if (::mkdir(temp.c_str(), 0755) != 0) {
     return absl::InternalError(absl::StrCat(temp.string(), ": cannot create: ", ErrnoText(errno)));
   }
@@ -329,14 +330,13 @@ absl::StatusOr<std::string> CheckpointWriter::WriteVersion(const std::string& mo
                                               ": ", ErrnoText(error)));
     }
     if (version.has_value()) {
-      return absl::AlreadyExistsError(
-          absl::StrCat(final_dir.string(), ": version exists already"));
+      return absl::AlreadyExistsError(absl::StrCat(final_dir.string(), ": version exists already"));
     }
     ASSIGN_OR_RETURN(std::vector<int64_t> versions, VersionsIn(model_dir));
     target = std::max(target + 1, versions.empty() ? int64_t{1} : versions.back() + 1);
   }
-  return absl::AbortedError(absl::StrCat(model_dir.string(), ": gave up finding a free version after ",
-                                         kMaxAttempts, " attempts"));
+  return absl::AbortedError(absl::StrCat(
+      model_dir.string(), ": gave up finding a free version after ", kMaxAttempts, " attempts"));
 }
 
 }  // namespace retarget

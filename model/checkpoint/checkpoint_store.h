@@ -44,7 +44,7 @@ absl::StatusOr<std::string> ResolveModel(const std::string& models_dir, std::str
                                          std::optional<int64_t> version = std::nullopt);
 
 struct LoadedCheckpoint {
-  std::string dir;           // the version folder
+  std::string dir;  // the version folder
   Manifest manifest;
   std::string weights_path;  // dir/manifest.weights_file, checksum verified
 };
@@ -73,8 +73,7 @@ class CheckpointWriter {
   // is removed.
   static absl::StatusOr<std::string> WriteVersion(const std::string& models_dir,
                                                   std::string_view name,
-                                                  std::optional<int64_t> version,
-                                                  Manifest manifest,
+                                                  std::optional<int64_t> version, Manifest manifest,
                                                   const WriteWeightsFn& write_weights);
 };
 

@@ -134,8 +134,7 @@ json SkeletonSpecToJson(const SkeletonSpec& spec) {
   return j;
 }
 
-absl::StatusOr<SkeletonSpec> SkeletonSpecFromJson(const FieldReader& parent,
-                                                  std::string_view field,
+absl::StatusOr<SkeletonSpec> SkeletonSpecFromJson(const FieldReader& parent, std::string_view field,
                                                   std::string_view source) {
   ASSIGN_OR_RETURN(const json* j, parent.Get(field));
   SkeletonSpec spec;
@@ -268,14 +267,14 @@ absl::StatusOr<Manifest> ManifestFromJson(const nlohmann::json& j, std::string_v
   Manifest m;
   ASSIGN_OR_RETURN(std::string format, reader.String("format"));
   if (format != "retarget.checkpoint") {
-    return reader.Error("format", absl::StrCat("expected \"retarget.checkpoint\", got \"",
-                                               format, "\""));
+    return reader.Error("format",
+                        absl::StrCat("expected \"retarget.checkpoint\", got \"", format, "\""));
   }
   ASSIGN_OR_RETURN(int64_t format_version, reader.Int("format_version"));
   if (format_version < 1 || format_version > kManifestFormatVersion) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        std::string(source), ": checkpoint format_version ", format_version,
-        " is not supported (this build reads 1..", kManifestFormatVersion, ")"));
+    return absl::FailedPreconditionError(
+        absl::StrCat(std::string(source), ": checkpoint format_version ", format_version,
+                     " is not supported (this build reads 1..", kManifestFormatVersion, ")"));
   }
   m.format_version = static_cast<int>(format_version);
   ASSIGN_OR_RETURN(m.model_name, reader.String("model_name"));
@@ -290,9 +289,9 @@ absl::StatusOr<Manifest> ManifestFromJson(const nlohmann::json& j, std::string_v
   ASSIGN_OR_RETURN(m.source, SkeletonSpecFromJson(reader, "source", source));
   ASSIGN_OR_RETURN(m.target, SkeletonSpecFromJson(reader, "target", source));
   ASSIGN_OR_RETURN(json normalization, reader.Object("normalization"));
-  ASSIGN_OR_RETURN(m.normalization,
-                   NormalizationFromJson(normalization.dump(),
-                                         absl::StrCat(std::string(source), ": field 'normalization'")));
+  ASSIGN_OR_RETURN(m.normalization, NormalizationFromJson(normalization.dump(),
+                                                          absl::StrCat(std::string(source),
+                                                                       ": field 'normalization'")));
   ASSIGN_OR_RETURN(m.training_step, reader.Int("training_step"));
   if (m.training_step < 0) return reader.Error("training_step", "must be >= 0");
   ASSIGN_OR_RETURN(m.data, reader.Object("data"));

@@ -23,19 +23,19 @@ std::string Describe(unsigned char c) {
 absl::Status ValidateModelName(std::string_view name) {
   if (name.empty()) return absl::InvalidArgumentError("model name is empty");
   if (name.size() > kMaxModelNameLength) {
-    return absl::InvalidArgumentError(absl::StrCat("model name is ", name.size(),
-                                                   " characters long; the limit is ",
-                                                   kMaxModelNameLength));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "model name is ", name.size(), " characters long; the limit is ", kMaxModelNameLength));
   }
   for (size_t i = 0; i < name.size(); ++i) {
     if (!IsNameChar(name[i])) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "model name contains ", Describe(static_cast<unsigned char>(name[i])), " at position ",
-          i, "; allowed are letters, digits, '-', '_' and '.'"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("model name contains ", Describe(static_cast<unsigned char>(name[i])),
+                       " at position ", i, "; allowed are letters, digits, '-', '_' and '.'"));
     }
   }
   if (name == "." || name == "..") {
-    return absl::InvalidArgumentError(absl::StrCat("model name '", std::string(name), "' is not allowed"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("model name '", std::string(name), "' is not allowed"));
   }
   if (name[0] == '.') {
     return absl::InvalidArgumentError(

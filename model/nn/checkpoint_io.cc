@@ -61,15 +61,14 @@ absl::StatusOr<std::string> SaveNetworkCheckpoint(const std::string& models_dir,
           network.save(archive);
           archive.save_to(weights_path);
         } catch (const c10::Error& e) {
-          return absl::InternalError(
-              absl::StrCat(weights_path, ": saving the network failed: ", e.what_without_backtrace()));
+          return absl::InternalError(absl::StrCat(
+              weights_path, ": saving the network failed: ", e.what_without_backtrace()));
         }
         return absl::OkStatus();
       });
 }
 
-absl::StatusOr<LoadedNetwork> LoadNetworkCheckpoint(const std::string& path,
-                                                    torch::Device device) {
+absl::StatusOr<LoadedNetwork> LoadNetworkCheckpoint(const std::string& path, torch::Device device) {
   ASSIGN_OR_RETURN(std::string version_dir, ResolveModelPath(path));
   LoadedNetwork loaded;
   ASSIGN_OR_RETURN(loaded.checkpoint, ReadCheckpoint(version_dir));
@@ -77,13 +76,13 @@ absl::StatusOr<LoadedNetwork> LoadNetworkCheckpoint(const std::string& path,
   const std::string manifest_path = absl::StrCat(version_dir, "/", kManifestFileName);
   if (manifest.variant != kNknVariant) {
     return absl::FailedPreconditionError(absl::StrCat(manifest_path, ": variant '",
-                                                      manifest.variant, "' is not '",
-                                                      kNknVariant, "' (incompatible model)"));
+                                                      manifest.variant, "' is not '", kNknVariant,
+                                                      "' (incompatible model)"));
   }
   absl::StatusOr<NetworkConfig> config = NetworkConfigFromJson(manifest.network_config);
   if (!config.ok()) {
-    return absl::InvalidArgumentError(absl::StrCat(manifest_path, ": field 'network_config': ",
-                                                   std::string(config.status().message())));
+    return absl::InvalidArgumentError(absl::StrCat(
+        manifest_path, ": field 'network_config': ", std::string(config.status().message())));
   }
   try {
     auto network = std::make_shared<NknNetwork>(*config, manifest.normalization);
@@ -106,18 +105,17 @@ absl::StatusOr<LoadedNetwork> LoadNetworkCheckpoint(const std::string& path,
         !Close(n.pose_std, manifest.normalization.pose_std) ||
         !Close(n.velocity_mean, manifest.normalization.velocity_mean) ||
         !Close(n.velocity_std, manifest.normalization.velocity_std)) {
-      return absl::DataLossError(absl::StrCat(
-          loaded.checkpoint.weights_path,
-          ": the normalisation buffers differ from the manifest's 'normalization'"));
+      return absl::DataLossError(
+          absl::StrCat(loaded.checkpoint.weights_path,
+                       ": the normalisation buffers differ from the manifest's 'normalization'"));
     }
     network->to(device);
     network->eval();
     loaded.network = std::move(network);
   } catch (const c10::Error& e) {
     // Missing tensors and unreadable archives land here.
-    return absl::FailedPreconditionError(absl::StrCat(loaded.checkpoint.weights_path,
-                                                      ": cannot load the network: ",
-                                                      e.what_without_backtrace()));
+    return absl::FailedPreconditionError(absl::StrCat(
+        loaded.checkpoint.weights_path, ": cannot load the network: ", e.what_without_backtrace()));
   }
   return loaded;
 }

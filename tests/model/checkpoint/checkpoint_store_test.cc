@@ -53,8 +53,8 @@ class CheckpointStoreTest : public ::testing::Test {
 
   std::string Write(std::string_view name, std::optional<int64_t> version,
                     const std::string& weights = "weights-bytes") {
-    absl::StatusOr<std::string> dir =
-        CheckpointWriter::WriteVersion(models_dir_, name, version, BaseManifest(), WriteText(weights));
+    absl::StatusOr<std::string> dir = CheckpointWriter::WriteVersion(
+        models_dir_, name, version, BaseManifest(), WriteText(weights));
     EXPECT_TRUE(dir.ok()) << dir.status();
     return dir.ok() ? *dir : "";
   }
@@ -156,8 +156,7 @@ TEST_F(CheckpointStoreTest, ResolveModelPathPicksNumericallyNewest) {
   EXPECT_EQ(ResolveModelPath(model + "/3").status().code(), absl::StatusCode::kNotFound);
   EXPECT_EQ(ResolveModelPath(models_dir_ + "/none").status().code(), absl::StatusCode::kNotFound);
   fs::create_directories(models_dir_ + "/empty");
-  EXPECT_EQ(ResolveModelPath(models_dir_ + "/empty").status().code(),
-            absl::StatusCode::kNotFound);
+  EXPECT_EQ(ResolveModelPath(models_dir_ + "/empty").status().code(), absl::StatusCode::kNotFound);
 
   resolved = ResolveModel(models_dir_, "m");
   ASSERT_TRUE(resolved.ok());
@@ -166,8 +165,7 @@ TEST_F(CheckpointStoreTest, ResolveModelPathPicksNumericallyNewest) {
   ASSERT_TRUE(resolved.ok());
   EXPECT_EQ(*resolved, model + "/2");
   EXPECT_EQ(ResolveModel(models_dir_, "m", 4).status().code(), absl::StatusCode::kNotFound);
-  EXPECT_EQ(ResolveModel(models_dir_, "../m").status().code(),
-            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(ResolveModel(models_dir_, "../m").status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 TEST_F(CheckpointStoreTest, ListModels) {
@@ -184,9 +182,9 @@ TEST_F(CheckpointStoreTest, ListModels) {
 
 TEST_F(CheckpointStoreTest, BadNamesAreRefusedEverywhere) {
   const std::string with_nul("x\0y", 3);
-  for (const std::string& name : {std::string("../x"), std::string("a/b"), std::string(""),
-                                  std::string("."), std::string(".."), with_nul,
-                                  std::string("\xe6\xa8\xa1\xe5\x9e\x8b")}) {
+  for (const std::string& name :
+       {std::string("../x"), std::string("a/b"), std::string(""), std::string("."),
+        std::string(".."), with_nul, std::string("\xe6\xa8\xa1\xe5\x9e\x8b")}) {
     absl::StatusOr<std::string> dir = CheckpointWriter::WriteVersion(
         models_dir_, name, std::nullopt, BaseManifest(), WriteText("w"));
     EXPECT_EQ(dir.status().code(), absl::StatusCode::kInvalidArgument) << name;

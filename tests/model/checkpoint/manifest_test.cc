@@ -8,8 +8,8 @@
 namespace retarget {
 namespace {
 
-using ::testing::HasSubstr;
 using nlohmann::json;
+using ::testing::HasSubstr;
 
 Manifest ExampleManifest() {
   Manifest m;
@@ -83,17 +83,25 @@ TEST(ManifestTest, MissingFieldsAreNamed) {
 
 TEST(ManifestTest, IllTypedFieldsAreNamed) {
   const json full = ManifestToJson(ExampleManifest());
-  const std::vector<std::pair<std::string, json>> cases = {
-      {"model_name", 7},          {"model_name", "../evil"},
-      {"version", "3"},           {"version", 0},
-      {"variant", json::array()}, {"network_config", "x"},
-      {"source", 1},              {"source", "some"},
-      {"normalization", "x"},     {"training_step", 1.5},
-      {"data", json::array()},    {"validation_scores", 3},
-      {"weights_file", "../w.pt"}, {"weights_file", "manifest.json"},
-      {"weights_sha256", "abc"},  {"weights_size_bytes", -1},
-      {"created_at", 5},          {"format", "other"},
-      {"format_version", "1"}};
+  const std::vector<std::pair<std::string, json>> cases = {{"model_name", 7},
+                                                           {"model_name", "../evil"},
+                                                           {"version", "3"},
+                                                           {"version", 0},
+                                                           {"variant", json::array()},
+                                                           {"network_config", "x"},
+                                                           {"source", 1},
+                                                           {"source", "some"},
+                                                           {"normalization", "x"},
+                                                           {"training_step", 1.5},
+                                                           {"data", json::array()},
+                                                           {"validation_scores", 3},
+                                                           {"weights_file", "../w.pt"},
+                                                           {"weights_file", "manifest.json"},
+                                                           {"weights_sha256", "abc"},
+                                                           {"weights_size_bytes", -1},
+                                                           {"created_at", 5},
+                                                           {"format", "other"},
+                                                           {"format_version", "1"}};
   for (const auto& [field, value] : cases) {
     json j = full;
     j[field] = value;

@@ -10,8 +10,8 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 #include <torch/torch.h>
+#include <nlohmann/json.hpp>
 
 #include "model/checkpoint/sha256.h"
 #include "model/nn/network_config.h"
@@ -28,9 +28,8 @@ class CheckpointIoTest : public ::testing::Test {
     torch::set_num_threads(1);
     torch::manual_seed(7);
     models_dir_ = (fs::path(::testing::TempDir()) /
-                   ("ckpt_io_" + std::string(::testing::UnitTest::GetInstance()
-                                                 ->current_test_info()
-                                                 ->name()) +
+                   ("ckpt_io_" +
+                    std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) +
                     "_" + std::to_string(::getpid())))
                       .string();
     fs::remove_all(models_dir_);
@@ -103,7 +102,8 @@ TEST_F(CheckpointIoTest, LoadedNetworkGivesIdenticalOutputs) {
 
 TEST_F(CheckpointIoTest, CorruptWeightsAreDataLoss) {
   auto net = MakeTrainedLookingNetwork();
-  absl::StatusOr<std::string> dir = SaveNetworkCheckpoint(models_dir_, "nkn", 1, *net, BaseManifest());
+  absl::StatusOr<std::string> dir =
+      SaveNetworkCheckpoint(models_dir_, "nkn", 1, *net, BaseManifest());
   ASSERT_TRUE(dir.ok()) << dir.status();
   {
     std::fstream f(*dir + "/weights.pt", std::ios::in | std::ios::out | std::ios::binary);
@@ -124,7 +124,8 @@ std::string ReadText(const std::string& path) {
 
 TEST_F(CheckpointIoTest, IncompatibleManifestsAreRefused) {
   auto net = MakeTrainedLookingNetwork();
-  absl::StatusOr<std::string> dir = SaveNetworkCheckpoint(models_dir_, "nkn", 1, *net, BaseManifest());
+  absl::StatusOr<std::string> dir =
+      SaveNetworkCheckpoint(models_dir_, "nkn", 1, *net, BaseManifest());
   ASSERT_TRUE(dir.ok()) << dir.status();
   const std::string manifest_path = *dir + "/manifest.json";
   const nlohmann::json original = nlohmann::json::parse(ReadText(manifest_path));
