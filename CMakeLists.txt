@@ -28,6 +28,7 @@ find_package(nlohmann_json REQUIRED)
 find_package(TinyGLTF REQUIRED)
 
 add_subdirectory(model)
+add_subdirectory(proto)
 
 # The shared motion data (never part of the repository) is read where it lies;
 # its archives are unpacked into build/data when present. Tests that need it
