@@ -31,6 +31,8 @@ if(Torch_FOUND)
     # LibTorch's headers trip -Wextra; keep our own warnings on.
     target_include_directories(retarget_nn SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
   endif()
+  # model/train: the training job and `retarget-train`.
+  add_subdirectory(train)
 else()
   message(STATUS "LibTorch not found: model/nn, training and the server are not built")
 endif()

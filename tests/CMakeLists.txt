@@ -53,3 +53,22 @@ if(TARGET retarget_nn)
     gtest_discover_tests(retarget_nn_tests DISCOVERY_TIMEOUT 120)
   endif()
 endif()
+
+if(TARGET retarget_train)
+  file(GLOB RETARGET_TRAIN_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/train/*_test.cc)
+  if(RETARGET_TRAIN_TESTS)
+    add_executable(retarget_train_tests ${RETARGET_TRAIN_TESTS} test_data.cc)
+    target_include_directories(retarget_train_tests PRIVATE ${PROJECT_SOURCE_DIR})
+    target_link_libraries(retarget_train_tests PRIVATE retarget_train GTest::gtest_main GTest::gmock)
+    target_compile_definitions(retarget_train_tests PRIVATE
+      RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
+      RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
+      RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
+      RETARGET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+    add_dependencies(retarget_train_tests retarget-train)
+    if(TARGET unpack_data)
+      add_dependencies(retarget_train_tests unpack_data)
+    endif()
+    gtest_discover_tests(retarget_train_tests DISCOVERY_TIMEOUT 120)
+  endif()
+endif()

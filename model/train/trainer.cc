@@ -1,0 +1,641 @@
+#include "model/train/trainer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <ostream>
+#include <set>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+#include <torch/serialize.h>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "model/checkpoint/checkpoint_store.h"
+#include "model/core/status_macros.h"
+#include "model/nn/checkpoint_io.h"
+#include "model/nn/device.h"
+#include "model/nn/joint_weights.h"
+#include "model/nn/network_config.h"
+
+namespace retarget {
+namespace {
+
+namespace fs = std::filesystem;
+
+torch::Tensor ToTensor(const std::vector<double>& values, torch::Device device) {
+  std::vector<float> f(values.begin(), values.end());
+  return torch::tensor(f, torch::dtype(torch::kFloat)).to(device);
+}
+
+bool Contains(const std::vector<std::string>& names, const std::string& name) {
+  return std::find(names.begin(), names.end(), name) != names.end();
+}
+
+std::string FormatDuration(double seconds) {
+  if (!std::isfinite(seconds) || seconds < 0) return "--:--";
+  const int64_t s = static_cast<int64_t>(seconds + 0.5);
+  if (s >= 3600) return absl::StrFormat("%d:%02d:%02d", s / 3600, (s / 60) % 60, s % 60);
+  return absl::StrFormat("%02d:%02d", s / 60, s % 60);
+}
+
+// Short names for the progress line.
+std::string ShortName(const std::string& name) {
+  if (name == "adversarial") return "adv";
+  if (name == "identity") return "ident";
+  if (name == "smoothing") return "smooth";
+  if (name == "discriminator") return "disc";
+  return name;
+}
+
+double NowSeconds() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+}  // namespace
+
+nlohmann::json ValidationScores::ToJson() const {
+  return nlohmann::json{{"position_mse", position_mse},
+                        {"velocity_mse", velocity_mse},
+                        {"windows", windows},
+                        {"pairs", pairs}};
+}
+
+std::string FormatProgress(int64_t step, int64_t steps, double steps_per_second,
+                           const std::vector<std::pair<std::string, double>>& terms,
+                           int bar_width) {
+  const double fraction = steps > 0 ? std::clamp(double(step) / double(steps), 0.0, 1.0) : 1.0;
+  const int filled = static_cast<int>(fraction * bar_width);
+  std::string line = absl::StrFormat("step %d/%d [%s%s] %.1f steps/s ETA %s", step, steps,
+                                     std::string(filled, '#'), std::string(bar_width - filled, '.'),
+                                     steps_per_second,
+                                     FormatDuration(steps_per_second > 0
+                                                        ? double(steps - step) / steps_per_second
+                                                        : -1.0));
+  for (const auto& [name, value] : terms) {
+    absl::StrAppendFormat(&line, " %s %.3f", ShortName(name), value);
+  }
+  return line;
+}
+
+absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainingConfig& config,
+                                                         const TrainerPaths& paths,
+                                                         std::ostream* out, std::ostream* err) {
+  RETURN_IF_ERROR(config.Validate());
+  std::unique_ptr<Trainer> trainer(new Trainer());
+  trainer->config_ = config;
+  trainer->paths_ = paths;
+  trainer->out_ = out;
+  trainer->err_ = err;
+  ASSIGN_OR_RETURN(trainer->device_, ParseDevice(config.device));
+  torch::set_num_threads(config.threads);
+  RETURN_IF_ERROR(trainer->LoadData());
+  RETURN_IF_ERROR(trainer->BuildOrResume());
+  return trainer;
+}
+
+absl::Status Trainer::LoadData() {
+  const std::string& root = paths_.data_dir;
+  std::error_code ec;
+  if (root.empty() || !fs::is_directory(root, ec)) {
+    return absl::NotFoundError(absl::StrCat("data folder '", root, "' does not exist"));
+  }
+  for (const std::string& c : config_.characters) {
+    if (!fs::is_directory(fs::path(root) / c, ec)) {
+      return absl::NotFoundError(absl::StrCat("unknown character '", c, "': no folder '",
+                                              (fs::path(root) / c).string(), "'"));
+    }
+  }
+  ASSIGN_OR_RETURN(validation_motions_, ReadValidationMotions(root));
+  training_characters_ = config_.TrainingCharacters();
+
+  DatasetSpec spec;
+  spec.root = root;
+  spec.characters = training_characters_;
+  spec.motions = config_.motions;
+  spec.exclude_motions = config_.held_out_motions;
+  spec.fps = config_.fps;
+  spec.train_window = config_.window;
+  spec.train_stride = std::max(1, config_.window / 2);
+  spec.test_window = config_.validation_window;
+  absl::StatusOr<Dataset> dataset = LoadDataset(spec);
+  if (!dataset.ok()) {
+    return absl::Status(dataset.status().code(),
+                        absl::StrCat("loading the training data: ", dataset.status().message()));
+  }
+  dataset_ = *std::move(dataset);
+
+  const int characters = static_cast<int>(training_characters_.size());
+  character_clips_.assign(characters, {});
+  clip_character_.assign(dataset_.clips.size(), -1);
+  clip_x_.assign(dataset_.clips.size(), torch::Tensor());
+  clip_s_.assign(dataset_.clips.size(), torch::Tensor());
+  std::vector<std::vector<double>> clip_weights(characters);
+  std::vector<ClipFeatures> train_features;
+  for (size_t i = 0; i < dataset_.clips.size(); ++i) {
+    const Clip& clip = dataset_.clips[i];
+    const int character = static_cast<int>(
+        std::find(training_characters_.begin(), training_characters_.end(), clip.character) -
+        training_characters_.begin());
+    const bool validation = Contains(validation_motions_, clip.motion);
+    if (validation) {
+      validation_clips_.push_back(static_cast<int>(i));
+    } else if (clip.frame_count >= config_.window && character < characters) {
+      train_clips_.push_back(static_cast<int>(i));
+      character_clips_[character].push_back(static_cast<int>(i));
+      clip_weights[character].push_back(clip.frame_count - config_.window + 1);
+      clip_character_[i] = character;
+      train_features.push_back(clip.features);
+    } else {
+      continue;
+    }
+    std::vector<float> x = clip.features.x;
+    std::vector<float> s = clip.features.s;
+    clip_x_[i] = torch::from_blob(x.data(), {clip.frame_count, kFrameFeatureSize}, torch::kFloat)
+                     .clone()
+                     .to(device_);
+    clip_s_[i] = torch::from_blob(s.data(), {kPoseFeatureSize}, torch::kFloat).clone().to(device_);
+  }
+  for (int c = 0; c < characters; ++c) {
+    if (character_clips_[c].empty()) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "empty training set: character '", training_characters_[c],
+          "' has no training clip of at least ", config_.window,
+          " frames (validation_motions.txt and held_out_motions are excluded)"));
+    }
+    character_clip_choice_.emplace_back(clip_weights[c].begin(), clip_weights[c].end());
+  }
+  ASSIGN_OR_RETURN(normalization_, ComputeNormalization(train_features));
+
+  // The fixed validation set: pairs (character i, character i + 1) on each
+  // validation motion, windows taken round-robin over the pairs.
+  std::vector<std::vector<ValidationItem>> per_pair;
+  std::vector<std::string> motions;
+  for (int i : validation_clips_) {
+    if (!Contains(motions, dataset_.clips[i].motion)) motions.push_back(dataset_.clips[i].motion);
+  }
+  std::sort(motions.begin(), motions.end());
+  for (const std::string& motion : motions) {
+    for (int i = 0; i < characters; ++i) {
+      const int a = dataset_.Find(training_characters_[i], motion);
+      const int b = dataset_.Find(training_characters_[(i + 1) % characters], motion);
+      if (a < 0 || b < 0 || a == b) continue;
+      if (dataset_.clips[a].frame_count != dataset_.clips[b].frame_count ||
+          dataset_.clips[a].frame_count < 2) {
+        continue;
+      }
+      std::vector<ValidationItem> items;
+      for (const WindowRange& range :
+           TestWindowRanges(dataset_.clips[a].frame_count, config_.validation_window)) {
+        items.push_back({a, b, range});
+      }
+      per_pair.push_back(std::move(items));
+    }
+  }
+  for (size_t j = 0;
+       static_cast<int>(validation_items_.size()) < config_.validation_windows; ++j) {
+    bool any = false;
+    for (const auto& items : per_pair) {
+      if (j < items.size() &&
+          static_cast<int>(validation_items_.size()) < config_.validation_windows) {
+        validation_items_.push_back(items[j]);
+        any = true;
+      }
+    }
+    if (!any) break;
+  }
+  std::set<std::pair<int, int>> pairs;
+  for (const ValidationItem& item : validation_items_) pairs.insert({item.a, item.b});
+  validation_pairs_ = static_cast<int>(pairs.size());
+  if (out_) {
+    *out_ << "data: " << training_characters_.size() << " training characters, "
+          << train_clips_.size() << " training clips, " << validation_clips_.size()
+          << " validation clips (" << validation_items_.size() << " validation windows over "
+          << validation_pairs_ << " pairs)\n";
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Trainer::BuildOrResume() {
+  torch::manual_seed(config_.seed);
+  rng_.seed(config_.seed);
+  weights_.lambda = config_.lambda;
+  weights_.omega = config_.omega;
+  weights_.adversarial = config_.adversarial_weight;
+  weights_.identity = config_.identity_weight;
+  RETURN_IF_ERROR(weights_.Validate());
+  JointWeightConfig mask_config;
+  mask_config.n = config_.n;
+  mask_config.weighted_joints = config_.weighted_joints;
+  RETURN_IF_ERROR(mask_config.Validate());
+  mask_ = JointWeightMask(mask_config).to(device_);
+
+  std::string resume_dir;
+  absl::StatusOr<std::vector<int64_t>> versions =
+      ListVersions(paths_.models_dir, config_.model_name);
+  if (versions.ok() && !versions->empty()) {
+    ASSIGN_OR_RETURN(resume_dir,
+                     ResolveModel(paths_.models_dir, config_.model_name, versions->back()));
+  } else if (!versions.ok() && !absl::IsNotFound(versions.status())) {
+    return versions.status();
+  }
+
+  try {
+    if (!resume_dir.empty()) {
+      ASSIGN_OR_RETURN(LoadedNetwork loaded, LoadNetworkCheckpoint(resume_dir, device_));
+      if (NetworkConfigToJson(loaded.network->config()) != NetworkConfigToJson(config_.network)) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            resume_dir, ": cannot resume: its network config ",
+            NetworkConfigToJson(loaded.network->config()).dump(), " differs from the config's ",
+            NetworkConfigToJson(config_.network).dump(),
+            " (use another model_name or MODELS_DIR)"));
+      }
+      network_ = loaded.network;
+      normalization_ = network_->normalization();
+      last_version_dir_ = resume_dir;
+    } else {
+      network_ = std::make_shared<NknNetwork>(config_.network, normalization_);
+      network_->to(device_);
+    }
+    network_->train();
+    discriminator_ = Discriminator(DiscriminatorOptions{});
+    discriminator_->to(device_);
+    discriminator_->train();
+    generator_optimizer_ = std::make_unique<torch::optim::Adam>(
+        network_->parameters(), torch::optim::AdamOptions(config_.learning_rate)
+                                    .betas({config_.adam_beta1, config_.adam_beta2}));
+    discriminator_optimizer_ = std::make_unique<torch::optim::Adam>(
+        discriminator_->parameters(), torch::optim::AdamOptions(config_.learning_rate)
+                                          .betas({config_.adam_beta1, config_.adam_beta2}));
+    pose_mean_ = ToTensor(normalization_.pose_mean, device_).view({kCanonicalJointCount, 3});
+    pose_std_ = ToTensor(normalization_.pose_std, device_).view({kCanonicalJointCount, 3});
+    velocity_mean_ = ToTensor(normalization_.velocity_mean, device_);
+    velocity_std_ = ToTensor(normalization_.velocity_std, device_);
+    scale_.positions = pose_std_;
+    scale_.velocity = velocity_std_;
+    if (!resume_dir.empty()) {
+      RETURN_IF_ERROR(LoadTrainingState((fs::path(resume_dir) / kTrainingStateFile).string()));
+      resumed_ = true;
+      resumed_from_step_ = step_;
+      // Dropout's stream continues from a seed tied to the step.
+      torch::manual_seed(config_.seed + static_cast<uint64_t>(step_));
+      if (out_) {
+        *out_ << "resumed from " << resume_dir << " at step " << step_ << "\n";
+      }
+    }
+  } catch (const c10::Error& e) {
+    return absl::InternalError(
+        absl::StrCat("building the networks failed: ", e.what_without_backtrace()));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Trainer::SaveTrainingState(const std::string& path) {
+  try {
+    torch::serialize::OutputArchive archive;
+    torch::serialize::OutputArchive generator_optimizer, discriminator_optimizer, discriminator;
+    generator_optimizer_->save(generator_optimizer);
+    discriminator_optimizer_->save(discriminator_optimizer);
+    discriminator_->save(discriminator);
+    archive.write("generator_optimizer", generator_optimizer);
+    archive.write("discriminator_optimizer", discriminator_optimizer);
+    archive.write("discriminator", discriminator);
+    archive.write("step", c10::IValue(step_));
+    archive.write("seed", c10::IValue(static_cast<int64_t>(config_.seed)));
+    std::ostringstream rng;
+    rng << rng_;
+    archive.write("sampler_rng", c10::IValue(rng.str()));
+    archive.save_to(path);
+  } catch (const c10::Error& e) {
+    return absl::InternalError(
+        absl::StrCat(path, ": saving the training state failed: ", e.what_without_backtrace()));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Trainer::LoadTrainingState(const std::string& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(path, " is missing: the checkpoint has no training state to resume from"));
+  }
+  try {
+    torch::serialize::InputArchive archive;
+    archive.load_from(path, device_);
+    torch::serialize::InputArchive generator_optimizer, discriminator_optimizer, discriminator;
+    archive.read("generator_optimizer", generator_optimizer);
+    archive.read("discriminator_optimizer", discriminator_optimizer);
+    archive.read("discriminator", discriminator);
+    discriminator_->load(discriminator);
+    discriminator_->to(device_);
+    generator_optimizer_->load(generator_optimizer);
+    discriminator_optimizer_->load(discriminator_optimizer);
+    c10::IValue step, rng;
+    archive.read("step", step);
+    archive.read("sampler_rng", rng);
+    step_ = step.toInt();
+    std::istringstream in(rng.toStringRef());
+    in >> rng_;
+    if (!in) return absl::DataLossError(absl::StrCat(path, ": bad sampler_rng state"));
+  } catch (const c10::Error& e) {
+    return absl::DataLossError(
+        absl::StrCat(path, ": cannot read the training state: ", e.what_without_backtrace()));
+  }
+  return absl::OkStatus();
+}
+
+int Trainer::SampleCharacter() {
+  std::uniform_int_distribution<int> pick(0, static_cast<int>(training_characters_.size()) - 1);
+  return pick(rng_);
+}
+
+std::pair<int, int> Trainer::SampleWindow(int character) {
+  const int k = character_clip_choice_[character](rng_);
+  const int clip = character_clips_[character][k];
+  std::uniform_int_distribution<int> start(0, dataset_.clips[clip].frame_count - config_.window);
+  return {clip, start(rng_)};
+}
+
+torch::Tensor Trainer::Window(int clip, int start, int length) const {
+  return clip_x_[clip].narrow(0, start, length);
+}
+
+torch::Tensor Trainer::NormalizePose(const torch::Tensor& p) const {
+  return (p - pose_mean_) / pose_std_;
+}
+torch::Tensor Trainer::NormalizeVelocity(const torch::Tensor& v) const {
+  return (v - velocity_mean_) / velocity_std_;
+}
+torch::Tensor Trainer::NormalizeSkeleton(const torch::Tensor& s) const {
+  return (s - pose_mean_.reshape({kPoseFeatureSize})) / pose_std_.reshape({kPoseFeatureSize});
+}
+
+absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep() {
+  const int batch = config_.batch_size;
+  const int window = config_.window;
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const bool same = unit(rng_) < config_.same_skeleton_probability;
+  std::vector<torch::Tensor> xa, sa, sb, xreal;
+  const int characters = static_cast<int>(training_characters_.size());
+  for (int i = 0; i < batch; ++i) {
+    const int a = SampleCharacter();
+    int b = a;
+    if (!same) {
+      std::uniform_int_distribution<int> other(0, characters - 2);
+      b = other(rng_);
+      if (b >= a) ++b;
+    }
+    const auto [clip_a, start_a] = SampleWindow(a);
+    const auto [clip_b, start_b] = SampleWindow(b);
+    xa.push_back(Window(clip_a, start_a, window));
+    sa.push_back(clip_s_[clip_a]);
+    sb.push_back(clip_s_[clip_b]);
+    xreal.push_back(Window(clip_b, start_b, window));
+  }
+  std::vector<std::pair<std::string, double>> scalars;
+  try {
+    network_->train();
+    discriminator_->train();
+    const torch::Tensor x_a = torch::stack(xa);
+    const torch::Tensor s_a = torch::stack(sa);
+    const torch::Tensor s_b = torch::stack(sb);
+    const torch::Tensor x_real = torch::stack(xreal);
+    const torch::Tensor p_a = x_a.narrow(-1, 0, kPoseFeatureSize).reshape({batch, window, 22, 3});
+    const torch::Tensor v_a = x_a.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize);
+    const torch::Tensor s_b_norm = NormalizeSkeleton(s_b);
+
+    // Generator: A -> B, then B -> A on its own outputs.
+    NknOutput ab = network_->Forward(x_a, s_a, s_b, EncoderPass::kWholeSequence);
+    const torch::Tensor x_hat_b = torch::cat({ab.positions.flatten(2), ab.velocity}, -1);
+    NknOutput ba = network_->Forward(x_hat_b, s_b, s_a, EncoderPass::kWholeSequence);
+
+    LossTerms terms;
+    terms.cycle = CycleLoss(ba.positions, ba.velocity, p_a, v_a, mask_, scale_);
+    if (same) {
+      terms.identity = SelfReconstructionLoss(ab.positions, ab.velocity, p_a, v_a, mask_, scale_);
+    } else {
+      torch::Tensor fake_logits = discriminator_->Score(NormalizePose(ab.positions),
+                                                        NormalizeVelocity(ab.velocity), s_b_norm);
+      terms.adversarial = GeneratorAdversarialLoss(fake_logits);
+    }
+    terms.twist = TwistLoss(torch::cat({ab.rotations, ba.rotations}, 0));
+    terms.smoothing = SmoothingLoss(ab.velocity);
+    terms = CombineLosses(std::move(terms), weights_);
+    if (!std::isfinite(terms.total.item<double>())) {
+      return absl::InternalError(absl::StrCat("the loss is not finite at step ", step_ + 1));
+    }
+    generator_optimizer_->zero_grad();
+    terms.total.backward();
+    if (config_.grad_clip > 0) {
+      torch::nn::utils::clip_grad_norm_(network_->parameters(), config_.grad_clip);
+    }
+    generator_optimizer_->step();
+
+    // Discriminator: real windows of B's clips vs the detached A -> B outputs.
+    const torch::Tensor p_real =
+        x_real.narrow(-1, 0, kPoseFeatureSize).reshape({batch, window, 22, 3});
+    const torch::Tensor v_real = x_real.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize);
+    discriminator_optimizer_->zero_grad();
+    torch::Tensor real_logits =
+        discriminator_->Score(NormalizePose(p_real), NormalizeVelocity(v_real), s_b_norm);
+    torch::Tensor fake_logits =
+        discriminator_->Score(NormalizePose(ab.positions.detach()),
+                              NormalizeVelocity(ab.velocity.detach()), s_b_norm);
+    torch::Tensor d_loss = DiscriminatorLoss(real_logits, fake_logits);
+    d_loss.backward();
+    if (config_.grad_clip > 0) {
+      torch::nn::utils::clip_grad_norm_(discriminator_->parameters(), config_.grad_clip);
+    }
+    discriminator_optimizer_->step();
+
+    scalars = terms.Scalars();
+    scalars.emplace_back("discriminator", d_loss.item<double>());
+  } catch (const c10::Error& e) {
+    return absl::InternalError(
+        absl::StrCat("training step ", step_ + 1, " failed: ", e.what_without_backtrace()));
+  }
+  ++step_;
+  return scalars;
+}
+
+ValidationScores Trainer::Validate() {
+  ValidationScores scores;
+  scores.pairs = validation_pairs_;
+  if (validation_items_.empty()) return scores;
+  torch::NoGradGuard no_grad;
+  network_->eval();
+  // Batches of equal window length.
+  std::map<int, std::vector<const ValidationItem*>> by_length;
+  for (const ValidationItem& item : validation_items_) {
+    by_length[item.range.length].push_back(&item);
+  }
+  double position_sum = 0.0, velocity_sum = 0.0;
+  double position_count = 0.0, velocity_count = 0.0;
+  constexpr size_t kMaxBatch = 32;
+  for (const auto& [length, items] : by_length) {
+    for (size_t begin = 0; begin < items.size(); begin += kMaxBatch) {
+      const size_t end = std::min(items.size(), begin + kMaxBatch);
+      std::vector<torch::Tensor> xa, sa, sb, xb;
+      for (size_t k = begin; k < end; ++k) {
+        const ValidationItem& item = *items[k];
+        xa.push_back(Window(item.a, item.range.start, length));
+        xb.push_back(Window(item.b, item.range.start, length));
+        sa.push_back(clip_s_[item.a]);
+        sb.push_back(clip_s_[item.b]);
+      }
+      const torch::Tensor x_b = torch::stack(xb);
+      const int64_t n = x_b.size(0);
+      NknOutput out = network_->Forward(torch::stack(xa), torch::stack(sa), torch::stack(sb),
+                                        EncoderPass::kWholeSequence);
+      const torch::Tensor p_truth =
+          x_b.narrow(-1, 0, kPoseFeatureSize).reshape({n, length, 22, 3});
+      const torch::Tensor v_truth = x_b.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize);
+      position_sum += (out.positions - p_truth).pow(2).sum().item<double>();
+      velocity_sum += (out.velocity - v_truth).pow(2).sum().item<double>();
+      position_count += static_cast<double>(p_truth.numel());
+      velocity_count += static_cast<double>(v_truth.numel());
+      scores.windows += static_cast<int>(n);
+    }
+  }
+  network_->train();
+  scores.position_mse = position_sum / position_count;
+  scores.velocity_mse = velocity_sum / velocity_count;
+  return scores;
+}
+
+absl::StatusOr<std::string> Trainer::SaveCheckpoint(const ValidationScores& scores) {
+  Manifest manifest;
+  manifest.variant = kNknVariant;
+  manifest.network_config = NetworkConfigToJson(network_->config());
+  manifest.normalization = network_->normalization();
+  manifest.source = SkeletonSpec::Any();
+  manifest.target = SkeletonSpec::Any();
+  manifest.training_step = step_;
+  std::vector<std::string> held_out_motions = config_.held_out_motions;
+  for (const std::string& m : validation_motions_) {
+    if (!Contains(held_out_motions, m)) held_out_motions.push_back(m);
+  }
+  manifest.data = nlohmann::json{
+      {"root", paths_.data_dir},
+      {"characters", training_characters_},
+      {"held_out_characters", config_.held_out_characters},
+      {"motions", config_.motions},
+      {"held_out_motions", held_out_motions},
+      {"validation_motions", validation_motions_},
+      {"fps", config_.fps},
+      {"window", config_.window},
+      {"training_clips", train_clips_.size()},
+      {"joint_map", "auto"},
+      {"training_config", TrainingConfigToJson(config_)},
+  };
+  manifest.validation_scores = scores.ToJson();
+  ASSIGN_OR_RETURN(
+      std::string dir,
+      CheckpointWriter::WriteVersion(
+          paths_.models_dir, config_.model_name, std::nullopt, std::move(manifest),
+          [this](const std::string& weights_path) -> absl::Status {
+            try {
+              torch::serialize::OutputArchive archive;
+              network_->save(archive);
+              archive.save_to(weights_path);
+            } catch (const c10::Error& e) {
+              return absl::InternalError(absl::StrCat(
+                  weights_path, ": saving the network failed: ", e.what_without_backtrace()));
+            }
+            return SaveTrainingState(
+                (fs::path(weights_path).parent_path() / kTrainingStateFile).string());
+          }));
+  last_version_dir_ = dir;
+  return dir;
+}
+
+void Trainer::AppendLog(const nlohmann::json& line) {
+  absl::StatusOr<std::string> dir = ModelDir(paths_.models_dir, config_.model_name);
+  if (!dir.ok()) return;
+  std::error_code ec;
+  fs::create_directories(*dir, ec);
+  std::ofstream log(fs::path(*dir) / kTrainLogFile, std::ios::app);
+  log << line.dump() << "\n";
+}
+
+absl::StatusOr<std::string> Trainer::Run() {
+  if (step_ >= config_.steps) {
+    if (out_) {
+      *out_ << "nothing to do: the model is at step " << step_ << " of " << config_.steps << "\n";
+    }
+    return last_version_dir_;
+  }
+  const int64_t start_step = step_;
+  std::vector<std::pair<std::string, double>> sums;
+  int64_t interval_steps = 0;
+  double interval_seconds = 0.0;
+  double rate = 0.0;
+  const double start_time = NowSeconds();
+  if (out_) {
+    *out_ << "training " << config_.model_name << " from step " << step_ << " to "
+          << config_.steps << " on " << device_.str() << "\n";
+    out_->flush();
+  }
+  while (step_ < config_.steps) {
+    const auto t0 = std::chrono::steady_clock::now();
+    ASSIGN_OR_RETURN(auto terms, TrainStep());
+    interval_seconds +=
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (sums.empty()) {
+      sums = terms;
+    } else {
+      for (size_t i = 0; i < sums.size(); ++i) sums[i].second += terms[i].second;
+    }
+    ++interval_steps;
+    std::vector<std::pair<std::string, double>> means = sums;
+    for (auto& [name, value] : means) value /= double(interval_steps);
+    const double current_rate = interval_seconds > 0 ? interval_steps / interval_seconds : 0.0;
+    const bool log_now = step_ % config_.log_interval == 0 || step_ == config_.steps;
+    if (err_ && progress_in_place_) {
+      *err_ << "\r" << FormatProgress(step_, config_.steps, rate > 0 ? rate : current_rate, means)
+            << "\x1b[K";
+      err_->flush();
+    }
+    if (log_now) {
+      rate = current_rate;
+      if (err_ && !progress_in_place_) {
+        *err_ << FormatProgress(step_, config_.steps, rate, means) << "\n";
+        err_->flush();
+      }
+      nlohmann::json line{{"step", step_},
+                          {"time", NowSeconds()},
+                          {"elapsed_s", NowSeconds() - start_time},
+                          {"steps_per_s", rate}};
+      for (const auto& [name, value] : means) line[name] = value;
+      AppendLog(line);
+      sums.clear();
+      interval_steps = 0;
+      interval_seconds = 0.0;
+    }
+    if (step_ % config_.checkpoint_interval == 0 || step_ == config_.steps) {
+      const ValidationScores scores = Validate();
+      ASSIGN_OR_RETURN(std::string dir, SaveCheckpoint(scores));
+      AppendLog({{"step", step_}, {"time", NowSeconds()}, {"validation", scores.ToJson()},
+                 {"checkpoint", dir}});
+      if (err_ && progress_in_place_) *err_ << "\n";
+      if (out_) {
+        *out_ << absl::StrFormat(
+            "step %d: checkpoint %s (validation position MSE %.4g, velocity MSE %.4g over %d "
+            "windows)\n",
+            step_, dir, scores.position_mse, scores.velocity_mse, scores.windows);
+        out_->flush();
+      }
+    }
+  }
+  if (out_) {
+    *out_ << "done: " << (step_ - start_step) << " steps, now at step " << step_ << "\n";
+  }
+  return last_version_dir_;
+}
+
+}  // namespace retarget

@@ -1,0 +1,162 @@
+// The training job of the NKN retargeter (method.md, "Losses"): unpaired
+// A -> B -> A cycle training with the adversarial, twist and smoothing terms,
+// the A = B branch and the paper's joint-weight mask, checkpointed through
+// model/checkpoint (MODELS_DIR/<model_name>/<version>/) and resumable.
+//
+// Per step: `batch_size` random windows of (character A, training motion). With
+// probability same_skeleton_probability the whole step is the A = B branch
+// (target skeleton = source); otherwise each sample gets a random other
+// training character B. Unpaired: B's own clip of the motion is never used by
+// the generator; the discriminator's real clips are random windows of B's
+// training clips. Generator: A -> B (x_hat_B = [p_B, v_B]), then B -> A;
+//   L = L_C + (A = B ? identity * SelfReconstruction : adversarial * L_A)
+//     + lambda L_T (rotations of both passes) + omega L_S (v_B),
+// errors measured in normalised units (ErrorScale = normalisation std) with the
+// mask M on p. Adam for generator and discriminator, global gradient-norm clip.
+// The discriminator sees normalised [p differences, v] and skeleton; it trains
+// on real B windows vs the detached A -> B outputs every step.
+//
+// Files: MODELS_DIR/<name>/train_log.jsonl (one JSON object per log interval
+// and per validation), each version folder holds the weights, manifest.json
+// and training_state.pt (optimiser states, discriminator, step, sampler RNG).
+#pragma once
+
+#include <cstdint>
+#include <iosfwd>
+#include <map>
+#include <memory>
+#include <random>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "model/core/dataset.h"
+#include "model/core/normalization.h"
+#include "model/nn/discriminator.h"
+#include "model/nn/losses.h"
+#include "model/nn/nkn_network.h"
+#include "model/train/training_config.h"
+
+namespace retarget {
+
+inline constexpr char kTrainingStateFile[] = "training_state.pt";
+inline constexpr char kTrainLogFile[] = "train_log.jsonl";
+
+struct TrainerPaths {
+  std::string data_dir;    // e.g. build/data/mixamo
+  std::string models_dir;  // MODELS_DIR
+};
+
+// Validation of A -> B against B's own clip of the same motion (raw units).
+struct ValidationScores {
+  double position_mse = 0.0;  // mean over windows, frames, joints, axes of (p_B - p_truth)^2
+  double velocity_mse = 0.0;  // the same for v
+  int windows = 0;
+  int pairs = 0;
+  nlohmann::json ToJson() const;
+};
+
+// The progress line: "step 1200/6000 [####....] 3.1 steps/s ETA 25:40 cycle
+// 0.123 adv 0.693 ...".
+std::string FormatProgress(int64_t step, int64_t steps, double steps_per_second,
+                           const std::vector<std::pair<std::string, double>>& terms,
+                           int bar_width = 20);
+
+class Trainer {
+ public:
+  // Validates the config, loads and checks the data (clear errors before any
+  // training: missing folder, unknown character, no training window), computes
+  // the normalisation from the training clips, builds the networks and resumes
+  // from MODELS_DIR/<name>'s newest version when there is one. `out` gets
+  // human-readable notes (resumed, checkpoints), `err` the progress bar.
+  static absl::StatusOr<std::unique_ptr<Trainer>> Create(const TrainingConfig& config,
+                                                         const TrainerPaths& paths,
+                                                         std::ostream* out, std::ostream* err);
+
+  // Trains from step() to config.steps, logging, validating and checkpointing.
+  // Returns the newest version folder written (or the resumed one when nothing
+  // was left to do).
+  absl::StatusOr<std::string> Run();
+
+  // One training step; returns its unweighted terms and total.
+  absl::StatusOr<std::vector<std::pair<std::string, double>>> TrainStep();
+  ValidationScores Validate();
+  // Writes the next version; returns its folder.
+  absl::StatusOr<std::string> SaveCheckpoint(const ValidationScores& scores);
+
+  // Progress updated in place ('\r', for a TTY) instead of one line per log interval.
+  void set_progress_in_place(bool in_place) { progress_in_place_ = in_place; }
+
+  int64_t step() const { return step_; }
+  bool resumed() const { return resumed_; }
+  int64_t resumed_from_step() const { return resumed_from_step_; }
+  const Normalization& normalization() const { return normalization_; }
+  const Dataset& dataset() const { return dataset_; }
+  int training_clip_count() const { return static_cast<int>(train_clips_.size()); }
+  int validation_clip_count() const { return static_cast<int>(validation_clips_.size()); }
+
+ private:
+  Trainer() = default;
+  absl::Status LoadData();
+  absl::Status BuildOrResume();
+  absl::Status LoadTrainingState(const std::string& path);
+  absl::Status SaveTrainingState(const std::string& path);
+  // A random training window of a clip of `character` (index into
+  // training_characters_): clip index and start frame.
+  std::pair<int, int> SampleWindow(int character);
+  int SampleCharacter();
+  torch::Tensor Window(int clip, int start, int length) const;  // (length, 70) on device
+  torch::Tensor NormalizePose(const torch::Tensor& p) const;     // (..., 22, 3)
+  torch::Tensor NormalizeVelocity(const torch::Tensor& v) const;  // (..., 4)
+  torch::Tensor NormalizeSkeleton(const torch::Tensor& s) const;  // (..., 66)
+  void AppendLog(const nlohmann::json& line);
+
+  TrainingConfig config_;
+  TrainerPaths paths_;
+  std::ostream* out_ = nullptr;
+  std::ostream* err_ = nullptr;
+  torch::Device device_{torch::kCPU};
+
+  Dataset dataset_;
+  std::vector<std::string> training_characters_;
+  std::vector<std::string> validation_motions_;
+  std::vector<int> train_clips_;       // dataset_ clip indices
+  std::vector<int> validation_clips_;  // dataset_ clip indices
+  // The fixed validation set: A -> B over a window of both clips of one motion.
+  struct ValidationItem {
+    int a = -1;
+    int b = -1;
+    WindowRange range;
+  };
+  std::vector<ValidationItem> validation_items_;
+  int validation_pairs_ = 0;
+  // Per training character: its training clips and their window-start weights.
+  std::vector<std::vector<int>> character_clips_;
+  std::vector<std::discrete_distribution<int>> character_clip_choice_;
+  std::vector<int> clip_character_;  // dataset_ clip -> training character, -1 otherwise
+  std::vector<torch::Tensor> clip_x_;  // dataset_ clip -> (frames, 70) on device
+  std::vector<torch::Tensor> clip_s_;  // dataset_ clip -> (66) on device
+  Normalization normalization_;
+
+  std::shared_ptr<NknNetwork> network_;
+  Discriminator discriminator_{nullptr};
+  std::unique_ptr<torch::optim::Adam> generator_optimizer_;
+  std::unique_ptr<torch::optim::Adam> discriminator_optimizer_;
+  torch::Tensor mask_;
+  ErrorScale scale_;
+  torch::Tensor pose_mean_, pose_std_, velocity_mean_, velocity_std_;
+  LossWeights weights_;
+
+  std::mt19937_64 rng_;
+  int64_t step_ = 0;
+  bool resumed_ = false;
+  int64_t resumed_from_step_ = 0;
+  std::string last_version_dir_;
+  bool progress_in_place_ = false;
+};
+
+}  // namespace retarget

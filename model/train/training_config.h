@@ -1,0 +1,94 @@
+// Every hyperparameter of one training run of the NKN retargeter
+// (method.md, "Network" and "Losses"), read from a JSON file:
+//   retarget-train --config CONFIG.json --data DATA --out MODELS_DIR
+// Plain data, no LibTorch. Keys (all optional, defaults = the paper's setup):
+//   model_name, hidden_size, layers, dropout, head_init_std,
+//   learning_rate, adam_beta1, adam_beta2, grad_clip, batch_size, window, steps,
+//   lambda, omega, adversarial_weight, identity_weight, same_skeleton_probability,
+//   n, weighted_joints (J_E), characters, held_out_characters, motions,
+//   held_out_motions, fps, seed, device, checkpoint_interval, log_interval,
+//   threads, validation_windows, validation_window.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json_fwd.hpp>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "model/nn/network_config.h"
+
+namespace retarget {
+
+struct TrainingConfig {
+  // Folder name under MODELS_DIR (model/checkpoint/model_name.h rules).
+  std::string model_name = "nkn";
+  // hidden_size, layers, dropout, head_init_std (paper: 2 x 512 GRU, 0.1).
+  NetworkConfig network;
+
+  // Optimiser (paper / NKN code: Adam lr 1e-4, beta1 0.5, clip 25).
+  double learning_rate = 1e-4;
+  double adam_beta1 = 0.5;
+  double adam_beta2 = 0.999;
+  double grad_clip = 25.0;  // global gradient norm; 0 = no clipping
+
+  int batch_size = 16;
+  int window = 60;  // frames per training window
+  int64_t steps = 50000;
+
+  // Loss weights: Loss = L_C + L_A + lambda L_T + omega L_S.
+  double lambda = 10.0;
+  double omega = 0.01;
+  double adversarial_weight = 0.001;
+  double identity_weight = 1.0;  // the A = B branch's self-reconstruction
+  double same_skeleton_probability = 0.2;
+
+  // The joint-weight mask: J_E weighted n times (n = 1: no weighting).
+  double n = 2.0;
+  std::vector<std::string> weighted_joints = {"Hips",      "Head",        "LeftHand",
+                                              "RightHand", "LeftToeBase", "RightToeBase"};
+
+  // Data: character folders under --data; those in held_out_characters are
+  // not trained on (the new-character split). `motions` restricts the motions
+  // loaded (empty = all); held_out_motions are never trained on (besides the
+  // data's validation_motions.txt, which are always held out).
+  std::vector<std::string> characters = {"Aj",   "BigVegas",   "Goblin_m",
+                                         "Kaya", "Mremireh_m", "Vampire_m"};
+  std::vector<std::string> held_out_characters;
+  std::vector<std::string> motions;
+  std::vector<std::string> held_out_motions;
+  double fps = 30.0;  // 0 = each file's native rate
+
+  uint64_t seed = 1;
+  std::string device = "auto";  // model/nn/device.h spelling
+  int64_t checkpoint_interval = 5000;
+  int64_t log_interval = 100;
+  int threads = 1;  // torch::set_num_threads; OpenBLAS threads on its own
+
+  // Validation at each checkpoint: at most this many windows of this length.
+  int validation_windows = 64;
+  int validation_window = 120;
+
+  // The characters trained on: `characters` minus `held_out_characters`.
+  std::vector<std::string> TrainingCharacters() const;
+
+  // InvalidArgument naming the key for any bad value: a bad model name or
+  // network field, non-positive sizes or steps, lr <= 0, betas outside [0, 1),
+  // negative weights, a probability outside [0, 1], n < 1, a J_E name that is
+  // not a canonical joint, duplicate or unknown held-out characters, fewer
+  // than two training characters, a bad device spelling.
+  absl::Status Validate() const;
+};
+
+nlohmann::json TrainingConfigToJson(const TrainingConfig& config);
+// `source` labels errors ("<source>: key 'n': ..."). Unknown keys, values of the
+// wrong type and values failing Validate() are InvalidArgument naming the key.
+absl::StatusOr<TrainingConfig> TrainingConfigFromJson(const nlohmann::json& json,
+                                                      const std::string& source);
+// Reads and parses the file; NotFound when it cannot be opened, InvalidArgument
+// (naming the file) for malformed JSON and everything TrainingConfigFromJson rejects.
+absl::StatusOr<TrainingConfig> LoadTrainingConfig(const std::string& path);
+
+}  // namespace retarget
