@@ -9,8 +9,8 @@
 #include <set>
 #include <sstream>
 
-#include <nlohmann/json.hpp>
 #include <torch/serialize.h>
+#include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -53,8 +53,7 @@ std::string ShortName(const std::string& name) {
 }
 
 double NowSeconds() {
-  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
 }  // namespace
@@ -71,12 +70,10 @@ std::string FormatProgress(int64_t step, int64_t steps, double steps_per_second,
                            int bar_width) {
   const double fraction = steps > 0 ? std::clamp(double(step) / double(steps), 0.0, 1.0) : 1.0;
   const int filled = static_cast<int>(fraction * bar_width);
-  std::string line = absl::StrFormat("step %d/%d [%s%s] %.1f steps/s ETA %s", step, steps,
-                                     std::string(filled, '#'), std::string(bar_width - filled, '.'),
-                                     steps_per_second,
-                                     FormatDuration(steps_per_second > 0
-                                                        ? double(steps - step) / steps_per_second
-                                                        : -1.0));
+  std::string line = absl::StrFormat(
+      "step %d/%d [%s%s] %.1f steps/s ETA %s", step, steps, std::string(filled, '#'),
+      std::string(bar_width - filled, '.'), steps_per_second,
+      FormatDuration(steps_per_second > 0 ? double(steps - step) / steps_per_second : -1.0));
   for (const auto& [name, value] : terms) {
     absl::StrAppendFormat(&line, " %s %.3f", ShortName(name), value);
   }
@@ -163,10 +160,10 @@ absl::Status Trainer::LoadData() {
   }
   for (int c = 0; c < characters; ++c) {
     if (character_clips_[c].empty()) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "empty training set: character '", training_characters_[c],
-          "' has no training clip of at least ", config_.window,
-          " frames (validation_motions.txt and held_out_motions are excluded)"));
+      return absl::FailedPreconditionError(
+          absl::StrCat("empty training set: character '", training_characters_[c],
+                       "' has no training clip of at least ", config_.window,
+                       " frames (validation_motions.txt and held_out_motions are excluded)"));
     }
     character_clip_choice_.emplace_back(clip_weights[c].begin(), clip_weights[c].end());
   }
@@ -197,8 +194,7 @@ absl::Status Trainer::LoadData() {
       per_pair.push_back(std::move(items));
     }
   }
-  for (size_t j = 0;
-       static_cast<int>(validation_items_.size()) < config_.validation_windows; ++j) {
+  for (size_t j = 0; static_cast<int>(validation_items_.size()) < config_.validation_windows; ++j) {
     bool any = false;
     for (const auto& items : per_pair) {
       if (j < items.size() &&
@@ -249,11 +245,11 @@ absl::Status Trainer::BuildOrResume() {
     if (!resume_dir.empty()) {
       ASSIGN_OR_RETURN(LoadedNetwork loaded, LoadNetworkCheckpoint(resume_dir, device_));
       if (NetworkConfigToJson(loaded.network->config()) != NetworkConfigToJson(config_.network)) {
-        return absl::FailedPreconditionError(absl::StrCat(
-            resume_dir, ": cannot resume: its network config ",
-            NetworkConfigToJson(loaded.network->config()).dump(), " differs from the config's ",
-            NetworkConfigToJson(config_.network).dump(),
-            " (use another model_name or MODELS_DIR)"));
+        return absl::FailedPreconditionError(
+            absl::StrCat(resume_dir, ": cannot resume: its network config ",
+                         NetworkConfigToJson(loaded.network->config()).dump(),
+                         " differs from the config's ", NetworkConfigToJson(config_.network).dump(),
+                         " (use another model_name or MODELS_DIR)"));
       }
       network_ = loaded.network;
       normalization_ = network_->normalization();
@@ -443,9 +439,8 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
     discriminator_optimizer_->zero_grad();
     torch::Tensor real_logits =
         discriminator_->Score(NormalizePose(p_real), NormalizeVelocity(v_real), s_b_norm);
-    torch::Tensor fake_logits =
-        discriminator_->Score(NormalizePose(ab.positions.detach()),
-                              NormalizeVelocity(ab.velocity.detach()), s_b_norm);
+    torch::Tensor fake_logits = discriminator_->Score(
+        NormalizePose(ab.positions.detach()), NormalizeVelocity(ab.velocity.detach()), s_b_norm);
     torch::Tensor d_loss = DiscriminatorLoss(real_logits, fake_logits);
     d_loss.backward();
     if (config_.grad_clip > 0) {
@@ -492,8 +487,7 @@ ValidationScores Trainer::Validate() {
       const int64_t n = x_b.size(0);
       NknOutput out = network_->Forward(torch::stack(xa), torch::stack(sa), torch::stack(sb),
                                         EncoderPass::kWholeSequence);
-      const torch::Tensor p_truth =
-          x_b.narrow(-1, 0, kPoseFeatureSize).reshape({n, length, 22, 3});
+      const torch::Tensor p_truth = x_b.narrow(-1, 0, kPoseFeatureSize).reshape({n, length, 22, 3});
       const torch::Tensor v_truth = x_b.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize);
       position_sum += (out.positions - p_truth).pow(2).sum().item<double>();
       velocity_sum += (out.velocity - v_truth).pow(2).sum().item<double>();
@@ -577,8 +571,8 @@ absl::StatusOr<std::string> Trainer::Run() {
   double rate = 0.0;
   const double start_time = NowSeconds();
   if (out_) {
-    *out_ << "training " << config_.model_name << " from step " << step_ << " to "
-          << config_.steps << " on " << device_.str() << "\n";
+    *out_ << "training " << config_.model_name << " from step " << step_ << " to " << config_.steps
+          << " on " << device_.str() << "\n";
     out_->flush();
   }
   while (step_ < config_.steps) {
@@ -620,7 +614,9 @@ absl::StatusOr<std::string> Trainer::Run() {
     if (step_ % config_.checkpoint_interval == 0 || step_ == config_.steps) {
       const ValidationScores scores = Validate();
       ASSIGN_OR_RETURN(std::string dir, SaveCheckpoint(scores));
-      AppendLog({{"step", step_}, {"time", NowSeconds()}, {"validation", scores.ToJson()},
+      AppendLog({{"step", step_},
+                 {"time", NowSeconds()},
+                 {"validation", scores.ToJson()},
                  {"checkpoint", dir}});
       if (err_ && progress_in_place_) *err_ << "\n";
       if (out_) {

@@ -109,8 +109,8 @@ class Trainer {
   // training_characters_): clip index and start frame.
   std::pair<int, int> SampleWindow(int character);
   int SampleCharacter();
-  torch::Tensor Window(int clip, int start, int length) const;  // (length, 70) on device
-  torch::Tensor NormalizePose(const torch::Tensor& p) const;     // (..., 22, 3)
+  torch::Tensor Window(int clip, int start, int length) const;    // (length, 70) on device
+  torch::Tensor NormalizePose(const torch::Tensor& p) const;      // (..., 22, 3)
   torch::Tensor NormalizeVelocity(const torch::Tensor& v) const;  // (..., 4)
   torch::Tensor NormalizeSkeleton(const torch::Tensor& s) const;  // (..., 66)
   void AppendLog(const nlohmann::json& line);
@@ -137,7 +137,7 @@ class Trainer {
   // Per training character: its training clips and their window-start weights.
   std::vector<std::vector<int>> character_clips_;
   std::vector<std::discrete_distribution<int>> character_clip_choice_;
-  std::vector<int> clip_character_;  // dataset_ clip -> training character, -1 otherwise
+  std::vector<int> clip_character_;    // dataset_ clip -> training character, -1 otherwise
   std::vector<torch::Tensor> clip_x_;  // dataset_ clip -> (frames, 70) on device
   std::vector<torch::Tensor> clip_s_;  // dataset_ clip -> (66) on device
   Normalization normalization_;

@@ -82,8 +82,8 @@ Reader Int64(const std::string& key, int64_t* out) {
 }
 Reader Uint64(const std::string& key, uint64_t* out) {
   return [key, out](const nlohmann::json& v) -> absl::Status {
-    if (!v.is_number_integer() || (v.is_number_integer() && !v.is_number_unsigned() &&
-                                   v.get<int64_t>() < 0)) {
+    if (!v.is_number_integer() ||
+        (v.is_number_integer() && !v.is_number_unsigned() && v.get<int64_t>() < 0)) {
       return KeyError(key, "expected a non-negative integer, got " + v.dump());
     }
     *out = v.get<uint64_t>();
@@ -183,7 +183,8 @@ absl::Status TrainingConfig::Validate() const {
     return KeyError("adam_beta2", absl::StrFormat("is %g, must be in [0, 1)", adam_beta2));
   }
   RETURN_IF_ERROR(CheckNonNegative("grad_clip", grad_clip));
-  if (batch_size < 1) return KeyError("batch_size", absl::StrCat("is ", batch_size, ", must be >= 1"));
+  if (batch_size < 1)
+    return KeyError("batch_size", absl::StrCat("is ", batch_size, ", must be >= 1"));
   if (window < 2) return KeyError("window", absl::StrCat("is ", window, ", must be >= 2"));
   if (steps < 1) return KeyError("steps", absl::StrCat("is ", steps, ", must be >= 1"));
   RETURN_IF_ERROR(CheckNonNegative("lambda", lambda));
@@ -199,9 +200,8 @@ absl::Status TrainingConfig::Validate() const {
   }
   for (const std::string& joint : weighted_joints) {
     if (!IsCanonicalName(joint)) {
-      return KeyError("weighted_joints",
-                      absl::StrCat("'", joint, "' is not a canonical joint (",
-                                   CanonicalNameList(), ")"));
+      return KeyError("weighted_joints", absl::StrCat("'", joint, "' is not a canonical joint (",
+                                                      CanonicalNameList(), ")"));
     }
   }
   RETURN_IF_ERROR(CheckNames("characters", characters));
@@ -210,15 +210,14 @@ absl::Status TrainingConfig::Validate() const {
   RETURN_IF_ERROR(CheckNames("held_out_motions", held_out_motions));
   for (const std::string& c : held_out_characters) {
     if (std::find(characters.begin(), characters.end(), c) == characters.end()) {
-      return KeyError("held_out_characters",
-                      absl::StrCat("'", c, "' is not one of 'characters'"));
+      return KeyError("held_out_characters", absl::StrCat("'", c, "' is not one of 'characters'"));
     }
   }
   const size_t training = TrainingCharacters().size();
   if (training < 2) {
-    return KeyError("characters",
-                    absl::StrCat(training, " training character(s) after held_out_characters; "
-                                           "unpaired retargeting needs at least 2"));
+    return KeyError("characters", absl::StrCat(training,
+                                               " training character(s) after held_out_characters; "
+                                               "unpaired retargeting needs at least 2"));
   }
   if (!std::isfinite(fps) || fps < 0.0) {
     return KeyError("fps", absl::StrFormat("is %g, must be >= 0 (0 = native)", fps));
@@ -227,12 +226,15 @@ absl::Status TrainingConfig::Validate() const {
     return KeyError("device", std::string(d.status().message()));
   }
   if (checkpoint_interval < 1) {
-    return KeyError("checkpoint_interval", absl::StrCat("is ", checkpoint_interval, ", must be >= 1"));
+    return KeyError("checkpoint_interval",
+                    absl::StrCat("is ", checkpoint_interval, ", must be >= 1"));
   }
-  if (log_interval < 1) return KeyError("log_interval", absl::StrCat("is ", log_interval, ", must be >= 1"));
+  if (log_interval < 1)
+    return KeyError("log_interval", absl::StrCat("is ", log_interval, ", must be >= 1"));
   if (threads < 1) return KeyError("threads", absl::StrCat("is ", threads, ", must be >= 1"));
   if (validation_windows < 0) {
-    return KeyError("validation_windows", absl::StrCat("is ", validation_windows, ", must be >= 0"));
+    return KeyError("validation_windows",
+                    absl::StrCat("is ", validation_windows, ", must be >= 0"));
   }
   if (validation_window < 2) {
     return KeyError("validation_window", absl::StrCat("is ", validation_window, ", must be >= 2"));

@@ -44,8 +44,8 @@ TrainingConfig TinyConfig() {
 
 TEST(TrainTrainerTest, MissingDataFolder) {
   std::ostringstream out, err;
-  auto trainer = Trainer::Create(TinyConfig(), {"/nonexistent/mixamo", testing::MakeTempDir()},
-                                 &out, &err);
+  auto trainer =
+      Trainer::Create(TinyConfig(), {"/nonexistent/mixamo", testing::MakeTempDir()}, &out, &err);
   ASSERT_FALSE(trainer.ok());
   EXPECT_EQ(trainer.status().code(), absl::StatusCode::kNotFound);
   EXPECT_THAT(trainer.status().message(), HasSubstr("/nonexistent/mixamo"));
