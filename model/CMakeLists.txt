@@ -16,8 +16,6 @@ target_link_libraries(retarget_checkpoint
   PUBLIC retarget_core nlohmann_json::nlohmann_json absl::status absl::statusor absl::strings
          absl::str_format)
 
-add_subdirectory(tools)
-
 # model/nn: network, FK layer, discriminator, losses (LibTorch). Built when
 # LibTorch is found (Debian's libtorch-dev here; a CUDA LibTorch on GPU hosts).
 find_package(Torch QUIET GLOBAL)  # GLOBAL: tests/ and bench/ link its targets too
@@ -34,3 +32,6 @@ if(Torch_FOUND)
 else()
   message(STATUS "LibTorch not found: model/nn, training and the server are not built")
 endif()
+
+# After model/nn: the `retarget` tool links retarget_nn when it exists.
+add_subdirectory(tools)

@@ -43,13 +43,16 @@ gtest_discover_tests(retarget_checkpoint_tests DISCOVERY_TIMEOUT 60)
 if(TARGET retarget_nn)
   file(GLOB RETARGET_NN_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/*_test.cc)
   if(RETARGET_NN_TESTS)
-    add_executable(retarget_nn_tests ${RETARGET_NN_TESTS} test_data.cc)
+    add_executable(retarget_nn_tests ${RETARGET_NN_TESTS} test_data.cc
+      ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/stream_test_util.cc)
     target_include_directories(retarget_nn_tests PRIVATE ${PROJECT_SOURCE_DIR})
     target_link_libraries(retarget_nn_tests PRIVATE retarget_nn GTest::gtest_main GTest::gmock)
     target_compile_definitions(retarget_nn_tests PRIVATE
       RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
       RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
       RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+    # The stream tests run `retarget apply --model` through the real binary.
+    add_dependencies(retarget_nn_tests retarget)
     gtest_discover_tests(retarget_nn_tests DISCOVERY_TIMEOUT 120)
   endif()
 endif()

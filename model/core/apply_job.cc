@@ -11,7 +11,9 @@ namespace retarget {
 
 absl::StatusOr<RetargetMethod> ParseRetargetMethod(const std::string& name) {
   if (name == "copy") return RetargetMethod::kCopy;
-  return absl::InvalidArgumentError(absl::StrFormat("unknown method '%s' (available: copy)", name));
+  if (name == "model") return RetargetMethod::kModel;
+  return absl::InvalidArgumentError(
+      absl::StrFormat("unknown method '%s' (available: copy, model)", name));
 }
 
 absl::Status ApplyJob::Validate() const {
@@ -26,6 +28,9 @@ absl::Status ApplyJob::Validate() const {
     RETURN_IF_ERROR(FormatOfPath(*path).status());
   }
   if (out_path.empty()) return absl::InvalidArgumentError("no output file given");
+  if (method == RetargetMethod::kModel && !model_retargeter) {
+    return absl::InvalidArgumentError("method 'model' needs a model (--model MODELS_DIR/<name>)");
+  }
   RETURN_IF_ERROR(FormatOfPath(out_path).status());
   return absl::OkStatus();
 }
@@ -67,6 +72,11 @@ absl::StatusOr<Animation> ApplyJob::Run() const {
     case RetargetMethod::kCopy: {
       ASSIGN_OR_RETURN(result.motion,
                        CopyRetarget(source, source_map, target.skeleton, target_map));
+      break;
+    }
+    case RetargetMethod::kModel: {
+      ASSIGN_OR_RETURN(result.motion,
+                       model_retargeter(source, source_map, target.skeleton, target_map));
       break;
     }
   }

@@ -3,19 +3,31 @@
 // clip path, so every way in runs the same code.
 #pragma once
 
+#include <functional>
 #include <string>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "model/core/animation.h"
 #include "model/core/joint_map.h"
+#include "model/core/motion.h"
 #include "model/core/motion_io.h"
+#include "model/core/skeleton.h"
 
 namespace retarget {
 
-enum class RetargetMethod { kCopy };
+// kCopy: the copy baseline (copy_retarget.h). kModel: a learned model, which
+// lives outside this LibTorch-free library and is plugged in as a
+// ClipRetargeter (model/nn/model_retargeter.h makes one).
+enum class RetargetMethod { kCopy, kModel };
 
 absl::StatusOr<RetargetMethod> ParseRetargetMethod(const std::string& name);
+
+// Retargets a whole clip onto `target`: the same contract as CopyRetarget (a
+// motion on the target's full hierarchy with the source's frame count and fps).
+using ClipRetargeter =
+    std::function<absl::StatusOr<Motion>(const Animation& source, const JointMap& source_map,
+                                         const Skeleton& target, const JointMap& target_map)>;
 
 struct ApplyJob {
   RetargetMethod method = RetargetMethod::kCopy;
@@ -26,6 +38,8 @@ struct ApplyJob {
   std::string target_joint_map_path;
   MotionReadOptions source_options;
   MotionReadOptions target_options;
+  // Used for RetargetMethod::kModel (required then).
+  ClipRetargeter model_retargeter;
 
   // Checks the fields before any file is touched.
   absl::Status Validate() const;

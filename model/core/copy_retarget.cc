@@ -38,6 +38,61 @@ double Ground(const std::array<Transform, kCanonicalJointCount>& rest) {
 
 }  // namespace
 
+absl::StatusOr<RootScale> ComputeRootScale(
+    const std::array<Transform, kCanonicalJointCount>& source_rest,
+    const std::array<Transform, kCanonicalJointCount>& target_rest) {
+  RootScale scale;
+  scale.source_ground = Ground(source_rest);
+  scale.target_ground = Ground(target_rest);
+  const double src_height = source_rest[kHips].translation.y - scale.source_ground;
+  const double tgt_height = target_rest[kHips].translation.y - scale.target_ground;
+  if (!(src_height > 0.0) || !(tgt_height > 0.0)) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "retargeting needs the hips above the feet in the rest pose (Y up): the %s hips "
+        "are %g above its lowest foot/toe joint",
+        src_height > 0.0 ? "target" : "source", src_height > 0.0 ? tgt_height : src_height));
+  }
+  scale.ratio = tgt_height / src_height;
+  return scale;
+}
+
+SameNameJoints::SameNameJoints(const Skeleton& source, const Skeleton& target,
+                               const JointMap& target_map)
+    : same_name_(target.size(), -1) {
+  std::vector<bool> canonical(target.size(), false);
+  for (const CanonicalBinding& b : target_map.bindings) {
+    if (b.joint >= 0 && b.joint < target.size()) canonical[b.joint] = true;
+  }
+  for (int j = 0; j < target.size(); ++j) {
+    if (canonical[j]) continue;
+    const std::string_view name = StripNamespace(target.joints[j].name);
+    for (int s = 0; s < source.size(); ++s) {
+      if (StripNamespace(source.joints[s].name) == name) {
+        same_name_[j] = s;
+        any_ = true;
+        break;
+      }
+    }
+  }
+  if (any_) {
+    const std::vector<Transform> rest_world = RestWorld(source);
+    source_rest_inverse_.resize(source.size());
+    for (int s = 0; s < source.size(); ++s) {
+      source_rest_inverse_[s] = glm::inverse(rest_world[s].rotation);
+    }
+  }
+}
+
+void SameNameJoints::Deltas(const std::vector<Transform>& source_world,
+                            std::vector<std::optional<glm::dquat>>* deltas) const {
+  deltas->resize(same_name_.size());
+  for (size_t j = 0; j < same_name_.size(); ++j) {
+    if (const int s = same_name_[j]; s >= 0) {
+      (*deltas)[j] = source_world[s].rotation * source_rest_inverse_[s];
+    }
+  }
+}
+
 absl::StatusOr<Motion> CopyRetarget(const Animation& source, const JointMap& source_map,
                                     const Skeleton& target, const JointMap& target_map) {
   RETURN_IF_ERROR(source.motion.Validate(source.skeleton));
@@ -46,43 +101,14 @@ absl::StatusOr<Motion> CopyRetarget(const Animation& source, const JointMap& sou
 
   const auto src_rest = CanonicalRestTransforms(source.skeleton, source_map);
   const auto tgt_rest = CanonicalRestTransforms(target, target_map);
-  const double src_ground = Ground(src_rest);
-  const double tgt_ground = Ground(tgt_rest);
-  const double src_height = src_rest[kHips].translation.y - src_ground;
-  const double tgt_height = tgt_rest[kHips].translation.y - tgt_ground;
-  if (!(src_height > 0.0) || !(tgt_height > 0.0)) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "copy retargeting needs the hips above the feet in the rest pose (Y up): the %s hips "
-        "are %g above its lowest foot/toe joint",
-        src_height > 0.0 ? "target" : "source", src_height > 0.0 ? tgt_height : src_height));
-  }
-  const double ratio = tgt_height / src_height;
+  ASSIGN_OR_RETURN(const RootScale scale, ComputeRootScale(src_rest, tgt_rest));
 
   ASSIGN_OR_RETURN(const TargetPoseWriter writer, TargetPoseWriter::Create(target, target_map));
   std::array<glm::dquat, kCanonicalJointCount> src_rest_inverse;
   for (int c = 0; c < kCanonicalJointCount; ++c) {
     src_rest_inverse[c] = glm::inverse(src_rest[c].rotation);
   }
-
-  // Non-canonical target joints whose name (namespace stripped) the source also
-  // has follow that joint's world rotation: folded joints that carry motion
-  // (SAN's animated Hips between Pelvis and Spine, Mixamo's Pelvis) keep it.
-  std::vector<bool> canonical(target.size(), false);
-  for (const CanonicalBinding& b : target_map.bindings) canonical[b.joint] = true;
-  std::vector<int> same_name(target.size(), -1);
-  bool any_same_name = false;
-  for (int j = 0; j < target.size(); ++j) {
-    if (canonical[j]) continue;
-    const std::string_view name = StripNamespace(target.joints[j].name);
-    for (int s = 0; s < source.skeleton.size(); ++s) {
-      if (StripNamespace(source.skeleton.joints[s].name) == name) {
-        same_name[j] = s;
-        any_same_name = true;
-        break;
-      }
-    }
-  }
-  const std::vector<Transform> src_rest_world = RestWorld(source.skeleton);
+  const SameNameJoints same_name(source.skeleton, target, target_map);
   std::vector<Transform> src_frame_world;
   std::vector<std::optional<glm::dquat>> other_deltas(target.size());
 
@@ -96,17 +122,14 @@ absl::StatusOr<Motion> CopyRetarget(const Animation& source, const JointMap& sou
     for (int c = 0; c < kCanonicalJointCount; ++c) {
       pose.world_delta[c] = src[c].rotation * src_rest_inverse[c];
     }
-    pose.hips_position = ratio * src[kHips].translation;
-    pose.hips_position.y = tgt_ground + ratio * (src[kHips].translation.y - src_ground);
-    if (any_same_name) {
+    pose.hips_position = scale.ratio * src[kHips].translation;
+    pose.hips_position.y =
+        scale.target_ground + scale.ratio * (src[kHips].translation.y - scale.source_ground);
+    if (same_name.any()) {
       FrameWorld(source.skeleton, source.motion, f, &src_frame_world);
-      for (int j = 0; j < target.size(); ++j) {
-        if (const int s = same_name[j]; s >= 0) {
-          other_deltas[j] = src_frame_world[s].rotation * glm::inverse(src_rest_world[s].rotation);
-        }
-      }
+      same_name.Deltas(src_frame_world, &other_deltas);
     }
-    writer.Write(pose, any_same_name ? &other_deltas : nullptr, f, &out);
+    writer.Write(pose, same_name.any() ? &other_deltas : nullptr, f, &out);
   }
   return out;
 }

@@ -507,18 +507,21 @@ absl::StatusOr<UserJointMap> ReadUserJointMap(const std::string& path) {
 
 std::vector<Transform> CanonicalWorldTransforms(const Skeleton& skeleton, const JointMap& map,
                                                 const Motion& motion) {
-  std::vector<Transform> out;
-  out.reserve(static_cast<size_t>(motion.frame_count()) * kCanonicalJointCount);
+  std::vector<Transform> out(static_cast<size_t>(motion.frame_count()) * kCanonicalJointCount);
   std::vector<Transform> world;
   for (int f = 0; f < motion.frame_count(); ++f) {
     FrameWorld(skeleton, motion, f, &world);
-    for (const CanonicalBinding& b : map.bindings) {
-      Transform t = world[b.joint];
-      t.translation = world[b.joint].Apply(b.local_offset);
-      out.push_back(t);
-    }
+    CanonicalFromWorld(map, world, &out[static_cast<size_t>(f) * kCanonicalJointCount]);
   }
   return out;
+}
+
+void CanonicalFromWorld(const JointMap& map, const std::vector<Transform>& world, Transform* out) {
+  for (int c = 0; c < kCanonicalJointCount; ++c) {
+    const CanonicalBinding& b = map.bindings[c];
+    out[c] = world[b.joint];
+    out[c].translation = world[b.joint].Apply(b.local_offset);
+  }
 }
 
 std::array<Transform, kCanonicalJointCount> CanonicalRestTransforms(const Skeleton& skeleton,

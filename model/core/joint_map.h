@@ -53,8 +53,11 @@ absl::StatusOr<UserJointMap> ReadUserJointMap(const std::string& path);
 // applied to the binding's local_offset.
 std::vector<Transform> CanonicalWorldTransforms(const Skeleton& skeleton, const JointMap& map,
                                                 const Motion& motion);
+// One frame of the same: `world` holds every joint's world transform
+// (FrameWorld); `out` receives the 22 canonical transforms.
+void CanonicalFromWorld(const JointMap& map, const std::vector<Transform>& world, Transform* out);
 // The same for the rest pose.
 std::array<Transform, kCanonicalJointCount> CanonicalRestTransforms(const Skeleton& skeleton,
-                                                                     const JointMap& map);
+                                                                    const JointMap& map);
 
 }  // namespace retarget

@@ -1,0 +1,65 @@
+// One loaded, immutable version of a retargeting model: the network in eval
+// mode on one device, its manifest and the version folder it came from. Shared
+// (std::shared_ptr<const RetargetModel>) by every stream and clip that uses the
+// version, so a repository can swap in a newer version while old streams finish
+// on the one they started with.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include <torch/types.h>
+
+#include "absl/status/statusor.h"
+#include "model/checkpoint/manifest.h"
+#include "model/nn/nkn_network.h"
+
+namespace retarget {
+
+class RetargetModel {
+ public:
+  // `path` is MODELS_DIR/<name> (its newest complete version) or
+  // MODELS_DIR/<name>/<version>. The checkpoint loader's errors are passed on
+  // (LoadNetworkCheckpoint: NotFound for a missing folder/manifest/weights,
+  // InvalidArgument for a malformed manifest or network_config,
+  // FailedPrecondition for another variant or weights that do not fit the
+  // config, DataLoss for a corrupt file); a model whose manifest targets a
+  // fixed source or target skeleton is accepted (the caller chooses the
+  // skeletons). The network runs in eval mode on `device`.
+  static absl::StatusOr<std::shared_ptr<const RetargetModel>> Load(const std::string& path,
+                                                                   torch::Device device);
+
+  // Wraps a network already in memory (tests, the trainer's live evaluation).
+  // FailedPrecondition when the network is null. The network is put in eval
+  // mode and must not be changed afterwards.
+  static absl::StatusOr<std::shared_ptr<const RetargetModel>> FromNetwork(
+      std::shared_ptr<NknNetwork> network, Manifest manifest, std::string dir);
+
+  // One batched network step (no autograd). Thread-safe: the module is only
+  // read. Inputs on device(): x_t (B, 70), s_target (B, 66), state batched.
+  StepResult Step(const torch::Tensor& x_t, const torch::Tensor& s_target,
+                  const RecurrentState& state) const;
+  // Zero state for `batch` streams on device().
+  RecurrentState InitialState(int64_t batch) const { return network_->InitialState(batch); }
+
+  const Manifest& manifest() const { return manifest_; }
+  // The version folder (empty for FromNetwork without one).
+  const std::string& dir() const { return dir_; }
+  torch::Device device() const { return device_; }
+  const NetworkConfig& config() const { return network_->config(); }
+
+ private:
+  RetargetModel(std::shared_ptr<NknNetwork> network, Manifest manifest, std::string dir,
+                torch::Device device)
+      : network_(std::move(network)),
+        manifest_(std::move(manifest)),
+        dir_(std::move(dir)),
+        device_(device) {}
+
+  std::shared_ptr<NknNetwork> network_;  // eval mode; never mutated after construction
+  Manifest manifest_;
+  std::string dir_;
+  torch::Device device_;
+};
+
+}  // namespace retarget

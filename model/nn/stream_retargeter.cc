@@ -1,0 +1,252 @@
+#include "model/nn/stream_retargeter.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <string>
+#include <unordered_set>
+#include <utility>
+
+#include <torch/torch.h>
+
+#include "absl/strings/str_format.h"
+#include "model/core/forward_kinematics.h"
+#include "model/core/status_macros.h"
+
+namespace retarget {
+namespace {
+
+absl::Status CheckMap(const Skeleton& skeleton, const JointMap& map, const char* which) {
+  for (int c = 0; c < kCanonicalJointCount; ++c) {
+    const int joint = map.bindings[c].joint;
+    if (joint < 0 || joint >= skeleton.size()) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "%s joint map binds %s to joint %d, but the %s skeleton has %d joints; map the skeleton "
+          "with MapToCanonical first",
+          which, std::string(kCanonicalNames[c]), joint, which, skeleton.size()));
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
+    std::shared_ptr<const RetargetModel> model, const Skeleton& source, const JointMap& source_map,
+    const Skeleton& target, const JointMap& target_map, const RetargetStreamOptions& options) {
+  if (model == nullptr) return absl::InvalidArgumentError("RetargetStream: no model");
+  if (!(options.fps > 0.0) || !std::isfinite(options.fps)) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("RetargetStream: fps must be positive, got %g", options.fps));
+  }
+  if (!(options.facing_time_constant_s >= 0.0)) {
+    return absl::InvalidArgumentError("RetargetStream: facing_time_constant_s must be >= 0");
+  }
+  RETURN_IF_ERROR(CheckMap(source, source_map, "source"));
+  RETURN_IF_ERROR(CheckMap(target, target_map, "target"));
+  ASSIGN_OR_RETURN(const RootScale scale,
+                   ComputeRootScale(CanonicalRestTransforms(source, source_map),
+                                    CanonicalRestTransforms(target, target_map)));
+  std::unique_ptr<RetargetStream> stream(
+      new RetargetStream(std::move(model), source, source_map, target, target_map, options, scale));
+  ASSIGN_OR_RETURN(TargetPoseWriter writer,
+                   TargetPoseWriter::Create(stream->target_, stream->target_map_));
+  stream->writer_.emplace(std::move(writer));
+  return stream;
+}
+
+RetargetStream::RetargetStream(std::shared_ptr<const RetargetModel> model, const Skeleton& source,
+                               const JointMap& source_map, const Skeleton& target,
+                               const JointMap& target_map, const RetargetStreamOptions& options,
+                               const RootScale& scale)
+    : model_(std::move(model)),
+      source_(source),
+      source_map_(source_map),
+      target_(target),
+      target_map_(target_map),
+      options_(options),
+      scale_(scale),
+      features_(FeatureOptions{options.fps, options.facing_time_constant_s}),
+      same_name_(source_, target_, target_map_) {
+  const std::vector<float> s = SkeletonVector(CanonicalRestTransforms(target_, target_map_));
+  s_target_ = torch::from_blob(const_cast<float*>(s.data()), {1, kPoseFeatureSize}, torch::kFloat32)
+                  .clone()
+                  .to(model_->device());
+  state_ = model_->InitialState(1);
+  output_ = RestMotion(target_, 1, options_.fps);
+}
+
+void RetargetStream::Reset() {
+  features_.Reset();
+  state_ = model_->InitialState(1);
+  root_.Reset(RootPose());
+  pending_.reset();
+  output_ = RestMotion(target_, 1, options_.fps);
+  frames_done_ = 0;
+}
+
+absl::Status RetargetStream::Prepare(const Motion& source, int frame) {
+  if (pending_.has_value()) {
+    return absl::FailedPreconditionError(
+        "RetargetStream::Prepare: the previous input has not been stepped yet");
+  }
+  if (source.joint_count != source_.size()) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("source frame has %d joints, the stream's source skeleton has %d",
+                        source.joint_count, source_.size()));
+  }
+  const size_t expected = static_cast<size_t>(source.frame_count()) * source.joint_count;
+  if (source.translations.size() != expected || source.rotations.size() != expected ||
+      (!source.scales.empty() && source.scales.size() != expected)) {
+    return absl::InvalidArgumentError("source motion: translations/rotations/scales sizes differ");
+  }
+  if (frame < 0 || frame >= source.frame_count()) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "source frame %d out of range (the motion has %d frames)", frame, source.frame_count()));
+  }
+  FrameWorld(source_, source, frame, &world_scratch_);
+  std::array<Transform, kCanonicalJointCount> canonical;
+  CanonicalFromWorld(source_map_, world_scratch_, canonical.data());
+  ASSIGN_OR_RETURN(const FeatureFrame features, features_.Push(canonical.data()));
+  Pending pending;
+  pending.x = features.x;
+  pending.facing = features.facing;
+  pending.root = features.root;
+  if (same_name_.any()) pending.source_world = world_scratch_;
+  pending_ = std::move(pending);
+  return absl::OkStatus();
+}
+
+void RetargetStream::Finish(const StepRow& row) {
+  const Pending& pending = *pending_;
+  if (frames_done_ == 0) {
+    // The target starts where copy would put it: the source's first-frame hips
+    // (horizontal, scaled by the hip-height ratio) and facing.
+    RootPose start;
+    start.position = scale_.ratio * glm::dvec3(pending.root.x, 0.0, pending.root.z);
+    start.facing = pending.facing;
+    root_.Reset(start);
+  }
+  // v_0 is 0 by definition of the features (backward differences), so the
+  // first frame's predicted velocity is not integrated: frame 0 sits at the start.
+  static constexpr float kZero[kVelocityFeatureSize] = {0.f, 0.f, 0.f, 0.f};
+  const RootPose root = root_.Push(frames_done_ == 0 ? kZero : row.velocity);
+
+  CanonicalPose pose;
+  pose.hips_position =
+      glm::dvec3(root.position.x, static_cast<double>(row.height), root.position.z);
+  const glm::dquat facing = glm::angleAxis(root.facing, glm::dvec3(0.0, 1.0, 0.0));
+  std::array<glm::dquat, kCanonicalJointCount> chain;
+  for (int c = 0; c < kCanonicalJointCount; ++c) {
+    const float* q = row.rotations + 4 * c;
+    const glm::dquat local = glm::normalize(glm::dquat(q[0], q[1], q[2], q[3]));
+    const int parent = kCanonicalParents[c];
+    chain[c] = parent < 0 ? local : chain[parent] * local;
+    pose.world_delta[c] = glm::normalize(facing * chain[c]);
+  }
+  const std::vector<std::optional<glm::dquat>>* others = nullptr;
+  if (same_name_.any()) {
+    same_name_.Deltas(pending.source_world, &other_deltas_);
+    others = &other_deltas_;
+  }
+  writer_->Write(pose, others, 0, &output_);
+  pending_.reset();
+  ++frames_done_;
+}
+
+absl::StatusOr<const Motion*> RetargetStream::Push(const Motion& source, int frame) {
+  RETURN_IF_ERROR(Prepare(source, frame));
+  RetargetStream* self = this;
+  const absl::Status status = StepStreams(*model_, absl::MakeConstSpan(&self, 1));
+  if (!status.ok()) {
+    pending_.reset();
+    return status;
+  }
+  return &output_;
+}
+
+absl::Status StepStreams(const RetargetModel& model, absl::Span<RetargetStream* const> streams) {
+  if (streams.empty()) return absl::OkStatus();
+  std::unordered_set<const RetargetStream*> seen;
+  for (size_t i = 0; i < streams.size(); ++i) {
+    const RetargetStream* stream = streams[i];
+    if (stream == nullptr) {
+      return absl::InvalidArgumentError(absl::StrFormat("StepStreams: stream %d is null", i));
+    }
+    if (!seen.insert(stream).second) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("StepStreams: stream %d appears more than once", i));
+    }
+    if (!stream->pending_.has_value()) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("StepStreams: stream %d has no prepared input (call Prepare)", i));
+    }
+    if (&stream->model() != &model) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("StepStreams: stream %d uses another model version", i));
+    }
+  }
+  const int64_t batch = static_cast<int64_t>(streams.size());
+  torch::Tensor rotations, velocity, height;
+  RecurrentState next;
+  try {
+    torch::NoGradGuard no_grad;
+    torch::Tensor x = torch::empty({batch, kFrameFeatureSize}, torch::kFloat32);
+    float* x_data = x.data_ptr<float>();
+    std::vector<torch::Tensor> s;
+    std::vector<RecurrentState> states;
+    s.reserve(streams.size());
+    states.reserve(streams.size());
+    for (int64_t i = 0; i < batch; ++i) {
+      const RetargetStream& stream = *streams[i];
+      std::memcpy(x_data + i * kFrameFeatureSize, stream.pending_->x.data(),
+                  sizeof(float) * kFrameFeatureSize);
+      s.push_back(stream.s_target_);
+      states.push_back(stream.state_);
+    }
+    const torch::Tensor s_target = batch == 1 ? s.front() : torch::cat(s, 0);
+    const RecurrentState state = batch == 1 ? states.front() : StackStates(states);
+    StepResult result = model.Step(x.to(model.device()), s_target, state);
+    rotations = result.rotations.to(torch::kCPU, torch::kFloat32).contiguous();
+    velocity = result.velocity.to(torch::kCPU, torch::kFloat32).contiguous();
+    height = result.height.to(torch::kCPU, torch::kFloat32).contiguous();
+    next = std::move(result.state);
+  } catch (const c10::Error& e) {
+    return absl::InternalError(std::string("StepStreams: network step failed: ") +
+                               e.what_without_backtrace());
+  }
+  const float* rot = rotations.data_ptr<float>();
+  const float* vel = velocity.data_ptr<float>();
+  const float* hgt = height.data_ptr<float>();
+  for (int64_t i = 0; i < batch; ++i) {
+    RetargetStream& stream = *streams[i];
+    stream.state_ = batch == 1 ? next : SliceState(next, i);
+    stream.Finish(RetargetStream::StepRow{rot + i * kCanonicalJointCount * 4,
+                                          vel + i * kVelocityFeatureSize, hgt[i]});
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Motion> RetargetClipWithModel(std::shared_ptr<const RetargetModel> model,
+                                             const Animation& source, const JointMap& source_map,
+                                             const Skeleton& target, const JointMap& target_map) {
+  RETURN_IF_ERROR(source.motion.Validate(source.skeleton));
+  RetargetStreamOptions options;
+  options.fps = source.motion.fps;
+  ASSIGN_OR_RETURN(std::unique_ptr<RetargetStream> stream,
+                   RetargetStream::Create(std::move(model), source.skeleton, source_map, target,
+                                          target_map, options));
+  const int frames = source.motion.frame_count();
+  Motion out = RestMotion(target, frames, source.motion.fps);
+  const size_t joints = static_cast<size_t>(target.size());
+  for (int f = 0; f < frames; ++f) {
+    ASSIGN_OR_RETURN(const Motion* frame, stream->Push(source.motion, f));
+    std::copy(frame->rotations.begin(), frame->rotations.begin() + joints,
+              out.rotations.begin() + f * joints);
+    std::copy(frame->translations.begin(), frame->translations.begin() + joints,
+              out.translations.begin() + f * joints);
+  }
+  return out;
+}
+
+}  // namespace retarget

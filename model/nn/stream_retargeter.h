@@ -1,0 +1,150 @@
+// The one streaming retargeter behind every way in (architecture.md): a file
+// (`retarget apply --model`), a whole clip over RPC and a live stream all drive
+// RetargetStream frame by frame, so their outputs agree by construction.
+//
+// Per frame:
+//   source frame (root translation + local rotations of the source skeleton)
+//     -> canonical world transforms (joint map) -> x_t (FeatureExtractor)
+//     -> network Step (StepStreams: many streams in one batch)
+//     -> q (22 rest-aligned local rotations), v_hat, height
+//     -> CanonicalPose: world_delta_c = R_y(theta_t) * q_root * ... * q_c along
+//        the canonical chain; hips = (integrated root x, height, integrated
+//        root z), theta_t and the root integrated from v_hat (RootIntegrator)
+//     -> TargetPoseWriter: the target's full hierarchy (non-canonical joints
+//        copied by name from the source where it has them, else at rest).
+//
+// Threading: a RetargetStream is not thread-safe; one owner (the server's
+// session, or the batcher while a step is in flight) uses it at a time. The
+// model is shared and immutable.
+#pragma once
+
+#include <array>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include <torch/types.h>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "model/core/animation.h"
+#include "model/core/canonical_pose.h"
+#include "model/core/copy_retarget.h"
+#include "model/core/features.h"
+#include "model/core/joint_map.h"
+#include "model/core/motion.h"
+#include "model/core/skeleton.h"
+#include "model/nn/retarget_model.h"
+
+namespace retarget {
+
+struct RetargetStreamOptions {
+  // Frame rate of the source (and of the output).
+  double fps = 30.0;
+  // Causal facing filter of the source features; must match training.
+  double facing_time_constant_s = FeatureOptions().facing_time_constant_s;
+};
+
+class RetargetStream {
+ public:
+  // Maps must fit their skeletons (MapToCanonical). The skeletons are copied.
+  // InvalidArgument for a bad map, fps <= 0, or skeletons without hips above
+  // the feet (the root placement uses copy's hip-height ratio).
+  static absl::StatusOr<std::unique_ptr<RetargetStream>> Create(
+      std::shared_ptr<const RetargetModel> model, const Skeleton& source,
+      const JointMap& source_map, const Skeleton& target, const JointMap& target_map,
+      const RetargetStreamOptions& options = RetargetStreamOptions());
+
+  RetargetStream(const RetargetStream&) = delete;
+  RetargetStream& operator=(const RetargetStream&) = delete;
+
+  // Computes the features of frame `frame` of `source` (a motion on the source
+  // skeleton; a live stream passes a one-frame motion and 0) and holds them as
+  // the pending input of the next step. InvalidArgument for a motion that does
+  // not fit the source skeleton, a frame out of range or non-finite values
+  // (the stream is unchanged then); FailedPrecondition when an input is
+  // already pending.
+  absl::Status Prepare(const Motion& source, int frame);
+  bool has_pending() const { return pending_.has_value(); }
+
+  // Prepare + a batch-of-one StepStreams: the next output frame.
+  absl::StatusOr<const Motion*> Push(const Motion& source, int frame);
+
+  // The last output frame: a one-frame motion on the target skeleton (all its
+  // joints) at the stream's fps. Rest pose before the first step.
+  const Motion& output() const { return output_; }
+  // Frames stepped since creation or Reset().
+  int frames_done() const { return frames_done_; }
+
+  // Starts the motion afresh: features, recurrent state and root placement
+  // (the next frame is a first frame again; any pending input is dropped).
+  void Reset();
+
+  const RetargetModel& model() const { return *model_; }
+  const std::shared_ptr<const RetargetModel>& shared_model() const { return model_; }
+  const Skeleton& target() const { return target_; }
+  const Skeleton& source() const { return source_; }
+
+ private:
+  friend absl::Status StepStreams(const RetargetModel& model,
+                                  absl::Span<RetargetStream* const> streams);
+
+  struct Pending {
+    std::array<float, kFrameFeatureSize> x;
+    double facing = 0.0;
+    glm::dvec3 root{0.0};
+    std::vector<Transform> source_world;  // full hierarchy, for same-name joints
+  };
+  // One row of the step outputs, on the CPU: q (22 x 4, w x y z), v_hat (4), height.
+  struct StepRow {
+    const float* rotations;
+    const float* velocity;
+    float height;
+  };
+
+  RetargetStream(std::shared_ptr<const RetargetModel> model, const Skeleton& source,
+                 const JointMap& source_map, const Skeleton& target, const JointMap& target_map,
+                 const RetargetStreamOptions& options, const RootScale& scale);
+  // Turns the step's row for this stream into output_ and consumes pending_.
+  void Finish(const StepRow& row);
+
+  std::shared_ptr<const RetargetModel> model_;
+  Skeleton source_;
+  JointMap source_map_;
+  Skeleton target_;
+  JointMap target_map_;
+  RetargetStreamOptions options_;
+  RootScale scale_;
+  FeatureExtractor features_;
+  SameNameJoints same_name_;
+  std::optional<TargetPoseWriter> writer_;  // points at target_
+  torch::Tensor s_target_;                  // (1, 66) on the model's device
+  RecurrentState state_;                    // batch of one, on the model's device
+  RootIntegrator root_;
+  std::optional<Pending> pending_;
+  Motion output_;
+  int frames_done_ = 0;
+  // Scratch.
+  std::vector<Transform> world_scratch_;
+  std::vector<std::optional<glm::dquat>> other_deltas_;
+};
+
+// Steps every stream in `streams` (each with a pending input from Prepare, each
+// on `model`, each possibly at a different frame of its own motion) through
+// ONE batched network step under torch::NoGradGuard, then splits outputs and
+// recurrent states back and writes each stream's output(). The results equal
+// stepping each stream alone (up to float rounding of batched kernels).
+// InvalidArgument when a stream is null, appears twice, has no pending input
+// or uses another model (nothing is changed then); Internal if the network
+// throws. An empty list is OK. This is what the server's batcher calls.
+absl::Status StepStreams(const RetargetModel& model, absl::Span<RetargetStream* const> streams);
+
+// A whole clip: one RetargetStream stepped frame by frame (exactly the stream
+// path), so clip output == stream output bit for bit. The result has the
+// target's full hierarchy and the source's frame count and fps.
+absl::StatusOr<Motion> RetargetClipWithModel(std::shared_ptr<const RetargetModel> model,
+                                             const Animation& source, const JointMap& source_map,
+                                             const Skeleton& target, const JointMap& target_map);
+
+}  // namespace retarget

@@ -1,0 +1,101 @@
+#include "model/nn/retarget_model.h"
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "model/nn/checkpoint_io.h"
+#include "tests/model/nn/stream_test_util.h"
+#include "tests/test_data.h"
+
+namespace retarget {
+namespace {
+
+namespace fs = std::filesystem;
+
+class RetargetModelTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    torch::set_num_threads(1);
+    models_dir_ = testing::MakeTempDir();
+    absl::StatusOr<std::string> dir = testing::SaveTinyModel(models_dir_, "tiny");
+    ASSERT_TRUE(dir.ok()) << dir.status();
+    version_dir_ = *dir;
+  }
+  void TearDown() override { fs::remove_all(models_dir_); }
+
+  std::string models_dir_;
+  std::string version_dir_;
+};
+
+TEST_F(RetargetModelTest, LoadsNewestVersionOrAnExplicitOne) {
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> newest =
+      RetargetModel::Load(models_dir_ + "/tiny", torch::kCPU);
+  ASSERT_TRUE(newest.ok()) << newest.status();
+  EXPECT_EQ((*newest)->dir(), version_dir_);
+  EXPECT_EQ((*newest)->manifest().version, 1);
+  EXPECT_EQ((*newest)->manifest().variant, "nkn");
+  EXPECT_EQ((*newest)->config().hidden_size, 16);
+  EXPECT_TRUE((*newest)->device().is_cpu());
+
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> explicit_version =
+      RetargetModel::Load(version_dir_, torch::kCPU);
+  ASSERT_TRUE(explicit_version.ok()) << explicit_version.status();
+  EXPECT_EQ((*explicit_version)->dir(), version_dir_);
+}
+
+TEST_F(RetargetModelTest, StepOfBatchOneIsDeterministic) {
+  auto model = RetargetModel::Load(version_dir_, torch::kCPU);
+  ASSERT_TRUE(model.ok()) << model.status();
+  const torch::Tensor x = torch::randn({1, 70});
+  const torch::Tensor s = torch::randn({1, 66}) * 10 + 20;
+  const StepResult a = (*model)->Step(x, s, (*model)->InitialState(1));
+  const StepResult b = (*model)->Step(x, s, (*model)->InitialState(1));
+  EXPECT_TRUE(torch::equal(a.rotations, b.rotations));
+  EXPECT_FALSE(a.rotations.requires_grad());
+  EXPECT_EQ(a.rotations.sizes(), (std::vector<int64_t>{1, 22, 4}));
+}
+
+TEST_F(RetargetModelTest, MissingCheckpointGivesTheLoadersError) {
+  const std::string missing = models_dir_ + "/nope";
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
+      RetargetModel::Load(missing, torch::kCPU);
+  ASSERT_FALSE(model.ok());
+  EXPECT_EQ(model.status().code(), absl::StatusCode::kNotFound) << model.status();
+  EXPECT_EQ(model.status(), LoadNetworkCheckpoint(missing).status());
+}
+
+TEST_F(RetargetModelTest, CorruptWeightsGiveTheLoadersError) {
+  const std::string weights = version_dir_ + "/weights.pt";
+  ASSERT_TRUE(fs::is_regular_file(weights));
+  {
+    std::fstream file(weights, std::ios::in | std::ios::out | std::ios::binary);
+    file.seekp(100);
+    file.put('\x5a');
+    file.put('\xa5');
+  }
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
+      RetargetModel::Load(version_dir_, torch::kCPU);
+  ASSERT_FALSE(model.ok());
+  EXPECT_EQ(model.status().code(), absl::StatusCode::kDataLoss) << model.status();
+  EXPECT_EQ(model.status(), LoadNetworkCheckpoint(version_dir_).status());
+}
+
+TEST_F(RetargetModelTest, MalformedManifestGivesTheLoadersError) {
+  {
+    std::ofstream file(version_dir_ + "/manifest.json", std::ios::trunc);
+    file << "{ not json";
+  }
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
+      RetargetModel::Load(version_dir_, torch::kCPU);
+  ASSERT_FALSE(model.ok());
+  EXPECT_EQ(model.status().code(), absl::StatusCode::kInvalidArgument) << model.status();
+  EXPECT_EQ(model.status(), LoadNetworkCheckpoint(version_dir_).status());
+}
+
+}  // namespace
+}  // namespace retarget

@@ -1,0 +1,281 @@
+#include "model/nn/stream_retargeter.h"
+
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "model/core/motion_io.h"
+#include "model/core/procedural.h"
+#include "tests/model/nn/stream_test_util.h"
+#include "tests/test_data.h"
+
+namespace retarget {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+class StreamTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    torch::set_num_threads(1);
+    models_dir_ = testing::MakeTempDir();
+    absl::StatusOr<std::string> dir = testing::SaveTinyModel(models_dir_, "tiny");
+    ASSERT_TRUE(dir.ok()) << dir.status();
+    absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
+        RetargetModel::Load(models_dir_ + "/tiny", torch::kCPU);
+    ASSERT_TRUE(model.ok()) << model.status();
+    model_ = *model;
+  }
+  void TearDown() override { fs::remove_all(models_dir_); }
+
+  std::unique_ptr<RetargetStream> MakeStream(const Animation& source, const Skeleton& target) {
+    RetargetStreamOptions options;
+    options.fps = source.motion.fps;
+    absl::StatusOr<std::unique_ptr<RetargetStream>> stream =
+        RetargetStream::Create(model_, source.skeleton, testing::MapOrDie(source.skeleton), target,
+                               testing::MapOrDie(target), options);
+    EXPECT_TRUE(stream.ok()) << stream.status();
+    return stream.ok() ? *std::move(stream) : nullptr;
+  }
+
+  // Steps a fresh stream over frames [0, frames) alone; returns the outputs.
+  std::vector<Motion> RunAlone(const Animation& source, const Skeleton& target, int frames) {
+    std::unique_ptr<RetargetStream> stream = MakeStream(source, target);
+    std::vector<Motion> out;
+    for (int f = 0; f < frames; ++f) {
+      absl::StatusOr<const Motion*> frame = stream->Push(source.motion, f);
+      EXPECT_TRUE(frame.ok()) << frame.status();
+      if (!frame.ok()) break;
+      out.push_back(**frame);
+    }
+    return out;
+  }
+
+  std::string models_dir_;
+  std::shared_ptr<const RetargetModel> model_;
+};
+
+// Largest difference of rotations (quaternion components) and translations
+// (relative to max(1, |value|)) between two motions of the same shape.
+double MaxDifference(const Motion& a, const Motion& b) {
+  EXPECT_EQ(a.rotations.size(), b.rotations.size());
+  double worst = 0.0;
+  for (size_t i = 0; i < std::min(a.rotations.size(), b.rotations.size()); ++i) {
+    for (int k = 0; k < 4; ++k) {
+      worst = std::max(worst, std::abs(a.rotations[i][k] - b.rotations[i][k]));
+    }
+    for (int k = 0; k < 3; ++k) {
+      const double scale = std::max(1.0, std::abs(a.translations[i][k]));
+      worst = std::max(worst, std::abs(a.translations[i][k] - b.translations[i][k]) / scale);
+    }
+  }
+  return worst;
+}
+
+TEST_F(StreamTest, ClipEqualsSteppingAStreamByHandBitForBit) {
+  const Animation source = testing::ProceduralClip("average", "walk", 30);
+  const Animation target = testing::ProceduralClip("tall", "walk", 1);
+  absl::StatusOr<Motion> clip =
+      RetargetClipWithModel(model_, source, testing::MapOrDie(source.skeleton), target.skeleton,
+                            testing::MapOrDie(target.skeleton));
+  ASSERT_TRUE(clip.ok()) << clip.status();
+
+  std::unique_ptr<RetargetStream> stream = MakeStream(source, target.skeleton);
+  ASSERT_NE(stream, nullptr);
+  const int joints = target.skeleton.size();
+  for (int f = 0; f < source.motion.frame_count(); ++f) {
+    // A live stream sees one frame at a time.
+    Motion one = RestMotion(source.skeleton, 1, source.motion.fps);
+    for (int j = 0; j < source.skeleton.size(); ++j) {
+      one.rotation(0, j) = source.motion.rotation(f, j);
+      one.translation(0, j) = source.motion.translation(f, j);
+    }
+    ASSERT_TRUE(stream->Prepare(one, 0).ok());
+    RetargetStream* batch[] = {stream.get()};
+    ASSERT_TRUE(StepStreams(*model_, batch).ok());
+    for (int j = 0; j < joints; ++j) {
+      ASSERT_EQ(stream->output().rotation(0, j), clip->rotation(f, j)) << "frame " << f;
+      ASSERT_EQ(stream->output().translation(0, j), clip->translation(f, j)) << "frame " << f;
+    }
+  }
+  EXPECT_EQ(stream->frames_done(), source.motion.frame_count());
+}
+
+TEST_F(StreamTest, StreamsStartedAtDifferentFramesSteppedTogetherEqualEachAlone) {
+  const Animation sources[3] = {testing::ProceduralClip("average", "walk", 24),
+                                testing::ProceduralClip("child", "turn", 24),
+                                testing::ProceduralClip("tall", "jump", 24)};
+  const Skeleton targets[3] = {testing::ProceduralClip("tall", "walk", 1).skeleton,
+                               testing::ProceduralClip("short_legs", "walk", 1).skeleton,
+                               testing::ProceduralClip("average", "walk", 1).skeleton};
+  const int starts[3] = {0, 5, 11};
+  const int frames = 24;
+  std::vector<std::unique_ptr<RetargetStream>> streams;
+  std::vector<Motion> batched[3];
+  for (int i = 0; i < 3; ++i) streams.push_back(MakeStream(sources[i], targets[i]));
+  for (int tick = 0; tick < starts[2] + frames; ++tick) {
+    std::vector<RetargetStream*> active;
+    for (int i = 0; i < 3; ++i) {
+      const int f = tick - starts[i];
+      if (f < 0 || f >= frames) continue;
+      ASSERT_TRUE(streams[i]->Prepare(sources[i].motion, f).ok());
+      active.push_back(streams[i].get());
+    }
+    ASSERT_TRUE(StepStreams(*model_, active).ok());
+    for (int i = 0; i < 3; ++i) {
+      const int f = tick - starts[i];
+      if (f >= 0 && f < frames) batched[i].push_back(streams[i]->output());
+    }
+  }
+  for (int i = 0; i < 3; ++i) {
+    const std::vector<Motion> alone = RunAlone(sources[i], targets[i], frames);
+    ASSERT_EQ(alone.size(), batched[i].size());
+    for (int f = 0; f < frames; ++f) {
+      EXPECT_LT(MaxDifference(alone[f], batched[i][f]), 1e-5) << "stream " << i << " frame " << f;
+    }
+  }
+}
+
+TEST_F(StreamTest, ResetRestartsIdentically) {
+  const Animation source = testing::ProceduralClip("average", "turn", 20);
+  const Skeleton target = testing::ProceduralClip("child", "walk", 1).skeleton;
+  std::unique_ptr<RetargetStream> stream = MakeStream(source, target);
+  std::vector<Motion> first, second;
+  for (int f = 0; f < 20; ++f) {
+    auto frame = stream->Push(source.motion, f);
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    first.push_back(**frame);
+  }
+  stream->Reset();
+  EXPECT_EQ(stream->frames_done(), 0);
+  for (int f = 0; f < 20; ++f) {
+    auto frame = stream->Push(source.motion, f);
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    second.push_back(**frame);
+  }
+  for (int f = 0; f < 20; ++f) {
+    EXPECT_EQ(first[f].rotations, second[f].rotations) << f;
+    EXPECT_EQ(first[f].translations, second[f].translations) << f;
+  }
+}
+
+TEST_F(StreamTest, OutputHasTheTargetsFullHierarchyFramesAndFps) {
+  const Animation source = testing::ProceduralClip("average", "walk", 17, 24.0);
+  Skeleton target = testing::ProceduralClip("long_arms", "walk", 1).skeleton;
+  // A non-canonical joint the source lacks keeps its rest rotation.
+  Joint extra;
+  extra.name = "Prop";
+  extra.parent = kRightHand;
+  extra.rest.translation = glm::dvec3(0.0, -5.0, 0.0);
+  extra.rest.rotation = glm::normalize(glm::dquat(0.9, 0.1, 0.3, 0.0));
+  target.joints.push_back(extra);
+  ASSERT_TRUE(target.Validate().ok());
+  const int prop = target.size() - 1;
+
+  absl::StatusOr<Motion> clip = RetargetClipWithModel(
+      model_, source, testing::MapOrDie(source.skeleton), target, testing::MapOrDie(target));
+  ASSERT_TRUE(clip.ok()) << clip.status();
+  EXPECT_EQ(clip->joint_count, target.size());
+  EXPECT_EQ(clip->frame_count(), 17);
+  EXPECT_EQ(clip->fps, 24.0);
+  EXPECT_TRUE(clip->Validate(target).ok());
+  bool moved = false;
+  for (int f = 0; f < clip->frame_count(); ++f) {
+    for (int j = 0; j < target.size(); ++j) {
+      const glm::dquat& q = clip->rotation(f, j);
+      ASSERT_TRUE(std::isfinite(q.w) && std::isfinite(q.x) && std::isfinite(q.y) &&
+                  std::isfinite(q.z));
+      EXPECT_NEAR(glm::length(q), 1.0, 1e-9);
+      if (j != kHips && std::abs(glm::dot(q, target.joints[j].rest.rotation)) < 0.999) {
+        moved = true;
+      }
+    }
+    EXPECT_EQ(clip->rotation(f, prop), target.joints[prop].rest.rotation);
+    EXPECT_EQ(clip->translation(f, prop), target.joints[prop].rest.translation);
+  }
+  EXPECT_TRUE(moved) << "the random network should move some joints";
+}
+
+TEST_F(StreamTest, StepStreamsRejectsStreamsWithoutInputOrTwice) {
+  const Animation source = testing::ProceduralClip("average", "walk", 3);
+  std::unique_ptr<RetargetStream> a = MakeStream(source, source.skeleton);
+  std::unique_ptr<RetargetStream> b = MakeStream(source, source.skeleton);
+  ASSERT_TRUE(a->Prepare(source.motion, 0).ok());
+  RetargetStream* both[] = {a.get(), b.get()};
+  absl::Status status = StepStreams(*model_, both);
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(status.message(), HasSubstr("stream 1 has no prepared input"));
+  RetargetStream* twice[] = {a.get(), a.get()};
+  EXPECT_EQ(StepStreams(*model_, twice).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(a->Prepare(source.motion, 1).code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(b->Prepare(source.motion, 3).code(), absl::StatusCode::kInvalidArgument);
+  RetargetStream* one[] = {a.get()};
+  EXPECT_TRUE(StepStreams(*model_, one).ok());
+  EXPECT_EQ(a->frames_done(), 1);
+  EXPECT_TRUE(StepStreams(*model_, {}).ok());
+}
+
+struct RunResult {
+  int exit_code = -1;
+  std::string output;
+};
+
+RunResult Retarget(const std::vector<std::string>& args) {
+  std::string command = "'" + testing::BinDir() + "/retarget'";
+  for (const std::string& arg : args) command += " '" + arg + "'";
+  command += " 2>&1";
+  RunResult result;
+  FILE* pipe = popen(command.c_str(), "r");
+  if (pipe == nullptr) return result;
+  char buffer[4096];
+  size_t n;
+  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) result.output.append(buffer, n);
+  const int status = pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return result;
+}
+
+TEST_F(StreamTest, RetargetApplyWithModelWritesAReadableBvh) {
+  ASSERT_TRUE(fs::exists(testing::BinDir() + "/retarget"));
+  const std::string data = testing::MakeTempDir();
+  const RunResult generate = Retarget({"generate", "--out", data, "--frames", "15"});
+  ASSERT_EQ(generate.exit_code, 0) << generate.output;
+  const std::string source = data + "/average/walk.bvh";
+  const std::string target = data + "/tall/squat.bvh";
+  const std::string out = data + "/out/walk_model.bvh";
+  const RunResult apply = Retarget({"apply", "--model", models_dir_ + "/tiny", "--source", source,
+                                    "--target", target, "--out", out, "--device", "cpu"});
+  ASSERT_EQ(apply.exit_code, 0) << apply.output;
+  EXPECT_THAT(apply.output, HasSubstr("wrote " + out + ": 15 frames at 30 fps"));
+  absl::StatusOr<Animation> written = ReadMotionFile(out);
+  ASSERT_TRUE(written.ok()) << written.status();
+  absl::StatusOr<Animation> reference = ReadMotionFile(target);
+  ASSERT_TRUE(reference.ok()) << reference.status();
+  EXPECT_EQ(written->skeleton.size(), reference->skeleton.size());
+  EXPECT_EQ(written->motion.frame_count(), 15);
+
+  const RunResult missing = Retarget({"apply", "--model", models_dir_ + "/nope", "--source", source,
+                                      "--target", target, "--out", out});
+  EXPECT_NE(missing.exit_code, 0);
+  EXPECT_THAT(missing.output, HasSubstr("nope"));
+  const RunResult conflict =
+      Retarget({"apply", "--model", models_dir_ + "/tiny", "--method", "copy", "--source", source,
+                "--target", target, "--out", out});
+  EXPECT_NE(conflict.exit_code, 0);
+  EXPECT_THAT(conflict.output, HasSubstr("--model needs --method model"));
+  fs::remove_all(data);
+}
+
+}  // namespace
+}  // namespace retarget

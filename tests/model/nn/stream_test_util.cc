@@ -1,0 +1,69 @@
+#include "tests/model/nn/stream_test_util.h"
+
+#include <cstdlib>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "model/core/features.h"
+#include "model/core/normalization.h"
+#include "model/core/procedural.h"
+#include "model/core/status_macros.h"
+#include "model/nn/checkpoint_io.h"
+#include "model/nn/network_config.h"
+#include "model/nn/nkn_network.h"
+
+namespace retarget::testing {
+
+Animation ProceduralClip(const std::string& preset, const std::string& kind, int frames,
+                         double fps) {
+  Animation clip;
+  absl::StatusOr<HumanoidProportions> proportions = HumanoidPreset(preset);
+  if (!proportions.ok()) std::abort();
+  clip.skeleton = MakeHumanoid(*proportions);
+  absl::StatusOr<Motion> motion = MakeProceduralMotion(clip.skeleton, kind, frames, fps);
+  if (!motion.ok()) std::abort();
+  clip.motion = *std::move(motion);
+  clip.source = preset + "/" + kind;
+  return clip;
+}
+
+JointMap MapOrDie(const Skeleton& skeleton) {
+  absl::StatusOr<JointMap> map = MapToCanonical(skeleton);
+  if (!map.ok()) std::abort();
+  return *std::move(map);
+}
+
+absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const std::string& name,
+                                          unsigned seed) {
+  std::vector<ClipFeatures> clips;
+  for (const char* preset : {"average", "tall", "child"}) {
+    for (const char* kind : {"walk", "turn", "jump"}) {
+      const Animation clip = ProceduralClip(preset, kind, 40);
+      const JointMap map = MapOrDie(clip.skeleton);
+      ASSIGN_OR_RETURN(
+          ClipFeatures features,
+          ExtractClipFeatures(CanonicalWorldTransforms(clip.skeleton, map, clip.motion),
+                              CanonicalRestTransforms(clip.skeleton, map), FeatureOptions{30.0}));
+      clips.push_back(std::move(features));
+    }
+  }
+  ASSIGN_OR_RETURN(const Normalization normalization, ComputeNormalization(clips));
+  NetworkConfig config;
+  config.hidden_size = 16;
+  config.layers = 2;
+  torch::manual_seed(seed);
+  NknNetwork network(config, normalization);
+  {
+    // Heads start near zero; perturb everything so the outputs move.
+    torch::NoGradGuard no_grad;
+    for (auto& p : network.parameters()) p.add_(torch::randn_like(p) * 0.3);
+  }
+  network.eval();
+  Manifest manifest;
+  manifest.training_step = 1;
+  manifest.data = {{"fps", 30}};
+  return SaveNetworkCheckpoint(models_dir, name, 1, network, manifest);
+}
+
+}  // namespace retarget::testing
