@@ -7,6 +7,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <torch/torch.h>
+#include <nlohmann/json.hpp>
 
 #include "model/nn/checkpoint_io.h"
 #include "tests/model/nn/stream_test_util.h"
@@ -95,6 +96,24 @@ TEST_F(RetargetModelTest, MalformedManifestGivesTheLoadersError) {
   ASSERT_FALSE(model.ok());
   EXPECT_EQ(model.status().code(), absl::StatusCode::kInvalidArgument) << model.status();
   EXPECT_EQ(model.status(), LoadNetworkCheckpoint(version_dir_).status());
+}
+
+TEST_F(RetargetModelTest, NetworkConfigThatDoesNotFitTheWeightsIsFailedPrecondition) {
+  const std::string manifest_path = version_dir_ + "/manifest.json";
+  nlohmann::json manifest;
+  {
+    std::ifstream in(manifest_path);
+    in >> manifest;
+  }
+  manifest["network_config"]["hidden_size"] = 32;
+  {
+    std::ofstream out(manifest_path, std::ios::trunc);
+    out << manifest.dump(2);
+  }
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
+      RetargetModel::Load(version_dir_, torch::kCPU);
+  ASSERT_FALSE(model.ok());
+  EXPECT_EQ(model.status().code(), absl::StatusCode::kFailedPrecondition) << model.status();
 }
 
 }  // namespace
