@@ -2,6 +2,7 @@
 
 #include "absl/strings/str_format.h"
 #include "model/core/forward_kinematics.h"
+#include "model/core/status_macros.h"
 
 namespace retarget {
 
@@ -10,15 +11,9 @@ absl::StatusOr<TargetPoseWriter> TargetPoseWriter::Create(const Skeleton& target
   TargetPoseWriter writer;
   writer.target_ = &target;
   writer.driver_.assign(target.size(), -1);
+  RETURN_IF_ERROR(ValidateJointMap(target, map, "target"));
   for (int c = 0; c < kCanonicalJointCount; ++c) {
-    const CanonicalBinding& binding = map.bindings[c];
-    if (binding.joint < 0 || binding.joint >= target.size()) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "target joint map binds %s to joint %d, but the target skeleton has %d joints; map the "
-          "skeleton with MapToCanonical first",
-          std::string(kCanonicalNames[c]), binding.joint, target.size()));
-    }
-    if (!binding.synthesized) writer.driver_[binding.joint] = c;
+    if (!map.bindings[c].synthesized) writer.driver_[map.bindings[c].joint] = c;
   }
   writer.rest_world_ = RestWorld(target);
   writer.hips_ = map.bindings[kHips].joint;

@@ -14,19 +14,6 @@
 namespace retarget {
 namespace {
 
-absl::Status CheckMap(const Skeleton& skeleton, const JointMap& map, const char* which) {
-  for (int c = 0; c < kCanonicalJointCount; ++c) {
-    const int joint = map.bindings[c].joint;
-    if (joint < 0 || joint >= skeleton.size()) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "%s joint map binds %s to joint %d, but the %s skeleton has %d joints; map the skeleton "
-          "with MapToCanonical first",
-          which, std::string(kCanonicalNames[c]), joint, which, skeleton.size()));
-    }
-  }
-  return absl::OkStatus();
-}
-
 // Lowest rest height of the feet and toes.
 double Ground(const std::array<Transform, kCanonicalJointCount>& rest) {
   double ground = rest[kLeftFoot].translation.y;
@@ -96,8 +83,8 @@ void SameNameJoints::Deltas(const std::vector<Transform>& source_world,
 absl::StatusOr<Motion> CopyRetarget(const Animation& source, const JointMap& source_map,
                                     const Skeleton& target, const JointMap& target_map) {
   RETURN_IF_ERROR(source.motion.Validate(source.skeleton));
-  RETURN_IF_ERROR(CheckMap(source.skeleton, source_map, "source"));
-  RETURN_IF_ERROR(CheckMap(target, target_map, "target"));
+  RETURN_IF_ERROR(ValidateJointMap(source.skeleton, source_map, "source"));
+  RETURN_IF_ERROR(ValidateJointMap(target, target_map, "target"));
 
   const auto src_rest = CanonicalRestTransforms(source.skeleton, source_map);
   const auto tgt_rest = CanonicalRestTransforms(target, target_map);

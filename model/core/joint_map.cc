@@ -536,4 +536,17 @@ std::array<Transform, kCanonicalJointCount> CanonicalRestTransforms(const Skelet
   return out;
 }
 
+absl::Status ValidateJointMap(const Skeleton& skeleton, const JointMap& map, const char* which) {
+  for (int c = 0; c < kCanonicalJointCount; ++c) {
+    const int joint = map.bindings[c].joint;
+    if (joint < 0 || joint >= skeleton.size()) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "%s joint map binds %s to joint %d, but the %s skeleton has %d joints; map the skeleton "
+          "with MapToCanonical first",
+          which, std::string(kCanonicalNames[c]), joint, which, skeleton.size()));
+    }
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace retarget

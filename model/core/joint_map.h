@@ -44,6 +44,11 @@ absl::StatusOr<JointMap> MapToCanonical(const Skeleton& skeleton);
 using UserJointMap = std::map<std::string, std::string>;
 absl::StatusOr<JointMap> MapToCanonical(const Skeleton& skeleton, const UserJointMap& user_map);
 
+// OK when every binding of `map` names a joint of `skeleton`; otherwise
+// InvalidArgument naming the canonical joint, with `which` ("source", "target")
+// labelling the skeleton.
+absl::Status ValidateJointMap(const Skeleton& skeleton, const JointMap& map, const char* which);
+
 // Reads a JSON object {"Hips": "mixamorig:Hips", ...}; errors name the file.
 absl::StatusOr<UserJointMap> ReadUserJointMap(const std::string& path);
 

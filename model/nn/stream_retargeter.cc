@@ -14,22 +14,6 @@
 #include "model/core/status_macros.h"
 
 namespace retarget {
-namespace {
-
-absl::Status CheckMap(const Skeleton& skeleton, const JointMap& map, const char* which) {
-  for (int c = 0; c < kCanonicalJointCount; ++c) {
-    const int joint = map.bindings[c].joint;
-    if (joint < 0 || joint >= skeleton.size()) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "%s joint map binds %s to joint %d, but the %s skeleton has %d joints; map the skeleton "
-          "with MapToCanonical first",
-          which, std::string(kCanonicalNames[c]), joint, which, skeleton.size()));
-    }
-  }
-  return absl::OkStatus();
-}
-
-}  // namespace
 
 absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
     std::shared_ptr<const RetargetModel> model, const Skeleton& source, const JointMap& source_map,
@@ -42,8 +26,8 @@ absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
   if (!(options.facing_time_constant_s >= 0.0)) {
     return absl::InvalidArgumentError("RetargetStream: facing_time_constant_s must be >= 0");
   }
-  RETURN_IF_ERROR(CheckMap(source, source_map, "source"));
-  RETURN_IF_ERROR(CheckMap(target, target_map, "target"));
+  RETURN_IF_ERROR(ValidateJointMap(source, source_map, "source"));
+  RETURN_IF_ERROR(ValidateJointMap(target, target_map, "target"));
   ASSIGN_OR_RETURN(const RootScale scale,
                    ComputeRootScale(CanonicalRestTransforms(source, source_map),
                                     CanonicalRestTransforms(target, target_map)));
