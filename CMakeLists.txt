@@ -29,6 +29,7 @@ find_package(TinyGLTF REQUIRED)
 
 add_subdirectory(model)
 add_subdirectory(proto)
+add_subdirectory(client)
 
 # The shared motion data (never part of the repository) is read where it lies;
 # its archives are unpacked into build/data when present. Tests that need it

@@ -1,0 +1,9 @@
+// `retarget-client`: talks to a retarget server (models, health, clip, stream).
+#include <string>
+#include <vector>
+
+#include "client/client_command.h"
+
+int main(int argc, char** argv) {
+  return retarget::RunClientMain(std::vector<std::string>(argv + 1, argv + argc));
+}

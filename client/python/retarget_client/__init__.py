@@ -1,0 +1,184 @@
+"""A small Python client of the retarget.v1.Retargeter service.
+
+For pipeline tools (Maya, Blender, Houdini). The wire messages come from
+retarget_pb2 / retarget_pb2_grpc, generated at build time from
+proto/retarget/v1/retarget.proto into build/python/retarget_client/ next to
+this file; put build/python on PYTHONPATH (needs python3-grpcio and
+python3-protobuf).
+
+Plain-data conventions (dicts and lists, no numpy):
+  skeleton = {"joints": [{"name": "Hips", "parent": -1,
+                          "rest_translation": [x, y, z],        # optional
+                          "rest_rotation": [w, x, y, z],        # optional
+                          "rest_scale": [x, y, z]}, ...]}       # optional
+             (parents precede children; units as the skeleton's, cm for Mixamo)
+  frame    = {"root_translation": [x, y, z],
+              "rotations": [[w, x, y, z], ...]}  # one local rotation per joint
+  answer   = {"index": i, "root_translation": [...], "rotations": [[w,x,y,z], ...],
+              "server_latency_us": n, "latency_ms": t}   # latency_ms: stream only
+
+Calls carry "authorization: Bearer <token>" metadata when a token is given.
+"""
+
+import time
+
+import grpc
+
+from . import retarget_pb2 as pb
+from . import retarget_pb2_grpc as pb_grpc
+
+__all__ = ["Client", "connect", "list_models", "retarget_clip", "stream", "pb", "pb_grpc",
+           "skeleton_to_proto", "frame_to_proto", "answer_to_dict"]
+
+
+class Client:
+    """A channel and stub; make one with connect()."""
+
+    def __init__(self, channel, token=None, address=""):
+        self.channel = channel
+        self.stub = pb_grpc.RetargeterStub(channel)
+        self.address = address
+        self.metadata = (("authorization", "Bearer " + token),) if token else ()
+
+    def close(self):
+        self.channel.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def connect(addr, token=None, tls_ca=None, timeout=5.0):
+    """Connects to addr ("host:port"); raises grpc.FutureTimeoutError when the
+    server cannot be reached within `timeout` seconds. tls_ca: a PEM file path
+    (or bytes) of the root certificate for TLS; plaintext when None."""
+    if tls_ca is None:
+        channel = grpc.insecure_channel(addr)
+    else:
+        pem = tls_ca
+        if isinstance(tls_ca, str):
+            with open(tls_ca, "rb") as f:
+                pem = f.read()
+        channel = grpc.secure_channel(addr, grpc.ssl_channel_credentials(root_certificates=pem))
+    if timeout:
+        grpc.channel_ready_future(channel).result(timeout=timeout)
+    return Client(channel, token=token, address=addr)
+
+
+def _vec3(message, values):
+    message.x, message.y, message.z = (float(v) for v in values)
+
+
+def _quat(message, values):
+    message.w, message.x, message.y, message.z = (float(v) for v in values)
+
+
+def skeleton_to_proto(skeleton):
+    """A skeleton dict (see the module doc) as a retarget.v1.Skeleton."""
+    out = pb.Skeleton()
+    for joint in skeleton["joints"]:
+        j = out.joints.add()
+        j.name = joint["name"]
+        j.parent = int(joint.get("parent", -1))
+        _vec3(j.rest_translation, joint.get("rest_translation", (0, 0, 0)))
+        _quat(j.rest_rotation, joint.get("rest_rotation", (1, 0, 0, 0)))
+        _vec3(j.rest_scale, joint.get("rest_scale", (1, 1, 1)))
+    return out
+
+
+def frame_to_proto(frame, index, capture_time_us=0):
+    out = pb.Frame(index=index, capture_time_us=capture_time_us)
+    _vec3(out.root_translation, frame.get("root_translation", (0, 0, 0)))
+    for q in frame["rotations"]:
+        _quat(out.rotations.add(), q)
+    return out
+
+
+def answer_to_dict(answer):
+    t = answer.root_translation
+    return {
+        "index": answer.input_index,
+        "root_translation": [t.x, t.y, t.z],
+        "rotations": [[q.w, q.x, q.y, q.z] for q in answer.rotations],
+        "server_latency_us": answer.server_latency_us,
+    }
+
+
+def _open_session(model, source, target, fps, version):
+    session = pb.OpenSession(model=model, version=version, fps=fps)
+    session.source.CopyFrom(skeleton_to_proto(source))
+    if target is not None:
+        session.target.CopyFrom(skeleton_to_proto(target))
+    return session
+
+
+def list_models(client, timeout=30.0):
+    """[{"name": ..., "versions": [{"version", "state", "source_skeleton",
+    "target_skeleton", "device", "training_step", "failure_reason"}]}]"""
+    response = client.stub.ListModels(pb.ListModelsRequest(), timeout=timeout,
+                                      metadata=client.metadata)
+    return [{
+        "name": m.name,
+        "versions": [{
+            "version": v.version,
+            "state": pb.ModelVersion.State.Name(v.state),
+            "source_skeleton": v.source_skeleton,
+            "target_skeleton": v.target_skeleton,
+            "device": v.device,
+            "training_step": v.training_step,
+            "failure_reason": v.failure_reason,
+        } for v in m.versions],
+    } for m in response.models]
+
+
+def retarget_clip(client, model, source, target, frames, fps=30.0, version=0, timeout=300.0):
+    """Retargets a whole clip in one RetargetClip call. Returns
+    {"model", "version", "device", "target_joints": [names], "frames": [answer dicts]}
+    with one answer per input frame, rotations in the target skeleton's order."""
+    request = pb.RetargetClipRequest(session=_open_session(model, source, target, fps, version))
+    for i, frame in enumerate(frames):
+        request.frames.append(frame_to_proto(frame, i))
+    response = client.stub.RetargetClip(request, timeout=timeout, metadata=client.metadata)
+    return {
+        "model": response.session.model,
+        "version": response.session.version,
+        "device": response.session.device,
+        "target_joints": [j.name for j in response.session.target.joints],
+        "frames": [answer_to_dict(f) for f in response.frames],
+    }
+
+
+def stream(client, model, source, target, frames, fps=30.0, version=0, pace=True,
+           timeout=None):
+    """Streams `frames` (any iterable of frame dicts, e.g. a live capture) and
+    yields one answer dict per frame, in order, as they arrive. With pace=True
+    frame i is sent no earlier than start + i / fps (like a capture at fps);
+    pass pace=False when the iterator itself blocks on a live source. Each
+    answer's "latency_ms" is the time from sending the frame to its answer
+    (from the capture_time_us the server echoes).
+    The first item yielded is {"opened": {"model", "version", "device",
+    "target_joints"}}."""
+    start = [None]
+
+    def requests():
+        yield pb.StreamRequest(open=_open_session(model, source, target, fps, version))
+        start[0] = time.monotonic()
+        for i, frame in enumerate(frames):
+            if pace:
+                delay = start[0] + i / fps - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            capture_us = int(time.monotonic() * 1e6)
+            yield pb.StreamRequest(frame=frame_to_proto(frame, i, capture_us))
+
+    for response in client.stub.Stream(requests(), timeout=timeout, metadata=client.metadata):
+        if response.HasField("opened"):
+            o = response.opened
+            yield {"opened": {"model": o.model, "version": o.version, "device": o.device,
+                              "target_joints": [j.name for j in o.target.joints]}}
+        else:
+            answer = answer_to_dict(response.frame)
+            answer["latency_ms"] = (time.monotonic() * 1e6 - response.frame.capture_time_us) / 1e3
+            yield answer

@@ -1,0 +1,413 @@
+#include "client/retarget_client.h"
+
+#include <algorithm>
+#include <chrono>
+#include <fstream>
+#include <future>
+#include <mutex>
+#include <sstream>
+#include <thread>
+
+#include <grpcpp/generic/generic_stub.h>
+
+#include "absl/strings/str_format.h"
+#include "absl/strings/strip.h"
+#include "client/pacing.h"
+#include "model/core/status_macros.h"
+#include "proto/convert/proto_convert.h"
+
+namespace retarget {
+namespace {
+
+std::chrono::system_clock::time_point DeadlineIn(double seconds) {
+  return std::chrono::system_clock::now() +
+         std::chrono::duration_cast<std::chrono::system_clock::duration>(
+             std::chrono::duration<double>(seconds));
+}
+
+const char* ChannelStateName(grpc_connectivity_state state) {
+  switch (state) {
+    case GRPC_CHANNEL_IDLE: return "IDLE";
+    case GRPC_CHANNEL_CONNECTING: return "CONNECTING";
+    case GRPC_CHANNEL_READY: return "READY";
+    case GRPC_CHANNEL_TRANSIENT_FAILURE: return "TRANSIENT_FAILURE";
+    case GRPC_CHANNEL_SHUTDOWN: return "SHUTDOWN";
+  }
+  return "?";
+}
+
+absl::StatusOr<std::string> ReadWholeFile(const std::string& path, const char* what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrFormat("cannot read %s file %s", what, path));
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  std::string text = std::string(absl::StripAsciiWhitespace(buffer.str()));
+  if (text.empty()) return absl::InvalidArgumentError(absl::StrFormat("%s file %s is empty", what, path));
+  return text;
+}
+
+// The protobuf encoding of grpc.health.v1.HealthCheckResponse is one varint
+// field (1: status); the request for the whole server (service "") is empty.
+std::string HealthStatusName(int status) {
+  switch (status) {
+    case 1: return "SERVING";
+    case 2: return "NOT_SERVING";
+    case 3: return "SERVICE_UNKNOWN";
+    default: return "UNKNOWN";
+  }
+}
+
+int ParseHealthResponse(const std::string& bytes) {
+  size_t i = 0;
+  int status = 0;
+  while (i < bytes.size()) {
+    const unsigned char key = static_cast<unsigned char>(bytes[i++]);
+    if ((key & 7) != 0) break;  // only varints are expected
+    uint64_t value = 0;
+    int shift = 0;
+    while (i < bytes.size()) {
+      const unsigned char b = static_cast<unsigned char>(bytes[i++]);
+      value |= static_cast<uint64_t>(b & 0x7f) << shift;
+      shift += 7;
+      if ((b & 0x80) == 0) break;
+    }
+    if ((key >> 3) == 1) status = static_cast<int>(value);
+  }
+  return status;
+}
+
+double MillisBetween(SteadyClock::time_point a, SteadyClock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+}  // namespace
+
+absl::StatusOr<std::string> ReadTokenFile(const std::string& path) {
+  auto token = ReadWholeFile(path, "token");
+  if (!token.ok()) return absl::InvalidArgumentError(token.status().message());
+  return token;
+}
+
+absl::StatusOr<std::string> ReadPemFile(const std::string& path) {
+  return ReadWholeFile(path, "TLS CA");
+}
+
+absl::StatusOr<std::unique_ptr<RetargetClient>> RetargetClient::Create(
+    const ClientOptions& options) {
+  if (options.address.empty()) return absl::InvalidArgumentError("no server address given");
+  std::shared_ptr<grpc::ChannelCredentials> credentials;
+  if (options.tls_ca_pem.empty()) {
+    credentials = grpc::InsecureChannelCredentials();
+  } else {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = options.tls_ca_pem;
+    credentials = grpc::SslCredentials(ssl);
+  }
+  grpc::ChannelArguments args;
+  args.SetInt("retarget.connection_id", options.connection_id);  // distinct = own connection
+  args.SetMaxReceiveMessageSize(256 << 20);  // whole clips
+  args.SetMaxSendMessageSize(256 << 20);
+  auto channel = grpc::CreateCustomChannel(options.address, credentials, args);
+  return std::unique_ptr<RetargetClient>(new RetargetClient(options, std::move(channel)));
+}
+
+RetargetClient::RetargetClient(const ClientOptions& options, std::shared_ptr<grpc::Channel> channel)
+    : options_(options), channel_(std::move(channel)), stub_(v1::Retargeter::NewStub(channel_)) {}
+
+absl::Status RetargetClient::Connect() {
+  // Fails at the first failed connection attempt (refused, TLS handshake) or
+  // at the deadline (no answer at all), whichever comes first.
+  const auto deadline = DeadlineIn(options_.connect_timeout_s);
+  grpc_connectivity_state state = channel_->GetState(/*try_to_connect=*/true);
+  while (state != GRPC_CHANNEL_READY && state != GRPC_CHANNEL_TRANSIENT_FAILURE &&
+         state != GRPC_CHANNEL_SHUTDOWN) {
+    if (!channel_->WaitForStateChange(state, deadline)) break;
+    state = channel_->GetState(/*try_to_connect=*/true);
+  }
+  if (state == GRPC_CHANNEL_READY) return absl::OkStatus();
+  return absl::UnavailableError(absl::StrFormat(
+      "cannot reach the retarget server at %s (waited up to %g s; channel %s%s)",
+      options_.address, options_.connect_timeout_s, ChannelStateName(state),
+      options_.tls_ca_pem.empty() ? ", plaintext" : ", TLS"));
+}
+
+void RetargetClient::Prepare(grpc::ClientContext* context, double timeout_s) const {
+  if (timeout_s > 0) context->set_deadline(DeadlineIn(timeout_s));
+  if (!options_.token.empty()) context->AddMetadata("authorization", "Bearer " + options_.token);
+}
+
+absl::Status RetargetClient::FromGrpc(const grpc::Status& status, const char* rpc) const {
+  if (status.ok()) return absl::OkStatus();
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
+                      absl::StrFormat("%s %s: %s", options_.address, rpc, status.error_message()));
+}
+
+absl::StatusOr<v1::ListModelsResponse> RetargetClient::Models() {
+  grpc::ClientContext context;
+  Prepare(&context, options_.rpc_timeout_s);
+  v1::ListModelsResponse response;
+  RETURN_IF_ERROR(FromGrpc(stub_->ListModels(&context, v1::ListModelsRequest(), &response),
+                           "ListModels"));
+  return response;
+}
+
+absl::StatusOr<HealthReport> RetargetClient::Health() {
+  HealthReport report;
+  grpc::GenericStub generic(channel_);
+  grpc::ClientContext context;
+  Prepare(&context, options_.rpc_timeout_s);
+  grpc::ByteBuffer request;  // empty HealthCheckRequest: service ""
+  grpc::ByteBuffer response;
+  std::promise<grpc::Status> done;
+  generic.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request,
+                    &response, [&done](grpc::Status status) { done.set_value(status); });
+  const grpc::Status status = done.get_future().get();
+  if (status.ok()) {
+    grpc::Slice slice;
+    std::string bytes;
+    if (response.DumpToSingleSlice(&slice).ok()) {
+      bytes.assign(reinterpret_cast<const char*>(slice.begin()), slice.size());
+    }
+    const int code = ParseHealthResponse(bytes);
+    report.status = HealthStatusName(code);
+    report.serving = code == 1;
+    report.checked_with = "grpc.health.v1";
+  } else if (status.error_code() != grpc::StatusCode::UNIMPLEMENTED) {
+    return FromGrpc(status, "grpc.health.v1.Health/Check");
+  }
+  auto models = Models();
+  if (report.checked_with.empty()) {
+    if (!models.ok()) return models.status();
+    report.checked_with = "ListModels";
+    report.status = "SERVING";
+    report.serving = true;
+  }
+  if (models.ok()) {
+    report.models = models->models_size();
+    report.ready_versions = 0;
+    for (const v1::ModelInfo& model : models->models()) {
+      for (const v1::ModelVersion& version : model.versions()) {
+        if (version.state() == v1::ModelVersion::READY) ++report.ready_versions;
+      }
+    }
+  }
+  return report;
+}
+
+absl::StatusOr<v1::OpenSession> MakeOpenSession(const SessionSpec& spec, double fps) {
+  if (spec.model.empty()) return absl::InvalidArgumentError("no model named");
+  v1::OpenSession open;
+  open.set_model(spec.model);
+  open.set_version(spec.version);
+  open.set_fps(fps);
+  ASSIGN_OR_RETURN(*open.mutable_source(), SkeletonToProto(spec.source));
+  if (spec.target) {
+    ASSIGN_OR_RETURN(*open.mutable_target(), SkeletonToProto(*spec.target));
+  }
+  return open;
+}
+
+namespace {
+
+// The skeleton answers are on: the sent target (checked against the server's
+// when the server names one) or the server's.
+absl::StatusOr<Skeleton> AnswerSkeleton(const SessionSpec& spec, const v1::SessionOpened& opened,
+                                        const std::string& address) {
+  if (!spec.target) {
+    if (opened.target().joints_size() == 0) {
+      return absl::FailedPreconditionError(absl::StrFormat(
+          "%s sent no target skeleton and none was given", address));
+    }
+    return SkeletonFromProto(opened.target(), "SessionOpened.target");
+  }
+  if (opened.target().joints_size() > 0) {
+    if (opened.target().joints_size() != spec.target->size()) {
+      return absl::InternalError(absl::StrFormat(
+          "%s answers on a target skeleton of %d joints but the target sent has %d", address,
+          opened.target().joints_size(), spec.target->size()));
+    }
+    for (int j = 0; j < spec.target->size(); ++j) {
+      if (opened.target().joints(j).name() != spec.target->joints[j].name) {
+        return absl::InternalError(absl::StrFormat(
+            "%s answers with target joint %d '%s' where the target sent has '%s'", address, j,
+            opened.target().joints(j).name(), spec.target->joints[j].name));
+      }
+    }
+  }
+  return *spec.target;
+}
+
+}  // namespace
+
+absl::StatusOr<RetargetResult> RetargetClient::Clip(const SessionSpec& spec, const Motion& motion,
+                                                   double fps) {
+  RETURN_IF_ERROR(motion.Validate(spec.source));
+  v1::RetargetClipRequest request;
+  ASSIGN_OR_RETURN(*request.mutable_session(), MakeOpenSession(spec, fps));
+  for (int f = 0; f < motion.frame_count(); ++f) {
+    *request.add_frames() = FrameToProto(motion, f, f, 0);
+  }
+  grpc::ClientContext context;
+  Prepare(&context, options_.rpc_timeout_s);
+  v1::RetargetClipResponse response;
+  RETURN_IF_ERROR(FromGrpc(stub_->RetargetClip(&context, request, &response), "RetargetClip"));
+  if (response.frames_size() != motion.frame_count()) {
+    return absl::InternalError(absl::StrFormat("%s answered %d frames for a clip of %d",
+                                               options_.address, response.frames_size(),
+                                               motion.frame_count()));
+  }
+  RetargetResult result;
+  result.session = response.session();
+  ASSIGN_OR_RETURN(result.target, AnswerSkeleton(spec, response.session(), options_.address));
+  result.motion.fps = fps;
+  result.motion.joint_count = result.target.size();
+  for (int f = 0; f < response.frames_size(); ++f) {
+    RETURN_IF_ERROR(FrameFromProto(response.frames(f), result.target, &result.motion,
+                                   absl::StrFormat("RetargetClipResponse.frames[%d]", f)));
+  }
+  return result;
+}
+
+absl::StatusOr<StreamReport> RetargetClient::Stream(const StreamOptions& options) {
+  if (!(options.fps > 0.0)) return absl::InvalidArgumentError("stream fps must be positive");
+  RETURN_IF_ERROR(options.source_motion.Validate(options.session.source));
+  ASSIGN_OR_RETURN(v1::OpenSession open_session, MakeOpenSession(options.session, options.fps));
+  const int frames = options.source_motion.frame_count();
+
+  grpc::ClientContext context;
+  // The whole stream: its duration plus a generous margin for opening/draining.
+  Prepare(&context, options_.rpc_timeout_s + 2.0 * frames / options.fps);
+  std::unique_ptr<grpc::ClientReaderWriter<v1::StreamRequest, v1::StreamResponse>> rpc =
+      stub_->Stream(&context);
+
+  StreamReport report;
+  const SteadyClock::time_point open_start = SteadyClock::now();
+  v1::StreamRequest open_request;
+  *open_request.mutable_open() = std::move(open_session);
+  v1::StreamResponse first;
+  if (!rpc->Write(open_request) || !rpc->Read(&first)) {
+    RETURN_IF_ERROR(FromGrpc(rpc->Finish(), "Stream"));
+    return absl::InternalError(absl::StrFormat("%s closed the stream before SessionOpened",
+                                               options_.address));
+  }
+  if (!first.has_opened()) {
+    context.TryCancel();
+    rpc->Finish();
+    return absl::InternalError(absl::StrFormat(
+        "%s answered OpenSession with a frame instead of SessionOpened", options_.address));
+  }
+  report.open_ms = MillisBetween(open_start, SteadyClock::now());
+  report.result.session = first.opened();
+  auto target = AnswerSkeleton(options.session, first.opened(), options_.address);
+  if (!target.ok()) {
+    context.TryCancel();
+    rpc->Finish();
+    return target.status();
+  }
+  report.result.target = *target;
+  report.result.motion.fps = options.fps;
+  report.result.motion.joint_count = report.result.target.size();
+
+  const FrameSchedule schedule(SteadyClock::now(), options.fps, options.late_periods);
+  std::vector<char> answered(frames, 0);
+  absl::Status answer_error;
+  std::thread reader([&] {
+    int64_t expected = 0;
+    v1::StreamResponse response;
+    while (rpc->Read(&response)) {
+      const SteadyClock::time_point now = SteadyClock::now();
+      if (!response.has_frame()) continue;
+      const v1::RetargetedFrame& frame = response.frame();
+      const int64_t index = frame.input_index();
+      if (index != expected) ++report.out_of_order;
+      expected = index + 1;
+      if (index < 0 || index >= frames || answered[index]) continue;
+      answered[index] = 1;
+      ++report.answered;
+      report.latency_ms.Add(MillisBetween(schedule.CaptureTime(index), now));
+      report.server_latency_ms.Add(frame.server_latency_us() / 1000.0);
+      if (schedule.IsLate(index, now)) ++report.late;
+      if (options.keep_frames && answer_error.ok()) {
+        answer_error = FrameFromProto(frame, report.result.target, &report.result.motion,
+                                      absl::StrFormat("answer to frame %d", index));
+        if (!answer_error.ok()) context.TryCancel();
+      }
+    }
+  });
+  report.frames_sent = RunPaced(schedule, frames, [&](int f, SteadyClock::time_point capture) {
+    v1::StreamRequest request;
+    *request.mutable_frame() = FrameToProto(options.source_motion, f, f, SteadyMicros(capture));
+    return rpc->Write(request);
+  });
+  rpc->WritesDone();
+  reader.join();
+  report.wall_s = std::chrono::duration<double>(SteadyClock::now() - open_start).count();
+  report.status = FromGrpc(rpc->Finish(), "Stream");
+  if (report.status.ok() && !answer_error.ok()) report.status = answer_error;
+  report.missing = report.frames_sent - report.answered;
+  if (report.status.ok() && report.result.motion.frame_count() != frames && options.keep_frames) {
+    report.status = absl::DataLossError(absl::StrFormat(
+        "%s answered %d of %d frames", options_.address, report.answered, frames));
+  }
+  return report;
+}
+
+std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
+                                               const StreamOptions& stream, int streams) {
+  std::vector<StreamReport> reports(std::max(streams, 0));
+  std::vector<std::thread> threads;
+  for (int i = 0; i < streams; ++i) {
+    threads.emplace_back([&, i] {
+      ClientOptions own = options;
+      own.connection_id = options.connection_id * 1000 + i;
+      StreamOptions stream_options = stream;
+      stream_options.keep_frames = stream.keep_frames && i == 0;
+      auto client = RetargetClient::Create(own);
+      absl::Status status = client.ok() ? (*client)->Connect() : client.status();
+      if (!status.ok()) {
+        reports[i].status = status;
+        return;
+      }
+      auto report = (*client)->Stream(stream_options);
+      if (report.ok()) {
+        reports[i] = std::move(*report);
+      } else {
+        reports[i].status = report.status();
+      }
+    });
+  }
+  for (std::thread& thread : threads) thread.join();
+  return reports;
+}
+
+std::string FormatStreamTable(const std::vector<StreamReport>& reports) {
+  std::string out = absl::StrFormat("%-6s %7s %8s %5s %7s %7s %8s %8s %8s %8s %9s  %s\n", "stream",
+                                    "frames", "answered", "late", "missing", "dropped", "p50_ms",
+                                    "p95_ms", "p99_ms", "max_ms", "server_p50", "status");
+  auto row = [](const std::string& name, int sent, int answered, int late, int missing,
+                const LatencyStats& latency, const LatencyStats& server, const std::string& status) {
+    return absl::StrFormat("%-6s %7d %8d %5d %7d %7d %8.2f %8.2f %8.2f %8.2f %9.2f  %s\n", name,
+                           sent, answered, late, missing, late + missing, latency.Percentile(50),
+                           latency.Percentile(95), latency.Percentile(99), latency.Max(),
+                           server.Percentile(50), status);
+  };
+  int sent = 0, answered = 0, late = 0, missing = 0, failed = 0;
+  LatencyStats all, all_server;
+  for (size_t i = 0; i < reports.size(); ++i) {
+    const StreamReport& r = reports[i];
+    out += row(std::to_string(i), r.frames_sent, r.answered, r.late, r.missing, r.latency_ms,
+               r.server_latency_ms, r.status.ok() ? "OK" : std::string(r.status.ToString()));
+    sent += r.frames_sent;
+    answered += r.answered;
+    late += r.late;
+    missing += r.missing;
+    if (!r.status.ok()) ++failed;
+    all.Merge(r.latency_ms);
+    all_server.Merge(r.server_latency_ms);
+  }
+  out += row("all", sent, answered, late, missing, all, all_server,
+             failed == 0 ? "OK" : absl::StrFormat("%d of %d failed", failed, reports.size()));
+  return out;
+}
+
+}  // namespace retarget
