@@ -156,7 +156,8 @@ absl::StatusOr<HealthReport> RetargetClient::Health() {
   grpc::GenericStub generic(channel_);
   grpc::ClientContext context;
   Prepare(&context, options_.rpc_timeout_s);
-  grpc::ByteBuffer request;  // empty HealthCheckRequest: service ""
+  grpc::Slice empty_slice(std::string{});  // an empty HealthCheckRequest: service ""
+  grpc::ByteBuffer request(&empty_slice, 1);
   grpc::ByteBuffer response;
   std::promise<grpc::Status> done;
   generic.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request,

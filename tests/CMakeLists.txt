@@ -53,3 +53,28 @@ if(TARGET retarget_nn)
     gtest_discover_tests(retarget_nn_tests DISCOVERY_TIMEOUT 120)
   endif()
 endif()
+
+# Tests of client/ and proto/convert (tests/client/*_test.cc), against a fake
+# service that lives only here (fake_retargeter.cc). Some run `retarget-client`.
+if(TARGET retarget_client_lib)
+  file(GLOB RETARGET_CLIENT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/client/*_test.cc)
+  add_executable(retarget_client_tests ${RETARGET_CLIENT_TESTS} client/fake_retargeter.cc
+    test_data.cc)
+  target_include_directories(retarget_client_tests PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(retarget_client_tests PRIVATE retarget_client_lib GTest::gtest_main
+    GTest::gmock)
+  target_compile_definitions(retarget_client_tests PRIVATE
+    RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
+    RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
+    RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  add_dependencies(retarget_client_tests retarget-client)
+  gtest_discover_tests(retarget_client_tests DISCOVERY_TIMEOUT 60)
+
+  # The Python client module: importable with PYTHONPATH=build/python.
+  if(TARGET retarget_python_client AND RETARGET_PYTHON)
+    add_test(NAME ClientPython.Import
+      COMMAND ${RETARGET_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/client/python_client_test.py)
+    set_tests_properties(ClientPython.Import PROPERTIES
+      ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python:${PROJECT_SOURCE_DIR}/client/python/examples")
+  endif()
+endif()

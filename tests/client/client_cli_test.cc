@@ -1,0 +1,209 @@
+// Tests of the `retarget-client` binary (client/client_main.cc): usage errors,
+// an unreachable server, and clip/stream/models/health against the fake
+// service running in this test process.
+#include <sys/wait.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <initializer_list>
+#include <string>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "model/core/motion_io.h"
+#include "model/core/procedural.h"
+#include "tests/client/fake_retargeter.h"
+#include "tests/test_data.h"
+
+namespace retarget {
+namespace {
+
+using ::testing::HasSubstr;
+
+struct RunResult {
+  int exit_code = -1;
+  std::string output;  // stdout and stderr together
+};
+
+std::string Quote(const std::string& arg) {
+  std::string out = "'";
+  for (char c : arg) {
+    if (c == '\'') {
+      out += "'\\''";
+    } else {
+      out += c;
+    }
+  }
+  return out + "'";
+}
+
+RunResult Client(std::initializer_list<std::string> args) {
+  std::string command = Quote(testing::BinDir() + "/retarget-client");
+  for (const std::string& arg : args) command += " " + Quote(arg);
+  command += " 2>&1";
+  RunResult result;
+  FILE* pipe = popen(command.c_str(), "r");
+  if (pipe == nullptr) {
+    ADD_FAILURE() << "popen failed for " << command;
+    return result;
+  }
+  char buffer[4096];
+  size_t n;
+  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) result.output.append(buffer, n);
+  const int status = pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return result;
+}
+
+// A procedural walk (source) and a taller character (target) as BVH files.
+struct Files {
+  std::string dir, source, target;
+};
+
+Files WriteFiles(int frames) {
+  Files files;
+  files.dir = testing::MakeTempDir();
+  files.source = files.dir + "/walk.bvh";
+  files.target = files.dir + "/tall.bvh";
+  Animation source;
+  source.skeleton = MakeHumanoid(HumanoidProportions());
+  source.motion = *MakeProceduralMotion(source.skeleton, "walk", frames, 30.0);
+  EXPECT_TRUE(WriteMotionFile(source, files.source).ok());
+  Animation target;
+  target.skeleton = MakeHumanoid(*HumanoidPreset("tall"));
+  target.motion = RestMotion(target.skeleton, 1, 30.0);
+  EXPECT_TRUE(WriteMotionFile(target, files.target).ok());
+  return files;
+}
+
+TEST(ClientCli, NoArgumentsPrintsUsage) {
+  const RunResult run = Client({});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("usage: retarget-client"));
+}
+
+TEST(ClientCli, Help) {
+  const RunResult run = Client({"--help"});
+  EXPECT_EQ(run.exit_code, 0);
+  EXPECT_THAT(run.output, HasSubstr("stream"));
+}
+
+TEST(ClientCli, UnknownCommand) {
+  const RunResult run = Client({"--server", "localhost:1", "frobnicate"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("unknown command 'frobnicate'"));
+}
+
+TEST(ClientCli, MissingServer) {
+  const RunResult run = Client({"models"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("missing required flag --server"));
+}
+
+TEST(ClientCli, UnknownFlag) {
+  const RunResult run = Client({"--server", "localhost:1", "models", "--bogus", "1"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("unknown flag --bogus"));
+}
+
+TEST(ClientCli, ClipNeedsFlags) {
+  const RunResult run = Client({"--server", "localhost:1", "clip", "--model", "m"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("missing required flag --"));
+}
+
+TEST(ClientCli, BadNumber) {
+  const Files files = WriteFiles(2);
+  const RunResult run = Client({"--server", "localhost:1", "stream", "--model", "m", "--source",
+                                files.source, "--target", files.target, "--fps", "fast"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("--fps expects a number"));
+}
+
+TEST(ClientCli, MissingTokenFile) {
+  const RunResult run =
+      Client({"--server", "localhost:1", "--token-file", "/nonexistent/token", "models"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("/nonexistent/token"));
+}
+
+TEST(ClientCli, UnreachableServerFailsQuickly) {
+  const auto start = std::chrono::steady_clock::now();
+  const RunResult run = Client({"--server", "127.0.0.1:1", "--connect-timeout", "3", "models"});
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_EQ(run.exit_code, 1);
+  EXPECT_THAT(run.output, HasSubstr("UNAVAILABLE"));
+  EXPECT_THAT(run.output, HasSubstr("cannot reach the retarget server at 127.0.0.1:1"));
+  EXPECT_LT(seconds, 4.0);
+}
+
+TEST(ClientCli, ModelsAndHealth) {
+  testing::FakeServer server;
+  RunResult run = Client({"--server", server.address(), "models"});
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("echo"));
+  EXPECT_THAT(run.output, HasSubstr("READY"));
+  run = Client({"--server", server.address(), "health"});
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("SERVING"));
+}
+
+TEST(ClientCli, TokenFile) {
+  testing::FakeOptions options;
+  options.required_token = "tok";
+  testing::FakeServer server(options);
+  const std::string token = testing::MakeTempDir() + "/token";
+  std::ofstream(token) << "tok\n";
+  RunResult run = Client({"--server", server.address(), "models"});
+  EXPECT_EQ(run.exit_code, 1);
+  EXPECT_THAT(run.output, HasSubstr("UNAUTHENTICATED"));
+  run = Client({"--server", server.address(), "--token-file", token, "models"});
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+}
+
+TEST(ClientCli, ClipWritesTheTargetHierarchy) {
+  testing::FakeServer server;
+  const Files files = WriteFiles(15);
+  const std::string out = files.dir + "/out.bvh";
+  const RunResult run = Client({"--server", server.address(), "clip", "--model", "echo",
+                                "--source", files.source, "--target", files.target, "--out", out});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  auto written = ReadMotionFile(out);
+  ASSERT_TRUE(written.ok()) << written.status();
+  EXPECT_EQ(written->motion.frame_count(), 15);
+  auto ref = ReadMotionFile(files.target);  // REF's hierarchy, in REF's file order
+  ASSERT_TRUE(ref.ok()) << ref.status();
+  const Skeleton& tall = ref->skeleton;
+  ASSERT_EQ(written->skeleton.size(), tall.size());
+  for (int j = 0; j < tall.size(); ++j) {
+    EXPECT_EQ(written->skeleton.joints[j].name, tall.joints[j].name);
+    EXPECT_NEAR(glm::length(written->skeleton.joints[j].rest.translation -
+                            tall.joints[j].rest.translation),
+                0.0, 1e-4);
+  }
+}
+
+TEST(ClientCli, StreamReportsLatencies) {
+  testing::FakeServer server;
+  const Files files = WriteFiles(24);
+  const std::string out = files.dir + "/streamed.bvh";
+  const RunResult run =
+      Client({"--server", server.address(), "stream", "--model", "echo", "--source", files.source,
+              "--target", files.target, "--out", out, "--fps", "120", "--streams", "3"});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("p50_ms"));
+  EXPECT_THAT(run.output, HasSubstr("p99_ms"));
+  EXPECT_THAT(run.output, HasSubstr("dropped"));
+  EXPECT_THAT(run.output, HasSubstr("\n2 "));
+  EXPECT_THAT(run.output, HasSubstr("\nall "));
+  auto written = ReadMotionFile(out);
+  ASSERT_TRUE(written.ok()) << written.status();
+  EXPECT_EQ(written->motion.frame_count(), 24);
+  EXPECT_NEAR(written->motion.fps, 120.0, 1e-6);
+}
+
+}  // namespace
+}  // namespace retarget

@@ -1,0 +1,219 @@
+// End-to-end tests of client/retarget_client.cc against the fake service over
+// loopback (tests/client/fake_retargeter.h).
+#include "client/retarget_client.h"
+
+#include <chrono>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "model/core/procedural.h"
+#include "tests/client/fake_retargeter.h"
+
+namespace retarget {
+namespace {
+
+using ::testing::HasSubstr;
+
+std::unique_ptr<RetargetClient> MakeClient(const std::string& address,
+                                           const std::string& token = "") {
+  ClientOptions options;
+  options.address = address;
+  options.token = token;
+  options.connect_timeout_s = 5;
+  options.rpc_timeout_s = 30;
+  auto client = RetargetClient::Create(options);
+  EXPECT_TRUE(client.ok()) << client.status();
+  return std::move(*client);
+}
+
+struct Inputs {
+  SessionSpec spec;
+  Motion motion;
+};
+
+Inputs MakeInputs(int frames) {
+  Inputs inputs;
+  inputs.spec.model = "echo";
+  inputs.spec.source = MakeHumanoid(HumanoidProportions());
+  HumanoidProportions tall;
+  tall.scale = 1.2;
+  Skeleton target = MakeHumanoid(tall);
+  target.joints.pop_back();  // the target differs in joint count too
+  inputs.spec.target = target;
+  inputs.motion = *MakeProceduralMotion(inputs.spec.source, "walk", frames, 30.0);
+  return inputs;
+}
+
+// The fake copies rotations by joint name: target joint j has source joint j's.
+void ExpectEchoed(const Motion& source, const Motion& answer, const Skeleton& target) {
+  ASSERT_EQ(answer.frame_count(), source.frame_count());
+  ASSERT_EQ(answer.joint_count, target.size());
+  for (int f = 0; f < answer.frame_count(); ++f) {
+    EXPECT_NEAR(glm::length(answer.translation(f, 0) - source.translation(f, 0)), 0.0, 1e-3);
+    for (int j = 0; j < target.size(); ++j) {
+      EXPECT_NEAR(std::abs(glm::dot(answer.rotation(f, j), source.rotation(f, j))), 1.0, 1e-6);
+    }
+  }
+}
+
+TEST(ClientEndToEnd, Models) {
+  testing::FakeServer server;
+  auto client = MakeClient(server.address());
+  ASSERT_TRUE(client->Connect().ok());
+  auto models = client->Models();
+  ASSERT_TRUE(models.ok()) << models.status();
+  ASSERT_EQ(models->models_size(), 1);
+  EXPECT_EQ(models->models(0).name(), "echo");
+}
+
+TEST(ClientEndToEnd, HealthWithHealthService) {
+  testing::FakeServer server;
+  auto health = MakeClient(server.address())->Health();
+  ASSERT_TRUE(health.ok()) << health.status();
+  EXPECT_TRUE(health->serving);
+  EXPECT_EQ(health->status, "SERVING");
+  EXPECT_EQ(health->checked_with, "grpc.health.v1");
+  EXPECT_EQ(health->models, 1);
+  EXPECT_EQ(health->ready_versions, 1);
+}
+
+TEST(ClientEndToEnd, HealthFallsBackToListModels) {
+  testing::FakeOptions options;
+  options.health_service = false;
+  testing::FakeServer server(options);
+  auto health = MakeClient(server.address())->Health();
+  ASSERT_TRUE(health.ok()) << health.status();
+  EXPECT_TRUE(health->serving);
+  EXPECT_EQ(health->checked_with, "ListModels");
+}
+
+TEST(ClientEndToEnd, Clip) {
+  testing::FakeServer server;
+  const Inputs inputs = MakeInputs(20);
+  auto result = MakeClient(server.address())->Clip(inputs.spec, inputs.motion, 30.0);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(result->session.device(), "fake");
+  EXPECT_EQ(result->target.size(), inputs.spec.target->size());
+  EXPECT_EQ(result->motion.fps, 30.0);
+  ExpectEchoed(inputs.motion, result->motion, result->target);
+}
+
+TEST(ClientEndToEnd, TokenIsSentAsBearerMetadata) {
+  testing::FakeOptions options;
+  options.required_token = "s3cret";
+  testing::FakeServer server(options);
+  auto denied = MakeClient(server.address())->Models();
+  ASSERT_FALSE(denied.ok());
+  EXPECT_EQ(denied.status().code(), absl::StatusCode::kUnauthenticated);
+  EXPECT_THAT(std::string(denied.status().message()), HasSubstr(server.address()));
+  EXPECT_TRUE(MakeClient(server.address(), "s3cret")->Models().ok());
+  EXPECT_EQ(server.service().last_auth_ok, 1);
+  const Inputs inputs = MakeInputs(3);
+  StreamOptions stream;
+  stream.session = inputs.spec;
+  stream.source_motion = inputs.motion;
+  stream.fps = 300;
+  auto report = MakeClient(server.address(), "s3cret")->Stream(stream);
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_TRUE(report->status.ok()) << report->status;
+  auto refused = MakeClient(server.address(), "wrong")->Stream(stream);
+  EXPECT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kUnauthenticated);
+}
+
+TEST(ClientEndToEnd, Stream) {
+  testing::FakeServer server;
+  const Inputs inputs = MakeInputs(30);
+  StreamOptions options;
+  options.session = inputs.spec;
+  options.source_motion = inputs.motion;
+  options.fps = 120;
+  auto client = MakeClient(server.address());
+  const auto start = std::chrono::steady_clock::now();
+  auto report = client->Stream(options);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_TRUE(report->status.ok()) << report->status;
+  EXPECT_EQ(report->frames_sent, 30);
+  EXPECT_EQ(report->answered, 30);
+  EXPECT_EQ(report->missing, 0);
+  EXPECT_EQ(report->out_of_order, 0);
+  EXPECT_EQ(report->latency_ms.count(), 30);
+  EXPECT_GE(seconds, 29 / 120.0);  // paced, not sent at once
+  EXPECT_EQ(report->result.motion.fps, 120.0);
+  ExpectEchoed(inputs.motion, report->result.motion, report->result.target);
+}
+
+TEST(ClientEndToEnd, SlowAnswersCountAsLate) {
+  testing::FakeOptions fake;
+  fake.answer_delay_ms = 40;  // > 3 periods of 10 ms
+  testing::FakeServer server(fake);
+  const Inputs inputs = MakeInputs(5);
+  StreamOptions options;
+  options.session = inputs.spec;
+  options.source_motion = inputs.motion;
+  options.fps = 100;
+  options.late_periods = 3;
+  auto report = MakeClient(server.address())->Stream(options);
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_EQ(report->answered, 5);
+  EXPECT_EQ(report->late, 5);
+  EXPECT_EQ(report->dropped(), 5);
+  EXPECT_GE(report->latency_ms.Percentile(50), 40.0);
+  EXPECT_GE(report->server_latency_ms.Percentile(50), 39.0);
+}
+
+TEST(ClientEndToEnd, ConcurrentStreams) {
+  testing::FakeServer server;
+  const Inputs inputs = MakeInputs(12);
+  StreamOptions options;
+  options.session = inputs.spec;
+  options.source_motion = inputs.motion;
+  options.fps = 120;
+  ClientOptions client_options;
+  client_options.address = server.address();
+  const auto reports = RunConcurrentStreams(client_options, options, 4);
+  ASSERT_EQ(reports.size(), 4u);
+  for (const StreamReport& report : reports) {
+    EXPECT_TRUE(report.status.ok()) << report.status;
+    EXPECT_EQ(report.answered, 12);
+  }
+  EXPECT_EQ(reports[0].result.motion.frame_count(), 12);
+  EXPECT_EQ(reports[1].result.motion.frame_count(), 0);  // only stream 0 keeps frames
+  EXPECT_EQ(server.service().streams_opened, 4);
+  const std::string table = FormatStreamTable(reports);
+  EXPECT_THAT(table, HasSubstr("p95_ms"));
+  EXPECT_THAT(table, HasSubstr("\nall "));
+  EXPECT_THAT(table, HasSubstr("\n3 "));
+}
+
+TEST(ClientEndToEnd, NoModelIsRefusedBeforeSending) {
+  testing::FakeServer server;
+  const Inputs inputs = MakeInputs(2);
+  StreamOptions options;
+  options.session = inputs.spec;
+  options.session.model = "";
+  options.source_motion = inputs.motion;
+  auto report = MakeClient(server.address())->Stream(options);
+  ASSERT_FALSE(report.ok());
+  EXPECT_THAT(std::string(report.status().message()), HasSubstr("no model named"));
+  EXPECT_EQ(server.service().streams_opened, 0);
+}
+
+TEST(ClientEndToEnd, UnreachableServer) {
+  ClientOptions options;
+  options.address = "127.0.0.1:1";
+  options.connect_timeout_s = 2;
+  auto client = RetargetClient::Create(options);
+  ASSERT_TRUE(client.ok());
+  const auto start = std::chrono::steady_clock::now();
+  const absl::Status status = (*client)->Connect();
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 3.0);
+  EXPECT_EQ(status.code(), absl::StatusCode::kUnavailable);
+  EXPECT_THAT(std::string(status.message()), HasSubstr("127.0.0.1:1"));
+}
+
+}  // namespace
+}  // namespace retarget

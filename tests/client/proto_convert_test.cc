@@ -1,0 +1,257 @@
+// Tests of proto/convert/proto_convert.cc: round trips and every validation error.
+#include "proto/convert/proto_convert.h"
+
+#include <cmath>
+#include <limits>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "model/core/procedural.h"
+
+namespace retarget {
+namespace {
+
+using ::testing::HasSubstr;
+
+Skeleton Humanoid() { return MakeHumanoid(HumanoidProportions()); }
+
+v1::Skeleton ValidProto() { return *SkeletonToProto(Humanoid()); }
+
+void ExpectInvalid(const v1::Skeleton& proto, const std::string& substring) {
+  auto result = SkeletonFromProto(proto, "source");
+  ASSERT_FALSE(result.ok()) << "expected an error containing " << substring;
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(result.status().message()), HasSubstr(substring));
+}
+
+TEST(ClientProtoConvert, SkeletonRoundTrip) {
+  Skeleton skeleton = Humanoid();
+  skeleton.joints[3].rest.rotation = glm::normalize(glm::dquat(0.9, 0.1, 0.2, 0.3));
+  skeleton.joints[4].rest.scale = glm::dvec3(1.5, 2.0, 0.5);
+  skeleton.root_parent.translation = glm::dvec3(1, 2, 3);
+  skeleton.root_parent.rotation = glm::normalize(glm::dquat(0.7, 0.7, 0, 0));
+  skeleton.root_parent.scale = glm::dvec3(0.01);
+  auto proto = SkeletonToProto(skeleton);
+  ASSERT_TRUE(proto.ok()) << proto.status();
+  auto back = SkeletonFromProto(*proto);
+  ASSERT_TRUE(back.ok()) << back.status();
+  ASSERT_EQ(back->size(), skeleton.size());
+  for (int j = 0; j < skeleton.size(); ++j) {
+    const Joint& a = skeleton.joints[j];
+    const Joint& b = back->joints[j];
+    EXPECT_EQ(a.name, b.name);
+    EXPECT_EQ(a.parent, b.parent);
+    EXPECT_NEAR(glm::length(a.rest.translation - b.rest.translation), 0.0, 1e-4);
+    EXPECT_NEAR(std::abs(glm::dot(a.rest.rotation, b.rest.rotation)), 1.0, 1e-6);
+    EXPECT_NEAR(glm::length(a.rest.scale - b.rest.scale), 0.0, 1e-6);
+  }
+  EXPECT_NEAR(glm::length(back->root_parent.translation - glm::dvec3(1, 2, 3)), 0.0, 1e-6);
+  EXPECT_NEAR(std::abs(glm::dot(back->root_parent.rotation, skeleton.root_parent.rotation)), 1.0,
+              1e-6);
+  EXPECT_NEAR(back->root_parent.scale.y, 0.01, 1e-8);
+}
+
+TEST(ClientProtoConvert, UnsetFieldsAreDefaults) {
+  v1::Skeleton proto;
+  v1::Joint* root = proto.add_joints();
+  root->set_name("root");
+  root->set_parent(-1);
+  v1::Joint* child = proto.add_joints();
+  child->set_name("child");
+  child->set_parent(0);
+  child->mutable_rest_translation()->set_y(5);
+  auto skeleton = SkeletonFromProto(proto);
+  ASSERT_TRUE(skeleton.ok()) << skeleton.status();
+  EXPECT_EQ(skeleton->joints[1].rest.rotation, glm::dquat(1, 0, 0, 0));
+  EXPECT_EQ(skeleton->joints[1].rest.scale, glm::dvec3(1.0));
+  EXPECT_EQ(skeleton->joints[1].rest.translation, glm::dvec3(0, 5, 0));
+  EXPECT_EQ(skeleton->root_parent.scale, glm::dvec3(1.0));
+  EXPECT_EQ(skeleton->root_parent.rotation, glm::dquat(1, 0, 0, 0));
+}
+
+TEST(ClientProtoConvert, RotationsAreNormalised) {
+  v1::Skeleton proto = ValidProto();
+  proto.mutable_joints(2)->mutable_rest_rotation()->set_w(2.0f);
+  auto skeleton = SkeletonFromProto(proto);
+  ASSERT_TRUE(skeleton.ok()) << skeleton.status();
+  EXPECT_NEAR(glm::length(skeleton->joints[2].rest.rotation), 1.0, 1e-12);
+}
+
+TEST(ClientProtoConvert, EmptySkeleton) { ExpectInvalid(v1::Skeleton(), "source: joints is empty"); }
+
+TEST(ClientProtoConvert, EmptyName) {
+  v1::Skeleton proto = ValidProto();
+  proto.mutable_joints(3)->set_name("");
+  ExpectInvalid(proto, "source.joints[3].name: is empty");
+}
+
+TEST(ClientProtoConvert, DuplicateName) {
+  v1::Skeleton proto = ValidProto();
+  proto.mutable_joints(3)->set_name(proto.joints(1).name());
+  ExpectInvalid(proto, "source.joints[3].name: '" + proto.joints(1).name() + "' is used");
+}
+
+TEST(ClientProtoConvert, ParentAfterChild) {
+  v1::Skeleton proto = ValidProto();
+  proto.mutable_joints(2)->set_parent(5);
+  ExpectInvalid(proto, "source.joints[2].parent: 5 is not -1 or the index of an earlier joint");
+}
+
+TEST(ClientProtoConvert, ParentSelf) {
+  v1::Skeleton proto = ValidProto();
+  proto.mutable_joints(2)->set_parent(2);
+  ExpectInvalid(proto, "source.joints[2].parent: 2");
+}
+
+TEST(ClientProtoConvert, ParentBelowMinusOne) {
+  v1::Skeleton proto = ValidProto();
+  proto.mutable_joints(1)->set_parent(-2);
+  ExpectInvalid(proto, "source.joints[1].parent: -2");
+}
+
+TEST(ClientProtoConvert, NonFiniteTranslation) {
+  v1::Skeleton proto = ValidProto();
+  proto.mutable_joints(4)->mutable_rest_translation()->set_y(std::nanf(""));
+  ExpectInvalid(proto, "source.joints[4].rest_translation: has a non-finite component");
+}
+
+TEST(ClientProtoConvert, ZeroRotation) {
+  v1::Skeleton proto = ValidProto();
+  *proto.mutable_joints(4)->mutable_rest_rotation() = v1::Quat();
+  ExpectInvalid(proto, "source.joints[4].rest_rotation: is a zero-length quaternion");
+}
+
+TEST(ClientProtoConvert, NonFiniteRotation) {
+  v1::Skeleton proto = ValidProto();
+  proto.mutable_joints(4)->mutable_rest_rotation()->set_x(std::numeric_limits<float>::infinity());
+  ExpectInvalid(proto, "source.joints[4].rest_rotation: has a non-finite component");
+}
+
+TEST(ClientProtoConvert, NonPositiveScale) {
+  v1::Skeleton proto = ValidProto();
+  proto.mutable_joints(4)->mutable_rest_scale()->set_z(0.0f);
+  ExpectInvalid(proto, "source.joints[4].rest_scale: (1, 1, 0) is not positive");
+}
+
+TEST(ClientProtoConvert, NonFiniteScale) {
+  v1::Skeleton proto = ValidProto();
+  proto.mutable_joints(4)->mutable_rest_scale()->set_z(std::nanf(""));
+  ExpectInvalid(proto, "source.joints[4].rest_scale: has a non-finite component");
+}
+
+TEST(ClientProtoConvert, RootParentTranslation) {
+  v1::Skeleton proto = ValidProto();
+  proto.mutable_root_parent_translation()->set_x(std::nanf(""));
+  ExpectInvalid(proto, "source.root_parent_translation: has a non-finite component");
+}
+
+TEST(ClientProtoConvert, RootParentRotation) {
+  v1::Skeleton proto = ValidProto();
+  *proto.mutable_root_parent_rotation() = v1::Quat();
+  ExpectInvalid(proto, "source.root_parent_rotation: is a zero-length quaternion");
+}
+
+TEST(ClientProtoConvert, RootParentScale) {
+  v1::Skeleton proto = ValidProto();
+  proto.set_root_parent_scale(-1.0f);
+  ExpectInvalid(proto, "source.root_parent_scale: -1 is not positive");
+}
+
+TEST(ClientProtoConvert, ToProtoRefusesNonUniformRootScale) {
+  Skeleton skeleton = Humanoid();
+  skeleton.root_parent.scale = glm::dvec3(1, 2, 1);
+  auto proto = SkeletonToProto(skeleton);
+  ASSERT_FALSE(proto.ok());
+  EXPECT_THAT(std::string(proto.status().message()), HasSubstr("not uniform"));
+}
+
+TEST(ClientProtoConvert, ToProtoRefusesInvalidSkeleton) {
+  Skeleton skeleton = Humanoid();
+  skeleton.joints[2].name = skeleton.joints[1].name;
+  EXPECT_FALSE(SkeletonToProto(skeleton).ok());
+}
+
+TEST(ClientProtoConvert, FrameRoundTrip) {
+  const Skeleton skeleton = Humanoid();
+  auto motion = MakeProceduralMotion(skeleton, "walk", 10, 30.0);
+  ASSERT_TRUE(motion.ok()) << motion.status();
+  Motion back;
+  for (int f = 0; f < motion->frame_count(); ++f) {
+    const v1::Frame frame = FrameToProto(*motion, f, 100 + f, 5000 + f);
+    EXPECT_EQ(frame.index(), 100 + f);
+    EXPECT_EQ(frame.capture_time_us(), 5000 + f);
+    EXPECT_EQ(frame.rotations_size(), skeleton.size());
+    ASSERT_TRUE(FrameFromProto(frame, skeleton, &back).ok());
+  }
+  ASSERT_TRUE(back.Validate(skeleton).ok());
+  ASSERT_EQ(back.frame_count(), motion->frame_count());
+  for (int f = 0; f < back.frame_count(); ++f) {
+    EXPECT_NEAR(glm::length(back.translation(f, 0) - motion->translation(f, 0)), 0.0, 1e-4);
+    for (int j = 0; j < skeleton.size(); ++j) {
+      EXPECT_NEAR(std::abs(glm::dot(back.rotation(f, j), motion->rotation(f, j))), 1.0, 1e-6);
+      if (j > 0) {
+        EXPECT_EQ(back.translation(f, j), skeleton.joints[j].rest.translation);
+      }
+    }
+  }
+}
+
+TEST(ClientProtoConvert, RetargetedFrameRoundTrip) {
+  const Skeleton skeleton = Humanoid();
+  const Motion motion = RestMotion(skeleton, 2, 30.0);
+  const v1::RetargetedFrame frame = RetargetedFrameToProto(motion, 1, 7, 9);
+  EXPECT_EQ(frame.input_index(), 7);
+  EXPECT_EQ(frame.capture_time_us(), 9);
+  Motion back;
+  ASSERT_TRUE(FrameFromProto(frame, skeleton, &back).ok());
+  EXPECT_EQ(back.frame_count(), 1);
+  EXPECT_EQ(back.joint_count, skeleton.size());
+}
+
+TEST(ClientProtoConvert, FrameWrongRotationCount) {
+  const Skeleton skeleton = Humanoid();
+  v1::Frame frame = FrameToProto(RestMotion(skeleton, 1, 30.0), 0, 0, 0);
+  frame.mutable_rotations()->RemoveLast();
+  Motion motion;
+  const absl::Status status = FrameFromProto(frame, skeleton, &motion, "frames[12]");
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(status.message()),
+              HasSubstr("frames[12]: rotations: 21 rotations for a skeleton of 22 joints"));
+  EXPECT_EQ(motion.frame_count(), 0);
+}
+
+TEST(ClientProtoConvert, FrameZeroRotation) {
+  const Skeleton skeleton = Humanoid();
+  v1::Frame frame = FrameToProto(RestMotion(skeleton, 1, 30.0), 0, 0, 0);
+  *frame.mutable_rotations(3) = v1::Quat();
+  Motion motion;
+  const absl::Status status = FrameFromProto(frame, skeleton, &motion, "frames[2]");
+  EXPECT_THAT(std::string(status.message()),
+              HasSubstr("frames[2].rotations[3] (joint '" + skeleton.joints[3].name +
+                        "'): is a zero-length quaternion"));
+  EXPECT_TRUE(motion.rotations.empty());
+}
+
+TEST(ClientProtoConvert, FrameNonFiniteRoot) {
+  const Skeleton skeleton = Humanoid();
+  v1::Frame frame = FrameToProto(RestMotion(skeleton, 1, 30.0), 0, 0, 0);
+  frame.mutable_root_translation()->set_z(std::nanf(""));
+  Motion motion;
+  const absl::Status status = FrameFromProto(frame, skeleton, &motion);
+  EXPECT_THAT(std::string(status.message()),
+              HasSubstr("frame.root_translation: has a non-finite component"));
+}
+
+TEST(ClientProtoConvert, FrameMotionOfAnotherSkeleton) {
+  const Skeleton skeleton = Humanoid();
+  v1::Frame frame = FrameToProto(RestMotion(skeleton, 1, 30.0), 0, 0, 0);
+  Motion motion;
+  motion.joint_count = 5;
+  const absl::Status status = FrameFromProto(frame, skeleton, &motion);
+  EXPECT_THAT(std::string(status.message()),
+              HasSubstr("the motion has 5 joints per frame but the skeleton has 22"));
+}
+
+}  // namespace
+}  // namespace retarget
