@@ -102,10 +102,14 @@ absl::StatusOr<ClientOptions> MakeClientOptions(const CommandLine& flags) {
 
 const char* StateName(v1::ModelVersion::State state) {
   switch (state) {
-    case v1::ModelVersion::LOADING: return "LOADING";
-    case v1::ModelVersion::READY: return "READY";
-    case v1::ModelVersion::FAILED: return "FAILED";
-    default: return "UNSPECIFIED";
+    case v1::ModelVersion::LOADING:
+      return "LOADING";
+    case v1::ModelVersion::READY:
+      return "READY";
+    case v1::ModelVersion::FAILED:
+      return "FAILED";
+    default:
+      return "UNSPECIFIED";
   }
 }
 
@@ -134,8 +138,8 @@ absl::Status RunHealth(RetargetClient& client) {
   }
   std::printf("\n");
   if (!report.serving) {
-    return absl::UnavailableError(absl::StrFormat("%s is %s", client.options().address,
-                                                  report.status));
+    return absl::UnavailableError(
+        absl::StrFormat("%s is %s", client.options().address, report.status));
   }
   return absl::OkStatus();
 }
@@ -187,7 +191,8 @@ absl::Status RunClip(RetargetClient& client, const CommandLine& flags) {
 
 absl::Status RunStream(RetargetClient& client, const CommandLine& flags) {
   ASSIGN_OR_RETURN(const double fps_flag, flags.GetDouble("fps", 0.0));
-  if (flags.Has("fps") && !(fps_flag > 0)) return absl::InvalidArgumentError("--fps must be positive");
+  if (flags.Has("fps") && !(fps_flag > 0))
+    return absl::InvalidArgumentError("--fps must be positive");
   ASSIGN_OR_RETURN(const int streams, flags.GetInt("streams", 1));
   if (streams < 1) return absl::InvalidArgumentError("--streams must be at least 1");
   ASSIGN_OR_RETURN(const double late_periods, flags.GetDouble("late-periods", 3.0));
@@ -233,8 +238,8 @@ int RunClientMain(const std::vector<std::string>& args) {
   }
   auto parsed = Parse(args);
   if (!parsed.ok()) {
-    std::fprintf(stderr, "retarget-client: %s\n\n%s", std::string(parsed.status().message()).c_str(),
-                 kClientUsage);
+    std::fprintf(stderr, "retarget-client: %s\n\n%s",
+                 std::string(parsed.status().message()).c_str(), kClientUsage);
     return 2;
   }
   absl::Status status;

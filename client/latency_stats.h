@@ -11,7 +11,10 @@ namespace retarget {
 // samples is the 99th smallest. Every statistic of an empty set is 0.
 class LatencyStats {
  public:
-  void Add(double value) { samples_.push_back(value); sorted_ = false; }
+  void Add(double value) {
+    samples_.push_back(value);
+    sorted_ = false;
+  }
   void Merge(const LatencyStats& other);
   int count() const { return static_cast<int>(samples_.size()); }
   // p in [0, 100] (clamped).

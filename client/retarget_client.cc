@@ -27,11 +27,16 @@ std::chrono::system_clock::time_point DeadlineIn(double seconds) {
 
 const char* ChannelStateName(grpc_connectivity_state state) {
   switch (state) {
-    case GRPC_CHANNEL_IDLE: return "IDLE";
-    case GRPC_CHANNEL_CONNECTING: return "CONNECTING";
-    case GRPC_CHANNEL_READY: return "READY";
-    case GRPC_CHANNEL_TRANSIENT_FAILURE: return "TRANSIENT_FAILURE";
-    case GRPC_CHANNEL_SHUTDOWN: return "SHUTDOWN";
+    case GRPC_CHANNEL_IDLE:
+      return "IDLE";
+    case GRPC_CHANNEL_CONNECTING:
+      return "CONNECTING";
+    case GRPC_CHANNEL_READY:
+      return "READY";
+    case GRPC_CHANNEL_TRANSIENT_FAILURE:
+      return "TRANSIENT_FAILURE";
+    case GRPC_CHANNEL_SHUTDOWN:
+      return "SHUTDOWN";
   }
   return "?";
 }
@@ -42,7 +47,8 @@ absl::StatusOr<std::string> ReadWholeFile(const std::string& path, const char* w
   std::stringstream buffer;
   buffer << in.rdbuf();
   std::string text = std::string(absl::StripAsciiWhitespace(buffer.str()));
-  if (text.empty()) return absl::InvalidArgumentError(absl::StrFormat("%s file %s is empty", what, path));
+  if (text.empty())
+    return absl::InvalidArgumentError(absl::StrFormat("%s file %s is empty", what, path));
   return text;
 }
 
@@ -50,10 +56,14 @@ absl::StatusOr<std::string> ReadWholeFile(const std::string& path, const char* w
 // field (1: status); the request for the whole server (service "") is empty.
 std::string HealthStatusName(int status) {
   switch (status) {
-    case 1: return "SERVING";
-    case 2: return "NOT_SERVING";
-    case 3: return "SERVICE_UNKNOWN";
-    default: return "UNKNOWN";
+    case 1:
+      return "SERVING";
+    case 2:
+      return "NOT_SERVING";
+    case 3:
+      return "SERVICE_UNKNOWN";
+    default:
+      return "UNKNOWN";
   }
 }
 
@@ -105,7 +115,7 @@ absl::StatusOr<std::unique_ptr<RetargetClient>> RetargetClient::Create(
   }
   grpc::ChannelArguments args;
   args.SetInt("retarget.connection_id", options.connection_id);  // distinct = own connection
-  args.SetMaxReceiveMessageSize(256 << 20);  // whole clips
+  args.SetMaxReceiveMessageSize(256 << 20);                      // whole clips
   args.SetMaxSendMessageSize(256 << 20);
   auto channel = grpc::CreateCustomChannel(options.address, credentials, args);
   return std::unique_ptr<RetargetClient>(new RetargetClient(options, std::move(channel)));
@@ -125,10 +135,10 @@ absl::Status RetargetClient::Connect() {
     state = channel_->GetState(/*try_to_connect=*/true);
   }
   if (state == GRPC_CHANNEL_READY) return absl::OkStatus();
-  return absl::UnavailableError(absl::StrFormat(
-      "cannot reach the retarget server at %s (waited up to %g s; channel %s%s)",
-      options_.address, options_.connect_timeout_s, ChannelStateName(state),
-      options_.tls_ca_pem.empty() ? ", plaintext" : ", TLS"));
+  return absl::UnavailableError(
+      absl::StrFormat("cannot reach the retarget server at %s (waited up to %g s; channel %s%s)",
+                      options_.address, options_.connect_timeout_s, ChannelStateName(state),
+                      options_.tls_ca_pem.empty() ? ", plaintext" : ", TLS"));
 }
 
 void RetargetClient::Prepare(grpc::ClientContext* context, double timeout_s) const {
@@ -146,8 +156,8 @@ absl::StatusOr<v1::ListModelsResponse> RetargetClient::Models() {
   grpc::ClientContext context;
   Prepare(&context, options_.rpc_timeout_s);
   v1::ListModelsResponse response;
-  RETURN_IF_ERROR(FromGrpc(stub_->ListModels(&context, v1::ListModelsRequest(), &response),
-                           "ListModels"));
+  RETURN_IF_ERROR(
+      FromGrpc(stub_->ListModels(&context, v1::ListModelsRequest(), &response), "ListModels"));
   return response;
 }
 
@@ -216,16 +226,16 @@ absl::StatusOr<Skeleton> AnswerSkeleton(const SessionSpec& spec, const v1::Sessi
                                         const std::string& address) {
   if (!spec.target) {
     if (opened.target().joints_size() == 0) {
-      return absl::FailedPreconditionError(absl::StrFormat(
-          "%s sent no target skeleton and none was given", address));
+      return absl::FailedPreconditionError(
+          absl::StrFormat("%s sent no target skeleton and none was given", address));
     }
     return SkeletonFromProto(opened.target(), "SessionOpened.target");
   }
   if (opened.target().joints_size() > 0) {
     if (opened.target().joints_size() != spec.target->size()) {
-      return absl::InternalError(absl::StrFormat(
-          "%s answers on a target skeleton of %d joints but the target sent has %d", address,
-          opened.target().joints_size(), spec.target->size()));
+      return absl::InternalError(
+          absl::StrFormat("%s answers on a target skeleton of %d joints but the target sent has %d",
+                          address, opened.target().joints_size(), spec.target->size()));
     }
     for (int j = 0; j < spec.target->size(); ++j) {
       if (opened.target().joints(j).name() != spec.target->joints[j].name) {
@@ -241,7 +251,7 @@ absl::StatusOr<Skeleton> AnswerSkeleton(const SessionSpec& spec, const v1::Sessi
 }  // namespace
 
 absl::StatusOr<RetargetResult> RetargetClient::Clip(const SessionSpec& spec, const Motion& motion,
-                                                   double fps) {
+                                                    double fps) {
   RETURN_IF_ERROR(motion.Validate(spec.source));
   v1::RetargetClipRequest request;
   ASSIGN_OR_RETURN(*request.mutable_session(), MakeOpenSession(spec, fps));
@@ -288,8 +298,8 @@ absl::StatusOr<StreamReport> RetargetClient::Stream(const StreamOptions& options
   v1::StreamResponse first;
   if (!rpc->Write(open_request) || !rpc->Read(&first)) {
     RETURN_IF_ERROR(FromGrpc(rpc->Finish(), "Stream"));
-    return absl::InternalError(absl::StrFormat("%s closed the stream before SessionOpened",
-                                               options_.address));
+    return absl::InternalError(
+        absl::StrFormat("%s closed the stream before SessionOpened", options_.address));
   }
   if (!first.has_opened()) {
     context.TryCancel();
@@ -347,8 +357,8 @@ absl::StatusOr<StreamReport> RetargetClient::Stream(const StreamOptions& options
   if (report.status.ok() && !answer_error.ok()) report.status = answer_error;
   report.missing = report.frames_sent - report.answered;
   if (report.status.ok() && report.result.motion.frame_count() != frames && options.keep_frames) {
-    report.status = absl::DataLossError(absl::StrFormat(
-        "%s answered %d of %d frames", options_.address, report.answered, frames));
+    report.status = absl::DataLossError(
+        absl::StrFormat("%s answered %d of %d frames", options_.address, report.answered, frames));
   }
   return report;
 }
@@ -386,7 +396,8 @@ std::string FormatStreamTable(const std::vector<StreamReport>& reports) {
                                     "frames", "answered", "late", "missing", "dropped", "p50_ms",
                                     "p95_ms", "p99_ms", "max_ms", "server_p50", "status");
   auto row = [](const std::string& name, int sent, int answered, int late, int missing,
-                const LatencyStats& latency, const LatencyStats& server, const std::string& status) {
+                const LatencyStats& latency, const LatencyStats& server,
+                const std::string& status) {
     return absl::StrFormat("%-6s %7d %8d %5d %7d %7d %8.2f %8.2f %8.2f %8.2f %9.2f  %s\n", name,
                            sent, answered, late, missing, late + missing, latency.Percentile(50),
                            latency.Percentile(95), latency.Percentile(99), latency.Max(),

@@ -80,8 +80,8 @@ struct StreamReport {
   absl::Status status;  // how the stream ended
   int frames_sent = 0;
   int answered = 0;
-  int late = 0;     // answered after the deadline
-  int missing = 0;  // sent, never answered
+  int late = 0;          // answered after the deadline
+  int missing = 0;       // sent, never answered
   int out_of_order = 0;  // answers whose input_index was not the next expected
   int dropped() const { return late + missing; }
   LatencyStats latency_ms;         // capture to answer, client side

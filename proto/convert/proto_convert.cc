@@ -66,9 +66,8 @@ absl::Status AppendFrame(const FrameProto& proto, const Skeleton& skeleton, Moti
   std::vector<glm::dquat> rotations;
   rotations.reserve(skeleton.size());
   for (int j = 0; j < skeleton.size(); ++j) {
-    auto q = FromProto(proto.rotations(j),
-                       absl::StrFormat("%s.rotations[%d] (joint '%s')", field, j,
-                                       skeleton.joints[j].name));
+    auto q = FromProto(proto.rotations(j), absl::StrFormat("%s.rotations[%d] (joint '%s')", field,
+                                                           j, skeleton.joints[j].name));
     if (!q.ok()) return q.status();
     rotations.push_back(*q);
   }
@@ -81,8 +80,10 @@ absl::Status AppendFrame(const FrameProto& proto, const Skeleton& skeleton, Moti
 
 template <typename FrameProto>
 void FillFrame(const Motion& motion, int frame, FrameProto* out) {
-  if (motion.joint_count > 0) ToProto(motion.translation(frame, 0), out->mutable_root_translation());
-  for (int j = 0; j < motion.joint_count; ++j) ToProto(motion.rotation(frame, j), out->add_rotations());
+  if (motion.joint_count > 0)
+    ToProto(motion.translation(frame, 0), out->mutable_root_translation());
+  for (int j = 0; j < motion.joint_count; ++j)
+    ToProto(motion.rotation(frame, j), out->add_rotations());
 }
 
 }  // namespace
@@ -120,7 +121,8 @@ absl::StatusOr<Skeleton> SkeletonFromProto(const v1::Skeleton& proto, std::strin
     const std::string where = absl::StrFormat("%s.joints[%d]", field, i);
     if (in.name().empty()) return Invalid(where + ".name", "is empty");
     if (!names.insert(in.name()).second) {
-      return Invalid(where + ".name", absl::StrFormat("'%s' is used by an earlier joint", in.name()));
+      return Invalid(where + ".name",
+                     absl::StrFormat("'%s' is used by an earlier joint", in.name()));
     }
     if (in.parent() < -1 || in.parent() >= i) {
       return Invalid(where + ".parent",
@@ -142,8 +144,8 @@ absl::StatusOr<Skeleton> SkeletonFromProto(const v1::Skeleton& proto, std::strin
       auto scale = FromProto(in.rest_scale(), where + ".rest_scale");
       if (!scale.ok()) return scale.status();
       if (!(scale->x > 0.0 && scale->y > 0.0 && scale->z > 0.0)) {
-        return Invalid(where + ".rest_scale",
-                       absl::StrFormat("(%g, %g, %g) is not positive", scale->x, scale->y, scale->z));
+        return Invalid(where + ".rest_scale", absl::StrFormat("(%g, %g, %g) is not positive",
+                                                              scale->x, scale->y, scale->z));
       }
       joint.rest.scale = *scale;
     }

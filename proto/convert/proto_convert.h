@@ -37,8 +37,7 @@ absl::StatusOr<Skeleton> SkeletonFromProto(const v1::Skeleton& proto,
                                            std::string_view field = "skeleton");
 
 // Frame `frame` of `motion` (0 <= frame < motion.frame_count()).
-v1::Frame FrameToProto(const Motion& motion, int frame, int64_t index,
-                       int64_t capture_time_us);
+v1::Frame FrameToProto(const Motion& motion, int frame, int64_t index, int64_t capture_time_us);
 
 // Appends one frame to `motion` (which must have motion->joint_count ==
 // skeleton.size(); an empty Motion is set up for the skeleton). Errors are

@@ -168,8 +168,8 @@ TEST(ClientCli, ClipWritesTheTargetHierarchy) {
   testing::FakeServer server;
   const Files files = WriteFiles(15);
   const std::string out = files.dir + "/out.bvh";
-  const RunResult run = Client({"--server", server.address(), "clip", "--model", "echo",
-                                "--source", files.source, "--target", files.target, "--out", out});
+  const RunResult run = Client({"--server", server.address(), "clip", "--model", "echo", "--source",
+                                files.source, "--target", files.target, "--out", out});
   ASSERT_EQ(run.exit_code, 0) << run.output;
   auto written = ReadMotionFile(out);
   ASSERT_TRUE(written.ok()) << written.status();
@@ -180,9 +180,9 @@ TEST(ClientCli, ClipWritesTheTargetHierarchy) {
   ASSERT_EQ(written->skeleton.size(), tall.size());
   for (int j = 0; j < tall.size(); ++j) {
     EXPECT_EQ(written->skeleton.joints[j].name, tall.joints[j].name);
-    EXPECT_NEAR(glm::length(written->skeleton.joints[j].rest.translation -
-                            tall.joints[j].rest.translation),
-                0.0, 1e-4);
+    EXPECT_NEAR(
+        glm::length(written->skeleton.joints[j].rest.translation - tall.joints[j].rest.translation),
+        0.0, 1e-4);
   }
 }
 

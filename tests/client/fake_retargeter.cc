@@ -61,9 +61,8 @@ grpc::Status FakeRetargeter::CheckToken(grpc::ServerContext* context) {
   if (options_.required_token.empty()) return grpc::Status::OK;
   const auto& metadata = context->client_metadata();
   auto it = metadata.find("authorization");
-  const bool ok = it != metadata.end() &&
-                  std::string(it->second.data(), it->second.size()) ==
-                      "Bearer " + options_.required_token;
+  const bool ok = it != metadata.end() && std::string(it->second.data(), it->second.size()) ==
+                                              "Bearer " + options_.required_token;
   last_auth_ok = ok ? 1 : 0;
   return ok ? grpc::Status::OK
             : grpc::Status(grpc::StatusCode::UNAUTHENTICATED, "missing or wrong bearer token");
@@ -119,8 +118,7 @@ grpc::Status FakeRetargeter::RetargetClip(grpc::ServerContext* context,
   return grpc::Status::OK;
 }
 
-grpc::Status FakeRetargeter::ListModels(grpc::ServerContext* context,
-                                        const v1::ListModelsRequest*,
+grpc::Status FakeRetargeter::ListModels(grpc::ServerContext* context, const v1::ListModelsRequest*,
                                         v1::ListModelsResponse* response) {
   if (grpc::Status status = CheckToken(context); !status.ok()) return status;
   v1::ModelInfo* model = response->add_models();

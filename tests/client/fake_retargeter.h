@@ -15,18 +15,18 @@
 namespace retarget::testing {
 
 struct FakeOptions {
-  std::string required_token;     // when set, calls need "authorization: Bearer <it>"
-  int answer_delay_ms = 0;        // sleep before each streamed answer
-  bool health_service = true;     // grpc.health.v1 (default health check service)
+  std::string required_token;  // when set, calls need "authorization: Bearer <it>"
+  int answer_delay_ms = 0;     // sleep before each streamed answer
+  bool health_service = true;  // grpc.health.v1 (default health check service)
 };
 
 class FakeRetargeter final : public v1::Retargeter::Service {
  public:
   explicit FakeRetargeter(const FakeOptions& options) : options_(options) {}
 
-  grpc::Status Stream(grpc::ServerContext* context,
-                      grpc::ServerReaderWriter<v1::StreamResponse, v1::StreamRequest>* stream)
-      override;
+  grpc::Status Stream(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<v1::StreamResponse, v1::StreamRequest>* stream) override;
   grpc::Status RetargetClip(grpc::ServerContext* context, const v1::RetargetClipRequest* request,
                             v1::RetargetClipResponse* response) override;
   grpc::Status ListModels(grpc::ServerContext* context, const v1::ListModelsRequest* request,

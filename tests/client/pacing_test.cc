@@ -17,8 +17,8 @@ TEST(ClientPacing, ScheduleFromStart) {
   const FrameSchedule schedule(start, 120.0, 3.0);
   EXPECT_EQ(schedule.CaptureTime(0), start);
   EXPECT_NEAR(std::chrono::duration<double>(schedule.CaptureTime(120) - start).count(), 1.0, 1e-9);
-  EXPECT_NEAR(std::chrono::duration<double>(schedule.CaptureTime(1200000) - start).count(),
-              10000.0, 1e-6);  // no accumulated drift
+  EXPECT_NEAR(std::chrono::duration<double>(schedule.CaptureTime(1200000) - start).count(), 10000.0,
+              1e-6);  // no accumulated drift
   EXPECT_NEAR(schedule.period_us(), 8333.333, 1e-3);
 }
 

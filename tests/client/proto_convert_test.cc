@@ -78,7 +78,9 @@ TEST(ClientProtoConvert, RotationsAreNormalised) {
   EXPECT_NEAR(glm::length(skeleton->joints[2].rest.rotation), 1.0, 1e-12);
 }
 
-TEST(ClientProtoConvert, EmptySkeleton) { ExpectInvalid(v1::Skeleton(), "source: joints is empty"); }
+TEST(ClientProtoConvert, EmptySkeleton) {
+  ExpectInvalid(v1::Skeleton(), "source: joints is empty");
+}
 
 TEST(ClientProtoConvert, EmptyName) {
   v1::Skeleton proto = ValidProto();
