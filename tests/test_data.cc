@@ -20,9 +20,9 @@ std::string UnpackedDataDir() {
 
 std::string MakeTempDir() {
   static std::atomic<int> counter{0};
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("retarget-test-" + std::to_string(getpid()) + "-" +
-                    std::to_string(counter.fetch_add(1)));
+  const auto dir =
+      std::filesystem::temp_directory_path() /
+      ("retarget-test-" + std::to_string(getpid()) + "-" + std::to_string(counter.fetch_add(1)));
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir.string();

@@ -17,15 +17,15 @@ std::string BinDir();
 }  // namespace retarget::testing
 
 // Skips the current test with a clear message when the shared data is missing.
-#define REQUIRE_SHARED_DATA()                                                        \
-  do {                                                                               \
-    if (::retarget::testing::SharedDataDir().empty())                                \
+#define REQUIRE_SHARED_DATA()                                                         \
+  do {                                                                                \
+    if (::retarget::testing::SharedDataDir().empty())                                 \
       GTEST_SKIP() << "shared motion data not found (expected ../shared/data beside " \
-                      "the checkout); this test needs the real files";              \
+                      "the checkout); this test needs the real files";                \
   } while (0)
-#define REQUIRE_UNPACKED_DATA()                                                        \
-  do {                                                                                 \
-    if (::retarget::testing::UnpackedDataDir().empty())                                \
-      GTEST_SKIP() << "unpacked motion data not found in build/data (needs "           \
-                      "../shared/data/*.tar.gz; the build unpacks it)";                \
+#define REQUIRE_UNPACKED_DATA()                                              \
+  do {                                                                       \
+    if (::retarget::testing::UnpackedDataDir().empty())                      \
+      GTEST_SKIP() << "unpacked motion data not found in build/data (needs " \
+                      "../shared/data/*.tar.gz; the build unpacks it)";      \
   } while (0)

@@ -31,9 +31,8 @@ absl::Status Motion::Validate(const Skeleton& skeleton) const {
   for (size_t i = 0; i < rotations.size(); ++i) {
     const glm::dquat& q = rotations[i];
     const glm::dvec3& t = translations[i];
-    if (!std::isfinite(q.w) || !std::isfinite(q.x) || !std::isfinite(q.y) ||
-        !std::isfinite(q.z) || !std::isfinite(t.x) || !std::isfinite(t.y) ||
-        !std::isfinite(t.z)) {
+    if (!std::isfinite(q.w) || !std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.z) ||
+        !std::isfinite(t.x) || !std::isfinite(t.y) || !std::isfinite(t.z)) {
       return absl::InvalidArgumentError(absl::StrFormat(
           "motion frame %d joint '%s' has a non-finite value", static_cast<int>(i) / joint_count,
           skeleton.joints[i % joint_count].name));

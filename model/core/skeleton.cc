@@ -19,12 +19,18 @@ bool Finite(const glm::dquat& q) {
 
 std::string_view ChannelName(Channel channel) {
   switch (channel) {
-    case Channel::kXposition: return "Xposition";
-    case Channel::kYposition: return "Yposition";
-    case Channel::kZposition: return "Zposition";
-    case Channel::kXrotation: return "Xrotation";
-    case Channel::kYrotation: return "Yrotation";
-    case Channel::kZrotation: return "Zrotation";
+    case Channel::kXposition:
+      return "Xposition";
+    case Channel::kYposition:
+      return "Yposition";
+    case Channel::kZposition:
+      return "Zposition";
+    case Channel::kXrotation:
+      return "Xrotation";
+    case Channel::kYrotation:
+      return "Yrotation";
+    case Channel::kZrotation:
+      return "Zrotation";
   }
   return "?";
 }
@@ -57,9 +63,9 @@ absl::Status Skeleton::Validate() const {
           absl::StrFormat("joint name '%s' appears more than once", joint.name));
     }
     if (joint.parent < -1 || joint.parent >= i) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "joint '%s' has parent index %d; parents must precede children", joint.name,
-          joint.parent));
+      return absl::InvalidArgumentError(
+          absl::StrFormat("joint '%s' has parent index %d; parents must precede children",
+                          joint.name, joint.parent));
     }
     if (!Finite(joint.rest.translation) || !Finite(joint.rest.rotation) ||
         !Finite(joint.rest.scale) || (joint.end_site && !Finite(*joint.end_site))) {

@@ -1,7 +1,7 @@
 #include "model/core/canonical_pose.h"
 
-#include <glm/gtc/quaternion.hpp>
 #include <gtest/gtest.h>
+#include <glm/gtc/quaternion.hpp>
 
 #include "model/core/forward_kinematics.h"
 #include "model/core/procedural.h"

@@ -1,7 +1,7 @@
 #include "model/core/forward_kinematics.h"
 
-#include <glm/gtc/quaternion.hpp>
 #include <gtest/gtest.h>
+#include <glm/gtc/quaternion.hpp>
 
 namespace retarget {
 namespace {
