@@ -29,6 +29,9 @@ find_package(TinyGLTF REQUIRED)
 
 add_subdirectory(model)
 add_subdirectory(proto)
+if(TARGET retarget_nn)
+  add_subdirectory(server)
+endif()
 
 # The shared motion data (never part of the repository) is read where it lies;
 # its archives are unpacked into build/data when present. Tests that need it

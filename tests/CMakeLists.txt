@@ -56,3 +56,34 @@ if(TARGET retarget_nn)
     gtest_discover_tests(retarget_nn_tests DISCOVERY_TIMEOUT 120)
   endif()
 endif()
+
+# Tests of server/ (in-process servers over loopback and the real binary).
+if(TARGET retarget_server_lib)
+  # Client stubs of grpc.health.v1 for the tests.
+  set(health_dir "${CMAKE_CURRENT_BINARY_DIR}/generated")
+  set(health_generated "${health_dir}/health.pb.cc" "${health_dir}/health.grpc.pb.cc")
+  add_custom_command(
+    OUTPUT ${health_generated} "${health_dir}/health.pb.h" "${health_dir}/health.grpc.pb.h"
+    COMMAND ${CMAKE_COMMAND} -E make_directory "${health_dir}"
+    COMMAND protobuf::protoc --proto_path=${CMAKE_CURRENT_SOURCE_DIR}/server
+            --cpp_out=${health_dir} --grpc_out=${health_dir}
+            --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN} ${CMAKE_CURRENT_SOURCE_DIR}/server/health.proto
+    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/health.proto)
+  add_library(retarget_test_health STATIC ${health_generated})
+  target_include_directories(retarget_test_health SYSTEM PUBLIC "${health_dir}")
+  target_link_libraries(retarget_test_health PUBLIC protobuf::libprotobuf gRPC::grpc++)
+  target_compile_options(retarget_test_health PRIVATE -w)
+  file(GLOB RETARGET_SERVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cc)
+  add_executable(retarget_server_tests ${RETARGET_SERVER_TESTS} test_data.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/server/server_test_util.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/stream_test_util.cc)
+  target_include_directories(retarget_server_tests PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(retarget_server_tests PRIVATE retarget_server_lib retarget_test_health GTest::gtest_main
+    GTest::gmock)
+  target_compile_definitions(retarget_server_tests PRIVATE
+    RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
+    RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
+    RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  add_dependencies(retarget_server_tests retarget retarget-server)
+  gtest_discover_tests(retarget_server_tests DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 300)
+endif()

@@ -35,7 +35,7 @@ JointMap MapOrDie(const Skeleton& skeleton) {
 }
 
 absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const std::string& name,
-                                          unsigned seed) {
+                                          unsigned seed, int64_t version) {
   std::vector<ClipFeatures> clips;
   for (const char* preset : {"average", "tall", "child"}) {
     for (const char* kind : {"walk", "turn", "jump"}) {
@@ -63,7 +63,7 @@ absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const s
   Manifest manifest;
   manifest.training_step = 1;
   manifest.data = {{"fps", 30}};
-  return SaveNetworkCheckpoint(models_dir, name, 1, network, manifest);
+  return SaveNetworkCheckpoint(models_dir, name, version, network, manifest);
 }
 
 }  // namespace retarget::testing

@@ -3,6 +3,7 @@
 // checkpoint in a temporary MODELS_DIR.
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <string>
 
@@ -19,8 +20,8 @@ JointMap MapOrDie(const Skeleton& skeleton);
 
 // Saves a tiny perturbed random network (hidden 16, 2 layers) with
 // normalisation computed from procedural clips as MODELS_DIR/<name>/1 and
-// returns the version folder.
+// returns the version folder (MODELS_DIR/<name>/<version>).
 absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const std::string& name,
-                                          unsigned seed = 7);
+                                          unsigned seed = 7, int64_t version = 1);
 
 }  // namespace retarget::testing

@@ -1,0 +1,17 @@
+# server/: the retarget gRPC service (callback API), model repository with hot
+# loading, step batcher, metrics endpoint; build/bin/retarget-server.
+find_package(gRPC CONFIG REQUIRED)
+find_package(httplib QUIET)
+
+add_library(retarget_server_lib STATIC
+  metrics.cc model_repository.cc proto_convert.cc retargeter_service.cc server.cc session.cc
+  step_batcher.cc)
+target_include_directories(retarget_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(retarget_server_lib PUBLIC retarget_nn retarget_proto gRPC::grpc++
+  gRPC::grpc++_reflection)
+if(TARGET httplib::httplib)
+  target_link_libraries(retarget_server_lib PRIVATE httplib::httplib)
+endif()
+
+add_executable(retarget-server server_main.cc)
+target_link_libraries(retarget-server PRIVATE retarget_server_lib)

@@ -1,0 +1,115 @@
+#include "server/metrics.h"
+
+#include <httplib.h>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+
+namespace retarget {
+
+Histogram::Histogram(std::vector<double> bounds)
+    : bounds_(std::move(bounds)), counts_(bounds_.size() + 1, 0) {}
+
+void Histogram::Observe(double value) {
+  std::lock_guard<std::mutex> lock(mu_);
+  size_t i = 0;
+  while (i < bounds_.size() && value > bounds_[i]) ++i;
+  ++counts_[i];
+  sum_ += value;
+  ++count_;
+}
+
+void Histogram::Render(const std::string& name, const std::string& help, std::string* out) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  absl::StrAppend(out, "# HELP ", name, " ", help, "\n# TYPE ", name, " histogram\n");
+  int64_t cumulative = 0;
+  for (size_t i = 0; i < bounds_.size(); ++i) {
+    cumulative += counts_[i];
+    absl::StrAppend(out, name, "_bucket{le=\"", bounds_[i], "\"} ", cumulative, "\n");
+  }
+  cumulative += counts_.back();
+  absl::StrAppend(out, name, "_bucket{le=\"+Inf\"} ", cumulative, "\n", name, "_sum ", sum_, "\n",
+                  name, "_count ", count_, "\n");
+}
+
+Metrics::Metrics()
+    : batch_size({1, 2, 4, 8, 16, 32, 64, 128, 256}),
+      queue_latency_us({50, 100, 250, 500, 1000, 2500, 5000, 10000, 25000, 100000}),
+      compute_latency_us({50, 100, 250, 500, 1000, 2500, 5000, 10000, 25000, 100000}) {}
+
+void Metrics::RecordLoad(const std::string& model, bool ok) {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto& [loads, failures] = loads_[model];
+  ++loads;
+  if (!ok) ++failures;
+}
+
+std::string Metrics::Render() const {
+  std::string out;
+  auto gauge = [&out](const char* name, const char* type, const char* help, int64_t value) {
+    absl::StrAppend(&out, "# HELP ", name, " ", help, "\n# TYPE ", name, " ", type, "\n", name,
+                    " ", value, "\n");
+  };
+  gauge("retarget_open_streams", "gauge", "Streams open now.", open_streams.load());
+  gauge("retarget_streams_total", "counter", "Streams opened.", streams_total.load());
+  gauge("retarget_frames_in_total", "counter", "Frames received.", frames_in.load());
+  gauge("retarget_frames_out_total", "counter", "Retargeted frames sent.", frames_out.load());
+  gauge("retarget_versions_loaded", "gauge", "Model versions ready.", versions_loaded.load());
+  batch_size.Render("retarget_batch_size", "Streams stepped per batch.", &out);
+  queue_latency_us.Render("retarget_queue_latency_us", "Frame wait before its batch, us.", &out);
+  compute_latency_us.Render("retarget_compute_latency_us", "Batch step time, us.", &out);
+  std::lock_guard<std::mutex> lock(mu_);
+  absl::StrAppend(&out, "# HELP retarget_model_loads_total Load attempts per model.\n",
+                  "# TYPE retarget_model_loads_total counter\n");
+  for (const auto& [model, counts] : loads_) {
+    absl::StrAppend(&out, "retarget_model_loads_total{model=\"", model, "\"} ", counts.first, "\n");
+  }
+  absl::StrAppend(&out, "# HELP retarget_model_load_failures_total Failed loads per model.\n",
+                  "# TYPE retarget_model_load_failures_total counter\n");
+  for (const auto& [model, counts] : loads_) {
+    absl::StrAppend(&out, "retarget_model_load_failures_total{model=\"", model, "\"} ",
+                    counts.second, "\n");
+  }
+  return out;
+}
+
+struct MetricsHttpServer::Impl {
+  httplib::Server server;
+};
+
+MetricsHttpServer::MetricsHttpServer(const Metrics* metrics)
+    : metrics_(metrics), impl_(std::make_unique<Impl>()) {}
+
+MetricsHttpServer::~MetricsHttpServer() { Stop(); }
+
+absl::Status MetricsHttpServer::Start(const std::string& address) {
+  const size_t colon = address.rfind(':');
+  int port = 0;
+  if (colon == std::string::npos || !absl::SimpleAtoi(address.substr(colon + 1), &port)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--metrics-listen: '", address, "' is not HOST:PORT"));
+  }
+  const std::string host = address.substr(0, colon);
+  impl_->server.Get("/metrics", [this](const httplib::Request&, httplib::Response& response) {
+    response.set_content(metrics_->Render(), "text/plain; version=0.0.4");
+  });
+  if (port == 0) {
+    port_ = impl_->server.bind_to_any_port(host);
+  } else {
+    port_ = impl_->server.bind_to_port(host, port) ? port : -1;
+  }
+  if (port_ < 0) {
+    return absl::UnavailableError(absl::StrCat("--metrics-listen: cannot bind ", address));
+  }
+  thread_ = std::thread([this] { impl_->server.listen_after_bind(); });
+  return absl::OkStatus();
+}
+
+void MetricsHttpServer::Stop() {
+  if (thread_.joinable()) {
+    impl_->server.stop();
+    thread_.join();
+  }
+}
+
+}  // namespace retarget

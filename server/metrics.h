@@ -1,0 +1,71 @@
+// Server metrics in the Prometheus text format, served by a small HTTP server
+// (cpp-httplib) on a port of its own.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/status/status.h"
+
+namespace retarget {
+
+class Histogram {
+ public:
+  explicit Histogram(std::vector<double> bounds);
+  void Observe(double value);
+  // Appends the _bucket/_sum/_count lines of `name`.
+  void Render(const std::string& name, const std::string& help, std::string* out) const;
+
+ private:
+  std::vector<double> bounds_;
+  mutable std::mutex mu_;
+  std::vector<int64_t> counts_;  // one per bound, plus +Inf
+  double sum_ = 0.0;
+  int64_t count_ = 0;
+};
+
+class Metrics {
+ public:
+  Metrics();
+
+  std::atomic<int64_t> open_streams{0};
+  std::atomic<int64_t> streams_total{0};
+  std::atomic<int64_t> frames_in{0};
+  std::atomic<int64_t> frames_out{0};
+  std::atomic<int64_t> versions_loaded{0};
+  Histogram batch_size;
+  Histogram queue_latency_us;
+  Histogram compute_latency_us;
+
+  void RecordLoad(const std::string& model, bool ok);
+  std::string Render() const;
+
+ private:
+  mutable std::mutex mu_;
+  std::map<std::string, std::pair<int64_t, int64_t>> loads_;  // model -> (loads, failures)
+};
+
+// GET /metrics on `address` ("127.0.0.1:9090"; port 0 picks one).
+class MetricsHttpServer {
+ public:
+  explicit MetricsHttpServer(const Metrics* metrics);
+  ~MetricsHttpServer();
+  absl::Status Start(const std::string& address);
+  int port() const { return port_; }
+  void Stop();
+
+ private:
+  struct Impl;
+  const Metrics* metrics_;
+  std::unique_ptr<Impl> impl_;
+  std::thread thread_;
+  int port_ = 0;
+};
+
+}  // namespace retarget

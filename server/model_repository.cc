@@ -1,0 +1,241 @@
+#include "server/model_repository.h"
+
+#include <algorithm>
+#include <cmath>
+#include <iostream>
+#include <set>
+
+#include <torch/torch.h>
+
+#include "absl/strings/str_cat.h"
+#include "model/checkpoint/checkpoint_store.h"
+#include "model/core/features.h"
+#include "model/nn/device.h"
+#include "model/nn/retarget_model.h"
+
+namespace retarget {
+
+struct ModelRepository::DeviceHolder {
+  torch::Device device;
+};
+
+namespace {
+
+std::string SpecLabel(const SkeletonSpec& spec) {
+  if (spec.any) return "any";
+  return spec.name.empty() ? "fixed" : spec.name;
+}
+
+// One step on zeros must give finite outputs of the expected shapes.
+absl::Status CheckModel(const RetargetModel& model) {
+  try {
+    torch::NoGradGuard no_grad;
+    const auto options = torch::TensorOptions().dtype(torch::kFloat32).device(model.device());
+    const torch::Tensor x = torch::zeros({1, kFrameFeatureSize}, options);
+    const torch::Tensor s = torch::zeros({1, kCanonicalJointCount * 3}, options);
+    StepResult result = model.Step(x, s, model.InitialState(1));
+    if (result.rotations.size(0) != 1 || !torch::isfinite(result.rotations).all().item<bool>() ||
+        !torch::isfinite(result.velocity).all().item<bool>() ||
+        !torch::isfinite(result.height).all().item<bool>()) {
+      return absl::FailedPreconditionError("check step gave non-finite or misshaped outputs");
+    }
+  } catch (const std::exception& e) {
+    return absl::FailedPreconditionError(absl::StrCat("check step threw: ", e.what()));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<ModelRepository>> ModelRepository::Create(
+    ModelRepositoryOptions options) {
+  absl::StatusOr<torch::Device> device = ParseDevice(options.device);
+  if (!device.ok()) return device.status();
+  const std::string name = device->str();
+  return std::unique_ptr<ModelRepository>(new ModelRepository(
+      std::move(options), std::make_unique<DeviceHolder>(DeviceHolder{*device}), name));
+}
+
+ModelRepository::ModelRepository(ModelRepositoryOptions options,
+                                 std::unique_ptr<DeviceHolder> device, std::string device_name)
+    : options_(std::move(options)), device_(std::move(device)), device_name_(std::move(device_name)) {}
+
+ModelRepository::~ModelRepository() { Stop(); }
+
+void ModelRepository::ScanOnce() {
+  std::lock_guard<std::mutex> scan_lock(scan_mu_);
+  std::map<std::string, std::vector<int64_t>> on_disk;
+  if (absl::StatusOr<std::vector<std::string>> names = ListModels(options_.models_dir); names.ok()) {
+    for (const std::string& name : *names) {
+      absl::StatusOr<std::vector<int64_t>> versions = ListVersions(options_.models_dir, name);
+      if (versions.ok()) on_disk[name] = *versions;
+    }
+  }
+  // Drop versions that left the disk; note the new ones as loading.
+  std::vector<std::pair<std::string, int64_t>> to_load;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (auto model = models_.begin(); model != models_.end();) {
+      auto disk = on_disk.find(model->first);
+      for (auto version = model->second.begin(); version != model->second.end();) {
+        const bool present = disk != on_disk.end() &&
+                             std::find(disk->second.begin(), disk->second.end(),
+                                       version->first) != disk->second.end();
+        if (!present && version->second.info.state != VersionState::kLoading) {
+          std::cerr << "retarget-server: model " << model->first << " version " << version->first
+                    << " removed; unloaded when its last stream ends\n";
+          version = model->second.erase(version);
+        } else {
+          ++version;
+        }
+      }
+      model = model->second.empty() ? models_.erase(model) : std::next(model);
+    }
+    for (const auto& [name, versions] : on_disk) {
+      for (const int64_t version : versions) {
+        auto& entries = models_[name];
+        if (entries.count(version) != 0) continue;
+        Entry entry;
+        entry.info.version = version;
+        entries.emplace(version, std::move(entry));
+        to_load.emplace_back(name, version);
+      }
+    }
+  }
+  for (const auto& [name, version] : to_load) {
+    const std::string path = absl::StrCat(options_.models_dir, "/", name, "/", version);
+    absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
+        RetargetModel::Load(path, device_->device);
+    absl::Status status = model.status();
+    if (status.ok()) status = CheckModel(**model);
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      auto entries = models_.find(name);
+      if (entries == models_.end()) continue;
+      auto entry = entries->second.find(version);
+      if (entry == entries->second.end()) continue;
+      VersionInfo& info = entry->second.info;
+      if (status.ok()) {
+        info.state = VersionState::kReady;
+        info.source_skeleton = SpecLabel((*model)->manifest().source);
+        info.target_skeleton = SpecLabel((*model)->manifest().target);
+        info.training_step = (*model)->manifest().training_step;
+        entry->second.model = *model;
+      } else {
+        info.state = VersionState::kFailed;
+        info.failure_reason = std::string(status.ToString());
+      }
+    }
+    if (status.ok()) {
+      std::cerr << "retarget-server: loaded model " << name << " version " << version << " on "
+                << device_name_ << "\n";
+    } else {
+      std::cerr << "retarget-server: model " << name << " version " << version
+                << " failed to load: " << status << "\n";
+    }
+    if (listener_) listener_(name, version, status.ok());
+  }
+}
+
+void ModelRepository::Start() {
+  std::lock_guard<std::mutex> lock(watcher_mu_);
+  if (watcher_.joinable()) return;
+  stop_ = false;
+  watcher_ = std::thread([this] {
+    // Loading runs here, off the gRPC threads; one intra-op thread keeps it
+    // from fighting the inference thread for the cores.
+    torch::set_num_threads(1);
+    std::unique_lock<std::mutex> lock(watcher_mu_);
+    while (!stop_) {
+      lock.unlock();
+      ScanOnce();
+      lock.lock();
+      watcher_cv_.wait_for(lock, options_.poll_interval, [this] { return stop_; });
+    }
+  });
+}
+
+void ModelRepository::Stop() {
+  {
+    std::lock_guard<std::mutex> lock(watcher_mu_);
+    stop_ = true;
+  }
+  watcher_cv_.notify_all();
+  if (watcher_.joinable()) watcher_.join();
+}
+
+absl::StatusOr<std::shared_ptr<const RetargetModel>> ModelRepository::Get(
+    const std::string& name, int64_t version) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto entries = models_.find(name);
+  if (entries == models_.end()) {
+    return absl::NotFoundError(absl::StrCat("open.model: unknown model '", name, "'"));
+  }
+  if (version == 0) {
+    for (auto it = entries->second.rbegin(); it != entries->second.rend(); ++it) {
+      if (it->second.model != nullptr) return it->second.model;
+    }
+    return absl::NotFoundError(absl::StrCat("open.model: model '", name, "' has no ready version"));
+  }
+  auto entry = entries->second.find(version);
+  if (entry == entries->second.end()) {
+    return absl::NotFoundError(
+        absl::StrCat("open.version: model '", name, "' has no version ", version));
+  }
+  if (entry->second.model == nullptr) {
+    return absl::NotFoundError(absl::StrCat(
+        "open.version: model '", name, "' version ", version, " is not ready",
+        entry->second.info.state == VersionState::kFailed
+            ? absl::StrCat(" (failed: ", entry->second.info.failure_reason, ")")
+            : std::string(" (loading)")));
+  }
+  return entry->second.model;
+}
+
+std::vector<std::pair<std::string, std::shared_ptr<const RetargetModel>>>
+ModelRepository::NewestReady() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  std::vector<std::pair<std::string, std::shared_ptr<const RetargetModel>>> out;
+  for (const auto& [name, entries] : models_) {
+    for (auto it = entries.rbegin(); it != entries.rend(); ++it) {
+      if (it->second.model != nullptr) {
+        out.emplace_back(name, it->second.model);
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+std::vector<ModelInfo> ModelRepository::List() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  std::vector<ModelInfo> out;
+  for (const auto& [name, entries] : models_) {
+    ModelInfo info;
+    info.name = name;
+    for (const auto& [version, entry] : entries) info.versions.push_back(entry.info);
+    out.push_back(std::move(info));
+  }
+  return out;
+}
+
+bool ModelRepository::AnyReady() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  for (const auto& [name, entries] : models_) {
+    for (const auto& [version, entry] : entries) {
+      if (entry.model != nullptr) return true;
+    }
+  }
+  return false;
+}
+
+int64_t ModelRepository::versions_loaded() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  int64_t n = 0;
+  for (const auto& [name, entries] : models_) {
+    for (const auto& [version, entry] : entries) n += entry.model != nullptr;
+  }
+  return n;
+}
+
+}  // namespace retarget

@@ -1,0 +1,104 @@
+// The server's models: watches MODELS_DIR/<name>/<version>/ (polling), loads
+// each new version in a background thread, checks it with one step on zeros
+// and only then makes it servable. A version that fails to load is recorded as
+// FAILED (with the reason) and never replaces a good one. A version removed
+// from disk is dropped from the map; streams that hold it keep it alive
+// (shared_ptr<const RetargetModel>) until the last one ends.
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/status/statusor.h"
+
+namespace retarget {
+
+class RetargetModel;
+
+enum class VersionState { kLoading, kReady, kFailed };
+
+struct VersionInfo {
+  int64_t version = 0;
+  VersionState state = VersionState::kLoading;
+  std::string failure_reason;
+  std::string source_skeleton;  // "any" or the skeleton's label
+  std::string target_skeleton;
+  int64_t training_step = 0;
+};
+
+struct ModelInfo {
+  std::string name;
+  std::vector<VersionInfo> versions;  // ascending
+};
+
+struct ModelRepositoryOptions {
+  std::string models_dir;
+  std::string device = "auto";  // ParseDevice spelling
+  std::chrono::milliseconds poll_interval{250};
+};
+
+class ModelRepository {
+ public:
+  // Called after each load attempt (on the loader thread).
+  using LoadListener =
+      std::function<void(const std::string& name, int64_t version, bool ok)>;
+
+  // InvalidArgument / FailedPrecondition for a bad device spec.
+  static absl::StatusOr<std::unique_ptr<ModelRepository>> Create(ModelRepositoryOptions options);
+  ~ModelRepository();
+
+  void set_load_listener(LoadListener listener) { listener_ = std::move(listener); }
+
+  // One synchronous scan: loads every new version, drops removed ones.
+  void ScanOnce();
+  // Starts / stops the background watcher (ScanOnce every poll_interval).
+  void Start();
+  void Stop();
+
+  // `version` 0: the newest READY version. NotFound for an unknown model or a
+  // version that is not ready (the message says which, and why if it failed).
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> Get(const std::string& name,
+                                                           int64_t version) const;
+  // The newest ready version of every model, by name.
+  std::vector<std::pair<std::string, std::shared_ptr<const RetargetModel>>> NewestReady() const;
+
+  std::vector<ModelInfo> List() const;
+  bool AnyReady() const;
+  // "cpu", "cuda:0".
+  const std::string& device_name() const { return device_name_; }
+  int64_t versions_loaded() const;
+
+ private:
+  struct Entry {
+    VersionInfo info;
+    std::shared_ptr<const RetargetModel> model;  // set when ready
+  };
+  struct DeviceHolder;
+
+  ModelRepository(ModelRepositoryOptions options, std::unique_ptr<DeviceHolder> device,
+                  std::string device_name);
+
+  ModelRepositoryOptions options_;
+  std::unique_ptr<DeviceHolder> device_;
+  std::string device_name_;
+  LoadListener listener_;
+
+  mutable std::mutex mu_;
+  std::map<std::string, std::map<int64_t, Entry>> models_;  // guarded by mu_
+  std::mutex scan_mu_;                                      // one scan at a time
+
+  std::mutex watcher_mu_;
+  std::condition_variable watcher_cv_;
+  bool stop_ = false;
+  std::thread watcher_;
+};
+
+}  // namespace retarget

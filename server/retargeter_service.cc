@@ -1,0 +1,399 @@
+#include "server/retargeter_service.h"
+
+#include <memory>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "model/core/motion.h"
+#include "model/nn/retarget_model.h"
+#include "model/nn/stream_retargeter.h"
+#include "server/metrics.h"
+#include "server/model_repository.h"
+#include "server/proto_convert.h"
+#include "server/session.h"
+#include "server/step_batcher.h"
+
+namespace retarget {
+
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+grpc::Status ToGrpc(const absl::Status& status) {
+  if (status.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
+}
+
+int64_t MicrosSince(Clock::time_point start) {
+  return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - start).count();
+}
+
+}  // namespace
+
+class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1::StreamResponse> {
+ public:
+  StreamReactor(RetargeterService* service, grpc::CallbackServerContext* context)
+      : service_(service), context_(context) {}
+
+  // `admitted`: OK to start reading, else the call ends with it at once.
+  void Begin(const grpc::Status& admitted) {
+    if (!admitted.ok()) {
+      FinishOnce(admitted);
+      return;
+    }
+    StartReading();
+  }
+
+  void OnReadDone(bool ok) override {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      reading_ = false;
+      if (finished_) return;
+      last_activity_ = Clock::now();
+    }
+    if (!ok) {  // the client half-closed (or cancelled) with nothing in flight
+      FinishOnce(grpc::Status::OK);
+      return;
+    }
+    switch (request_.message_case()) {
+      case v1::StreamRequest::kOpen:
+        HandleOpen();
+        return;
+      case v1::StreamRequest::kFrame:
+        HandleFrame();
+        return;
+      case v1::StreamRequest::kReset:
+        if (session_.stream == nullptr) {
+          FinishOnce(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                  "reset: sent before the open message"));
+          return;
+        }
+        session_.stream->Reset();
+        StartReading();
+        return;
+      default:
+        FinishOnce(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                "message: empty StreamRequest (set open, frame or reset)"));
+        return;
+    }
+  }
+
+  void OnWriteDone(bool ok) override {
+    if (!ok) {
+      FinishOnce(grpc::Status(grpc::StatusCode::CANCELLED, "write failed"));
+      return;
+    }
+    if (response_.has_frame()) service_->metrics_->frames_out.fetch_add(1);
+    StartReading();
+  }
+
+  void OnCancel() override { cancelled_ = true; }
+
+  void OnDone() override {
+    service_->Unregister(this);
+    if (session_.model != nullptr) service_->batcher_->RemoveStream(session_.model.get());
+    delete this;
+  }
+
+  // The sweeper's check: claims the finish of a stream idle in a read.
+  bool ClaimIdle(Clock::time_point now, std::chrono::milliseconds timeout) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (finished_ || !reading_ || read_starting_ || now - last_activity_ < timeout) return false;
+    finished_ = true;
+    return true;
+  }
+  void FinishClaimed(const grpc::Status& status) { Finish(status); }
+
+ private:
+  void StartReading() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (finished_) return;
+      reading_ = true;
+      read_starting_ = true;
+      last_activity_ = Clock::now();
+    }
+    StartRead(&request_);
+    std::lock_guard<std::mutex> lock(mu_);
+    read_starting_ = false;
+  }
+
+  void FinishOnce(const grpc::Status& status) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (finished_) return;
+      finished_ = true;
+    }
+    Finish(status);
+  }
+
+  void HandleOpen() {
+    if (session_.stream != nullptr) {
+      FinishOnce(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "open: session already open"));
+      return;
+    }
+    absl::StatusOr<Session> session =
+        OpenRetargetSession(*service_->repository_, request_.open(), "open");
+    if (!session.ok()) {
+      FinishOnce(ToGrpc(session.status()));
+      return;
+    }
+    session_ = *std::move(session);
+    service_->batcher_->AddStream(session_.model.get());
+    response_.Clear();
+    *response_.mutable_opened() = session_.opened;
+    StartWrite(&response_);
+  }
+
+  void HandleFrame() {
+    if (session_.stream == nullptr) {
+      FinishOnce(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                              "frame: sent before the open message"));
+      return;
+    }
+    received_ = Clock::now();
+    service_->metrics_->frames_in.fetch_add(1);
+    const v1::Frame& frame = request_.frame();
+    Motion motion = RestMotion(session_.source, 1, session_.fps);
+    const absl::Status converted = FrameFromProto(
+        frame, session_.source, absl::StrCat("frame[index ", frame.index(), "]"), &motion, 0);
+    if (!converted.ok()) {
+      FinishOnce(ToGrpc(converted));
+      return;
+    }
+    input_index_ = frame.index();
+    capture_time_us_ = frame.capture_time_us();
+    service_->batcher_->Submit(session_.stream.get(), std::move(motion),
+                               [this](absl::Status status) { OnStepped(status); });
+  }
+
+  // On the inference thread.
+  void OnStepped(const absl::Status& status) {
+    if (cancelled_) {
+      FinishOnce(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
+      return;
+    }
+    if (!status.ok()) {
+      FinishOnce(ToGrpc(status));
+      return;
+    }
+    response_.Clear();
+    v1::RetargetedFrame* out = response_.mutable_frame();
+    FrameToProto(session_.stream->output(), 0, out);
+    out->set_input_index(input_index_);
+    out->set_capture_time_us(capture_time_us_);
+    out->set_server_latency_us(MicrosSince(received_));
+    StartWrite(&response_);
+  }
+
+  RetargeterService* const service_;
+  grpc::CallbackServerContext* const context_;
+  v1::StreamRequest request_;
+  v1::StreamResponse response_;
+  Session session_;
+  Clock::time_point received_;
+  int64_t input_index_ = 0;
+  int64_t capture_time_us_ = 0;
+  std::atomic<bool> cancelled_{false};
+
+  std::mutex mu_;
+  bool finished_ = false;
+  bool reading_ = false;
+  bool read_starting_ = false;
+  Clock::time_point last_activity_ = Clock::now();
+};
+
+RetargeterService::RetargeterService(ModelRepository* repository, StepBatcher* batcher,
+                                     Metrics* metrics, ServiceOptions options)
+    : repository_(repository), batcher_(batcher), metrics_(metrics), options_(std::move(options)) {
+  sweeper_ = std::thread([this] {
+    std::unique_lock<std::mutex> lock(mu_);
+    while (!stop_) {
+      cv_.wait_for(lock, std::chrono::milliseconds(100));
+      if (stop_) break;
+      lock.unlock();
+      SweepIdle();
+      lock.lock();
+    }
+  });
+}
+
+RetargeterService::~RetargeterService() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    stop_ = true;
+  }
+  cv_.notify_all();
+  sweeper_.join();
+}
+
+grpc::Status RetargeterService::Admit(const grpc::CallbackServerContext* context) const {
+  if (!options_.token.empty()) {
+    const auto& metadata = context->client_metadata();
+    auto it = metadata.find("authorization");
+    if (it == metadata.end() ||
+        std::string(it->second.data(), it->second.size()) != "Bearer " + options_.token) {
+      return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
+                          "authorization: missing or wrong bearer token");
+    }
+  }
+  if (!accepting_) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down");
+  return grpc::Status::OK;
+}
+
+void RetargeterService::Register(StreamReactor* reactor) {
+  std::lock_guard<std::mutex> lock(mu_);
+  reactors_.insert(reactor);
+}
+
+void RetargeterService::Unregister(StreamReactor* reactor) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    reactors_.erase(reactor);
+  }
+  open_streams_.fetch_sub(1);
+  metrics_->open_streams.fetch_sub(1);
+  cv_.notify_all();
+}
+
+void RetargeterService::SweepIdle() {
+  std::vector<StreamReactor*> idle;
+  {
+    const Clock::time_point now = Clock::now();
+    std::lock_guard<std::mutex> lock(mu_);
+    for (StreamReactor* reactor : reactors_) {
+      if (reactor->ClaimIdle(now, options_.idle_timeout)) idle.push_back(reactor);
+    }
+  }
+  // A claimed reactor cannot reach OnDone before its Finish, so it is alive.
+  for (StreamReactor* reactor : idle) {
+    reactor->FinishClaimed(grpc::Status(
+        grpc::StatusCode::DEADLINE_EXCEEDED,
+        absl::StrCat("stream idle for more than ", options_.idle_timeout.count(), " ms")));
+  }
+}
+
+bool RetargeterService::WaitForStreams(Clock::time_point deadline) {
+  std::unique_lock<std::mutex> lock(mu_);
+  return cv_.wait_until(lock, deadline, [this] { return open_streams_.load() == 0; });
+}
+
+grpc::ServerBidiReactor<v1::StreamRequest, v1::StreamResponse>* RetargeterService::Stream(
+    grpc::CallbackServerContext* context) {
+  auto* reactor = new StreamReactor(this, context);
+  const int open = open_streams_.fetch_add(1) + 1;
+  metrics_->open_streams.fetch_add(1);
+  metrics_->streams_total.fetch_add(1);
+  Register(reactor);
+  grpc::Status admitted = Admit(context);
+  if (admitted.ok() && open > options_.max_streams) {
+    admitted = grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                            absl::StrCat("too many open streams (limit ", options_.max_streams,
+                                         ")"));
+  }
+  reactor->Begin(admitted);
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerContext* context,
+                                                         const v1::RetargetClipRequest* request,
+                                                         v1::RetargetClipResponse* response) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  const Clock::time_point received = Clock::now();
+  if (grpc::Status admitted = Admit(context); !admitted.ok()) {
+    reactor->Finish(admitted);
+    return reactor;
+  }
+  const int frames = request->frames_size();
+  if (frames == 0) {
+    reactor->Finish(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "frames: empty clip"));
+    return reactor;
+  }
+  if (frames > options_.max_clip_frames) {
+    reactor->Finish(grpc::Status(
+        grpc::StatusCode::INVALID_ARGUMENT,
+        absl::StrCat("frames: ", frames, " frames, more than the limit of ",
+                     options_.max_clip_frames)));
+    return reactor;
+  }
+  absl::StatusOr<Session> opened = OpenRetargetSession(*repository_, request->session(), "session");
+  if (!opened.ok()) {
+    reactor->Finish(ToGrpc(opened.status()));
+    return reactor;
+  }
+  auto session = std::make_shared<Session>(*std::move(opened));
+  auto source = std::make_shared<Motion>(RestMotion(session->source, frames, session->fps));
+  for (int f = 0; f < frames; ++f) {
+    const absl::Status converted = FrameFromProto(
+        request->frames(f), session->source, absl::StrCat("frames[", f, "]"), source.get(), f);
+    if (!converted.ok()) {
+      reactor->Finish(ToGrpc(converted));
+      return reactor;
+    }
+  }
+  metrics_->frames_in.fetch_add(frames);
+  // The whole clip runs on the inference thread, through the stream path
+  // (Push = Prepare + a batch-of-one step), so it equals streaming the frames.
+  batcher_->Post([this, reactor, request, response, session, source, received] {
+    *response->mutable_session() = session->opened;
+    response->mutable_frames()->Reserve(source->frame_count());
+    for (int f = 0; f < source->frame_count(); ++f) {
+      absl::StatusOr<const Motion*> out = session->stream->Push(*source, f);
+      if (!out.ok()) {
+        reactor->Finish(ToGrpc(out.status()));
+        return;
+      }
+      v1::RetargetedFrame* frame = response->add_frames();
+      FrameToProto(**out, 0, frame);
+      frame->set_input_index(request->frames(f).index());
+      frame->set_capture_time_us(request->frames(f).capture_time_us());
+    }
+    const int64_t latency = MicrosSince(received);
+    for (v1::RetargetedFrame& frame : *response->mutable_frames()) {
+      frame.set_server_latency_us(latency);
+    }
+    metrics_->frames_out.fetch_add(source->frame_count());
+    reactor->Finish(grpc::Status::OK);
+  });
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* RetargeterService::ListModels(grpc::CallbackServerContext* context,
+                                                       const v1::ListModelsRequest* /*request*/,
+                                                       v1::ListModelsResponse* response) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  if (grpc::Status admitted = Admit(context);
+      !admitted.ok() && admitted.error_code() == grpc::StatusCode::UNAUTHENTICATED) {
+    reactor->Finish(admitted);
+    return reactor;
+  }
+  for (const ModelInfo& model : repository_->List()) {
+    v1::ModelInfo* info = response->add_models();
+    info->set_name(model.name);
+    for (const VersionInfo& version : model.versions) {
+      v1::ModelVersion* out = info->add_versions();
+      out->set_version(version.version);
+      switch (version.state) {
+        case VersionState::kLoading:
+          out->set_state(v1::ModelVersion::LOADING);
+          break;
+        case VersionState::kReady:
+          out->set_state(v1::ModelVersion::READY);
+          break;
+        case VersionState::kFailed:
+          out->set_state(v1::ModelVersion::FAILED);
+          break;
+      }
+      out->set_failure_reason(version.failure_reason);
+      out->set_source_skeleton(version.source_skeleton);
+      out->set_target_skeleton(version.target_skeleton);
+      out->set_device(repository_->device_name());
+      out->set_training_step(version.training_step);
+    }
+  }
+  reactor->Finish(grpc::Status::OK);
+  return reactor;
+}
+
+}  // namespace retarget

@@ -1,0 +1,79 @@
+// The retarget.v1.Retargeter service on gRPC's callback API. One reactor per
+// Stream call owns its session and deletes itself in OnDone; nothing blocks in
+// a reaction: frames go to the StepBatcher's inference thread, whose completion
+// starts the write. One read and one write are in flight at a time per stream.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <mutex>
+#include <set>
+#include <string>
+#include <thread>
+
+#include <grpcpp/grpcpp.h>
+
+#include "retarget/v1/retarget.grpc.pb.h"
+
+namespace retarget {
+
+class Metrics;
+class ModelRepository;
+class StepBatcher;
+class StreamReactor;
+
+struct ServiceOptions {
+  int max_streams = 256;
+  int max_clip_frames = 100000;
+  // A stream that sends nothing for this long is ended (DEADLINE_EXCEEDED).
+  std::chrono::milliseconds idle_timeout{60000};
+  // When set, calls need "authorization: Bearer <token>".
+  std::string token;
+};
+
+class RetargeterService final : public v1::Retargeter::CallbackService {
+ public:
+  RetargeterService(ModelRepository* repository, StepBatcher* batcher, Metrics* metrics,
+                    ServiceOptions options);
+  ~RetargeterService() override;
+
+  grpc::ServerBidiReactor<v1::StreamRequest, v1::StreamResponse>* Stream(
+      grpc::CallbackServerContext* context) override;
+  grpc::ServerUnaryReactor* RetargetClip(grpc::CallbackServerContext* context,
+                                         const v1::RetargetClipRequest* request,
+                                         v1::RetargetClipResponse* response) override;
+  grpc::ServerUnaryReactor* ListModels(grpc::CallbackServerContext* context,
+                                       const v1::ListModelsRequest* request,
+                                       v1::ListModelsResponse* response) override;
+
+  // New calls get UNAVAILABLE from now on; open streams go on.
+  void StopAccepting() { accepting_ = false; }
+  int open_streams() const { return open_streams_.load(); }
+  // Waits until no stream is open or `deadline`; true when none is open.
+  bool WaitForStreams(std::chrono::steady_clock::time_point deadline);
+
+ private:
+  friend class StreamReactor;
+
+  // OK, UNAUTHENTICATED or UNAVAILABLE (shutting down).
+  grpc::Status Admit(const grpc::CallbackServerContext* context) const;
+  void Register(StreamReactor* reactor);
+  void Unregister(StreamReactor* reactor);
+  void SweepIdle();
+
+  ModelRepository* const repository_;
+  StepBatcher* const batcher_;
+  Metrics* const metrics_;
+  const ServiceOptions options_;
+  std::atomic<bool> accepting_{true};
+  std::atomic<int> open_streams_{0};
+
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::set<StreamReactor*> reactors_;  // guarded by mu_
+  bool stop_ = false;
+  std::thread sweeper_;
+};
+
+}  // namespace retarget

@@ -1,0 +1,153 @@
+#include "server/server.h"
+
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include "absl/strings/str_cat.h"
+#include "server/metrics.h"
+#include "server/model_repository.h"
+#include "server/retargeter_service.h"
+#include "server/step_batcher.h"
+
+namespace retarget {
+
+struct RetargetServer::Impl {
+  Metrics metrics;
+  std::unique_ptr<ModelRepository> repository;
+  std::unique_ptr<StepBatcher> batcher;
+  std::unique_ptr<RetargeterService> service;
+  std::unique_ptr<grpc::Server> server;
+  std::unique_ptr<MetricsHttpServer> http;
+  int port = 0;
+  std::mutex health_mu;
+  bool shutting_down = false;  // guarded by health_mu
+  bool stopped = false;
+
+  void UpdateHealth() {
+    std::lock_guard<std::mutex> lock(health_mu);
+    if (server == nullptr) return;
+    const bool serving = !shutting_down && repository->AnyReady();
+    grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+    if (health == nullptr) return;
+    health->SetServingStatus(serving);
+    health->SetServingStatus("retarget.v1.Retargeter", serving);
+  }
+};
+
+namespace {
+
+absl::StatusOr<std::string> ReadFile(const std::string& path, const char* flag) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::InvalidArgumentError(absl::StrCat(flag, ": cannot read '", path, "'"));
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+}  // namespace
+
+RetargetServer::RetargetServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+RetargetServer::~RetargetServer() { Shutdown(std::chrono::milliseconds(0)); }
+
+int RetargetServer::port() const { return impl_->port; }
+int RetargetServer::open_streams() const { return impl_->service->open_streams(); }
+int RetargetServer::metrics_port() const {
+  return impl_->http == nullptr ? 0 : impl_->http->port();
+}
+
+absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
+    const ServerOptions& options) {
+  if (options.models_dir.empty()) return absl::InvalidArgumentError("--models: required");
+  if (options.max_batch < 1) return absl::InvalidArgumentError("--max-batch: must be >= 1");
+  if (options.max_wait_us < 0) return absl::InvalidArgumentError("--max-wait-us: must be >= 0");
+  if (options.tls_cert_file.empty() != options.tls_key_file.empty()) {
+    return absl::InvalidArgumentError("--tls-cert and --tls-key go together");
+  }
+  auto impl = std::make_unique<Impl>();
+  ModelRepositoryOptions repository_options;
+  repository_options.models_dir = options.models_dir;
+  repository_options.device = options.device;
+  repository_options.poll_interval = options.poll_interval;
+  absl::StatusOr<std::unique_ptr<ModelRepository>> repository =
+      ModelRepository::Create(repository_options);
+  if (!repository.ok()) return repository.status();
+  impl->repository = *std::move(repository);
+  Impl* raw = impl.get();
+  impl->repository->set_load_listener([raw](const std::string& name, int64_t, bool ok) {
+    raw->metrics.RecordLoad(name, ok);
+    raw->metrics.versions_loaded = raw->repository->versions_loaded();
+    raw->UpdateHealth();
+  });
+  impl->batcher = std::make_unique<StepBatcher>(
+      StepBatcherOptions{options.max_batch, options.max_wait_us}, &impl->metrics);
+  ServiceOptions service_options;
+  service_options.max_streams = options.max_streams;
+  service_options.max_clip_frames = options.max_clip_frames;
+  service_options.idle_timeout = options.idle_timeout;
+  service_options.token = options.token;
+  impl->service = std::make_unique<RetargeterService>(impl->repository.get(), impl->batcher.get(),
+                                                      &impl->metrics, service_options);
+
+  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
+  if (!options.tls_cert_file.empty()) {
+    absl::StatusOr<std::string> cert = ReadFile(options.tls_cert_file, "--tls-cert");
+    if (!cert.ok()) return cert.status();
+    absl::StatusOr<std::string> key = ReadFile(options.tls_key_file, "--tls-key");
+    if (!key.ok()) return key.status();
+    grpc::SslServerCredentialsOptions ssl;
+    ssl.pem_key_cert_pairs.push_back({*key, *cert});
+    credentials = grpc::SslServerCredentials(ssl);
+  }
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(options.listen, credentials, &impl->port);
+  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
+  builder.SetMaxSendMessageSize(options.max_message_bytes);
+  builder.RegisterService(impl->service.get());
+  impl->server = builder.BuildAndStart();
+  if (impl->server == nullptr || impl->port == 0) {
+    return absl::UnavailableError(absl::StrCat("--listen: cannot listen on ", options.listen));
+  }
+  impl->UpdateHealth();
+  if (!options.metrics_listen.empty()) {
+    impl->http = std::make_unique<MetricsHttpServer>(&impl->metrics);
+    if (absl::Status status = impl->http->Start(options.metrics_listen); !status.ok()) {
+      impl->server->Shutdown();
+      return status;
+    }
+  }
+  // The first scan loads what is there before the watcher takes over.
+  impl->repository->Start();
+  return std::unique_ptr<RetargetServer>(new RetargetServer(std::move(impl)));
+}
+
+int RetargetServer::Shutdown(std::chrono::milliseconds grace) {
+  if (impl_->stopped) return 0;
+  impl_->stopped = true;
+  {
+    std::lock_guard<std::mutex> lock(impl_->health_mu);
+    impl_->shutting_down = true;
+  }
+  impl_->UpdateHealth();
+  impl_->service->StopAccepting();
+  const auto deadline = std::chrono::steady_clock::now() + grace;
+  impl_->service->WaitForStreams(deadline);
+  const int left = impl_->service->open_streams();
+  // Cancels what is left; returns once every reactor is done (the batcher is
+  // still running, so frames in flight complete).
+  impl_->server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(100));
+  impl_->server->Wait();
+  impl_->batcher->Stop();
+  impl_->repository->Stop();
+  if (impl_->http != nullptr) impl_->http->Stop();
+  return left;
+}
+
+}  // namespace retarget

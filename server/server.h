@@ -1,0 +1,53 @@
+// The whole retarget server in one object (used by server_main.cc and the
+// in-process tests): model repository + watcher, step batcher, gRPC service
+// with health and reflection, and the /metrics endpoint.
+#pragma once
+
+#include <chrono>
+#include <memory>
+#include <string>
+
+#include "absl/status/statusor.h"
+
+namespace retarget {
+
+struct ServerOptions {
+  std::string models_dir;
+  std::string listen = "127.0.0.1:50051";   // port 0 picks one (see port())
+  std::string device = "auto";
+  std::string metrics_listen = "127.0.0.1:9464";  // empty: no metrics endpoint
+  int max_batch = 64;
+  int64_t max_wait_us = 2000;
+  int max_streams = 256;
+  int max_message_bytes = 16 << 20;
+  int max_clip_frames = 100000;
+  std::chrono::milliseconds idle_timeout{60000};
+  std::chrono::milliseconds poll_interval{250};
+  std::string tls_cert_file;  // both or neither
+  std::string tls_key_file;
+  std::string token;  // bearer token; empty: none
+};
+
+class RetargetServer {
+ public:
+  // Starts everything; InvalidArgument for bad options, Unavailable when a
+  // port cannot be bound.
+  static absl::StatusOr<std::unique_ptr<RetargetServer>> Start(const ServerOptions& options);
+  ~RetargetServer();
+
+  int port() const;
+  int metrics_port() const;
+  int open_streams() const;
+
+  // Health NOT_SERVING and new calls refused; open streams may finish until
+  // `grace` has passed, then the rest are cancelled and everything stops.
+  // Returns the number of streams still open when the grace period ended.
+  int Shutdown(std::chrono::milliseconds grace);
+
+ private:
+  struct Impl;
+  explicit RetargetServer(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace retarget

@@ -1,0 +1,132 @@
+// retarget-server: the retargeting gRPC service.
+//   retarget-server --models DIR [--listen 127.0.0.1:50051] [--device auto|cpu|cuda[:N]]
+//     [--metrics-listen 127.0.0.1:9464 | ""] [--max-batch 64] [--max-wait-us 2000]
+//     [--max-streams 256] [--max-message-bytes 16777216] [--max-clip-frames 100000]
+//     [--idle-timeout-s 60] [--grace-s 10] [--poll-ms 250]
+//     [--tls-cert FILE --tls-key FILE] [--token-file FILE]
+// SIGTERM/SIGINT: stop taking new calls, let open streams finish for --grace-s,
+// then exit 0.
+#include <signal.h>
+
+#include <chrono>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <sstream>
+#include <string>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/numbers.h"
+#include "server/server.h"
+
+namespace {
+
+int Usage(const std::string& error) {
+  std::cerr << "retarget-server: " << error
+            << "\nusage: retarget-server --models DIR [--listen ADDR] [--device auto|cpu|cuda[:N]]"
+               " [--metrics-listen ADDR] [--max-batch N] [--max-wait-us US] [--max-streams N]"
+               " [--max-message-bytes N] [--max-clip-frames N] [--idle-timeout-s S]"
+               " [--grace-s S] [--poll-ms MS] [--tls-cert FILE --tls-key FILE]"
+               " [--token-file FILE]\n";
+  return 2;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::map<std::string, std::string> flags;
+  for (int i = 1; i < argc; ++i) {
+    std::string arg = argv[i];
+    if (arg == "--help" || arg == "-h") return Usage("help");
+    if (arg.rfind("--", 0) != 0) return Usage("unexpected argument '" + arg + "'");
+    const size_t eq = arg.find('=');
+    if (eq != std::string::npos) {
+      flags[arg.substr(2, eq - 2)] = arg.substr(eq + 1);
+    } else if (i + 1 < argc) {
+      flags[arg.substr(2)] = argv[++i];
+    } else {
+      return Usage(arg + ": needs a value");
+    }
+  }
+  retarget::ServerOptions options;
+  double grace_s = 10.0;
+  for (const auto& [name, value] : flags) {
+    auto as_int = [&](auto* out) {
+      int64_t v = 0;
+      if (!absl::SimpleAtoi(value, &v) || v < 0) return false;
+      *out = static_cast<std::remove_pointer_t<decltype(out)>>(v);
+      return true;
+    };
+    double seconds = 0.0;
+    int64_t ms = 0;
+    bool ok = true;
+    if (name == "models") {
+      options.models_dir = value;
+    } else if (name == "listen") {
+      options.listen = value;
+    } else if (name == "device") {
+      options.device = value;
+    } else if (name == "metrics-listen") {
+      options.metrics_listen = value;
+    } else if (name == "max-batch") {
+      ok = as_int(&options.max_batch);
+    } else if (name == "max-wait-us") {
+      ok = as_int(&options.max_wait_us);
+    } else if (name == "max-streams") {
+      ok = as_int(&options.max_streams);
+    } else if (name == "max-message-bytes") {
+      ok = as_int(&options.max_message_bytes);
+    } else if (name == "max-clip-frames") {
+      ok = as_int(&options.max_clip_frames);
+    } else if (name == "idle-timeout-s") {
+      ok = absl::SimpleAtod(value, &seconds) && seconds > 0;
+      options.idle_timeout = std::chrono::milliseconds(static_cast<int64_t>(seconds * 1000));
+    } else if (name == "grace-s") {
+      ok = absl::SimpleAtod(value, &grace_s) && grace_s >= 0;
+    } else if (name == "poll-ms") {
+      ok = as_int(&ms) && ms > 0;
+      options.poll_interval = std::chrono::milliseconds(ms);
+    } else if (name == "tls-cert") {
+      options.tls_cert_file = value;
+    } else if (name == "tls-key") {
+      options.tls_key_file = value;
+    } else if (name == "token-file") {
+      std::ifstream in(value);
+      if (!in) return Usage("--token-file: cannot read '" + value + "'");
+      std::stringstream text;
+      text << in.rdbuf();
+      options.token = std::string(absl::StripAsciiWhitespace(text.str()));
+      if (options.token.empty()) return Usage("--token-file: '" + value + "' is empty");
+    } else {
+      return Usage("unknown flag --" + name);
+    }
+    if (!ok) return Usage("--" + name + ": bad value '" + value + "'");
+  }
+
+  // Signals are taken by sigwait below, so every thread must block them.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  absl::StatusOr<std::unique_ptr<retarget::RetargetServer>> server =
+      retarget::RetargetServer::Start(options);
+  if (!server.ok()) {
+    std::cerr << "retarget-server: " << server.status() << "\n";
+    return 1;
+  }
+  std::cerr << "retarget-server: listening on port " << (*server)->port();
+  if ((*server)->metrics_port() > 0) std::cerr << ", metrics on port " << (*server)->metrics_port();
+  std::cerr << std::endl;
+
+  int signal_number = 0;
+  sigwait(&signals, &signal_number);
+  std::cerr << "retarget-server: signal " << signal_number << ", draining (grace " << grace_s
+            << " s)" << std::endl;
+  const int left =
+      (*server)->Shutdown(std::chrono::milliseconds(static_cast<int64_t>(grace_s * 1000)));
+  std::cerr << "retarget-server: stopped (" << left << " streams cancelled at the deadline)"
+            << std::endl;
+  return 0;
+}

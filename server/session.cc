@@ -1,0 +1,129 @@
+#include "server/session.h"
+
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "model/core/joint_map.h"
+#include "model/nn/retarget_model.h"
+#include "model/nn/stream_retargeter.h"
+#include "server/model_repository.h"
+#include "server/proto_convert.h"
+
+namespace retarget {
+namespace {
+
+bool SameJointNames(const Skeleton& a, const Skeleton& b) {
+  if (a.size() != b.size()) return false;
+  for (int j = 0; j < a.size(); ++j) {
+    if (a.joints[j].name != b.joints[j].name || a.joints[j].parent != b.joints[j].parent) {
+      return false;
+    }
+  }
+  return true;
+}
+
+bool SourceFits(const SkeletonSpec& spec, const Skeleton& source) {
+  return spec.any || SameJointNames(spec.skeleton, source);
+}
+
+absl::StatusOr<JointMap> MapSpec(const Skeleton& skeleton, const SkeletonSpec& spec,
+                                 const std::string& field) {
+  absl::StatusOr<JointMap> map =
+      spec.any || spec.joint_map.empty() ? MapToCanonical(skeleton)
+                                         : MapToCanonical(skeleton, spec.joint_map);
+  if (!map.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ": ", map.status().message()));
+  }
+  return map;
+}
+
+}  // namespace
+
+Session::Session() = default;
+Session::~Session() = default;
+Session::Session(Session&&) noexcept = default;
+Session& Session::operator=(Session&&) noexcept = default;
+
+absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
+                                            const v1::OpenSession& open,
+                                            const std::string& field) {
+  Session session;
+  const double fps = open.fps() == 0.0 ? 30.0 : open.fps();
+  if (!std::isfinite(fps) || fps <= 0.0 || fps > 1000.0) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ".fps: ", open.fps(), " is not in (0, 1000]"));
+  }
+  session.fps = fps;
+  absl::StatusOr<Skeleton> source = SkeletonFromProto(open.source(), field + ".source");
+  if (!source.ok()) return source.status();
+  session.source = *std::move(source);
+  const bool has_target = open.target().joints_size() > 0;
+  if (has_target) {
+    absl::StatusOr<Skeleton> target = SkeletonFromProto(open.target(), field + ".target");
+    if (!target.ok()) return target.status();
+    session.target = *std::move(target);
+  }
+
+  if (!open.model().empty()) {
+    absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
+        repository.Get(open.model(), open.version());
+    if (!model.ok()) return model.status();
+    session.model = *model;
+    session.model_name = open.model();
+  } else {
+    // Router: the exact (source, target) pair first, else a model conditioned
+    // on the target skeleton.
+    const auto ready = repository.NewestReady();
+    for (int pass = 0; pass < 2 && session.model == nullptr; ++pass) {
+      for (const auto& [name, model] : ready) {
+        const Manifest& m = model->manifest();
+        if (!SourceFits(m.source, session.source)) continue;
+        const bool match =
+            pass == 0 ? !m.target.any && (!has_target || SameJointNames(m.target.skeleton,
+                                                                        session.target))
+                      : m.target.any && has_target;
+        if (match) {
+          session.model = model;
+          session.model_name = name;
+          break;
+        }
+      }
+    }
+    if (session.model == nullptr) {
+      return absl::NotFoundError(absl::StrCat(
+          field, ".model: empty and no ready model fits this source",
+          has_target ? " and target skeleton" : " skeleton (a conditioned model needs a target)"));
+    }
+  }
+  const Manifest& manifest = session.model->manifest();
+  if (!SourceFits(manifest.source, session.source)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, ".source: model '", session.model_name, "' is trained for source skeleton '",
+        manifest.source.name, "' and this skeleton's joints differ"));
+  }
+  if (!manifest.target.any) {
+    if (!has_target) session.target = manifest.target.skeleton;
+  } else if (!has_target) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ".target: required: model '",
+                                                   session.model_name,
+                                                   "' is conditioned on the target skeleton"));
+  }
+  absl::StatusOr<JointMap> source_map = MapSpec(session.source, manifest.source, field + ".source");
+  if (!source_map.ok()) return source_map.status();
+  absl::StatusOr<JointMap> target_map = MapSpec(session.target, manifest.target, field + ".target");
+  if (!target_map.ok()) return target_map.status();
+  RetargetStreamOptions options;
+  options.fps = fps;
+  absl::StatusOr<std::unique_ptr<RetargetStream>> stream = RetargetStream::Create(
+      session.model, session.source, *source_map, session.target, *target_map, options);
+  if (!stream.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ": ", stream.status().message()));
+  }
+  session.stream = *std::move(stream);
+  session.opened.set_model(session.model_name);
+  session.opened.set_version(manifest.version);
+  *session.opened.mutable_target() = SkeletonToProto(session.target);
+  session.opened.set_device(session.model->device().str());
+  return session;
+}
+
+}  // namespace retarget

@@ -1,0 +1,78 @@
+// The one inference thread of the server. Frames from all open streams of one
+// model version are stepped together (StepStreams) as one batch of at most
+// max_batch, each stream keeping its own recurrent state. A batch is stepped
+// when it is full, when every open stream of the version has a frame waiting,
+// or when its oldest frame has waited max_wait_us, so a stream alone never
+// waits for company longer than the bound. Completions run on this thread;
+// they must not block (the reactors just StartWrite).
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <thread>
+
+#include "absl/status/status.h"
+#include "model/core/motion.h"
+
+namespace retarget {
+
+class Metrics;
+class RetargetModel;
+class RetargetStream;
+
+struct StepBatcherOptions {
+  int max_batch = 64;
+  int64_t max_wait_us = 2000;
+};
+
+class StepBatcher {
+ public:
+  using Clock = std::chrono::steady_clock;
+  using Done = std::function<void(absl::Status)>;
+
+  StepBatcher(StepBatcherOptions options, Metrics* metrics);
+  ~StepBatcher();  // Stop()
+
+  // Open streams per model version: a batch is complete when all have a frame.
+  void AddStream(const RetargetModel* model);
+  void RemoveStream(const RetargetModel* model);
+
+  // Prepares `frame` (a one-frame motion on the stream's source skeleton) on
+  // `stream` and steps it with the next batch of its model, then calls
+  // done(status); stream->output() holds the result when ok. The stream must
+  // stay alive and untouched until done runs. After Stop: done(Cancelled).
+  void Submit(RetargetStream* stream, Motion frame, Done done);
+  // Runs `work` on the inference thread between batches (whole clips).
+  void Post(std::function<void()> work);
+
+  // Finishes the work queued so far, then joins the thread.
+  void Stop();
+
+ private:
+  struct Job {
+    RetargetStream* stream = nullptr;
+    const RetargetModel* model = nullptr;
+    Motion frame;
+    Done done;
+    std::function<void()> work;  // a Post()ed job when set
+    Clock::time_point enqueued;
+  };
+
+  void Run();
+
+  const StepBatcherOptions options_;
+  Metrics* const metrics_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::deque<Job> queue_;                        // guarded by mu_
+  std::map<const RetargetModel*, int> streams_;  // guarded by mu_
+  bool stop_ = false;
+  std::thread thread_;
+};
+
+}  // namespace retarget
