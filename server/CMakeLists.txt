@@ -1,7 +1,8 @@
 # server/: the retarget gRPC service (callback API), model repository with hot
 # loading, step batcher, metrics endpoint; build/bin/retarget-server.
 find_package(gRPC CONFIG REQUIRED)
-find_package(httplib QUIET)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CPP_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 add_library(retarget_server_lib STATIC
   metrics.cc model_repository.cc proto_convert.cc retargeter_service.cc server.cc session.cc
@@ -9,9 +10,8 @@ add_library(retarget_server_lib STATIC
 target_include_directories(retarget_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(retarget_server_lib PUBLIC retarget_nn retarget_proto gRPC::grpc++
   gRPC::grpc++_reflection)
-if(TARGET httplib::httplib)
-  target_link_libraries(retarget_server_lib PRIVATE httplib::httplib)
-endif()
+# Debian's cpp-httplib is a compiled library; the tests use its client too.
+target_link_libraries(retarget_server_lib PUBLIC PkgConfig::CPP_HTTPLIB)
 
 add_executable(retarget-server server_main.cc)
 target_link_libraries(retarget-server PRIVATE retarget_server_lib)

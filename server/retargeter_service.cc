@@ -249,10 +249,11 @@ void RetargeterService::Register(StreamReactor* reactor) {
 
 void RetargeterService::Unregister(StreamReactor* reactor) {
   {
+    // Under mu_, so WaitForStreams cannot miss the wake-up.
     std::lock_guard<std::mutex> lock(mu_);
     reactors_.erase(reactor);
+    open_streams_.fetch_sub(1);
   }
-  open_streams_.fetch_sub(1);
   metrics_->open_streams.fetch_sub(1);
   cv_.notify_all();
 }

@@ -59,6 +59,8 @@ endif()
 
 # Tests of server/ (in-process servers over loopback and the real binary).
 if(TARGET retarget_server_lib)
+  find_package(Protobuf REQUIRED)
+  find_package(gRPC CONFIG REQUIRED)
   # Client stubs of grpc.health.v1 for the tests.
   set(health_dir "${CMAKE_CURRENT_BINARY_DIR}/generated")
   set(health_generated "${health_dir}/health.pb.cc" "${health_dir}/health.grpc.pb.cc")

@@ -1,4 +1,7 @@
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -72,6 +75,14 @@ class ServerTest : public ::testing::Test {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     return false;
+  }
+
+  // The client sees a call end before the server's reactor is done.
+  bool WaitNoOpenStreams() {
+    for (int i = 0; i < 200 && server_->open_streams() != 0; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return server_->open_streams() == 0;
   }
 
   std::string models_dir_;
@@ -414,7 +425,7 @@ TEST_F(ServerTest, ServerBadInputsGetTheirCodesAndTheServerKeepsServing) {
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(status.error_message(), HasSubstr("frames[4].rotations[0]: not finite"));
   expect_good_stream_works();
-  EXPECT_EQ(server_->open_streams(), 0);
+  EXPECT_TRUE(WaitNoOpenStreams());
 }
 
 TEST_F(ServerTest, ServerResetStartsTheMotionAfresh) {
@@ -462,7 +473,9 @@ TEST_F(ServerTest, ServerClientCancelMidStreamAndIdleTimeout) {
       request.Clear();
       *request.mutable_frame() = testing::MakeFrame(source.motion, f);
       ASSERT_TRUE(stream->Write(request));
-      if (f < 4) ASSERT_TRUE(stream->Read(&response));  // the last one is in flight
+      if (f < 4) {
+        ASSERT_TRUE(stream->Read(&response));  // the last one stays in flight
+      }
     }
     context.TryCancel();
     EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::CANCELLED);
@@ -481,10 +494,7 @@ TEST_F(ServerTest, ServerClientCancelMidStreamAndIdleTimeout) {
     EXPECT_EQ(status.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
     EXPECT_THAT(status.error_message(), HasSubstr("idle"));
   }
-  for (int i = 0; i < 100 && server_->open_streams() != 0; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  EXPECT_EQ(server_->open_streams(), 0);
+  EXPECT_TRUE(WaitNoOpenStreams());
   EXPECT_TRUE(testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target),
                                  source.motion, 3)
                   .status.ok());
@@ -523,10 +533,7 @@ TEST_F(ServerTest, ServerOpensAndCloses200StreamsWithoutLeaking) {
   const long before = ResidentKb();
   EXPECT_EQ(run(200), 0);
   const long after = ResidentKb();
-  for (int i = 0; i < 100 && server_->open_streams() != 0; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  EXPECT_EQ(server_->open_streams(), 0);
+  EXPECT_TRUE(WaitNoOpenStreams());
   std::cout << "[ 200 streams: RSS " << before << " kB -> " << after << " kB ]\n";
   EXPECT_LT(after - before, 20 * 1024);
   httplib::Client http("127.0.0.1", server_->metrics_port());
@@ -559,9 +566,18 @@ TEST_F(ServerTest, ServerTokenRequired) {
 }
 
 int FreePort() {
-  // Bind port 0 through a throwaway server to learn a free port.
-  httplib::Server probe;
-  const int port = probe.bind_to_any_port("127.0.0.1");
+  // Bind port 0 to learn a free port, then close the socket again.
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t length = sizeof(address);
+  int port = 0;
+  if (bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0 &&
+      getsockname(fd, reinterpret_cast<sockaddr*>(&address), &length) == 0) {
+    port = ntohs(address.sin_port);
+  }
+  close(fd);
   return port;
 }
 
@@ -574,11 +590,24 @@ TEST_F(ServerTest, ServerProcessDrainsOnSigtermAndExitsZero) {
   const pid_t pid = fork();
   ASSERT_GE(pid, 0);
   if (pid == 0) {
-    freopen(log.c_str(), "w", stderr);
+    if (freopen(log.c_str(), "w", stderr) == nullptr || freopen("/dev/null", "w", stdout) == nullptr) {
+      _exit(126);
+    }
     execl(bin.c_str(), bin.c_str(), "--models", models_dir_.c_str(), "--listen", listen.c_str(),
           "--device", "cpu", "--metrics-listen", "", "--grace-s", "5", nullptr);
     _exit(127);
   }
+  // Never leave the process behind, whatever fails below.
+  struct Reaper {
+    pid_t pid;
+    bool reaped = false;
+    ~Reaper() {
+      if (!reaped) {
+        kill(pid, SIGKILL);
+        waitpid(pid, nullptr, 0);
+      }
+    }
+  } reaper{pid};
   channel_ = grpc::CreateChannel(listen, grpc::InsecureChannelCredentials());
   stub_ = v1::Retargeter::NewStub(channel_);
   ASSERT_TRUE(WaitServing(std::chrono::seconds(20)));
@@ -596,14 +625,13 @@ TEST_F(ServerTest, ServerProcessDrainsOnSigtermAndExitsZero) {
     *request.mutable_frame() = testing::MakeFrame(source.motion, f);
     ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
   }
+  const Clock::time_point term = Clock::now();
   ASSERT_EQ(kill(pid, SIGTERM), 0);
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   EXPECT_FALSE(WaitServing(std::chrono::milliseconds(100)));
   // New streams are refused; the open one finishes.
-  testing::StreamResult refused = testing::RunStream(stub_.get(), request.has_open()
-                                                                       ? request.open()
-                                                                       : testing::MakeOpen("tiny", source, target),
-                                                     source.motion, 1);
+  testing::StreamResult refused =
+      testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target), source.motion, 1);
   EXPECT_EQ(refused.status.error_code(), grpc::StatusCode::UNAVAILABLE);
   for (int f = 5; f < 20; ++f) {
     request.Clear();
@@ -615,6 +643,13 @@ TEST_F(ServerTest, ServerProcessDrainsOnSigtermAndExitsZero) {
   EXPECT_TRUE(stream->Finish().ok());
   int status = 0;
   ASSERT_EQ(waitpid(pid, &status, 0), pid);
+  reaper.reaped = true;
+  std::ifstream log_file(log);
+  const std::string server_log((std::istreambuf_iterator<char>(log_file)),
+                               std::istreambuf_iterator<char>());
+  EXPECT_THAT(server_log, HasSubstr("stopped (0 streams cancelled at the deadline)"));
+  std::cout << "[ SIGTERM to exit: " << std::chrono::duration<double>(Clock::now() - term).count()
+            << " s ]\n";
   EXPECT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 0);
   fs::remove(log);
