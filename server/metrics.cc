@@ -47,8 +47,8 @@ void Metrics::RecordLoad(const std::string& model, bool ok) {
 std::string Metrics::Render() const {
   std::string out;
   auto gauge = [&out](const char* name, const char* type, const char* help, int64_t value) {
-    absl::StrAppend(&out, "# HELP ", name, " ", help, "\n# TYPE ", name, " ", type, "\n", name,
-                    " ", value, "\n");
+    absl::StrAppend(&out, "# HELP ", name, " ", help, "\n# TYPE ", name, " ", type, "\n", name, " ",
+                    value, "\n");
   };
   gauge("retarget_open_streams", "gauge", "Streams open now.", open_streams.load());
   gauge("retarget_streams_total", "counter", "Streams opened.", streams_total.load());

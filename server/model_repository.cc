@@ -58,14 +58,17 @@ absl::StatusOr<std::unique_ptr<ModelRepository>> ModelRepository::Create(
 
 ModelRepository::ModelRepository(ModelRepositoryOptions options,
                                  std::unique_ptr<DeviceHolder> device, std::string device_name)
-    : options_(std::move(options)), device_(std::move(device)), device_name_(std::move(device_name)) {}
+    : options_(std::move(options)),
+      device_(std::move(device)),
+      device_name_(std::move(device_name)) {}
 
 ModelRepository::~ModelRepository() { Stop(); }
 
 void ModelRepository::ScanOnce() {
   std::lock_guard<std::mutex> scan_lock(scan_mu_);
   std::map<std::string, std::vector<int64_t>> on_disk;
-  if (absl::StatusOr<std::vector<std::string>> names = ListModels(options_.models_dir); names.ok()) {
+  if (absl::StatusOr<std::vector<std::string>> names = ListModels(options_.models_dir);
+      names.ok()) {
     for (const std::string& name : *names) {
       absl::StatusOr<std::vector<int64_t>> versions = ListVersions(options_.models_dir, name);
       if (versions.ok()) on_disk[name] = *versions;
@@ -79,8 +82,8 @@ void ModelRepository::ScanOnce() {
       auto disk = on_disk.find(model->first);
       for (auto version = model->second.begin(); version != model->second.end();) {
         const bool present = disk != on_disk.end() &&
-                             std::find(disk->second.begin(), disk->second.end(),
-                                       version->first) != disk->second.end();
+                             std::find(disk->second.begin(), disk->second.end(), version->first) !=
+                                 disk->second.end();
         if (!present && version->second.info.state != VersionState::kLoading) {
           std::cerr << "retarget-server: model " << model->first << " version " << version->first
                     << " removed; unloaded when its last stream ends\n";
@@ -164,8 +167,8 @@ void ModelRepository::Stop() {
   if (watcher_.joinable()) watcher_.join();
 }
 
-absl::StatusOr<std::shared_ptr<const RetargetModel>> ModelRepository::Get(
-    const std::string& name, int64_t version) const {
+absl::StatusOr<std::shared_ptr<const RetargetModel>> ModelRepository::Get(const std::string& name,
+                                                                          int64_t version) const {
   std::lock_guard<std::mutex> lock(mu_);
   auto entries = models_.find(name);
   if (entries == models_.end()) {
@@ -183,11 +186,11 @@ absl::StatusOr<std::shared_ptr<const RetargetModel>> ModelRepository::Get(
         absl::StrCat("open.version: model '", name, "' has no version ", version));
   }
   if (entry->second.model == nullptr) {
-    return absl::NotFoundError(absl::StrCat(
-        "open.version: model '", name, "' version ", version, " is not ready",
-        entry->second.info.state == VersionState::kFailed
-            ? absl::StrCat(" (failed: ", entry->second.info.failure_reason, ")")
-            : std::string(" (loading)")));
+    return absl::NotFoundError(
+        absl::StrCat("open.version: model '", name, "' version ", version, " is not ready",
+                     entry->second.info.state == VersionState::kFailed
+                         ? absl::StrCat(" (failed: ", entry->second.info.failure_reason, ")")
+                         : std::string(" (loading)")));
   }
   return entry->second.model;
 }

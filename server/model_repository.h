@@ -48,8 +48,7 @@ struct ModelRepositoryOptions {
 class ModelRepository {
  public:
   // Called after each load attempt (on the loader thread).
-  using LoadListener =
-      std::function<void(const std::string& name, int64_t version, bool ok)>;
+  using LoadListener = std::function<void(const std::string& name, int64_t version, bool ok)>;
 
   // InvalidArgument / FailedPrecondition for a bad device spec.
   static absl::StatusOr<std::unique_ptr<ModelRepository>> Create(ModelRepositoryOptions options);

@@ -77,8 +77,8 @@ absl::StatusOr<Skeleton> SkeletonFromProto(const v1::Skeleton& proto, const std:
     return absl::InvalidArgumentError(absl::StrCat(field, ".root_parent: not finite"));
   }
   skeleton.root_parent.translation = ToVec(proto.root_parent_translation());
-  absl::StatusOr<glm::dquat> root_rotation = ToQuat(
-      proto.root_parent_rotation(), absl::StrCat(field, ".root_parent_rotation"), true);
+  absl::StatusOr<glm::dquat> root_rotation =
+      ToQuat(proto.root_parent_rotation(), absl::StrCat(field, ".root_parent_rotation"), true);
   if (!root_rotation.ok()) return root_rotation.status();
   skeleton.root_parent.rotation = *root_rotation;
   const double scale = proto.root_parent_scale() == 0.0f ? 1.0 : proto.root_parent_scale();
@@ -108,9 +108,9 @@ v1::Skeleton SkeletonToProto(const Skeleton& skeleton) {
 absl::Status FrameFromProto(const v1::Frame& proto, const Skeleton& skeleton,
                             const std::string& field, Motion* motion, int frame) {
   if (proto.rotations_size() != skeleton.size()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(field, ".rotations: ", proto.rotations_size(),
-                     " rotations, the source skeleton has ", skeleton.size(), " joints"));
+    return absl::InvalidArgumentError(absl::StrCat(field, ".rotations: ", proto.rotations_size(),
+                                                   " rotations, the source skeleton has ",
+                                                   skeleton.size(), " joints"));
   }
   if (!Finite(proto.root_translation())) {
     return absl::InvalidArgumentError(absl::StrCat(field, ".root_translation: not finite"));

@@ -148,8 +148,8 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
 
   void HandleFrame() {
     if (session_.stream == nullptr) {
-      FinishOnce(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                              "frame: sent before the open message"));
+      FinishOnce(
+          grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "frame: sent before the open message"));
       return;
     }
     received_ = Clock::now();
@@ -289,17 +289,17 @@ grpc::ServerBidiReactor<v1::StreamRequest, v1::StreamResponse>* RetargeterServic
   Register(reactor);
   grpc::Status admitted = Admit(context);
   if (admitted.ok() && open > options_.max_streams) {
-    admitted = grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                            absl::StrCat("too many open streams (limit ", options_.max_streams,
-                                         ")"));
+    admitted =
+        grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                     absl::StrCat("too many open streams (limit ", options_.max_streams, ")"));
   }
   reactor->Begin(admitted);
   return reactor;
 }
 
 grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerContext* context,
-                                                         const v1::RetargetClipRequest* request,
-                                                         v1::RetargetClipResponse* response) {
+                                                          const v1::RetargetClipRequest* request,
+                                                          v1::RetargetClipResponse* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   const Clock::time_point received = Clock::now();
   if (grpc::Status admitted = Admit(context); !admitted.ok()) {
@@ -312,10 +312,10 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
     return reactor;
   }
   if (frames > options_.max_clip_frames) {
-    reactor->Finish(grpc::Status(
-        grpc::StatusCode::INVALID_ARGUMENT,
-        absl::StrCat("frames: ", frames, " frames, more than the limit of ",
-                     options_.max_clip_frames)));
+    reactor->Finish(
+        grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                     absl::StrCat("frames: ", frames, " frames, more than the limit of ",
+                                  options_.max_clip_frames)));
     return reactor;
   }
   absl::StatusOr<Session> opened = OpenRetargetSession(*repository_, request->session(), "session");
@@ -326,8 +326,8 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
   auto session = std::make_shared<Session>(*std::move(opened));
   auto source = std::make_shared<Motion>(RestMotion(session->source, frames, session->fps));
   for (int f = 0; f < frames; ++f) {
-    const absl::Status converted = FrameFromProto(
-        request->frames(f), session->source, absl::StrCat("frames[", f, "]"), source.get(), f);
+    const absl::Status converted = FrameFromProto(request->frames(f), session->source,
+                                                  absl::StrCat("frames[", f, "]"), source.get(), f);
     if (!converted.ok()) {
       reactor->Finish(ToGrpc(converted));
       return reactor;
@@ -361,8 +361,8 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
 }
 
 grpc::ServerUnaryReactor* RetargeterService::ListModels(grpc::CallbackServerContext* context,
-                                                       const v1::ListModelsRequest* /*request*/,
-                                                       v1::ListModelsResponse* response) {
+                                                        const v1::ListModelsRequest* /*request*/,
+                                                        v1::ListModelsResponse* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   if (grpc::Status admitted = Admit(context);
       !admitted.ok() && admitted.error_code() == grpc::StatusCode::UNAUTHENTICATED) {

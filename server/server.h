@@ -13,7 +13,7 @@ namespace retarget {
 
 struct ServerOptions {
   std::string models_dir;
-  std::string listen = "127.0.0.1:50051";   // port 0 picks one (see port())
+  std::string listen = "127.0.0.1:50051";  // port 0 picks one (see port())
   std::string device = "auto";
   std::string metrics_listen = "127.0.0.1:9464";  // empty: no metrics endpoint
   int max_batch = 64;

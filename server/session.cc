@@ -28,9 +28,9 @@ bool SourceFits(const SkeletonSpec& spec, const Skeleton& source) {
 
 absl::StatusOr<JointMap> MapSpec(const Skeleton& skeleton, const SkeletonSpec& spec,
                                  const std::string& field) {
-  absl::StatusOr<JointMap> map =
-      spec.any || spec.joint_map.empty() ? MapToCanonical(skeleton)
-                                         : MapToCanonical(skeleton, spec.joint_map);
+  absl::StatusOr<JointMap> map = spec.any || spec.joint_map.empty()
+                                     ? MapToCanonical(skeleton)
+                                     : MapToCanonical(skeleton, spec.joint_map);
   if (!map.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(field, ": ", map.status().message()));
   }
@@ -45,12 +45,12 @@ Session::Session(Session&&) noexcept = default;
 Session& Session::operator=(Session&&) noexcept = default;
 
 absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
-                                            const v1::OpenSession& open,
-                                            const std::string& field) {
+                                            const v1::OpenSession& open, const std::string& field) {
   Session session;
   const double fps = open.fps() == 0.0 ? 30.0 : open.fps();
   if (!std::isfinite(fps) || fps <= 0.0 || fps > 1000.0) {
-    return absl::InvalidArgumentError(absl::StrCat(field, ".fps: ", open.fps(), " is not in (0, 1000]"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ".fps: ", open.fps(), " is not in (0, 1000]"));
   }
   session.fps = fps;
   absl::StatusOr<Skeleton> source = SkeletonFromProto(open.source(), field + ".source");
@@ -78,8 +78,8 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
         const Manifest& m = model->manifest();
         if (!SourceFits(m.source, session.source)) continue;
         const bool match =
-            pass == 0 ? !m.target.any && (!has_target || SameJointNames(m.target.skeleton,
-                                                                        session.target))
+            pass == 0 ? !m.target.any &&
+                            (!has_target || SameJointNames(m.target.skeleton, session.target))
                       : m.target.any && has_target;
         if (match) {
           session.model = model;

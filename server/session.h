@@ -36,7 +36,6 @@ struct Session {
 // for a bad or unmappable skeleton, a missing target for a conditioned model or
 // a bad fps. `field` prefixes field names ("open" or "session").
 absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
-                                            const v1::OpenSession& open,
-                                            const std::string& field);
+                                            const v1::OpenSession& open, const std::string& field);
 
 }  // namespace retarget

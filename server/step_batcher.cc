@@ -102,8 +102,8 @@ void StepBatcher::Run() {
     };
     cv_.wait_until(lock, deadline, ready);
     std::vector<Job> batch;
-    for (auto it = queue_.begin(); it != queue_.end() && static_cast<int>(batch.size()) <
-                                                          options_.max_batch;) {
+    for (auto it = queue_.begin();
+         it != queue_.end() && static_cast<int>(batch.size()) < options_.max_batch;) {
       if (!it->work && it->model == model) {
         batch.push_back(std::move(*it));
         it = queue_.erase(it);

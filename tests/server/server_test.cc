@@ -21,8 +21,8 @@
 #include <gtest/gtest.h>
 #include <httplib.h>
 
-#include "model/core/motion_io.h"
 #include "health.grpc.pb.h"
+#include "model/core/motion_io.h"
 #include "tests/model/nn/stream_test_util.h"
 #include "tests/server/server_test_util.h"
 #include "tests/test_data.h"
@@ -93,8 +93,8 @@ class ServerTest : public ::testing::Test {
 
 double QuatDistance(const v1::Quat& a, const glm::dquat& b) {
   const double s = a.w() * b.w + a.x() * b.x + a.y() * b.y + a.z() * b.z < 0 ? -1.0 : 1.0;
-  return std::max({std::abs(a.w() - s * b.w), std::abs(a.x() - s * b.x),
-                   std::abs(a.y() - s * b.y), std::abs(a.z() - s * b.z)});
+  return std::max({std::abs(a.w() - s * b.w), std::abs(a.x() - s * b.x), std::abs(a.y() - s * b.y),
+                   std::abs(a.z() - s * b.z)});
 }
 
 int RunCommand(const std::string& command, std::string* output) {
@@ -138,7 +138,8 @@ TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
 
   v1::RetargetClipRequest clip_request;
   *clip_request.mutable_session() = open;
-  for (int f = 0; f < frames; ++f) *clip_request.add_frames() = testing::MakeFrame(source->motion, f);
+  for (int f = 0; f < frames; ++f)
+    *clip_request.add_frames() = testing::MakeFrame(source->motion, f);
   v1::RetargetClipResponse clip;
   grpc::ClientContext context;
   ASSERT_TRUE(stub_->RetargetClip(&context, clip_request, &clip).ok());
@@ -157,9 +158,12 @@ TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
                 s.rotations(j).SerializeAsString());
     }
     const glm::dvec3& t = offline->motion.translation(f, 0);
-    worst = std::max(worst, std::abs(s.root_translation().x() - t.x) / std::max(1.0, std::abs(t.x)));
-    worst = std::max(worst, std::abs(s.root_translation().y() - t.y) / std::max(1.0, std::abs(t.y)));
-    worst = std::max(worst, std::abs(s.root_translation().z() - t.z) / std::max(1.0, std::abs(t.z)));
+    worst =
+        std::max(worst, std::abs(s.root_translation().x() - t.x) / std::max(1.0, std::abs(t.x)));
+    worst =
+        std::max(worst, std::abs(s.root_translation().y() - t.y) / std::max(1.0, std::abs(t.y)));
+    worst =
+        std::max(worst, std::abs(s.root_translation().z() - t.z) / std::max(1.0, std::abs(t.z)));
   }
   EXPECT_LT(worst, 1e-4);
   std::cout << "[ server vs retarget apply: max difference " << worst << " ]\n";
@@ -180,9 +184,9 @@ TEST_F(ServerTest, ServerListModelsHealthAndMetrics) {
 
   const Animation source = testing::ProceduralClip("average", "walk", 5);
   const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
-  ASSERT_TRUE(testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target),
-                                 source.motion, 5)
-                  .status.ok());
+  ASSERT_TRUE(
+      testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target), source.motion, 5)
+          .status.ok());
   httplib::Client http("127.0.0.1", server_->metrics_port());
   auto response = http.Get("/metrics");
   ASSERT_TRUE(response);
@@ -275,7 +279,8 @@ TEST_F(ServerTest, ServerHotSwapsANewVersionWhileEightStreamsFinishOnTheOld) {
   // A corrupt version 3 is reported and never replaces version 2.
   testing::CopyVersionInto(staging + "/tiny/2", staging, "tiny", 3);
   {
-    std::fstream weights(staging + "/tiny/3/weights.pt", std::ios::in | std::ios::out | std::ios::binary);
+    std::fstream weights(staging + "/tiny/3/weights.pt",
+                         std::ios::in | std::ios::out | std::ios::binary);
     weights.seekp(100);
     weights.write("garbage!", 8);
   }
@@ -495,9 +500,118 @@ TEST_F(ServerTest, ServerClientCancelMidStreamAndIdleTimeout) {
     EXPECT_THAT(status.error_message(), HasSubstr("idle"));
   }
   EXPECT_TRUE(WaitNoOpenStreams());
-  EXPECT_TRUE(testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target),
-                                 source.motion, 3)
-                  .status.ok());
+  EXPECT_TRUE(
+      testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target), source.motion, 3)
+          .status.ok());
+}
+
+double MetricValue(const std::string& text, const std::string& name) {
+  const size_t at = text.find("\n" + name + " ");
+  if (at == std::string::npos) return -1.0;
+  return std::stod(text.substr(at + name.size() + 2));
+}
+
+TEST_F(ServerTest, ServerBatchesConcurrentStreamsAndBoundsTheWait) {
+  ServerOptions options;
+  options.max_wait_us = 20000;
+  StartServer(options);
+  const Animation source = testing::ProceduralClip("average", "walk", 20);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  const v1::OpenSession open = testing::MakeOpen("tiny", source, target);
+
+  // Alone: every open stream has its frame, so nothing waits for company.
+  testing::StreamResult alone = testing::RunStream(stub_.get(), open, source.motion, 5);
+  ASSERT_TRUE(alone.status.ok());
+  int64_t alone_max = 0;
+  for (const v1::RetargetedFrame& frame : alone.frames) {
+    alone_max = std::max(alone_max, frame.server_latency_us());
+  }
+  EXPECT_LT(alone_max, 20000);
+
+  // Beside an open but silent stream, a frame waits for the bound, not longer.
+  grpc::ClientContext idle_context;
+  auto idle = stub_->Stream(&idle_context);
+  v1::StreamRequest request;
+  *request.mutable_open() = open;
+  v1::StreamResponse response;
+  ASSERT_TRUE(idle->Write(request) && idle->Read(&response));
+  testing::StreamResult waited = testing::RunStream(stub_.get(), open, source.motion, 5);
+  ASSERT_TRUE(waited.status.ok());
+  int64_t waited_min = INT64_MAX, waited_max = 0;
+  for (const v1::RetargetedFrame& frame : waited.frames) {
+    waited_min = std::min(waited_min, frame.server_latency_us());
+    waited_max = std::max(waited_max, frame.server_latency_us());
+  }
+  EXPECT_GE(waited_min, 19000);
+  EXPECT_LT(waited_max, 20000 + 50000);
+  idle->WritesDone();
+  EXPECT_TRUE(idle->Finish().ok());
+
+  // Eight streams at once are stepped together.
+  httplib::Client http("127.0.0.1", server_->metrics_port());
+  auto before = http.Get("/metrics");
+  ASSERT_TRUE(before);
+  std::vector<std::thread> threads;
+  std::atomic<int> failures{0};
+  for (int i = 0; i < 8; ++i) {
+    threads.emplace_back([&] {
+      if (!testing::RunStream(stub_.get(), open, source.motion, 20).status.ok()) ++failures;
+    });
+  }
+  for (std::thread& thread : threads) thread.join();
+  EXPECT_EQ(failures, 0);
+  auto after = http.Get("/metrics");
+  ASSERT_TRUE(after);
+  const double frames = MetricValue(after->body, "retarget_batch_size_sum") -
+                        MetricValue(before->body, "retarget_batch_size_sum");
+  const double batches = MetricValue(after->body, "retarget_batch_size_count") -
+                         MetricValue(before->body, "retarget_batch_size_count");
+  EXPECT_EQ(frames, 160);
+  std::cout << "[ alone: max latency " << alone_max << " us; beside a silent stream: " << waited_min
+            << ".." << waited_max << " us; 8 streams: " << frames / batches
+            << " frames per batch ]\n";
+  EXPECT_GT(frames / batches, 1.5);
+}
+
+TEST_F(ServerTest, ServerRemovedVersionStaysWithItsOpenStream) {
+  StartServer();
+  ASSERT_TRUE(testing::SaveTinyModel(models_dir_, "tiny", 11, 2).ok());
+  const Animation source = testing::ProceduralClip("average", "walk", 10);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  v1::OpenSession open = testing::MakeOpen("tiny", source, target);
+  bool have_two = false;
+  for (int i = 0; i < 100 && !have_two; ++i) {
+    have_two = testing::RunStream(stub_.get(), open, source.motion, 0).opened.version() == 2;
+    if (!have_two) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(have_two);
+  open.set_version(1);
+  grpc::ClientContext context;
+  auto stream = stub_->Stream(&context);
+  v1::StreamRequest request;
+  *request.mutable_open() = open;
+  v1::StreamResponse response;
+  ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+  EXPECT_EQ(response.opened().version(), 1);
+  fs::remove_all(models_dir_ + "/tiny/1");
+  bool gone = false;
+  for (int i = 0; i < 100 && !gone; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    v1::ListModelsResponse list;
+    grpc::ClientContext list_context;
+    ASSERT_TRUE(stub_->ListModels(&list_context, v1::ListModelsRequest(), &list).ok());
+    gone = list.models(0).versions_size() == 1 && list.models(0).versions(0).version() == 2;
+  }
+  EXPECT_TRUE(gone);
+  for (int f = 0; f < 10; ++f) {
+    request.Clear();
+    *request.mutable_frame() = testing::MakeFrame(source.motion, f);
+    ASSERT_TRUE(stream->Write(request) && stream->Read(&response)) << f;
+  }
+  stream->WritesDone();
+  EXPECT_TRUE(stream->Finish().ok());
+  EXPECT_EQ(testing::RunStream(stub_.get(), open, source.motion, 1).status.error_code(),
+            grpc::StatusCode::NOT_FOUND);
 }
 
 long ResidentKb() {
@@ -590,7 +704,8 @@ TEST_F(ServerTest, ServerProcessDrainsOnSigtermAndExitsZero) {
   const pid_t pid = fork();
   ASSERT_GE(pid, 0);
   if (pid == 0) {
-    if (freopen(log.c_str(), "w", stderr) == nullptr || freopen("/dev/null", "w", stdout) == nullptr) {
+    if (freopen(log.c_str(), "w", stderr) == nullptr ||
+        freopen("/dev/null", "w", stdout) == nullptr) {
       _exit(126);
     }
     execl(bin.c_str(), bin.c_str(), "--models", models_dir_.c_str(), "--listen", listen.c_str(),

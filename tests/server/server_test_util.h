@@ -15,8 +15,7 @@
 namespace retarget::testing {
 
 // Procedural source/target clips as wire messages.
-v1::OpenSession MakeOpen(const std::string& model, const Animation& source,
-                         const Skeleton& target);
+v1::OpenSession MakeOpen(const std::string& model, const Animation& source, const Skeleton& target);
 v1::Frame MakeFrame(const Motion& motion, int frame);
 
 struct StreamResult {
