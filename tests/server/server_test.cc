@@ -614,6 +614,51 @@ TEST_F(ServerTest, ServerRemovedVersionStaysWithItsOpenStream) {
             grpc::StatusCode::NOT_FOUND);
 }
 
+TEST_F(ServerTest, ServerServesOverTls) {
+  const std::string dir = testing::MakeTempDir();
+  std::string log;
+  ASSERT_EQ(RunCommand("openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost "
+                       "-addext subjectAltName=DNS:localhost -keyout " +
+                           dir + "/key.pem -out " + dir + "/cert.pem",
+                       &log),
+            0)
+      << log;
+  ServerOptions options;
+  options.models_dir = models_dir_;
+  options.listen = "127.0.0.1:0";
+  options.device = "cpu";
+  options.metrics_listen = "";
+  options.tls_cert_file = dir + "/cert.pem";
+  options.tls_key_file = dir + "/key.pem";
+  absl::StatusOr<std::unique_ptr<RetargetServer>> server = RetargetServer::Start(options);
+  ASSERT_TRUE(server.ok()) << server.status();
+  server_ = *std::move(server);
+  std::ifstream cert_file(dir + "/cert.pem");
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs.assign(std::istreambuf_iterator<char>(cert_file),
+                            std::istreambuf_iterator<char>());
+  grpc::ChannelArguments arguments;
+  arguments.SetSslTargetNameOverride("localhost");
+  channel_ = grpc::CreateCustomChannel("127.0.0.1:" + std::to_string(server_->port()),
+                                       grpc::SslCredentials(ssl), arguments);
+  stub_ = v1::Retargeter::NewStub(channel_);
+  ASSERT_TRUE(WaitServing(std::chrono::seconds(10)));
+  const Animation source = testing::ProceduralClip("average", "walk", 3);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  testing::StreamResult result =
+      testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target), source.motion, 3);
+  EXPECT_TRUE(result.status.ok()) << result.status.error_message();
+  EXPECT_EQ(result.frames.size(), 3u);
+  // A plaintext client is refused.
+  auto plain = v1::Retargeter::NewStub(grpc::CreateChannel(
+      "127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  v1::ListModelsResponse list;
+  EXPECT_FALSE(plain->ListModels(&context, v1::ListModelsRequest(), &list).ok());
+  fs::remove_all(dir);
+}
+
 long ResidentKb() {
   std::ifstream status("/proc/self/status");
   std::string line;
