@@ -4,9 +4,13 @@
 //     [--max-streams 256] [--max-message-bytes 16777216] [--max-clip-frames 100000]
 //     [--idle-timeout-s 60] [--grace-s 10] [--poll-ms 250]
 //     [--tls-cert FILE --tls-key FILE] [--token-file FILE]
-// SIGTERM/SIGINT: stop taking new calls, let open streams finish for --grace-s,
-// then exit 0.
+// SIGTERM/SIGINT (through a self-pipe): stop taking new calls, let open streams finish for
+// --grace-s, then exit 0.
 #include <signal.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
 
 #include <chrono>
 #include <fstream>
@@ -20,6 +24,15 @@
 #include "server/server.h"
 
 namespace {
+
+int g_signal_pipe[2] = {-1, -1};
+
+void OnSignal(int signal_number) {
+  const unsigned char byte = static_cast<unsigned char>(signal_number);
+  const int saved = errno;
+  [[maybe_unused]] const ssize_t written = write(g_signal_pipe[1], &byte, 1);
+  errno = saved;
+}
 
 int Usage(const std::string& error) {
   std::cerr << "retarget-server: " << error
@@ -103,12 +116,18 @@ int main(int argc, char** argv) {
     if (!ok) return Usage("--" + name + ": bad value '" + value + "'");
   }
 
-  // Signals are taken by sigwait below, so every thread must block them.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGINT);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  // A self-pipe: the handler (whichever thread runs it; libraries start
+  // threads before main, so blocking the signals here would not cover them)
+  // only writes the signal number, and main reads it.
+  if (pipe(g_signal_pipe) != 0) {
+    std::cerr << "retarget-server: pipe: " << std::strerror(errno) << "\n";
+    return 1;
+  }
+  struct sigaction action {};
+  action.sa_handler = OnSignal;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGTERM, &action, nullptr);
+  sigaction(SIGINT, &action, nullptr);
 
   absl::StatusOr<std::unique_ptr<retarget::RetargetServer>> server =
       retarget::RetargetServer::Start(options);
@@ -120,10 +139,11 @@ int main(int argc, char** argv) {
   if ((*server)->metrics_port() > 0) std::cerr << ", metrics on port " << (*server)->metrics_port();
   std::cerr << std::endl;
 
-  int signal_number = 0;
-  sigwait(&signals, &signal_number);
-  std::cerr << "retarget-server: signal " << signal_number << ", draining (grace " << grace_s
-            << " s)" << std::endl;
+  unsigned char signal_number = 0;
+  while (read(g_signal_pipe[0], &signal_number, 1) < 0 && errno == EINTR) {
+  }
+  std::cerr << "retarget-server: signal " << static_cast<int>(signal_number) << ", draining (grace "
+            << grace_s << " s)" << std::endl;
   const int left =
       (*server)->Shutdown(std::chrono::milliseconds(static_cast<int64_t>(grace_s * 1000)));
   std::cerr << "retarget-server: stopped (" << left << " streams cancelled at the deadline)"
