@@ -5,10 +5,10 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(CPP_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 add_library(retarget_server_lib STATIC
-  metrics.cc model_repository.cc proto_convert.cc retargeter_service.cc server.cc session.cc
+  metrics.cc model_repository.cc retargeter_service.cc server.cc session.cc
   step_batcher.cc)
 target_include_directories(retarget_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(retarget_server_lib PUBLIC retarget_nn retarget_proto gRPC::grpc++
+target_link_libraries(retarget_server_lib PUBLIC retarget_nn retarget_proto retarget_proto_convert gRPC::grpc++
   gRPC::grpc++_reflection)
 # Debian's cpp-httplib is a compiled library; the tests use its client too.
 target_link_libraries(retarget_server_lib PUBLIC PkgConfig::CPP_HTTPLIB)

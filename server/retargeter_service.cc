@@ -8,9 +8,9 @@
 #include "model/core/motion.h"
 #include "model/nn/retarget_model.h"
 #include "model/nn/stream_retargeter.h"
+#include "proto/convert/proto_convert.h"
 #include "server/metrics.h"
 #include "server/model_repository.h"
-#include "server/proto_convert.h"
 #include "server/session.h"
 #include "server/step_batcher.h"
 
@@ -19,6 +19,10 @@ namespace retarget {
 using Clock = std::chrono::steady_clock;
 
 namespace {
+
+// How far |q| of an incoming rotation may be from 1 before it is refused;
+// accepted rotations are normalised.
+constexpr double kUnitQuaternionTolerance = 1e-3;
 
 grpc::Status ToGrpc(const absl::Status& status) {
   if (status.ok()) return grpc::Status::OK;
@@ -155,9 +159,11 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     received_ = Clock::now();
     service_->metrics_->frames_in.fetch_add(1);
     const v1::Frame& frame = request_.frame();
-    Motion motion = RestMotion(session_.source, 1, session_.fps);
-    const absl::Status converted = FrameFromProto(
-        frame, session_.source, absl::StrCat("frame[index ", frame.index(), "]"), &motion, 0);
+    Motion motion;
+    motion.fps = session_.fps;
+    const absl::Status converted =
+        FrameFromProto(frame, session_.source, &motion,
+                       absl::StrCat("frame[index ", frame.index(), "]"), kUnitQuaternionTolerance);
     if (!converted.ok()) {
       FinishOnce(ToGrpc(converted));
       return;
@@ -180,9 +186,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     }
     response_.Clear();
     v1::RetargetedFrame* out = response_.mutable_frame();
-    FrameToProto(session_.stream->output(), 0, out);
-    out->set_input_index(input_index_);
-    out->set_capture_time_us(capture_time_us_);
+    *out = RetargetedFrameToProto(session_.stream->output(), 0, input_index_, capture_time_us_);
     out->set_server_latency_us(MicrosSince(received_));
     StartWrite(&response_);
   }
@@ -324,10 +328,12 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
     return reactor;
   }
   auto session = std::make_shared<Session>(*std::move(opened));
-  auto source = std::make_shared<Motion>(RestMotion(session->source, frames, session->fps));
+  auto source = std::make_shared<Motion>();
+  source->fps = session->fps;
   for (int f = 0; f < frames; ++f) {
-    const absl::Status converted = FrameFromProto(request->frames(f), session->source,
-                                                  absl::StrCat("frames[", f, "]"), source.get(), f);
+    const absl::Status converted =
+        FrameFromProto(request->frames(f), session->source, source.get(),
+                       absl::StrCat("frames[", f, "]"), kUnitQuaternionTolerance);
     if (!converted.ok()) {
       reactor->Finish(ToGrpc(converted));
       return reactor;
@@ -345,10 +351,8 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
         reactor->Finish(ToGrpc(out.status()));
         return;
       }
-      v1::RetargetedFrame* frame = response->add_frames();
-      FrameToProto(**out, 0, frame);
-      frame->set_input_index(request->frames(f).index());
-      frame->set_capture_time_us(request->frames(f).capture_time_us());
+      *response->add_frames() = RetargetedFrameToProto(**out, 0, request->frames(f).index(),
+                                                       request->frames(f).capture_time_us());
     }
     const int64_t latency = MicrosSince(received);
     for (v1::RetargetedFrame& frame : *response->mutable_frames()) {

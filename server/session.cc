@@ -6,8 +6,8 @@
 #include "model/core/joint_map.h"
 #include "model/nn/retarget_model.h"
 #include "model/nn/stream_retargeter.h"
+#include "proto/convert/proto_convert.h"
 #include "server/model_repository.h"
-#include "server/proto_convert.h"
 
 namespace retarget {
 namespace {
@@ -121,7 +121,12 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
   session.stream = *std::move(stream);
   session.opened.set_model(session.model_name);
   session.opened.set_version(manifest.version);
-  *session.opened.mutable_target() = SkeletonToProto(session.target);
+  absl::StatusOr<v1::Skeleton> target_proto = SkeletonToProto(session.target);
+  if (!target_proto.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ".target: ", target_proto.status().message()));
+  }
+  *session.opened.mutable_target() = *std::move(target_proto);
   session.opened.set_device(session.model->device().str());
   return session;
 }

@@ -33,7 +33,9 @@ absl::StatusOr<glm::dvec3> FromProto(const v1::Vec3& v, std::string_view field) 
   return glm::dvec3(v.x(), v.y(), v.z());
 }
 
-absl::StatusOr<glm::dquat> FromProto(const v1::Quat& q, std::string_view field) {
+// unit_tolerance < 0: any non-zero length is accepted and normalised.
+absl::StatusOr<glm::dquat> FromProto(const v1::Quat& q, std::string_view field,
+                                     double unit_tolerance = -1.0) {
   if (!std::isfinite(q.w()) || !std::isfinite(q.x()) || !std::isfinite(q.y()) ||
       !std::isfinite(q.z())) {
     return Invalid(field, "has a non-finite component");
@@ -41,13 +43,16 @@ absl::StatusOr<glm::dquat> FromProto(const v1::Quat& q, std::string_view field) 
   const glm::dquat out(q.w(), q.x(), q.y(), q.z());
   const double length = glm::length(out);
   if (!(length > 1e-6)) return Invalid(field, "is a zero-length quaternion");
+  if (unit_tolerance >= 0.0 && std::abs(length - 1.0) > unit_tolerance) {
+    return Invalid(field, absl::StrFormat("is not a unit quaternion (|q| = %g)", length));
+  }
   return out / length;
 }
 
 // Shared by Frame and RetargetedFrame.
 template <typename FrameProto>
 absl::Status AppendFrame(const FrameProto& proto, const Skeleton& skeleton, Motion* motion,
-                         std::string_view field) {
+                         std::string_view field, double unit_tolerance) {
   if (motion->joint_count == 0 && motion->rotations.empty()) {
     motion->joint_count = skeleton.size();
   }
@@ -66,8 +71,10 @@ absl::Status AppendFrame(const FrameProto& proto, const Skeleton& skeleton, Moti
   std::vector<glm::dquat> rotations;
   rotations.reserve(skeleton.size());
   for (int j = 0; j < skeleton.size(); ++j) {
-    auto q = FromProto(proto.rotations(j), absl::StrFormat("%s.rotations[%d] (joint '%s')", field,
-                                                           j, skeleton.joints[j].name));
+    auto q = FromProto(
+        proto.rotations(j),
+        absl::StrFormat("%s.rotations[%d] (joint '%s')", field, j, skeleton.joints[j].name),
+        unit_tolerance);
     if (!q.ok()) return q.status();
     rotations.push_back(*q);
   }
@@ -191,13 +198,13 @@ v1::RetargetedFrame RetargetedFrameToProto(const Motion& motion, int frame, int6
 }
 
 absl::Status FrameFromProto(const v1::Frame& proto, const Skeleton& skeleton, Motion* motion,
-                            std::string_view field) {
-  return AppendFrame(proto, skeleton, motion, field);
+                            std::string_view field, double unit_tolerance) {
+  return AppendFrame(proto, skeleton, motion, field, unit_tolerance);
 }
 
 absl::Status FrameFromProto(const v1::RetargetedFrame& proto, const Skeleton& skeleton,
                             Motion* motion, std::string_view field) {
-  return AppendFrame(proto, skeleton, motion, field);
+  return AppendFrame(proto, skeleton, motion, field, /*unit_tolerance=*/-1.0);
 }
 
 }  // namespace retarget

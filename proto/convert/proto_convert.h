@@ -43,9 +43,10 @@ v1::Frame FrameToProto(const Motion& motion, int frame, int64_t index, int64_t c
 // skeleton.size(); an empty Motion is set up for the skeleton). Errors are
 // InvalidArgument naming `field` ("frames[12].rotations: 20 rotations for a
 // skeleton of 22 joints"): wrong rotation count, non-finite values, zero-length
-// rotations. Rotations are normalised.
+// rotations, and with unit_tolerance >= 0 rotations whose length differs from 1
+// by more than it. Rotations are normalised.
 absl::Status FrameFromProto(const v1::Frame& proto, const Skeleton& skeleton, Motion* motion,
-                            std::string_view field = "frame");
+                            std::string_view field = "frame", double unit_tolerance = -1.0);
 // The same for a server's answer (rotations are on the target skeleton).
 absl::Status FrameFromProto(const v1::RetargetedFrame& proto, const Skeleton& skeleton,
                             Motion* motion, std::string_view field = "frame");

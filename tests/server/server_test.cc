@@ -31,6 +31,7 @@ namespace retarget {
 namespace {
 
 namespace fs = std::filesystem;
+using ::testing::AllOf;
 using ::testing::HasSubstr;
 using Clock = std::chrono::steady_clock;
 
@@ -393,13 +394,14 @@ TEST_F(ServerTest, ServerBadInputsGetTheirCodesAndTheServerKeepsServing) {
   nan_frame.mutable_root_translation()->set_y(std::nanf(""));
   status = stream_with({open_request(good), frame_request(nan_frame)});
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_THAT(status.error_message(), HasSubstr("root_translation: not finite"));
+  EXPECT_THAT(status.error_message(), HasSubstr("root_translation: has a non-finite component"));
 
   v1::Frame inf_frame = testing::MakeFrame(source.motion, 0);
   inf_frame.mutable_rotations(2)->set_x(INFINITY);
   status = stream_with({open_request(good), frame_request(inf_frame)});
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_THAT(status.error_message(), HasSubstr("rotations[2]: not finite"));
+  EXPECT_THAT(status.error_message(),
+              AllOf(HasSubstr("rotations[2] (joint '"), HasSubstr("has a non-finite component")));
 
   v1::Frame long_quat = testing::MakeFrame(source.motion, 3);
   long_quat.mutable_rotations(5)->set_w(1.7f);
@@ -408,8 +410,8 @@ TEST_F(ServerTest, ServerBadInputsGetTheirCodesAndTheServerKeepsServing) {
   long_quat.mutable_rotations(5)->set_z(0.0f);
   status = stream_with({open_request(good), frame_request(long_quat)});
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_THAT(status.error_message(),
-              HasSubstr("frame[index 3].rotations[5]: not a unit quaternion (|q| = 1.7)"));
+  EXPECT_THAT(status.error_message(), AllOf(HasSubstr("frame[index 3].rotations[5] (joint '"),
+                                            HasSubstr("is not a unit quaternion (|q| = 1.7)")));
 
   v1::RetargetClipRequest clip;
   *clip.mutable_session() = good;
@@ -428,7 +430,8 @@ TEST_F(ServerTest, ServerBadInputsGetTheirCodesAndTheServerKeepsServing) {
     status = stub_->RetargetClip(&context, clip, &clip_response);
   }
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_THAT(status.error_message(), HasSubstr("frames[4].rotations[0]: not finite"));
+  EXPECT_THAT(status.error_message(), AllOf(HasSubstr("frames[4].rotations[0] (joint '"),
+                                            HasSubstr("has a non-finite component")));
   expect_good_stream_works();
   EXPECT_TRUE(WaitNoOpenStreams());
 }

@@ -4,7 +4,7 @@
 #include <filesystem>
 #include <thread>
 
-#include "server/proto_convert.h"
+#include "proto/convert/proto_convert.h"
 
 namespace retarget::testing {
 
@@ -14,29 +14,14 @@ v1::OpenSession MakeOpen(const std::string& model, const Animation& source,
                          const Skeleton& target) {
   v1::OpenSession open;
   open.set_model(model);
-  *open.mutable_source() = SkeletonToProto(source.skeleton);
-  *open.mutable_target() = SkeletonToProto(target);
+  *open.mutable_source() = SkeletonToProto(source.skeleton).value();
+  *open.mutable_target() = SkeletonToProto(target).value();
   open.set_fps(source.motion.fps);
   return open;
 }
 
 v1::Frame MakeFrame(const Motion& motion, int frame) {
-  v1::Frame out;
-  out.set_index(frame);
-  out.set_capture_time_us(1000 * frame);
-  const glm::dvec3& t = motion.translation(frame, 0);
-  out.mutable_root_translation()->set_x(static_cast<float>(t.x));
-  out.mutable_root_translation()->set_y(static_cast<float>(t.y));
-  out.mutable_root_translation()->set_z(static_cast<float>(t.z));
-  for (int j = 0; j < motion.joint_count; ++j) {
-    const glm::dquat& q = motion.rotation(frame, j);
-    v1::Quat* r = out.add_rotations();
-    r->set_w(static_cast<float>(q.w));
-    r->set_x(static_cast<float>(q.x));
-    r->set_y(static_cast<float>(q.y));
-    r->set_z(static_cast<float>(q.z));
-  }
-  return out;
+  return FrameToProto(motion, frame, frame, 1000 * frame);
 }
 
 StreamResult RunStream(v1::Retargeter::Stub* stub, const v1::OpenSession& open,
