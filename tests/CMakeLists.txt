@@ -2,7 +2,7 @@ include(GoogleTest)
 
 # Tests mirror the source tree: tests/model/core/foo_test.cc tests model/core/foo.cc.
 file(GLOB RETARGET_CORE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/core/*_test.cc)
-add_executable(retarget_core_tests ${RETARGET_CORE_TESTS} test_data.cc)
+add_executable(retarget_core_tests ${RETARGET_CORE_TESTS} test_data.cc run_binary.cc)
 target_include_directories(retarget_core_tests PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(retarget_core_tests PRIVATE retarget_core GTest::gtest_main GTest::gmock tinygltf
   nlohmann_json::nlohmann_json)
@@ -18,7 +18,7 @@ gtest_discover_tests(retarget_core_tests DISCOVERY_TIMEOUT 60)
 # Tests of the command-line tools (tests/model/tools/foo_test.cc tests model/tools/foo.cc);
 # some run the real `retarget` binary, so it is built first.
 file(GLOB RETARGET_TOOLS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/tools/*_test.cc)
-add_executable(retarget_tools_tests ${RETARGET_TOOLS_TESTS} test_data.cc)
+add_executable(retarget_tools_tests ${RETARGET_TOOLS_TESTS} test_data.cc run_binary.cc)
 target_include_directories(retarget_tools_tests PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(retarget_tools_tests PRIVATE retarget_cli GTest::gtest_main GTest::gmock
   nlohmann_json::nlohmann_json)
@@ -43,7 +43,7 @@ gtest_discover_tests(retarget_checkpoint_tests DISCOVERY_TIMEOUT 60)
 if(TARGET retarget_nn)
   file(GLOB RETARGET_NN_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/*_test.cc)
   if(RETARGET_NN_TESTS)
-    add_executable(retarget_nn_tests ${RETARGET_NN_TESTS} test_data.cc
+    add_executable(retarget_nn_tests ${RETARGET_NN_TESTS} test_data.cc run_binary.cc
       ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/stream_test_util.cc)
     target_include_directories(retarget_nn_tests PRIVATE ${PROJECT_SOURCE_DIR})
     target_link_libraries(retarget_nn_tests PRIVATE retarget_nn GTest::gtest_main GTest::gmock)
@@ -60,7 +60,7 @@ endif()
 if(TARGET retarget_train)
   file(GLOB RETARGET_TRAIN_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/train/*_test.cc)
   if(RETARGET_TRAIN_TESTS)
-    add_executable(retarget_train_tests ${RETARGET_TRAIN_TESTS} test_data.cc)
+    add_executable(retarget_train_tests ${RETARGET_TRAIN_TESTS} test_data.cc run_binary.cc)
     target_include_directories(retarget_train_tests PRIVATE ${PROJECT_SOURCE_DIR})
     target_link_libraries(retarget_train_tests PRIVATE retarget_train GTest::gtest_main GTest::gmock)
     target_compile_definitions(retarget_train_tests PRIVATE
@@ -81,7 +81,7 @@ endif()
 if(TARGET retarget_client_lib)
   file(GLOB RETARGET_CLIENT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/client/*_test.cc)
   add_executable(retarget_client_tests ${RETARGET_CLIENT_TESTS} client/fake_retargeter.cc
-    test_data.cc)
+    test_data.cc run_binary.cc)
   target_include_directories(retarget_client_tests PRIVATE ${PROJECT_SOURCE_DIR})
   target_link_libraries(retarget_client_tests PRIVATE retarget_client_lib GTest::gtest_main
     GTest::gmock)
@@ -120,7 +120,7 @@ if(TARGET retarget_server_lib)
   target_link_libraries(retarget_test_health PUBLIC protobuf::libprotobuf gRPC::grpc++)
   target_compile_options(retarget_test_health PRIVATE -w)
   file(GLOB RETARGET_SERVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cc)
-  add_executable(retarget_server_tests ${RETARGET_SERVER_TESTS} test_data.cc
+  add_executable(retarget_server_tests ${RETARGET_SERVER_TESTS} test_data.cc run_binary.cc
     ${CMAKE_CURRENT_SOURCE_DIR}/server/server_test_util.cc
     ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/stream_test_util.cc)
   target_include_directories(retarget_server_tests PRIVATE ${PROJECT_SOURCE_DIR})

@@ -15,6 +15,7 @@
 #include "model/core/motion_io.h"
 #include "model/core/procedural.h"
 #include "tests/client/fake_retargeter.h"
+#include "tests/run_binary.h"
 #include "tests/test_data.h"
 
 namespace retarget {
@@ -22,39 +23,10 @@ namespace {
 
 using ::testing::HasSubstr;
 
-struct RunResult {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr together
-};
-
-std::string Quote(const std::string& arg) {
-  std::string out = "'";
-  for (char c : arg) {
-    if (c == '\'') {
-      out += "'\\''";
-    } else {
-      out += c;
-    }
-  }
-  return out + "'";
-}
+using testing::RunResult;
 
 RunResult Client(std::initializer_list<std::string> args) {
-  std::string command = Quote(testing::BinDir() + "/retarget-client");
-  for (const std::string& arg : args) command += " " + Quote(arg);
-  command += " 2>&1";
-  RunResult result;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) {
-    ADD_FAILURE() << "popen failed for " << command;
-    return result;
-  }
-  char buffer[4096];
-  size_t n;
-  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) result.output.append(buffer, n);
-  const int status = pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
+  return testing::RunBinary("retarget-client", args);
 }
 
 // A procedural walk (source) and a taller character (target) as BVH files.

@@ -17,6 +17,7 @@
 #include "model/core/motion_io.h"
 #include "model/core/procedural.h"
 #include "tests/model/nn/stream_test_util.h"
+#include "tests/run_binary.h"
 #include "tests/test_data.h"
 
 namespace retarget {
@@ -226,36 +227,21 @@ TEST_F(StreamTest, StepStreamsRejectsStreamsWithoutInputOrTwice) {
   EXPECT_TRUE(StepStreams(*model_, {}).ok());
 }
 
-struct RunResult {
-  int exit_code = -1;
-  std::string output;
-};
-
-RunResult Retarget(const std::vector<std::string>& args) {
-  std::string command = "'" + testing::BinDir() + "/retarget'";
-  for (const std::string& arg : args) command += " '" + arg + "'";
-  command += " 2>&1";
-  RunResult result;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return result;
-  char buffer[4096];
-  size_t n;
-  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) result.output.append(buffer, n);
-  const int status = pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
+testing::RunResult Retarget(const std::vector<std::string>& args) {
+  return testing::RunBinary("retarget", args);
 }
 
 TEST_F(StreamTest, RetargetApplyWithModelWritesAReadableBvh) {
   ASSERT_TRUE(fs::exists(testing::BinDir() + "/retarget"));
   const std::string data = testing::MakeTempDir();
-  const RunResult generate = Retarget({"generate", "--out", data, "--frames", "15"});
+  const testing::RunResult generate = Retarget({"generate", "--out", data, "--frames", "15"});
   ASSERT_EQ(generate.exit_code, 0) << generate.output;
   const std::string source = data + "/average/walk.bvh";
   const std::string target = data + "/tall/squat.bvh";
   const std::string out = data + "/out/walk_model.bvh";
-  const RunResult apply = Retarget({"apply", "--model", models_dir_ + "/tiny", "--source", source,
-                                    "--target", target, "--out", out, "--device", "cpu"});
+  const testing::RunResult apply =
+      Retarget({"apply", "--model", models_dir_ + "/tiny", "--source", source, "--target", target,
+                "--out", out, "--device", "cpu"});
   ASSERT_EQ(apply.exit_code, 0) << apply.output;
   EXPECT_THAT(apply.output, HasSubstr("wrote " + out + ": 15 frames at 30 fps"));
   absl::StatusOr<Animation> written = ReadMotionFile(out);
@@ -265,11 +251,12 @@ TEST_F(StreamTest, RetargetApplyWithModelWritesAReadableBvh) {
   EXPECT_EQ(written->skeleton.size(), reference->skeleton.size());
   EXPECT_EQ(written->motion.frame_count(), 15);
 
-  const RunResult missing = Retarget({"apply", "--model", models_dir_ + "/nope", "--source", source,
-                                      "--target", target, "--out", out});
+  const testing::RunResult missing =
+      Retarget({"apply", "--model", models_dir_ + "/nope", "--source", source, "--target", target,
+                "--out", out});
   EXPECT_NE(missing.exit_code, 0);
   EXPECT_THAT(missing.output, HasSubstr("nope"));
-  const RunResult conflict =
+  const testing::RunResult conflict =
       Retarget({"apply", "--model", models_dir_ + "/tiny", "--method", "copy", "--source", source,
                 "--target", target, "--out", out});
   EXPECT_NE(conflict.exit_code, 0);
