@@ -1,97 +1,63 @@
 include(GoogleTest)
 
-# Tests mirror the source tree: tests/model/core/foo_test.cc tests model/core/foo.cc.
-file(GLOB RETARGET_CORE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/core/*_test.cc)
-add_executable(retarget_core_tests ${RETARGET_CORE_TESTS} test_data.cc run_binary.cc)
-target_include_directories(retarget_core_tests PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(retarget_core_tests PRIVATE retarget_core GTest::gtest_main GTest::gmock tinygltf
-  nlohmann_json::nlohmann_json)
-target_compile_definitions(retarget_core_tests PRIVATE
-  RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
-  RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
-  RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
-if(TARGET unpack_data)
-  add_dependencies(retarget_core_tests unpack_data)
-endif()
-gtest_discover_tests(retarget_core_tests DISCOVERY_TIMEOUT 60)
+# One test executable per source folder; tests mirror the source tree
+# (tests/model/core/foo_test.cc tests model/core/foo.cc).
+#   retarget_test_suite(NAME FOLDER LIBS ... [SOURCES ...] [DEPENDS ...]
+#                       [DEFINITIONS ...] [PROPERTIES ...])
+# DEPENDS: binaries the tests run, built first. PROPERTIES go to every test.
+function(retarget_test_suite name folder)
+  cmake_parse_arguments(ARG "" "" "LIBS;SOURCES;DEPENDS;DEFINITIONS;PROPERTIES" ${ARGN})
+  file(GLOB tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cc)
+  if(NOT tests)
+    return()
+  endif()
+  add_executable(${name} ${tests} test_data.cc run_binary.cc ${ARG_SOURCES})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main GTest::gmock)
+  target_compile_definitions(${name} PRIVATE
+    RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
+    RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
+    RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
+    ${ARG_DEFINITIONS})
+  if(TARGET unpack_data)
+    add_dependencies(${name} unpack_data)
+  endif()
+  if(ARG_DEPENDS)
+    add_dependencies(${name} ${ARG_DEPENDS})
+  endif()
+  if(ARG_PROPERTIES)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES ${ARG_PROPERTIES})
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120)
+  endif()
+endfunction()
 
-# Tests of the command-line tools (tests/model/tools/foo_test.cc tests model/tools/foo.cc);
-# some run the real `retarget` binary, so it is built first.
-file(GLOB RETARGET_TOOLS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/tools/*_test.cc)
-add_executable(retarget_tools_tests ${RETARGET_TOOLS_TESTS} test_data.cc run_binary.cc)
-target_include_directories(retarget_tools_tests PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(retarget_tools_tests PRIVATE retarget_cli GTest::gtest_main GTest::gmock
-  nlohmann_json::nlohmann_json)
-target_compile_definitions(retarget_tools_tests PRIVATE
-  RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
-  RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
-  RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
-add_dependencies(retarget_tools_tests retarget)
-if(TARGET unpack_data)
-  add_dependencies(retarget_tools_tests unpack_data)
-endif()
-gtest_discover_tests(retarget_tools_tests DISCOVERY_TIMEOUT 60)
-
-# Tests of model/checkpoint (no LibTorch).
-file(GLOB RETARGET_CHECKPOINT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/checkpoint/*_test.cc)
-add_executable(retarget_checkpoint_tests ${RETARGET_CHECKPOINT_TESTS})
-target_include_directories(retarget_checkpoint_tests PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(retarget_checkpoint_tests PRIVATE retarget_checkpoint GTest::gtest_main
-  GTest::gmock nlohmann_json::nlohmann_json)
-gtest_discover_tests(retarget_checkpoint_tests DISCOVERY_TIMEOUT 60)
+retarget_test_suite(retarget_core_tests model/core
+  LIBS retarget_core tinygltf nlohmann_json::nlohmann_json)
+# Some run the real `retarget` binary.
+retarget_test_suite(retarget_tools_tests model/tools
+  LIBS retarget_cli nlohmann_json::nlohmann_json DEPENDS retarget)
+retarget_test_suite(retarget_checkpoint_tests model/checkpoint
+  LIBS retarget_checkpoint nlohmann_json::nlohmann_json)
 
 if(TARGET retarget_nn)
-  file(GLOB RETARGET_NN_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/*_test.cc)
-  if(RETARGET_NN_TESTS)
-    add_executable(retarget_nn_tests ${RETARGET_NN_TESTS} test_data.cc run_binary.cc
-      ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/stream_test_util.cc)
-    target_include_directories(retarget_nn_tests PRIVATE ${PROJECT_SOURCE_DIR})
-    target_link_libraries(retarget_nn_tests PRIVATE retarget_nn GTest::gtest_main GTest::gmock)
-    target_compile_definitions(retarget_nn_tests PRIVATE
-      RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
-      RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
-      RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
-    # The stream tests run `retarget apply --model` through the real binary.
-    add_dependencies(retarget_nn_tests retarget)
-    gtest_discover_tests(retarget_nn_tests DISCOVERY_TIMEOUT 120)
-  endif()
+  # The stream tests run `retarget apply --model` through the real binary.
+  retarget_test_suite(retarget_nn_tests model/nn
+    LIBS retarget_nn SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/stream_test_util.cc
+    DEPENDS retarget)
 endif()
 
 if(TARGET retarget_train)
-  file(GLOB RETARGET_TRAIN_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/model/train/*_test.cc)
-  if(RETARGET_TRAIN_TESTS)
-    add_executable(retarget_train_tests ${RETARGET_TRAIN_TESTS} test_data.cc run_binary.cc)
-    target_include_directories(retarget_train_tests PRIVATE ${PROJECT_SOURCE_DIR})
-    target_link_libraries(retarget_train_tests PRIVATE retarget_train GTest::gtest_main GTest::gmock)
-    target_compile_definitions(retarget_train_tests PRIVATE
-      RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
-      RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
-      RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
-      RETARGET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-    add_dependencies(retarget_train_tests retarget-train)
-    if(TARGET unpack_data)
-      add_dependencies(retarget_train_tests unpack_data)
-    endif()
-    gtest_discover_tests(retarget_train_tests DISCOVERY_TIMEOUT 120)
-  endif()
+  retarget_test_suite(retarget_train_tests model/train
+    LIBS retarget_train DEPENDS retarget-train
+    DEFINITIONS RETARGET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 
-# Tests of client/ and proto/convert (tests/client/*_test.cc), against a fake
-# service that lives only here (fake_retargeter.cc). Some run `retarget-client`.
+# Tests of client/ and proto/convert, against a fake service that lives only
+# here (fake_retargeter.cc). Some run `retarget-client`.
 if(TARGET retarget_client_lib)
-  file(GLOB RETARGET_CLIENT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/client/*_test.cc)
-  add_executable(retarget_client_tests ${RETARGET_CLIENT_TESTS} client/fake_retargeter.cc
-    test_data.cc run_binary.cc)
-  target_include_directories(retarget_client_tests PRIVATE ${PROJECT_SOURCE_DIR})
-  target_link_libraries(retarget_client_tests PRIVATE retarget_client_lib GTest::gtest_main
-    GTest::gmock)
-  target_compile_definitions(retarget_client_tests PRIVATE
-    RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
-    RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
-    RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
-  add_dependencies(retarget_client_tests retarget-client)
-  gtest_discover_tests(retarget_client_tests DISCOVERY_TIMEOUT 60)
-
+  retarget_test_suite(retarget_client_tests client
+    LIBS retarget_client_lib SOURCES client/fake_retargeter.cc DEPENDS retarget-client)
   # The Python client module: importable with PYTHONPATH=build/python.
   if(TARGET retarget_python_client AND RETARGET_PYTHON)
     add_test(NAME ClientPython.Import
@@ -119,17 +85,10 @@ if(TARGET retarget_server_lib)
   target_include_directories(retarget_test_health SYSTEM PUBLIC "${health_dir}")
   target_link_libraries(retarget_test_health PUBLIC protobuf::libprotobuf gRPC::grpc++)
   target_compile_options(retarget_test_health PRIVATE -w)
-  file(GLOB RETARGET_SERVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cc)
-  add_executable(retarget_server_tests ${RETARGET_SERVER_TESTS} test_data.cc run_binary.cc
-    ${CMAKE_CURRENT_SOURCE_DIR}/server/server_test_util.cc
-    ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/stream_test_util.cc)
-  target_include_directories(retarget_server_tests PRIVATE ${PROJECT_SOURCE_DIR})
-  target_link_libraries(retarget_server_tests PRIVATE retarget_server_lib retarget_test_health GTest::gtest_main
-    GTest::gmock)
-  target_compile_definitions(retarget_server_tests PRIVATE
-    RETARGET_SHARED_DATA="${RETARGET_SHARED_DATA}"
-    RETARGET_UNPACKED_DATA="${RETARGET_UNPACKED_DATA}"
-    RETARGET_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
-  add_dependencies(retarget_server_tests retarget retarget-server)
-  gtest_discover_tests(retarget_server_tests DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 300)
+  retarget_test_suite(retarget_server_tests server
+    LIBS retarget_server_lib retarget_test_health
+    SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/server/server_test_util.cc
+            ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/stream_test_util.cc
+    DEPENDS retarget retarget-server
+    PROPERTIES TIMEOUT 300)
 endif()
