@@ -13,7 +13,10 @@ option(RETARGET_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
-  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+  # base_dir = the source tree: paths inside it are hashed relative, so a fresh
+  # clone (CI, a worktree) reuses the objects of any other checkout.
+  set(CMAKE_CXX_COMPILER_LAUNCHER
+      ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${CMAKE_SOURCE_DIR} ${CCACHE_PROGRAM})
 endif()
 
 add_compile_options(-Wall -Wextra)
