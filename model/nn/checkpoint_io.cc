@@ -50,7 +50,7 @@ absl::StatusOr<std::string> SaveNetworkCheckpoint(const std::string& models_dir,
                                                   std::string_view name,
                                                   std::optional<int64_t> version,
                                                   const NknNetwork& network, Manifest manifest) {
-  manifest.variant = kNknVariant;
+  manifest.variant = network.config().variant;
   manifest.network_config = NetworkConfigToJson(network.config());
   manifest.normalization = network.normalization();
   return CheckpointWriter::WriteVersion(
@@ -74,15 +74,20 @@ absl::StatusOr<LoadedNetwork> LoadNetworkCheckpoint(const std::string& path, tor
   ASSIGN_OR_RETURN(loaded.checkpoint, ReadCheckpoint(version_dir));
   const Manifest& manifest = loaded.checkpoint.manifest;
   const std::string manifest_path = absl::StrCat(version_dir, "/", kManifestFileName);
-  if (manifest.variant != kNknVariant) {
-    return absl::FailedPreconditionError(absl::StrCat(manifest_path, ": variant '",
-                                                      manifest.variant, "' is not '", kNknVariant,
-                                                      "' (incompatible model)"));
+  if (manifest.variant != kNknVariant && manifest.variant != kResidualVariant) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        manifest_path, ": variant '", manifest.variant, "' is not one this build knows ('",
+        kNknVariant, "', '", kResidualVariant, "'): incompatible model"));
   }
   absl::StatusOr<NetworkConfig> config = NetworkConfigFromJson(manifest.network_config);
   if (!config.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(
         manifest_path, ": field 'network_config': ", std::string(config.status().message())));
+  }
+  if (config->variant != manifest.variant) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(manifest_path, ": variant '", manifest.variant, "' but network_config.variant '",
+                     config->variant, "'"));
   }
   try {
     auto network = std::make_shared<NknNetwork>(*config, manifest.normalization);

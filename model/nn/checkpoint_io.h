@@ -17,10 +17,8 @@
 
 namespace retarget {
 
-inline constexpr char kNknVariant[] = "nkn";
-
 // Writes MODELS_DIR/<name>/<version or next>/ through CheckpointWriter. The
-// writer fills manifest.network_config, normalization and variant ("nkn") from
+// writer fills manifest.network_config, normalization and variant (the config's) from
 // `network`; the caller supplies source/target, training_step, data and
 // validation_scores. Returns the version folder.
 absl::StatusOr<std::string> SaveNetworkCheckpoint(const std::string& models_dir,
@@ -35,7 +33,8 @@ struct LoadedNetwork {
 
 // `path` is MODELS_DIR/<name> (newest version) or MODELS_DIR/<name>/<version>.
 // ReadCheckpoint's errors (NotFound, InvalidArgument, FailedPrecondition,
-// DataLoss), and: FailedPrecondition for a variant other than "nkn";
+// DataLoss), and: FailedPrecondition for an unknown variant or one that differs from
+// network_config's;
 // InvalidArgument for a bad network_config (naming the manifest);
 // FailedPrecondition when the weights (checksum intact) are not a torch archive
 // of this network or do not fit the config (missing tensor, wrong shape or

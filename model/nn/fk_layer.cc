@@ -21,6 +21,35 @@ constexpr std::array<bool, kJ> HasChild() {
 
 }  // namespace
 
+torch::Tensor QuaternionMultiply(const torch::Tensor& a, const torch::Tensor& b) {
+  TORCH_CHECK(a.size(-1) == 4 && b.size(-1) == 4, "QuaternionMultiply: expected (..., 4), got ",
+              a.sizes(), " and ", b.sizes());
+  const torch::Tensor aw = a.select(-1, 0), ax = a.select(-1, 1), ay = a.select(-1, 2),
+                      az = a.select(-1, 3);
+  const torch::Tensor bw = b.select(-1, 0), bx = b.select(-1, 1), by = b.select(-1, 2),
+                      bz = b.select(-1, 3);
+  return torch::stack({aw * bw - ax * bx - ay * by - az * bz,  //
+                       aw * bx + ax * bw + ay * bz - az * by,  //
+                       aw * by - ax * bz + ay * bw + az * bx,  //
+                       aw * bz + ax * by - ay * bx + az * bw},
+                      -1);
+}
+
+RootPlacementTensors RestRootPlacement(const torch::Tensor& s) {
+  TORCH_CHECK(s.dim() == 2 && s.size(1) == 3 * kJ, "RestRootPlacement: s must be (B, 66), got ",
+              s.sizes());
+  const torch::Tensor offset_y = s.view({s.size(0), kJ, 3}).select(2, 1);  // (B, 22)
+  std::array<torch::Tensor, kJ> height;
+  for (int c = 0; c < kJ; ++c) {
+    const int parent = kCanonicalParents[c];  // parents come first
+    height[c] = parent < 0 ? offset_y.select(1, c) : height[parent] + offset_y.select(1, c);
+  }
+  const torch::Tensor feet = torch::stack({height[kLeftFoot], height[kLeftToeBase],
+                                           height[kRightFoot], height[kRightToeBase]},
+                                          1);
+  return {height[kHips], std::get<0>(feet.min(1))};
+}
+
 torch::Tensor QuaternionToMatrix(const torch::Tensor& q) {
   TORCH_CHECK(q.dim() >= 1 && q.size(-1) == 4, "QuaternionToMatrix: expected (..., 4), got ",
               q.sizes());

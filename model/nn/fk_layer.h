@@ -25,6 +25,19 @@ namespace retarget {
 // (..., 4) quaternions (w, x, y, z) -> (..., 3, 3) rotation matrices.
 torch::Tensor QuaternionToMatrix(const torch::Tensor& q);
 
+// Hamilton product a * b of (..., 4) quaternions (w, x, y, z), broadcasting.
+torch::Tensor QuaternionMultiply(const torch::Tensor& a, const torch::Tensor& b);
+
+// Copy's root placement (model/core/copy_retarget.h, RootScale) from skeleton
+// vectors s (B, 66): rest heights are summed along the canonical chain from
+// the root's (0, height, 0); ground = the lowest rest height of the feet and
+// toes. Each field (B).
+struct RootPlacementTensors {
+  torch::Tensor hips_height;  // rest root height
+  torch::Tensor ground;       // lowest rest foot/toe height
+};
+RootPlacementTensors RestRootPlacement(const torch::Tensor& s);
+
 // q (B, T, 22, 4), offsets (B, 22, 3), height (B, T) -> positions (B, T, 22, 3).
 // Shape mismatches throw c10::Error.
 torch::Tensor ForwardKinematicsLayer(const torch::Tensor& q, const torch::Tensor& offsets,

@@ -106,7 +106,8 @@ torch::Tensor SmoothingLoss(const torch::Tensor& v_hat) {
 
 absl::Status LossWeights::Validate() const {
   const std::pair<const char*, double> fields[] = {
-      {"lambda", lambda}, {"omega", omega}, {"adversarial", adversarial}, {"identity", identity}};
+      {"lambda", lambda},     {"omega", omega}, {"adversarial", adversarial},
+      {"identity", identity}, {"cycle", cycle}, {"paired", paired}};
   for (const auto& [name, value] : fields) {
     if (!std::isfinite(value) || value < 0) {
       return absl::InvalidArgumentError(
@@ -120,7 +121,8 @@ std::vector<std::pair<std::string, double>> LossTerms::Scalars() const {
   auto value = [](const torch::Tensor& t) { return t.defined() ? t.item<double>() : 0.0; };
   return {{"cycle", value(cycle)},         {"adversarial", value(adversarial)},
           {"identity", value(identity)},   {"twist", value(twist)},
-          {"smoothing", value(smoothing)}, {"total", value(total)}};
+          {"smoothing", value(smoothing)}, {"paired", value(paired)},
+          {"total", value(total)}};
 }
 
 LossTerms CombineLosses(LossTerms terms, const LossWeights& weights) {
@@ -130,7 +132,8 @@ LossTerms CombineLosses(LossTerms terms, const LossWeights& weights) {
     torch::Tensor weighted = weight == 1.0 ? term : term * weight;
     total = total.defined() ? total + weighted : weighted;
   };
-  add(terms.cycle, 1.0);
+  add(terms.cycle, weights.cycle);
+  add(terms.paired, weights.paired);
   add(terms.identity, weights.identity);
   add(terms.adversarial, weights.adversarial);
   add(terms.twist, weights.lambda);

@@ -84,6 +84,8 @@ struct LossWeights {
   double omega = 0.01;         // smoothing (L_S)
   double adversarial = 0.001;  // generator's adversarial term (NKN's code: 0.001)
   double identity = 1.0;       // A = B self-reconstruction, which replaces L_A there
+  double cycle = 1.0;          // L_C (the paper: 1)
+  double paired = 0.0;         // supervised A -> B against B's own clip (not in the paper)
 
   // InvalidArgument (naming the field) for a negative or non-finite weight.
   absl::Status Validate() const;
@@ -97,6 +99,7 @@ struct LossTerms {
   torch::Tensor identity;     // A = B branch of L_A
   torch::Tensor twist;        // L_T
   torch::Tensor smoothing;    // L_S
+  torch::Tensor paired;       // A -> B against B's own clip of the motion, where paired
   torch::Tensor total;        // filled by CombineLosses
 
   // (name, value) of every term, unweighted, and the total, for the progress bar
@@ -104,8 +107,8 @@ struct LossTerms {
   std::vector<std::pair<std::string, double>> Scalars() const;
 };
 
-// total = cycle + identity * w.identity + adversarial * w.adversarial
-//       + twist * w.lambda + smoothing * w.omega.
+// total = cycle * w.cycle + identity * w.identity + adversarial * w.adversarial
+//       + twist * w.lambda + smoothing * w.omega + paired * w.paired.
 // Returns `terms` with `total` set; at least one term must be defined.
 LossTerms CombineLosses(LossTerms terms, const LossWeights& weights);
 

@@ -21,6 +21,10 @@ absl::Status FieldError(const char* field, const std::string& what) {
 }  // namespace
 
 absl::Status NetworkConfig::Validate() const {
+  if (variant != kNknVariant && variant != kResidualVariant) {
+    return FieldError("variant", absl::StrFormat("is '%s', must be '%s' or '%s'", variant,
+                                                 kNknVariant, kResidualVariant));
+  }
   if (hidden_size < 1 || hidden_size > kMaxHiddenSize) {
     return FieldError("hidden_size",
                       absl::StrFormat("is %d, must be in [1, %d]", hidden_size, kMaxHiddenSize));
@@ -40,6 +44,7 @@ absl::Status NetworkConfig::Validate() const {
 
 nlohmann::json NetworkConfigToJson(const NetworkConfig& config) {
   nlohmann::json j = nlohmann::json::object();
+  j["variant"] = config.variant;
   j["hidden_size"] = config.hidden_size;
   j["layers"] = config.layers;
   j["dropout"] = config.dropout;
@@ -56,7 +61,12 @@ absl::StatusOr<NetworkConfig> NetworkConfigFromJson(const nlohmann::json& json) 
   for (auto it = json.begin(); it != json.end(); ++it) {
     const std::string& key = it.key();
     const nlohmann::json& value = it.value();
-    if (key == "hidden_size" || key == "layers") {
+    if (key == "variant") {
+      if (!value.is_string()) {
+        return FieldError("variant", "is not a string (" + value.dump() + ")");
+      }
+      config.variant = value.get<std::string>();
+    } else if (key == "hidden_size" || key == "layers") {
       if (!value.is_number_integer() || value.get<int64_t>() < std::numeric_limits<int>::min() ||
           value.get<int64_t>() > std::numeric_limits<int>::max()) {
         return FieldError(key.c_str(), "is not an integer (" + value.dump() + ")");

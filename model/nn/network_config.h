@@ -3,6 +3,8 @@
 // read and write it as JSON.
 #pragma once
 
+#include <string>
+
 #include <nlohmann/json_fwd.hpp>
 
 #include "absl/status/status.h"
@@ -10,7 +12,19 @@
 
 namespace retarget {
 
+// The network variants a checkpoint can hold (manifest "variant").
+inline constexpr char kNknVariant[] = "nkn";            // the paper's network
+inline constexpr char kResidualVariant[] = "residual";  // a correction on top of copy
+
 struct NetworkConfig {
+  // "nkn": method.md's network: rotations from scratch, root velocity and
+  // height from the root head. "residual": the encoder also sees the copy
+  // baseline's rotations (model/core/copy_prior.h) and the decoder the source
+  // skeleton too; the rotation head's output multiplies copy's rotation
+  // (q = q_copy * q_head), the root head's adds to copy's root (velocity
+  // scaled by the hip-height ratio, height placed as copy places it). With
+  // zero head weights it reproduces copy.
+  std::string variant = kNknVariant;
   // GRU units per layer, encoder and decoder alike (paper: 512).
   int hidden_size = 512;
   // Stacked GRU layers, encoder and decoder alike (paper: 2).
@@ -24,9 +38,10 @@ struct NetworkConfig {
 
   // InvalidArgument naming the offending field.
   absl::Status Validate() const;
+  bool residual() const { return variant == kResidualVariant; }
 };
 
-// {"hidden_size": 512, "layers": 2, "dropout": 0.1, "head_init_std": 0.002}.
+// {"variant": "nkn", "hidden_size": 512, "layers": 2, "dropout": 0.1, "head_init_std": 0.002}.
 nlohmann::json NetworkConfigToJson(const NetworkConfig& config);
 // A field that is absent keeps its default; an unknown field, a value of the
 // wrong type or one that fails Validate() is InvalidArgument naming the field.

@@ -6,6 +6,7 @@
 
 #include <torch/torch.h>
 
+#include "model/core/copy_prior.h"
 #include "model/nn/fk_layer.h"
 
 namespace retarget {
@@ -51,9 +52,11 @@ NknNetwork::NknNetwork(const NetworkConfig& config, const Normalization& normali
   const absl::Status norm_status = normalization.Validate();
   TORCH_CHECK(norm_status.ok(), "NknNetwork: ", std::string(norm_status.message()));
   const int hidden = config.hidden_size;
-  encoder_ = register_module("encoder", MakeGru(kFrameFeatureSize, config));
-  decoder_ =
-      register_module("decoder", MakeGru(kFrameFeatureSize + hidden + kPoseFeatureSize, config));
+  const bool residual = config.residual();
+  encoder_ = register_module(
+      "encoder", MakeGru(kFrameFeatureSize + (residual ? kCopyRotationSize : 0), config));
+  decoder_ = register_module(
+      "decoder", MakeGru(kFrameFeatureSize + hidden + kPoseFeatureSize * (residual ? 2 : 1), config));
   rotation_head_ = register_module("rotation_head", torch::nn::Linear(hidden, 4 * kJ));
   root_head_ = register_module("root_head", torch::nn::Linear(hidden, kRootOutputs));
   {
@@ -102,53 +105,95 @@ RecurrentState NknNetwork::InitialState(int64_t batch) const {
           torch::zeros({batch, kFrameFeatureSize}, options)};
 }
 
-NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top,
-                                          const torch::Tensor& s_target_raw,
-                                          const torch::Tensor& s_target_norm,
+NknNetwork::Conditioning NknNetwork::Condition(const torch::Tensor& s_source,
+                                               const torch::Tensor& s_target) const {
+  Conditioning cond;
+  cond.s_target_raw = s_target;
+  cond.s_target_norm = NormalizePose(s_target);
+  if (config_.residual()) {
+    cond.s_source_norm = NormalizePose(s_source);
+    const RootPlacementTensors source = RestRootPlacement(s_source);
+    const RootPlacementTensors target = RestRootPlacement(s_target);
+    cond.source_ground = source.ground;
+    cond.target_ground = target.ground;
+    cond.ratio = (target.hips_height - target.ground) /
+                 (source.hips_height - source.ground).clamp_min(1e-6);
+  }
+  return cond;
+}
+
+torch::Tensor NknNetwork::EncoderInput(const torch::Tensor& x_norm,
+                                       const torch::Tensor& copy_rotations) const {
+  if (!config_.residual()) return x_norm;
+  return torch::cat({x_norm, copy_rotations.flatten(-2)}, -1);
+}
+
+NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, const FrameInput& in,
+                                          const Conditioning& cond,
                                           const torch::Tensor& previous_output,
                                           torch::Tensor* decoder_hidden) {
   const int64_t batch = encoder_top.size(0);
-  const torch::Tensor input =
-      torch::cat({previous_output, encoder_top, s_target_norm}, -1).unsqueeze(1);
+  const bool residual = config_.residual();
+  std::vector<torch::Tensor> parts = {previous_output, encoder_top, cond.s_target_norm};
+  if (residual) parts.push_back(cond.s_source_norm);
+  const torch::Tensor input = torch::cat(parts, -1).unsqueeze(1);
   auto [out, hidden] = decoder_->forward(input, *decoder_hidden);
   *decoder_hidden = hidden;
   const torch::Tensor h = out.squeeze(1);  // (B, H)
   Frame f;
   const torch::Tensor raw_q = rotation_head_->forward(h).view({batch, kJ, 4});
-  f.rotations = raw_q / raw_q.norm(2, -1, /*keepdim=*/true).clamp_min(1e-8);
+  torch::Tensor q = raw_q / raw_q.norm(2, -1, /*keepdim=*/true).clamp_min(1e-8);
+  if (residual) {
+    q = QuaternionMultiply(in.copy_rotations, q);
+    q = q / q.norm(2, -1, /*keepdim=*/true).clamp_min(1e-8);
+  }
+  f.rotations = q;
   const torch::Tensor root = root_head_->forward(h);  // (B, 5)
-  const torch::Tensor v_norm = root.narrow(1, 0, kVelocityFeatureSize);
-  f.velocity = velocity_mean_ + velocity_std_ * v_norm;
-  f.height = s_target_raw.select(1, kRootHeightIndex) +
-             pose_std_[kRootHeightIndex] * root.select(1, kVelocityFeatureSize);
-  f.positions = ForwardKinematicsLayer(f.rotations.unsqueeze(1), s_target_raw.view({batch, kJ, 3}),
+  const torch::Tensor head_velocity = root.narrow(1, 0, kVelocityFeatureSize);
+  const torch::Tensor head_height = pose_std_[kRootHeightIndex] * root.select(1, kVelocityFeatureSize);
+  torch::Tensor v_norm;
+  if (residual) {
+    const torch::Tensor v_source = in.x_raw.narrow(1, kPoseFeatureSize, kVelocityFeatureSize);
+    const torch::Tensor v_copy = torch::cat(
+        {v_source.narrow(1, 0, 3) * cond.ratio.unsqueeze(1), v_source.narrow(1, 3, 1)}, 1);
+    f.velocity = v_copy + velocity_std_ * head_velocity;
+    v_norm = (f.velocity - velocity_mean_) / velocity_std_;
+    f.height = cond.target_ground +
+               cond.ratio * (in.x_raw.select(1, kRootHeightIndex) - cond.source_ground) + head_height;
+  } else {
+    f.velocity = velocity_mean_ + velocity_std_ * head_velocity;
+    v_norm = head_velocity;
+    f.height = cond.s_target_raw.select(1, kRootHeightIndex) + head_height;
+  }
+  f.positions = ForwardKinematicsLayer(f.rotations.unsqueeze(1),
+                                       cond.s_target_raw.view({batch, kJ, 3}),
                                        f.height.unsqueeze(1))
                     .squeeze(1);  // (B, J, 3)
   f.x_hat = torch::cat({NormalizePose(f.positions.reshape({batch, kPoseFeatureSize})), v_norm}, -1);
   return f;
 }
 
-NknNetwork::Frame NknNetwork::StepFrame(const torch::Tensor& x_norm,
-                                        const torch::Tensor& s_target_raw,
-                                        const torch::Tensor& s_target_norm, RecurrentState* state,
-                                        const torch::Tensor& encoder_top) {
+NknNetwork::Frame NknNetwork::StepFrame(const FrameInput& in, const Conditioning& cond,
+                                        RecurrentState* state, const torch::Tensor& encoder_top) {
   torch::Tensor top = encoder_top;
   if (!top.defined()) {
     // GRU wants contiguous hidden states; stacked or sliced states may be views.
     auto [encoder_out, encoder_hidden] =
-        encoder_->forward(x_norm.unsqueeze(1), state->encoder_hidden.contiguous());
+        encoder_->forward(EncoderInput(in.x_norm, in.copy_rotations).unsqueeze(1),
+                          state->encoder_hidden.contiguous());
     state->encoder_hidden = encoder_hidden;
     top = encoder_out.squeeze(1);
   }
   torch::Tensor decoder_hidden = state->decoder_hidden.contiguous();
-  Frame f = DecodeFrame(top, s_target_raw, s_target_norm, state->previous_output, &decoder_hidden);
+  Frame f = DecodeFrame(top, in, cond, state->previous_output, &decoder_hidden);
   state->decoder_hidden = decoder_hidden;
   state->previous_output = f.x_hat;
   return f;
 }
 
 NknOutput NknNetwork::Forward(const torch::Tensor& x, const torch::Tensor& s_source,
-                              const torch::Tensor& s_target, EncoderPass encoder_pass) {
+                              const torch::Tensor& s_target, EncoderPass encoder_pass,
+                              const torch::Tensor& copy_rotations) {
   TORCH_CHECK(x.dim() == 3 && x.size(2) == kFrameFeatureSize,
               "NknNetwork::Forward: x must be (B, T, 70), got ", x.sizes());
   const int64_t batch = x.size(0), frames = x.size(1);
@@ -158,18 +203,29 @@ NknOutput NknNetwork::Forward(const torch::Tensor& x, const torch::Tensor& s_sou
   TORCH_CHECK(
       s_target.dim() == 2 && s_target.size(0) == batch && s_target.size(1) == kPoseFeatureSize,
       "NknNetwork::Forward: s_target must be (B, 66) with B = ", batch, ", got ", s_target.sizes());
+  if (config_.residual()) {
+    TORCH_CHECK(copy_rotations.defined() && copy_rotations.dim() == 4 &&
+                    copy_rotations.size(0) == batch && copy_rotations.size(1) == frames &&
+                    copy_rotations.size(2) == kJ && copy_rotations.size(3) == 4,
+                "NknNetwork::Forward: the residual variant needs copy_rotations (B, T, 22, 4) "
+                "with B = ",
+                batch, ", T = ", frames);
+  }
   // kPerFrame: frame by frame through the same code as Step, so a clip and a
   // stream give the same numbers bit for bit.
   RecurrentState state = InitialState(batch);
   const torch::Tensor x_norm = NormalizeFrames(x);
-  const torch::Tensor s_norm = NormalizePose(s_target);
+  const Conditioning cond = Condition(s_source, s_target);
   torch::Tensor encoder_out;  // (B, T, H) for kWholeSequence
   if (encoder_pass == EncoderPass::kWholeSequence && frames > 0) {
-    std::tie(encoder_out, state.encoder_hidden) = encoder_->forward(x_norm, state.encoder_hidden);
+    std::tie(encoder_out, state.encoder_hidden) =
+        encoder_->forward(EncoderInput(x_norm, copy_rotations), state.encoder_hidden);
   }
   std::vector<torch::Tensor> positions, velocity, rotations, height;
   for (int64_t t = 0; t < frames; ++t) {
-    Frame f = StepFrame(x_norm.select(1, t), s_target, s_norm, &state,
+    FrameInput in{x.select(1, t), x_norm.select(1, t),
+                  config_.residual() ? copy_rotations.select(1, t) : torch::Tensor()};
+    Frame f = StepFrame(in, cond, &state,
                         encoder_out.defined() ? encoder_out.select(1, t) : torch::Tensor());
     positions.push_back(f.positions);
     velocity.push_back(f.velocity);
@@ -194,13 +250,24 @@ NknOutput NknNetwork::Forward(const torch::Tensor& x, const torch::Tensor& s_sou
 }
 
 StepResult NknNetwork::Step(const torch::Tensor& x_t, const torch::Tensor& s_target,
-                            const RecurrentState& state) {
+                            const RecurrentState& state, const torch::Tensor& s_source,
+                            const torch::Tensor& copy_rotations) {
   TORCH_CHECK(x_t.dim() == 2 && x_t.size(1) == kFrameFeatureSize,
               "NknNetwork::Step: x_t must be (B, 70), got ", x_t.sizes());
   const int64_t batch = x_t.size(0);
   TORCH_CHECK(
       s_target.dim() == 2 && s_target.size(0) == batch && s_target.size(1) == kPoseFeatureSize,
       "NknNetwork::Step: s_target must be (B, 66) with B = ", batch, ", got ", s_target.sizes());
+  if (config_.residual()) {
+    TORCH_CHECK(s_source.defined() && s_source.dim() == 2 && s_source.size(0) == batch &&
+                    s_source.size(1) == kPoseFeatureSize,
+                "NknNetwork::Step: the residual variant needs s_source (B, 66) with B = ", batch);
+    TORCH_CHECK(copy_rotations.defined() && copy_rotations.dim() == 3 &&
+                    copy_rotations.size(0) == batch && copy_rotations.size(1) == kJ &&
+                    copy_rotations.size(2) == 4,
+                "NknNetwork::Step: the residual variant needs copy_rotations (B, 22, 4) with B = ",
+                batch);
+  }
   const int64_t layers = config_.layers, hidden = config_.hidden_size;
   for (const torch::Tensor* h : {&state.encoder_hidden, &state.decoder_hidden}) {
     TORCH_CHECK(
@@ -213,7 +280,8 @@ StepResult NknNetwork::Step(const torch::Tensor& x_t, const torch::Tensor& s_tar
               "NknNetwork::Step: previous_output must be (B, 70), got ",
               state.previous_output.sizes());
   RecurrentState next = state;
-  Frame f = StepFrame(NormalizeFrames(x_t), s_target, NormalizePose(s_target), &next);
+  FrameInput in{x_t, NormalizeFrames(x_t), copy_rotations};
+  Frame f = StepFrame(in, Condition(s_source, s_target), &next);
   StepResult result;
   result.positions = f.positions;
   result.velocity = f.velocity;

@@ -24,6 +24,15 @@
 // head has a fifth output, read as a residual from the target's rest root
 // height in units of the data's root-height std: a fresh network (head weights
 // ~0) stands the target at its rest hip height.
+// The "residual" variant (NetworkConfig::variant) also takes copy's rotations
+// q_copy (model/core/copy_prior.h) and the source skeleton:
+//   encoder input  [norm(x_t), q_copy_t (88)]
+//   decoder input  [x_hat_{t-1}, h_enc_t top, norm(s_target), norm(s_source)]
+//   q_hat_t  = normalise(q_copy_t * normalise_each_joint(W^p h_dec_t))
+//   v_hat_t  = [ratio v_t[0..2], v_t[3]] + velocity_std * r_t[0..3]
+//   height_t = ground_tgt + ratio (x_t root height - ground_src) + pose_std[root y] * r_t[4]
+// with copy's ratio and grounds from the skeleton vectors (RestRootPlacement),
+// so zero head weights give copy's pose and root exactly.
 // Dropout (NetworkConfig::dropout) acts between stacked GRU layers in training
 // mode only; call eval() for inference.
 #pragma once
@@ -84,19 +93,23 @@ class NknNetwork : public torch::nn::Module {
   NknNetwork(const NetworkConfig& config, const Normalization& normalization);
 
   // Whole sequences: x (B, T, 70) raw features of the source clip, s_source
-  // and s_target (B, 66) raw skeleton vectors. The reference design's encoder
-  // does not see s_source; it is checked for shape and otherwise unused.
-  // Starts from InitialState(B). With kPerFrame it runs the same per-frame
-  // code as Step, so the two agree bit for bit on the same device.
+  // and s_target (B, 66) raw skeleton vectors. The "nkn" variant does not see
+  // s_source (checked for shape, otherwise unused) and ignores
+  // copy_rotations; "residual" needs copy_rotations (B, T, 22, 4). Starts
+  // from InitialState(B). With kPerFrame it runs the same per-frame code as
+  // Step, so the two agree bit for bit on the same device.
   NknOutput Forward(const torch::Tensor& x, const torch::Tensor& s_source,
                     const torch::Tensor& s_target,
-                    EncoderPass encoder_pass = EncoderPass::kPerFrame);
+                    EncoderPass encoder_pass = EncoderPass::kPerFrame,
+                    const torch::Tensor& copy_rotations = torch::Tensor());
 
   // One frame for B independent streams: x_t (B, 70) raw, s_target (B, 66)
-  // raw, `state` batched the same way (InitialState, StackStates). Step-by-step
+  // raw, `state` batched the same way (InitialState, StackStates); "residual"
+  // also needs s_source (B, 66) and copy_rotations (B, 22, 4). Step-by-step
   // over a sequence gives Forward's numbers.
   StepResult Step(const torch::Tensor& x_t, const torch::Tensor& s_target,
-                  const RecurrentState& state);
+                  const RecurrentState& state, const torch::Tensor& s_source = torch::Tensor(),
+                  const torch::Tensor& copy_rotations = torch::Tensor());
 
   // Zeros for `batch` streams, on the module's device and dtype.
   RecurrentState InitialState(int64_t batch) const;
@@ -110,14 +123,26 @@ class NknNetwork : public torch::nn::Module {
   struct Frame {
     torch::Tensor positions, velocity, rotations, height, x_hat;
   };
+  // What stays fixed over a call: the skeletons and (residual) copy's root placement.
+  struct Conditioning {
+    torch::Tensor s_target_raw, s_target_norm, s_source_norm;  // (B, 66)
+    torch::Tensor ratio, source_ground, target_ground;         // (B), residual only
+  };
+  // One frame's inputs: raw and normalised x_t (B, 70), copy's rotations
+  // (B, 22, 4; residual only).
+  struct FrameInput {
+    torch::Tensor x_raw, x_norm, copy_rotations;
+  };
+  Conditioning Condition(const torch::Tensor& s_source, const torch::Tensor& s_target) const;
+  // The encoder's input for x_norm (..., 70) and copy rotations (..., 22, 4).
+  torch::Tensor EncoderInput(const torch::Tensor& x_norm, const torch::Tensor& copy_rotations) const;
   // One decoder frame; advances *decoder_hidden.
-  Frame DecodeFrame(const torch::Tensor& encoder_top, const torch::Tensor& s_target_raw,
-                    const torch::Tensor& s_target_norm, const torch::Tensor& previous_output,
+  Frame DecodeFrame(const torch::Tensor& encoder_top, const FrameInput& in,
+                    const Conditioning& cond, const torch::Tensor& previous_output,
                     torch::Tensor* decoder_hidden);
-  // Encoder + decoder for one frame of normalised x; advances *state. With
-  // `encoder_top` given (the encoder already ran), only the decoder runs.
-  Frame StepFrame(const torch::Tensor& x_norm, const torch::Tensor& s_target_raw,
-                  const torch::Tensor& s_target_norm, RecurrentState* state,
+  // Encoder + decoder for one frame; advances *state. With `encoder_top`
+  // given (the encoder already ran), only the decoder runs.
+  Frame StepFrame(const FrameInput& in, const Conditioning& cond, RecurrentState* state,
                   const torch::Tensor& encoder_top = torch::Tensor());
   torch::Tensor NormalizeFrames(const torch::Tensor& x) const;  // (..., 70)
   torch::Tensor NormalizePose(const torch::Tensor& p) const;    // (..., 66)

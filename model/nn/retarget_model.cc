@@ -32,10 +32,32 @@ absl::StatusOr<std::shared_ptr<const RetargetModel>> RetargetModel::FromNetwork(
       new RetargetModel(std::move(network), std::move(manifest), std::move(dir), device));
 }
 
+namespace {
+
+double DataNumber(const Manifest& manifest, const char* key, double absent) {
+  if (!manifest.data.is_object()) return absent;
+  const auto it = manifest.data.find(key);
+  if (it == manifest.data.end() || !it->is_number()) return absent;
+  return it->get<double>();
+}
+
+}  // namespace
+
+double RetargetModel::fps() const {
+  const double fps = DataNumber(manifest_, "fps", 0.0);
+  return fps > 0.0 ? fps : 0.0;
+}
+
+double RetargetModel::facing_time_constant_s() const {
+  const double tau = DataNumber(manifest_, "facing_time_constant_s", -1.0);
+  return tau >= 0.0 ? tau : -1.0;
+}
+
 StepResult RetargetModel::Step(const torch::Tensor& x_t, const torch::Tensor& s_target,
-                               const RecurrentState& state) const {
+                               const RecurrentState& state, const torch::Tensor& s_source,
+                               const torch::Tensor& copy_rotations) const {
   torch::NoGradGuard no_grad;
-  return network_->Step(x_t, s_target, state);
+  return network_->Step(x_t, s_target, state, s_source, copy_rotations);
 }
 
 }  // namespace retarget

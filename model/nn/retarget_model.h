@@ -36,9 +36,11 @@ class RetargetModel {
       std::shared_ptr<NknNetwork> network, Manifest manifest, std::string dir);
 
   // One batched network step (no autograd). Thread-safe: the module is only
-  // read. Inputs on device(): x_t (B, 70), s_target (B, 66), state batched.
+  // read. Inputs on device(): x_t (B, 70), s_target (B, 66), state batched;
+  // the residual variant also s_source (B, 66) and copy_rotations (B, 22, 4).
   StepResult Step(const torch::Tensor& x_t, const torch::Tensor& s_target,
-                  const RecurrentState& state) const;
+                  const RecurrentState& state, const torch::Tensor& s_source = torch::Tensor(),
+                  const torch::Tensor& copy_rotations = torch::Tensor()) const;
   // Zero state for `batch` streams on device().
   RecurrentState InitialState(int64_t batch) const { return network_->InitialState(batch); }
 
@@ -47,6 +49,12 @@ class RetargetModel {
   const std::string& dir() const { return dir_; }
   torch::Device device() const { return device_; }
   const NetworkConfig& config() const { return network_->config(); }
+  // The frame rate the model was trained at (manifest data.fps), or 0 when the
+  // manifest does not say.
+  double fps() const;
+  // The causal facing filter's time constant the training features used
+  // (manifest data.facing_time_constant_s), or -1 when the manifest does not say.
+  double facing_time_constant_s() const;
 
  private:
   RetargetModel(std::shared_ptr<NknNetwork> network, Manifest manifest, std::string dir,

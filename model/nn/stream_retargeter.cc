@@ -31,8 +31,12 @@ absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
   ASSIGN_OR_RETURN(const RootScale scale,
                    ComputeRootScale(CanonicalRestTransforms(source, source_map),
                                     CanonicalRestTransforms(target, target_map)));
-  std::unique_ptr<RetargetStream> stream(
-      new RetargetStream(std::move(model), source, source_map, target, target_map, options, scale));
+  RetargetStreamOptions effective = options;
+  if (model->facing_time_constant_s() >= 0.0) {
+    effective.facing_time_constant_s = model->facing_time_constant_s();
+  }
+  std::unique_ptr<RetargetStream> stream(new RetargetStream(std::move(model), source, source_map,
+                                                            target, target_map, effective, scale));
   ASSIGN_OR_RETURN(TargetPoseWriter writer,
                    TargetPoseWriter::Create(stream->target_, stream->target_map_));
   stream->writer_.emplace(std::move(writer));
@@ -52,10 +56,16 @@ RetargetStream::RetargetStream(std::shared_ptr<const RetargetModel> model, const
       scale_(scale),
       features_(FeatureOptions{options.fps, options.facing_time_constant_s}),
       same_name_(source_, target_, target_map_) {
-  const std::vector<float> s = SkeletonVector(CanonicalRestTransforms(target_, target_map_));
-  s_target_ = torch::from_blob(const_cast<float*>(s.data()), {1, kPoseFeatureSize}, torch::kFloat32)
-                  .clone()
-                  .to(model_->device());
+  auto skeleton_tensor = [this](const std::array<Transform, kCanonicalJointCount>& rest) {
+    std::vector<float> s = SkeletonVector(rest);
+    return torch::from_blob(s.data(), {1, kPoseFeatureSize}, torch::kFloat32)
+        .clone()
+        .to(model_->device());
+  };
+  source_rest_ = CanonicalRestTransforms(source_, source_map_);
+  if (model_->fps() > 0.0) velocity_scale_ = static_cast<float>(model_->fps() / options_.fps);
+  s_target_ = skeleton_tensor(CanonicalRestTransforms(target_, target_map_));
+  s_source_ = skeleton_tensor(source_rest_);
   state_ = model_->InitialState(1);
   output_ = RestMotion(target_, 1, options_.fps);
 }
@@ -94,6 +104,10 @@ absl::Status RetargetStream::Prepare(const Motion& source, int frame) {
   ASSIGN_OR_RETURN(const FeatureFrame features, features_.Push(canonical.data()));
   Pending pending;
   pending.x = features.x;
+  for (int i = kPoseFeatureSize; i < kFrameFeatureSize; ++i) pending.x[i] *= velocity_scale_;
+  if (model_->config().residual()) {
+    pending.copy_rotations = CopyLocalRotations(canonical.data(), source_rest_, features.facing);
+  }
   pending.facing = features.facing;
   pending.root = features.root;
   if (same_name_.any()) pending.source_world = world_scratch_;
@@ -113,8 +127,11 @@ void RetargetStream::Finish(const StepRow& row) {
   }
   // v_0 is 0 by definition of the features (backward differences), so the
   // first frame's predicted velocity is not integrated: frame 0 sits at the start.
-  static constexpr float kZero[kVelocityFeatureSize] = {0.f, 0.f, 0.f, 0.f};
-  const RootPose root = root_.Push(frames_done_ == 0 ? kZero : row.velocity);
+  float velocity[kVelocityFeatureSize] = {0.f, 0.f, 0.f, 0.f};
+  if (frames_done_ > 0) {
+    for (int i = 0; i < kVelocityFeatureSize; ++i) velocity[i] = row.velocity[i] / velocity_scale_;
+  }
+  const RootPose root = root_.Push(velocity);
 
   CanonicalPose pose;
   pose.hips_position =
@@ -171,13 +188,16 @@ absl::Status StepStreams(const RetargetModel& model, absl::Span<RetargetStream* 
     }
   }
   const int64_t batch = static_cast<int64_t>(streams.size());
+  const bool residual = model.config().residual();
   torch::Tensor rotations, velocity, height;
   RecurrentState next;
   try {
     torch::NoGradGuard no_grad;
     torch::Tensor x = torch::empty({batch, kFrameFeatureSize}, torch::kFloat32);
+    torch::Tensor copy_rotations;
+    if (residual) copy_rotations = torch::empty({batch, kCanonicalJointCount, 4}, torch::kFloat32);
     float* x_data = x.data_ptr<float>();
-    std::vector<torch::Tensor> s;
+    std::vector<torch::Tensor> s, s_source;
     std::vector<RecurrentState> states;
     s.reserve(streams.size());
     states.reserve(streams.size());
@@ -186,11 +206,20 @@ absl::Status StepStreams(const RetargetModel& model, absl::Span<RetargetStream* 
       std::memcpy(x_data + i * kFrameFeatureSize, stream.pending_->x.data(),
                   sizeof(float) * kFrameFeatureSize);
       s.push_back(stream.s_target_);
+      if (residual) {
+        std::memcpy(copy_rotations.data_ptr<float>() + i * kCopyRotationSize,
+                    stream.pending_->copy_rotations.data(), sizeof(float) * kCopyRotationSize);
+        s_source.push_back(stream.s_source_);
+      }
       states.push_back(stream.state_);
     }
-    const torch::Tensor s_target = batch == 1 ? s.front() : torch::cat(s, 0);
+    const auto join = [batch](const std::vector<torch::Tensor>& rows) {
+      return rows.empty() ? torch::Tensor() : batch == 1 ? rows.front() : torch::cat(rows, 0);
+    };
     const RecurrentState state = batch == 1 ? states.front() : StackStates(states);
-    StepResult result = model.Step(x.to(model.device()), s_target, state);
+    StepResult result =
+        model.Step(x.to(model.device()), join(s), state, join(s_source),
+                   residual ? copy_rotations.to(model.device()) : torch::Tensor());
     rotations = result.rotations.to(torch::kCPU, torch::kFloat32).contiguous();
     velocity = result.velocity.to(torch::kCPU, torch::kFloat32).contiguous();
     height = result.height.to(torch::kCPU, torch::kFloat32).contiguous();

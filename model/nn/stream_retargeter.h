@@ -30,6 +30,7 @@
 #include "absl/types/span.h"
 #include "model/core/animation.h"
 #include "model/core/canonical_pose.h"
+#include "model/core/copy_prior.h"
 #include "model/core/copy_retarget.h"
 #include "model/core/features.h"
 #include "model/core/joint_map.h"
@@ -40,9 +41,15 @@
 namespace retarget {
 
 struct RetargetStreamOptions {
-  // Frame rate of the source (and of the output).
+  // Frame rate of the source (and of the output). A model trained at another
+  // rate (RetargetModel::fps) sees per-frame velocities rescaled to its rate
+  // (x_t's v entries times model fps / fps, its v_hat divided back), so the
+  // root moves at the right speed at any input rate without resampling a
+  // live stream.
   double fps = 30.0;
-  // Causal facing filter of the source features; must match training.
+  // Causal facing filter of the source features; the model's
+  // (RetargetModel::facing_time_constant_s) overrides this when its manifest
+  // records one, since it must match training.
   double facing_time_constant_s = FeatureOptions().facing_time_constant_s;
 };
 
@@ -92,6 +99,7 @@ class RetargetStream {
 
   struct Pending {
     std::array<float, kFrameFeatureSize> x;
+    std::array<float, kCopyRotationSize> copy_rotations;  // the residual variant's input
     double facing = 0.0;
     glm::dvec3 root{0.0};
     std::vector<Transform> source_world;  // full hierarchy, for same-name joints
@@ -116,10 +124,14 @@ class RetargetStream {
   JointMap target_map_;
   RetargetStreamOptions options_;
   RootScale scale_;
+  // Model fps / stream fps (1 when the model does not record its rate).
+  float velocity_scale_ = 1.0f;
   FeatureExtractor features_;
   SameNameJoints same_name_;
   std::optional<TargetPoseWriter> writer_;  // points at target_
+  std::array<Transform, kCanonicalJointCount> source_rest_;  // canonical rest of the source
   torch::Tensor s_target_;                  // (1, 66) on the model's device
+  torch::Tensor s_source_;                  // (1, 66) on the model's device
   RecurrentState state_;                    // batch of one, on the model's device
   RootIntegrator root_;
   std::optional<Pending> pending_;

@@ -9,5 +9,6 @@ target_link_libraries(retarget PRIVATE retarget_cli nlohmann_json::nlohmann_json
 # The learned model (--model) when LibTorch is found; without it apply says so.
 if(TARGET retarget_nn)
   target_link_libraries(retarget PRIVATE retarget_nn)
-  target_compile_definitions(retarget PRIVATE RETARGET_HAVE_TORCH=1)
+  target_compile_definitions(retarget PRIVATE RETARGET_HAVE_TORCH=1
+    RETARGET_DEFAULT_MODEL_DIR="${PROJECT_SOURCE_DIR}/models/default")
 endif()

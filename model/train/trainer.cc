@@ -16,6 +16,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "model/checkpoint/checkpoint_store.h"
+#include "model/core/copy_prior.h"
 #include "model/core/status_macros.h"
 #include "model/nn/checkpoint_io.h"
 #include "model/nn/device.h"
@@ -132,6 +133,7 @@ absl::Status Trainer::LoadData() {
   clip_character_.assign(dataset_.clips.size(), -1);
   clip_x_.assign(dataset_.clips.size(), torch::Tensor());
   clip_s_.assign(dataset_.clips.size(), torch::Tensor());
+  clip_q_.assign(dataset_.clips.size(), torch::Tensor());
   std::vector<std::vector<double>> clip_weights(characters);
   std::vector<ClipFeatures> train_features;
   for (size_t i = 0; i < dataset_.clips.size(); ++i) {
@@ -157,6 +159,15 @@ absl::Status Trainer::LoadData() {
                      .clone()
                      .to(device_);
     clip_s_[i] = torch::from_blob(s.data(), {kPoseFeatureSize}, torch::kFloat).clone().to(device_);
+    if (config_.network.residual()) {
+      ASSIGN_OR_RETURN(std::vector<float> q, ClipCopyRotations(clip.canonical_world,
+                                                               clip.canonical_rest,
+                                                               clip.features.facing));
+      clip_q_[i] = torch::from_blob(q.data(), {clip.frame_count, kCanonicalJointCount, 4},
+                                    torch::kFloat)
+                       .clone()
+                       .to(device_);
+    }
   }
   for (int c = 0; c < characters; ++c) {
     if (character_clips_[c].empty()) {
@@ -224,6 +235,8 @@ absl::Status Trainer::BuildOrResume() {
   weights_.omega = config_.omega;
   weights_.adversarial = config_.adversarial_weight;
   weights_.identity = config_.identity_weight;
+  weights_.cycle = config_.cycle_weight;
+  weights_.paired = config_.paired_weight;
   RETURN_IF_ERROR(weights_.Validate());
   JointWeightConfig mask_config;
   mask_config.n = config_.n;
@@ -361,6 +374,21 @@ torch::Tensor Trainer::Window(int clip, int start, int length) const {
   return clip_x_[clip].narrow(0, start, length);
 }
 
+torch::Tensor Trainer::CopyWindow(int clip, int start, int length) const {
+  if (!clip_q_[clip].defined()) return torch::Tensor();
+  return clip_q_[clip].narrow(0, start, length);
+}
+
+int Trainer::PairedClip(int a, int b_character) const {
+  const Clip& clip_a = dataset_.clips[a];
+  const int b = dataset_.Find(training_characters_[b_character], clip_a.motion);
+  if (b < 0 || b == a || clip_character_[b] != b_character ||
+      dataset_.clips[b].frame_count != clip_a.frame_count) {
+    return -1;
+  }
+  return b;
+}
+
 torch::Tensor Trainer::NormalizePose(const torch::Tensor& p) const {
   return (p - pose_mean_) / pose_std_;
 }
@@ -376,28 +404,47 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
   const int window = config_.window;
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   const bool same = unit(rng_) < config_.same_skeleton_probability;
-  std::vector<torch::Tensor> xa, sa, sb, xreal;
+  const bool residual = config_.network.residual();
+  const bool paired = config_.paired_weight > 0.0;
+  std::vector<torch::Tensor> xa, qa, sa, sb, xreal, xpair;
+  std::vector<int64_t> paired_rows;
   const int characters = static_cast<int>(training_characters_.size());
   for (int i = 0; i < batch; ++i) {
     const int a = SampleCharacter();
-    int b = a;
-    if (!same) {
-      std::uniform_int_distribution<int> other(0, characters - 2);
-      b = other(rng_);
-      if (b >= a) ++b;
-    }
     const auto [clip_a, start_a] = SampleWindow(a);
+    int b = a;
+    int pair_clip = -1;
+    if (!same) {
+      std::vector<int> others, paired_others;
+      for (int c = 0; c < characters; ++c) {
+        if (c == a) continue;
+        others.push_back(c);
+        if (paired && PairedClip(clip_a, c) >= 0) paired_others.push_back(c);
+      }
+      const std::vector<int>& choice = paired_others.empty() ? others : paired_others;
+      std::uniform_int_distribution<int> pick(0, static_cast<int>(choice.size()) - 1);
+      b = choice[pick(rng_)];
+      if (paired) pair_clip = PairedClip(clip_a, b);
+    } else if (paired) {
+      pair_clip = clip_a;  // A = B: its own clip is the answer
+    }
     const auto [clip_b, start_b] = SampleWindow(b);
     xa.push_back(Window(clip_a, start_a, window));
+    if (residual) qa.push_back(CopyWindow(clip_a, start_a, window));
     sa.push_back(clip_s_[clip_a]);
     sb.push_back(clip_s_[clip_b]);
     xreal.push_back(Window(clip_b, start_b, window));
+    if (pair_clip >= 0) {
+      paired_rows.push_back(i);
+      xpair.push_back(Window(pair_clip, start_a, window));
+    }
   }
   std::vector<std::pair<std::string, double>> scalars;
   try {
     network_->train();
     discriminator_->train();
     const torch::Tensor x_a = torch::stack(xa);
+    const torch::Tensor q_a = residual ? torch::stack(qa) : torch::Tensor();
     const torch::Tensor s_a = torch::stack(sa);
     const torch::Tensor s_b = torch::stack(sb);
     const torch::Tensor x_real = torch::stack(xreal);
@@ -405,13 +452,28 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
     const torch::Tensor v_a = x_a.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize);
     const torch::Tensor s_b_norm = NormalizeSkeleton(s_b);
 
-    // Generator: A -> B, then B -> A on its own outputs.
-    NknOutput ab = network_->Forward(x_a, s_a, s_b, EncoderPass::kWholeSequence);
-    const torch::Tensor x_hat_b = torch::cat({ab.positions.flatten(2), ab.velocity}, -1);
-    NknOutput ba = network_->Forward(x_hat_b, s_b, s_a, EncoderPass::kWholeSequence);
+    // Generator: A -> B, then (cycle) B -> A on its own outputs.
+    NknOutput ab = network_->Forward(x_a, s_a, s_b, EncoderPass::kWholeSequence, q_a);
+    NknOutput ba;
+    if (config_.cycle_weight > 0.0) {
+      const torch::Tensor x_hat_b = torch::cat({ab.positions.flatten(2), ab.velocity}, -1);
+      ba = network_->Forward(x_hat_b, s_b, s_a, EncoderPass::kWholeSequence,
+                             residual ? ab.rotations : torch::Tensor());
+    }
 
     LossTerms terms;
-    terms.cycle = CycleLoss(ba.positions, ba.velocity, p_a, v_a, mask_, scale_);
+    if (ba.positions.defined()) {
+      terms.cycle = CycleLoss(ba.positions, ba.velocity, p_a, v_a, mask_, scale_);
+    }
+    if (!paired_rows.empty()) {
+      const torch::Tensor rows = torch::tensor(paired_rows, torch::kLong).to(device_);
+      const torch::Tensor x_pair = torch::stack(xpair);
+      const int64_t n = x_pair.size(0);
+      terms.paired = SelfReconstructionLoss(
+          ab.positions.index_select(0, rows), ab.velocity.index_select(0, rows),
+          x_pair.narrow(-1, 0, kPoseFeatureSize).reshape({n, window, 22, 3}),
+          x_pair.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize), mask_, scale_);
+    }
     if (same) {
       terms.identity = SelfReconstructionLoss(ab.positions, ab.velocity, p_a, v_a, mask_, scale_);
     } else {
@@ -419,7 +481,8 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
                                                         NormalizeVelocity(ab.velocity), s_b_norm);
       terms.adversarial = GeneratorAdversarialLoss(fake_logits);
     }
-    terms.twist = TwistLoss(torch::cat({ab.rotations, ba.rotations}, 0));
+    terms.twist = TwistLoss(ba.rotations.defined() ? torch::cat({ab.rotations, ba.rotations}, 0)
+                                                   : ab.rotations);
     terms.smoothing = SmoothingLoss(ab.velocity);
     terms = CombineLosses(std::move(terms), weights_);
     if (!std::isfinite(terms.total.item<double>())) {
@@ -432,21 +495,25 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
     }
     generator_optimizer_->step();
 
-    // Discriminator: real windows of B's clips vs the detached A -> B outputs.
-    const torch::Tensor p_real =
-        x_real.narrow(-1, 0, kPoseFeatureSize).reshape({batch, window, 22, 3});
-    const torch::Tensor v_real = x_real.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize);
-    discriminator_optimizer_->zero_grad();
-    torch::Tensor real_logits =
-        discriminator_->Score(NormalizePose(p_real), NormalizeVelocity(v_real), s_b_norm);
-    torch::Tensor fake_logits = discriminator_->Score(
-        NormalizePose(ab.positions.detach()), NormalizeVelocity(ab.velocity.detach()), s_b_norm);
-    torch::Tensor d_loss = DiscriminatorLoss(real_logits, fake_logits);
-    d_loss.backward();
-    if (config_.grad_clip > 0) {
-      torch::nn::utils::clip_grad_norm_(discriminator_->parameters(), config_.grad_clip);
+    // Discriminator: real windows of B's clips vs the detached A -> B outputs
+    // (skipped when its verdict has no weight).
+    torch::Tensor d_loss = torch::zeros({});
+    if (config_.adversarial_weight > 0.0) {
+      const torch::Tensor p_real =
+          x_real.narrow(-1, 0, kPoseFeatureSize).reshape({batch, window, 22, 3});
+      const torch::Tensor v_real = x_real.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize);
+      discriminator_optimizer_->zero_grad();
+      torch::Tensor real_logits =
+          discriminator_->Score(NormalizePose(p_real), NormalizeVelocity(v_real), s_b_norm);
+      torch::Tensor fake_logits = discriminator_->Score(
+          NormalizePose(ab.positions.detach()), NormalizeVelocity(ab.velocity.detach()), s_b_norm);
+      d_loss = DiscriminatorLoss(real_logits, fake_logits);
+      d_loss.backward();
+      if (config_.grad_clip > 0) {
+        torch::nn::utils::clip_grad_norm_(discriminator_->parameters(), config_.grad_clip);
+      }
+      discriminator_optimizer_->step();
     }
-    discriminator_optimizer_->step();
 
     scalars = terms.Scalars();
     scalars.emplace_back("discriminator", d_loss.item<double>());
@@ -475,10 +542,11 @@ ValidationScores Trainer::Validate() {
   for (const auto& [length, items] : by_length) {
     for (size_t begin = 0; begin < items.size(); begin += kMaxBatch) {
       const size_t end = std::min(items.size(), begin + kMaxBatch);
-      std::vector<torch::Tensor> xa, sa, sb, xb;
+      std::vector<torch::Tensor> xa, qa, sa, sb, xb;
       for (size_t k = begin; k < end; ++k) {
         const ValidationItem& item = *items[k];
         xa.push_back(Window(item.a, item.range.start, length));
+        if (config_.network.residual()) qa.push_back(CopyWindow(item.a, item.range.start, length));
         xb.push_back(Window(item.b, item.range.start, length));
         sa.push_back(clip_s_[item.a]);
         sb.push_back(clip_s_[item.b]);
@@ -486,7 +554,8 @@ ValidationScores Trainer::Validate() {
       const torch::Tensor x_b = torch::stack(xb);
       const int64_t n = x_b.size(0);
       NknOutput out = network_->Forward(torch::stack(xa), torch::stack(sa), torch::stack(sb),
-                                        EncoderPass::kWholeSequence);
+                                        EncoderPass::kWholeSequence,
+                                        qa.empty() ? torch::Tensor() : torch::stack(qa));
       const torch::Tensor p_truth = x_b.narrow(-1, 0, kPoseFeatureSize).reshape({n, length, 22, 3});
       const torch::Tensor v_truth = x_b.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize);
       position_sum += (out.positions - p_truth).pow(2).sum().item<double>();
@@ -504,7 +573,7 @@ ValidationScores Trainer::Validate() {
 
 absl::StatusOr<std::string> Trainer::SaveCheckpoint(const ValidationScores& scores) {
   Manifest manifest;
-  manifest.variant = kNknVariant;
+  manifest.variant = network_->config().variant;
   manifest.network_config = NetworkConfigToJson(network_->config());
   manifest.normalization = network_->normalization();
   manifest.source = SkeletonSpec::Any();
@@ -522,6 +591,7 @@ absl::StatusOr<std::string> Trainer::SaveCheckpoint(const ValidationScores& scor
       {"held_out_motions", held_out_motions},
       {"validation_motions", validation_motions_},
       {"fps", config_.fps},
+      {"facing_time_constant_s", dataset_.spec.facing_time_constant_s},
       {"window", config_.window},
       {"training_clips", train_clips_.size()},
       {"joint_map", "auto"},

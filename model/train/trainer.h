@@ -9,8 +9,14 @@
 // training character B. Unpaired: B's own clip of the motion is never used by
 // the generator; the discriminator's real clips are random windows of B's
 // training clips. Generator: A -> B (x_hat_B = [p_B, v_B]), then B -> A;
-//   L = L_C + (A = B ? identity * SelfReconstruction : adversarial * L_A)
-//     + lambda L_T (rotations of both passes) + omega L_S (v_B),
+//   L = cycle L_C + (A = B ? identity * SelfReconstruction : adversarial * L_A)
+//     + lambda L_T (rotations of both passes) + omega L_S (v_B)
+//     + paired L_P,
+// L_P (paired_weight > 0, not in the paper): the A -> B output against B's own
+// clip of the motion, for the samples whose B has it with the same length; B
+// is then drawn among such characters where there are any. cycle_weight 0
+// skips the B -> A pass. The residual variant's B -> A pass takes the A -> B
+// rotations as its copy prior (they are B's rest-aligned local rotations).
 // errors measured in normalised units (ErrorScale = normalisation std) with the
 // mask M on p. Adam for generator and discriminator, global gradient-norm clip.
 // The discriminator sees normalised [p differences, v] and skeleton; it trains
@@ -110,6 +116,10 @@ class Trainer {
   std::pair<int, int> SampleWindow(int character);
   int SampleCharacter();
   torch::Tensor Window(int clip, int start, int length) const;    // (length, 70) on device
+  // Copy's rotations of a window (length, 22, 4); undefined for the "nkn" variant.
+  torch::Tensor CopyWindow(int clip, int start, int length) const;
+  // B's own clip of clip `a`'s motion with the same frame count, or -1.
+  int PairedClip(int a, int b_character) const;
   torch::Tensor NormalizePose(const torch::Tensor& p) const;      // (..., 22, 3)
   torch::Tensor NormalizeVelocity(const torch::Tensor& v) const;  // (..., 4)
   torch::Tensor NormalizeSkeleton(const torch::Tensor& s) const;  // (..., 66)
@@ -140,6 +150,7 @@ class Trainer {
   std::vector<int> clip_character_;    // dataset_ clip -> training character, -1 otherwise
   std::vector<torch::Tensor> clip_x_;  // dataset_ clip -> (frames, 70) on device
   std::vector<torch::Tensor> clip_s_;  // dataset_ clip -> (66) on device
+  std::vector<torch::Tensor> clip_q_;  // dataset_ clip -> copy rotations (frames, 22, 4), residual
   Normalization normalization_;
 
   std::shared_ptr<NknNetwork> network_;

@@ -120,6 +120,7 @@ Reader Strings(const std::string& key, std::vector<std::string>* out) {
 std::map<std::string, Reader> Readers(TrainingConfig* c) {
   return {
       {"model_name", String("model_name", &c->model_name)},
+      {"variant", String("variant", &c->network.variant)},
       {"hidden_size", Int("hidden_size", &c->network.hidden_size)},
       {"layers", Int("layers", &c->network.layers)},
       {"dropout", Double("dropout", &c->network.dropout)},
@@ -135,6 +136,8 @@ std::map<std::string, Reader> Readers(TrainingConfig* c) {
       {"omega", Double("omega", &c->omega)},
       {"adversarial_weight", Double("adversarial_weight", &c->adversarial_weight)},
       {"identity_weight", Double("identity_weight", &c->identity_weight)},
+      {"cycle_weight", Double("cycle_weight", &c->cycle_weight)},
+      {"paired_weight", Double("paired_weight", &c->paired_weight)},
       {"same_skeleton_probability",
        Double("same_skeleton_probability", &c->same_skeleton_probability)},
       {"n", Double("n", &c->n)},
@@ -191,6 +194,12 @@ absl::Status TrainingConfig::Validate() const {
   RETURN_IF_ERROR(CheckNonNegative("omega", omega));
   RETURN_IF_ERROR(CheckNonNegative("adversarial_weight", adversarial_weight));
   RETURN_IF_ERROR(CheckNonNegative("identity_weight", identity_weight));
+  RETURN_IF_ERROR(CheckNonNegative("cycle_weight", cycle_weight));
+  RETURN_IF_ERROR(CheckNonNegative("paired_weight", paired_weight));
+  if (cycle_weight == 0.0 && paired_weight == 0.0) {
+    return KeyError("paired_weight",
+                    "is 0 and so is cycle_weight: nothing ties the output to the input motion");
+  }
   if (!(same_skeleton_probability >= 0.0 && same_skeleton_probability <= 1.0)) {
     return KeyError("same_skeleton_probability",
                     absl::StrFormat("is %g, must be in [0, 1]", same_skeleton_probability));
@@ -245,6 +254,7 @@ absl::Status TrainingConfig::Validate() const {
 nlohmann::json TrainingConfigToJson(const TrainingConfig& c) {
   return nlohmann::json{
       {"model_name", c.model_name},
+      {"variant", c.network.variant},
       {"hidden_size", c.network.hidden_size},
       {"layers", c.network.layers},
       {"dropout", c.network.dropout},
@@ -260,6 +270,8 @@ nlohmann::json TrainingConfigToJson(const TrainingConfig& c) {
       {"omega", c.omega},
       {"adversarial_weight", c.adversarial_weight},
       {"identity_weight", c.identity_weight},
+      {"cycle_weight", c.cycle_weight},
+      {"paired_weight", c.paired_weight},
       {"same_skeleton_probability", c.same_skeleton_probability},
       {"n", c.n},
       {"weighted_joints", c.weighted_joints},

@@ -2,9 +2,10 @@
 // (method.md, "Network" and "Losses"), read from a JSON file:
 //   retarget-train --config CONFIG.json --data DATA --out MODELS_DIR
 // Plain data, no LibTorch. Keys (all optional, defaults = the paper's setup):
-//   model_name, hidden_size, layers, dropout, head_init_std,
+//   model_name, variant, hidden_size, layers, dropout, head_init_std,
 //   learning_rate, adam_beta1, adam_beta2, grad_clip, batch_size, window, steps,
-//   lambda, omega, adversarial_weight, identity_weight, same_skeleton_probability,
+//   lambda, omega, adversarial_weight, identity_weight, cycle_weight,
+//   paired_weight, same_skeleton_probability,
 //   n, weighted_joints (J_E), characters, held_out_characters, motions,
 //   held_out_motions, fps, seed, device, checkpoint_interval, log_interval,
 //   threads, validation_windows, validation_window.
@@ -25,7 +26,8 @@ namespace retarget {
 struct TrainingConfig {
   // Folder name under MODELS_DIR (model/checkpoint/model_name.h rules).
   std::string model_name = "nkn";
-  // hidden_size, layers, dropout, head_init_std (paper: 2 x 512 GRU, 0.1).
+  // variant, hidden_size, layers, dropout, head_init_std (paper: "nkn",
+  // 2 x 512 GRU, 0.1).
   NetworkConfig network;
 
   // Optimiser (paper / NKN code: Adam lr 1e-4, beta1 0.5, clip 25).
@@ -43,6 +45,13 @@ struct TrainingConfig {
   double omega = 0.01;
   double adversarial_weight = 0.001;
   double identity_weight = 1.0;  // the A = B branch's self-reconstruction
+  // Weight of L_C (the paper: 1). 0 skips the B -> A pass (half the cost).
+  double cycle_weight = 1.0;
+  // Weight of the paired term (not in the paper; 0 = unpaired as the paper):
+  // where B has its own clip of A's motion with the same frame count (the
+  // Mixamo data is paired), the A -> B output's masked squared error against
+  // it, in the same units as L_C.
+  double paired_weight = 0.0;
   double same_skeleton_probability = 0.2;
 
   // The joint-weight mask: J_E weighted n times (n = 1: no weighting).

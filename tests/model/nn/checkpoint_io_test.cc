@@ -138,6 +138,14 @@ TEST_F(CheckpointIoTest, IncompatibleManifestsAreRefused) {
   EXPECT_EQ(status.code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_THAT(status.message(), HasSubstr("variant"));
 
+  // A manifest that says "residual" over an "nkn" network_config.
+  j = original;
+  j["variant"] = "residual";
+  rewrite(j);
+  status = LoadNetworkCheckpoint(*dir).status();
+  EXPECT_EQ(status.code(), absl::StatusCode::kFailedPrecondition) << status;
+  EXPECT_THAT(status.message(), HasSubstr("network_config.variant 'nkn'"));
+
   j = original;
   j["network_config"]["hidden_size"] = 32;  // weights are 16 wide
   rewrite(j);

@@ -6,6 +6,10 @@
 #include <torch/torch.h>
 
 #include "model/core/canonical_skeleton.h"
+#include "model/core/copy_prior.h"
+#include "model/core/features.h"
+#include "model/core/joint_map.h"
+#include "model/core/procedural.h"
 #include "model/core/transform.h"
 
 namespace retarget {
@@ -153,6 +157,48 @@ TEST_F(FkLayerTest, RejectsBadShapes) {
   EXPECT_THROW(ForwardKinematicsLayer(q.narrow(2, 0, 21), offsets, height), c10::Error);
   EXPECT_THROW(ForwardKinematicsLayer(q, offsets.narrow(0, 0, 1), height), c10::Error);
   EXPECT_THROW(ForwardKinematicsLayer(q, offsets, height.narrow(1, 0, 2)), c10::Error);
+}
+
+}  // namespace
+}  // namespace retarget
+
+namespace retarget {
+namespace {
+
+// Copy's rotations (model/core/copy_prior.h) are the FK layer's convention:
+// on the source's own skeleton they rebuild the source's p_t.
+TEST(CopyPriorTest, FkOfCopyRotationsRebuildsTheSourceFeatures) {
+  absl::StatusOr<HumanoidProportions> proportions = HumanoidPreset("long_arms");
+  ASSERT_TRUE(proportions.ok());
+  const Skeleton skeleton = MakeHumanoid(*proportions);
+  for (const char* kind : {"walk", "turn", "wave"}) {
+    absl::StatusOr<Motion> motion = MakeProceduralMotion(skeleton, kind, 40, 30.0);
+    ASSERT_TRUE(motion.ok());
+    absl::StatusOr<JointMap> map = MapToCanonical(skeleton);
+    ASSERT_TRUE(map.ok());
+    const std::vector<Transform> world = CanonicalWorldTransforms(skeleton, *map, *motion);
+    const auto rest = CanonicalRestTransforms(skeleton, *map);
+    absl::StatusOr<ClipFeatures> features = ExtractClipFeatures(world, rest, FeatureOptions{30.0});
+    ASSERT_TRUE(features.ok());
+    absl::StatusOr<std::vector<float>> q = ClipCopyRotations(world, rest, features->facing);
+    ASSERT_TRUE(q.ok());
+    const int64_t frames = features->frame_count;
+    const torch::Tensor x =
+        torch::from_blob(features->x.data(), {1, frames, kFrameFeatureSize}, torch::kFloat).clone();
+    const torch::Tensor s =
+        torch::from_blob(features->s.data(), {1, kCanonicalJointCount, 3}, torch::kFloat).clone();
+    const torch::Tensor rotations =
+        torch::from_blob(q->data(), {1, frames, kCanonicalJointCount, 4}, torch::kFloat).clone();
+    const torch::Tensor p = ForwardKinematicsLayer(rotations, s, x.select(2, 1));
+    const double worst =
+        (p.flatten(2) - x.narrow(2, 0, kPoseFeatureSize)).abs().max().item<double>();
+    EXPECT_LT(worst, 1e-3) << kind;  // cm
+    EXPECT_GE(rotations.select(-1, 0).min().item<double>(), 0.0);  // w >= 0
+  }
+  EXPECT_FALSE(ClipCopyRotations(std::vector<Transform>(21), CanonicalRestTransforms(
+                                                                  skeleton, *MapToCanonical(skeleton)),
+                                 {0.0})
+                   .ok());
 }
 
 }  // namespace

@@ -203,12 +203,13 @@ TEST_F(LossTest, CombineLossesWeightsAndReportsEachTerm) {
   LossTerms out = CombineLosses(terms, LossWeights{});
   EXPECT_NEAR(out.total.item<double>(), 2.0 + 0.001 * 0.7 + 10 * 0.1 + 0.01 * 5.0, 1e-6);
   auto scalars = out.Scalars();
-  ASSERT_EQ(scalars.size(), 6u);
+  ASSERT_EQ(scalars.size(), 7u);
   EXPECT_EQ(scalars[0].first, "cycle");
   EXPECT_NEAR(scalars[0].second, 2.0, 1e-6);
   EXPECT_EQ(scalars[2].first, "identity");
   EXPECT_EQ(scalars[2].second, 0.0);  // undefined on an A != B step
-  EXPECT_NEAR(scalars[5].second, out.total.item<double>(), 1e-9);
+  EXPECT_EQ(scalars[5].first, "paired");
+  EXPECT_NEAR(scalars[6].second, out.total.item<double>(), 1e-9);
 
   // An A = B step: identity replaces the adversarial term, weighted 1.
   LossTerms same;

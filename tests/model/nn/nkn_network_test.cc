@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "model/nn/device.h"
+#include "model/nn/fk_layer.h"
 #include "model/nn/network_config.h"
 
 namespace retarget {
@@ -368,6 +369,100 @@ TEST_F(NknNetworkTest, RejectsInvalidConfigAndBadStepShapes) {
   EXPECT_EQ(state.encoder_hidden.sizes(), (std::vector<int64_t>{2, 2, 48}));
   EXPECT_EQ(state.previous_output.sizes(), (std::vector<int64_t>{2, kFrameFeatureSize}));
   EXPECT_THROW(net->Step(RandomFrames(3, 1).squeeze(1), RandomSkeletons(3), state), c10::Error);
+}
+
+}  // namespace
+}  // namespace retarget
+
+namespace retarget {
+namespace {
+
+// ---------------------------------------------------------------- residual variant
+
+class ResidualNetworkTest : public NknNetworkTest {
+ protected:
+  void SetUp() override {
+    NknNetworkTest::SetUp();
+    config_.variant = kResidualVariant;
+  }
+  torch::Tensor RandomRotations(int64_t batch, int64_t frames) {
+    torch::Tensor q = torch::randn({batch, frames, kJ, 4});
+    return q / q.norm(2, -1, true);
+  }
+};
+
+TEST_F(ResidualNetworkTest, StepMatchesForwardAndNeedsTheCopyPrior) {
+  auto net = MakeNetwork();
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& p : net->parameters()) p.add_(torch::randn_like(p) * 0.1);
+  }
+  torch::NoGradGuard no_grad;
+  const int64_t batch = 3, frames = 40;
+  const torch::Tensor x = RandomFrames(batch, frames);
+  const torch::Tensor q = RandomRotations(batch, frames);
+  const torch::Tensor s_source = RandomSkeletons(batch), s_target = RandomSkeletons(batch);
+  const NknOutput whole = net->Forward(x, s_source, s_target, EncoderPass::kPerFrame, q);
+  RecurrentState state = net->InitialState(batch);
+  double worst = 0.0;
+  for (int64_t t = 0; t < frames; ++t) {
+    StepResult r = net->Step(x.select(1, t), s_target, state, s_source, q.select(1, t));
+    worst = std::max({worst, MaxAbsDiff(r.positions, whole.positions.select(1, t)),
+                      MaxAbsDiff(r.velocity, whole.velocity.select(1, t)),
+                      MaxAbsDiff(r.rotations, whole.rotations.select(1, t))});
+    state = r.state;
+  }
+  EXPECT_LT(worst, 1e-5);
+  EXPECT_THROW(net->Forward(x, s_source, s_target), c10::Error);
+  EXPECT_THROW(net->Step(x.select(1, 0), s_target, net->InitialState(batch)), c10::Error);
+}
+
+TEST_F(ResidualNetworkTest, ZeroHeadsGiveCopysRotationsVelocityAndHeight) {
+  config_.head_init_std = 0.0;
+  auto net = MakeNetwork();
+  torch::NoGradGuard no_grad;
+  const int64_t batch = 2, frames = 6;
+  const torch::Tensor x = RandomFrames(batch, frames);
+  const torch::Tensor q = RandomRotations(batch, frames);
+  const torch::Tensor s_source = RandomSkeletons(batch), s_target = RandomSkeletons(batch);
+  const NknOutput out = net->Forward(x, s_source, s_target, EncoderPass::kPerFrame, q);
+  // q and -q are one rotation.
+  EXPECT_LT(MaxAbsDiff((out.rotations * q).sum(-1).abs(), torch::ones({batch, frames, kJ})), 1e-5);
+  const RootPlacementTensors src = RestRootPlacement(s_source), tgt = RestRootPlacement(s_target);
+  const torch::Tensor ratio = (tgt.hips_height - tgt.ground) / (src.hips_height - src.ground);
+  const torch::Tensor v = x.narrow(2, kPoseFeatureSize, 4);
+  EXPECT_LT(MaxAbsDiff(out.velocity.narrow(2, 0, 3), v.narrow(2, 0, 3) * ratio.view({batch, 1, 1})),
+            1e-4);
+  EXPECT_LT(MaxAbsDiff(out.velocity.select(2, 3), v.select(2, 3)), 1e-6);
+  const torch::Tensor height = tgt.ground.unsqueeze(1) +
+                               ratio.unsqueeze(1) * (x.select(2, 1) - src.ground.unsqueeze(1));
+  EXPECT_LT(MaxAbsDiff(out.height, height), 1e-3);
+}
+
+TEST_F(ResidualNetworkTest, GradientsReachEveryParameter) {
+  config_.dropout = 0.0;
+  auto net = MakeNetwork();
+  net->train();
+  const torch::Tensor x = RandomFrames(2, 8);
+  const torch::Tensor s = RandomSkeletons(2);
+  const NknOutput out =
+      net->Forward(x, s, s, EncoderPass::kWholeSequence, RandomRotations(2, 8));
+  (out.positions.square().mean() + out.velocity.square().mean()).backward();
+  for (const auto& item : net->named_parameters()) {
+    ASSERT_TRUE(item.value().grad().defined()) << item.key();
+    EXPECT_GT(item.value().grad().abs().sum().item<double>(), 0.0) << item.key();
+  }
+}
+
+TEST(NetworkConfigVariantTest, UnknownVariantIsRejectedByName) {
+  NetworkConfig c;
+  c.variant = "transformer";
+  EXPECT_THAT(std::string(c.Validate().message()), HasSubstr("variant"));
+  absl::StatusOr<NetworkConfig> back =
+      NetworkConfigFromJson(nlohmann::json{{"variant", "residual"}, {"hidden_size", 8}});
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_TRUE(back->residual());
+  EXPECT_FALSE(NetworkConfigFromJson(nlohmann::json{{"variant", 3}}).ok());
 }
 
 }  // namespace

@@ -14,6 +14,8 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "model/core/copy_retarget.h"
+#include "model/core/forward_kinematics.h"
 #include "model/core/motion_io.h"
 #include "model/core/procedural.h"
 #include "tests/model/nn/stream_test_util.h"
@@ -262,6 +264,58 @@ TEST_F(StreamTest, RetargetApplyWithModelWritesAReadableBvh) {
   EXPECT_NE(conflict.exit_code, 0);
   EXPECT_THAT(conflict.output, HasSubstr("--model needs --method model"));
   fs::remove_all(data);
+}
+
+}  // namespace
+}  // namespace retarget
+
+namespace retarget {
+namespace {
+
+// Largest distance (cm) between the world positions of every joint of two
+// motions on the same skeleton.
+double MaxPositionError(const Skeleton& skeleton, const Motion& a, const Motion& b) {
+  EXPECT_EQ(a.frame_count(), b.frame_count());
+  double worst = 0.0;
+  std::vector<Transform> wa, wb;
+  for (int f = 0; f < std::min(a.frame_count(), b.frame_count()); ++f) {
+    FrameWorld(skeleton, a, f, &wa);
+    FrameWorld(skeleton, b, f, &wb);
+    for (int j = 0; j < skeleton.size(); ++j) {
+      worst = std::max(worst, glm::length(wa[j].translation - wb[j].translation));
+    }
+  }
+  return worst;
+}
+
+// The residual variant with zero heads is copy, through the whole stream path
+// (copy prior, facing frame, root placement, writer) — and at 60 fps with a
+// model trained at 30, so the velocity rescaling must cancel exactly too.
+TEST(ResidualVariantTest, ZeroHeadModelRetargetsExactlyLikeCopy) {
+  torch::set_num_threads(1);
+  const std::string models_dir = testing::MakeTempDir();
+  absl::StatusOr<std::string> dir = testing::SaveZeroHeadResidualModel(models_dir, "zero");
+  ASSERT_TRUE(dir.ok()) << dir.status();
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
+      RetargetModel::Load(*dir, torch::kCPU);
+  ASSERT_TRUE(model.ok()) << model.status();
+  EXPECT_TRUE((*model)->config().residual());
+  EXPECT_EQ((*model)->fps(), 30.0);
+  for (const char* kind : {"walk", "turn", "jump"}) {
+    for (double fps : {30.0, 60.0}) {
+      const Animation source = testing::ProceduralClip("average", kind, 90, fps);
+      const Skeleton target = testing::ProceduralClip("short_legs", "walk", 1).skeleton;
+      const JointMap source_map = testing::MapOrDie(source.skeleton);
+      const JointMap target_map = testing::MapOrDie(target);
+      absl::StatusOr<Motion> learned =
+          RetargetClipWithModel(*model, source, source_map, target, target_map);
+      ASSERT_TRUE(learned.ok()) << learned.status();
+      absl::StatusOr<Motion> copy = CopyRetarget(source, source_map, target, target_map);
+      ASSERT_TRUE(copy.ok()) << copy.status();
+      EXPECT_LT(MaxPositionError(target, *learned, *copy), 2e-3) << kind << " at " << fps << " fps";
+    }
+  }
+  fs::remove_all(models_dir);
 }
 
 }  // namespace

@@ -34,8 +34,9 @@ JointMap MapOrDie(const Skeleton& skeleton) {
   return *std::move(map);
 }
 
-absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const std::string& name,
-                                          unsigned seed, int64_t version) {
+namespace {
+
+absl::StatusOr<Normalization> ProceduralNormalization() {
   std::vector<ClipFeatures> clips;
   for (const char* preset : {"average", "tall", "child"}) {
     for (const char* kind : {"walk", "turn", "jump"}) {
@@ -48,7 +49,14 @@ absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const s
       clips.push_back(std::move(features));
     }
   }
-  ASSIGN_OR_RETURN(const Normalization normalization, ComputeNormalization(clips));
+  return ComputeNormalization(clips);
+}
+
+}  // namespace
+
+absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const std::string& name,
+                                          unsigned seed, int64_t version) {
+  ASSIGN_OR_RETURN(const Normalization normalization, ProceduralNormalization());
   NetworkConfig config;
   config.hidden_size = 16;
   config.layers = 2;
@@ -64,6 +72,32 @@ absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const s
   manifest.training_step = 1;
   manifest.data = {{"fps", 30}};
   return SaveNetworkCheckpoint(models_dir, name, version, network, manifest);
+}
+
+absl::StatusOr<std::string> SaveZeroHeadResidualModel(const std::string& models_dir,
+                                                      const std::string& name) {
+  ASSIGN_OR_RETURN(const Normalization normalization, ProceduralNormalization());
+  NetworkConfig config;
+  config.variant = kResidualVariant;
+  config.hidden_size = 16;
+  config.layers = 2;
+  config.head_init_std = 0.0;
+  torch::manual_seed(11);
+  NknNetwork network(config, normalization);
+  {
+    torch::NoGradGuard no_grad;
+    // head_init_std 0: zero head weights, identity/zero biases; only the GRUs move.
+    for (auto& item : network.named_parameters()) {
+      if (item.key().find("head") == std::string::npos) {
+        item.value().add_(torch::randn_like(item.value()) * 0.3);
+      }
+    }
+  }
+  network.eval();
+  Manifest manifest;
+  manifest.training_step = 1;
+  manifest.data = {{"fps", 30}};
+  return SaveNetworkCheckpoint(models_dir, name, 1, network, manifest);
 }
 
 }  // namespace retarget::testing

@@ -24,4 +24,10 @@ JointMap MapOrDie(const Skeleton& skeleton);
 absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const std::string& name,
                                           unsigned seed = 7, int64_t version = 1);
 
+// A tiny "residual" network whose output heads are exactly zero (its GRUs
+// random): it must retarget exactly like copy. Saved like SaveTinyModel, with
+// manifest data fps 30.
+absl::StatusOr<std::string> SaveZeroHeadResidualModel(const std::string& models_dir,
+                                                      const std::string& name);
+
 }  // namespace retarget::testing

@@ -89,7 +89,7 @@ TEST_F(RetargetCliTest, GenerateWrites25Clips) {
 
 TEST_F(RetargetCliTest, SelfCopyEvaluatesToZero) {
   const std::string out = dir_ + "/pred/walk.bvh";
-  const RunResult apply = Retarget({"apply", "--source", Clip("average", "walk"), "--target",
+  const RunResult apply = Retarget({"apply", "--method", "copy", "--source", Clip("average", "walk"), "--target",
                                     Clip("average", "walk"), "--out", out});
   ASSERT_EQ(apply.exit_code, 0) << apply.output;
   EXPECT_THAT(apply.output, HasSubstr("wrote " + out + ": 40 frames at 30 fps, 22 joints"));
@@ -114,7 +114,7 @@ TEST_F(RetargetCliTest, SelfCopyEvaluatesToZero) {
 TEST_F(RetargetCliTest, EvalMatchesFoldersByNameAndWarnsOnUnmatched) {
   const std::string pred = dir_ + "/pred";
   for (const std::string kind : {"walk", "squat"}) {
-    const RunResult apply = Retarget({"apply", "--source", Clip("tall", kind), "--target",
+    const RunResult apply = Retarget({"apply", "--method", "copy", "--source", Clip("tall", kind), "--target",
                                       Clip("tall", "walk"), "--out", pred + "/" + kind + ".bvh"});
     ASSERT_EQ(apply.exit_code, 0) << apply.output;
   }
@@ -188,14 +188,14 @@ TEST_F(RetargetCliTest, UnknownCommand) {
 }
 
 TEST_F(RetargetCliTest, UnknownFlag) {
-  const RunResult run = Retarget({"apply", "--sorce", "a.bvh"});
+  const RunResult run = Retarget({"apply", "--method", "copy", "--sorce", "a.bvh"});
   EXPECT_EQ(run.exit_code, 2);
   EXPECT_THAT(run.output, AllOf(HasSubstr("retarget apply: error: unknown flag --sorce"),
                                 HasSubstr("--source")));
 }
 
 TEST_F(RetargetCliTest, MissingSource) {
-  const RunResult run = Retarget({"apply", "--target", Clip("average", "walk"), "--out", "x.bvh"});
+  const RunResult run = Retarget({"apply", "--method", "copy", "--target", Clip("average", "walk"), "--out", "x.bvh"});
   EXPECT_EQ(run.exit_code, 2);
   EXPECT_THAT(run.output, HasSubstr("missing required flag --source"));
 }
@@ -204,7 +204,7 @@ TEST_F(RetargetCliTest, BadNumber) {
   const RunResult run = Retarget({"generate", "--out", dir_, "--frames", "many"});
   EXPECT_EQ(run.exit_code, 2);
   EXPECT_THAT(run.output, HasSubstr("--frames expects an integer, got 'many'"));
-  const RunResult fps = Retarget({"apply", "--source", Clip("average", "walk"), "--target",
+  const RunResult fps = Retarget({"apply", "--method", "copy", "--source", Clip("average", "walk"), "--target",
                                   Clip("average", "walk"), "--out", dir_ + "/o.bvh", "--fps", "0"});
   EXPECT_EQ(fps.exit_code, 2);
   EXPECT_THAT(fps.output, HasSubstr("--fps must be positive"));
@@ -223,6 +223,27 @@ TEST_F(RetargetCliTest, BadNumber) {
   EXPECT_THAT(generate_fps.output, HasSubstr("retarget generate: error: --fps must be positive"));
 }
 
+// A folder of clips in one call (the tool loads a model once for all): every
+// good file is written, a bad one is named and fails the run.
+TEST_F(RetargetCliTest, ApplyToAFolderWritesEveryFileAndNamesTheBadOne) {
+  const std::string in = dir_ + "/batch_in", out = dir_ + "/batch_out";
+  fs::create_directories(in);
+  for (const char* kind : {"walk", "jump"}) {
+    fs::copy_file(Clip("child", kind), in + "/" + kind + ".bvh");
+  }
+  const RunResult ok = Retarget({"apply", "--method", "copy", "--source", in, "--target",
+                                 Clip("tall", "walk"), "--out", out});
+  ASSERT_EQ(ok.exit_code, 0) << ok.output;
+  EXPECT_EQ(CountFiles(out, ".bvh"), 2);
+  std::ofstream(in + "/broken.bvh") << "HIERARCHY\nROOT Hips\n{\n";
+  const RunResult bad = Retarget({"apply", "--method", "copy", "--source", in, "--target",
+                                  Clip("tall", "walk"), "--out", out + "2"});
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_THAT(bad.output, HasSubstr("broken.bvh"));
+  EXPECT_THAT(bad.output, HasSubstr("1 of 3 files failed"));
+  EXPECT_EQ(CountFiles(out + "2", ".bvh"), 2);
+}
+
 TEST_F(RetargetCliTest, FlagWithoutValueBeforeAnotherFlag) {
   const RunResult run = Retarget({"apply", "--source", Clip("average", "walk"), "--target",
                                   Clip("average", "walk"), "--out", "--method", "copy"});
@@ -231,7 +252,7 @@ TEST_F(RetargetCliTest, FlagWithoutValueBeforeAnotherFlag) {
 }
 
 TEST_F(RetargetCliTest, OutputWithoutExtension) {
-  const RunResult run = Retarget({"apply", "--source", Clip("average", "walk"), "--target",
+  const RunResult run = Retarget({"apply", "--method", "copy", "--source", Clip("average", "walk"), "--target",
                                   Clip("average", "walk"), "--out", dir_ + "/result/"});
   EXPECT_EQ(run.exit_code, 2);
   EXPECT_THAT(run.output, HasSubstr("no file extension (expected .bvh, .glb or .gltf)"));
@@ -239,7 +260,7 @@ TEST_F(RetargetCliTest, OutputWithoutExtension) {
 
 TEST_F(RetargetCliTest, NonexistentFile) {
   const std::string missing = dir_ + "/nope.bvh";
-  const RunResult apply = Retarget({"apply", "--source", missing, "--target",
+  const RunResult apply = Retarget({"apply", "--method", "copy", "--source", missing, "--target",
                                     Clip("average", "walk"), "--out", dir_ + "/o.bvh"});
   EXPECT_EQ(apply.exit_code, 1);
   EXPECT_THAT(apply.output, AllOf(HasSubstr(missing), HasSubstr("does not exist")));
@@ -260,7 +281,7 @@ TEST_F(RetargetCliTest, GarbageBvhGivesFileAndLine) {
   const RunResult inspect = Retarget({"inspect", garbage});
   EXPECT_EQ(inspect.exit_code, 2);
   EXPECT_THAT(inspect.output, ContainsRegex(garbage + ":[0-9]+: "));
-  const RunResult apply = Retarget({"apply", "--source", garbage, "--target",
+  const RunResult apply = Retarget({"apply", "--method", "copy", "--source", garbage, "--target",
                                     Clip("average", "walk"), "--out", dir_ + "/o.bvh"});
   EXPECT_EQ(apply.exit_code, 2);
   EXPECT_THAT(apply.output, ContainsRegex(garbage + ":[0-9]+: "));
@@ -283,7 +304,7 @@ TEST_F(RetargetCliTest, RealDataRoundTripThroughGltfCharacter) {
   const std::string xbot = testing::SharedDataDir() + "/gltf/Xbot-threejs.glb";
   const std::string on_xbot = dir_ + "/running_on_xbot.glb";
   const RunResult forward =
-      Retarget({"apply", "--source", running, "--target", xbot, "--out", on_xbot});
+      Retarget({"apply", "--method", "copy", "--source", running, "--target", xbot, "--out", on_xbot});
   ASSERT_EQ(forward.exit_code, 0) << forward.output;
 
   const RunResult listed = Retarget({"inspect", on_xbot});
@@ -292,7 +313,7 @@ TEST_F(RetargetCliTest, RealDataRoundTripThroughGltfCharacter) {
 
   const std::string back = dir_ + "/back/Running.bvh";
   const RunResult backward =
-      Retarget({"apply", "--source", on_xbot, "--source-animation", "retargeted", "--fps",
+      Retarget({"apply", "--method", "copy", "--source", on_xbot, "--source-animation", "retargeted", "--fps",
                 "59.9988", "--target", aj_rest, "--out", back});
   ASSERT_EQ(backward.exit_code, 0) << backward.output;
 
@@ -308,7 +329,7 @@ TEST_F(RetargetCliTest, RealDataFoxTargetIsRefused) {
   const std::string fox = testing::SharedDataDir() + "/gltf/Fox.glb";
   const std::string out = dir_ + "/fox.glb";
   const RunResult run =
-      Retarget({"apply", "--source", Clip("average", "walk"), "--target", fox, "--out", out});
+      Retarget({"apply", "--method", "copy", "--source", Clip("average", "walk"), "--target", fox, "--out", out});
   EXPECT_EQ(run.exit_code, 2);
   EXPECT_THAT(run.output, AllOf(HasSubstr("target file '" + fox + "'"), HasSubstr("missing"),
                                 HasSubstr("--target-joint-map"), Not(HasSubstr("--joint-map "))));

@@ -168,6 +168,50 @@ TEST(TrainTrainerTest, TrainsWritesAVersionAndResumes) {
   EXPECT_THAT(other.status().message(), HasSubstr("cannot resume"));
 }
 
+// The residual variant with the paired term: the paired loss is measured
+// (Aj and BigVegas share every motion), the checkpoint says "residual" and
+// records the feature settings the server needs, and training lowers the
+// validation error of a fresh model.
+TEST(TrainTrainerTest, ResidualVariantTrainsOnPairs) {
+  REQUIRE_UNPACKED_DATA();
+  const std::string models = testing::MakeTempDir();
+  TrainingConfig config = TinyConfig();
+  config.network.variant = kResidualVariant;
+  config.paired_weight = 1.0;
+  config.cycle_weight = 0.0;
+  config.adversarial_weight = 0.0;
+  config.same_skeleton_probability = 0.0;
+  config.learning_rate = 1e-3;
+  config.batch_size = 4;
+  config.steps = 12;
+  std::ostringstream out, err;
+  auto trainer = Trainer::Create(config, {MixamoDir(), models}, &out, &err);
+  ASSERT_TRUE(trainer.ok()) << trainer.status();
+  const ValidationScores before = (*trainer)->Validate();
+  double paired_sum = 0.0;
+  for (int i = 0; i < 12; ++i) {
+    auto terms = (*trainer)->TrainStep();
+    ASSERT_TRUE(terms.ok()) << terms.status();
+    for (const auto& [name, value] : *terms) {
+      if (name == "paired") paired_sum += value;
+      if (name == "cycle") EXPECT_EQ(value, 0.0);  // skipped
+    }
+  }
+  EXPECT_GT(paired_sum, 0.0);
+  const ValidationScores after = (*trainer)->Validate();
+  EXPECT_LT(after.position_mse, before.position_mse);
+  absl::StatusOr<std::string> dir = (*trainer)->SaveCheckpoint(after);
+  ASSERT_TRUE(dir.ok()) << dir.status();
+  absl::StatusOr<LoadedCheckpoint> checkpoint = ReadCheckpoint(*dir);
+  ASSERT_TRUE(checkpoint.ok()) << checkpoint.status();
+  EXPECT_EQ(checkpoint->manifest.variant, "residual");
+  EXPECT_EQ(checkpoint->manifest.network_config.at("variant"), "residual");
+  EXPECT_EQ(checkpoint->manifest.data.at("fps"), 30.0);
+  EXPECT_EQ(checkpoint->manifest.data.at("facing_time_constant_s"), 0.1);
+  EXPECT_TRUE(LoadNetworkCheckpoint(*dir).ok());
+  fs::remove_all(models);
+}
+
 TEST(TrainTrainerTest, BinaryRejectsBadConfigBeforeTraining) {
   const std::string dir = testing::MakeTempDir();
   std::ofstream(dir + "/bad.json") << R"({"n": 0})";

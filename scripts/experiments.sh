@@ -1,0 +1,80 @@
+#!/usr/bin/env bash
+# The learned model's experiments of docs/RESULTS.md, at one step budget:
+#   Table 1 re-run: the "nkn" variant (configs/cpu.json) with n = 1, 2, 4, 8;
+#   ablation: "residual" trained as the paper trains (cycle + adversarial, no
+#   pairs) and with the paired term (configs/residual-cpu.json);
+# every run with one character (BigVegas) held out of training, then scored on
+# the validation motions of known pairs, of pairs onto the held-out character,
+# and (PEER=1) on peer-san, beside copy.
+#
+#   scripts/experiments.sh STEPS [RUN...]   train and score RUNs (default: all) at STEPS
+#   scripts/experiments.sh --table          the tables of every run scored so far
+#   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 residual-unpaired residual-paired
+# A run's model is build/experiments/models/RUN-sSTEPS. Trains two at a time
+# (each one torch thread). Needs a build and the data.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=build/experiments
+models=$root/models
+held_out=BigVegas
+known_pairs=(Aj:Kaya Kaya:Goblin_m Goblin_m:Vampire_m Vampire_m:Mremireh_m Mremireh_m:Aj)
+new_pairs=(Aj:BigVegas Kaya:BigVegas Goblin_m:BigVegas Mremireh_m:BigVegas Vampire_m:BigVegas)
+if [ "${1:-}" = --table ]; then
+  args=()
+  for f in build/results/exp-*/scores.jsonl; do
+    name=${f#build/results/exp-}
+    name=${name%/scores.jsonl}
+    [ "$name" = copy ] || args+=(--run "$name=$f")
+  done
+  exec python3 scripts/results_table.py --copy build/results/exp-copy/scores.jsonl \
+    --known "${known_pairs[@]}" --new "${new_pairs[@]}" "${args[@]}"
+fi
+[ $# -ge 1 ] || { sed -n '2,16p' "$0" >&2; exit 2; }
+steps=$1
+shift
+runs=("$@")
+[ ${#runs[@]} -gt 0 ] || runs=(nkn-n1 nkn-n2 nkn-n4 nkn-n8 residual-unpaired residual-paired)
+mkdir -p "$root/configs" "$models"
+
+config_for() {  # run -> JSON config on stdout
+  python3 - "$1" "$steps" "$held_out" <<'PY'
+import json, sys
+run, steps, held = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+base = "configs/cpu.json" if run.startswith("nkn") else "configs/residual-cpu.json"
+c = json.load(open(base))
+c.update(model_name="%s-s%d" % (run, steps), steps=steps, held_out_characters=[held],
+         checkpoint_interval=steps, log_interval=max(1, steps // 20))
+if run.startswith("nkn-n"):
+    c["n"] = float(run[5:])
+if run == "residual-unpaired":  # the paper's losses on the residual network
+    ref = json.load(open("configs/cpu.json"))
+    for k in ("learning_rate", "adam_beta1", "adversarial_weight", "same_skeleton_probability"):
+        c[k] = ref[k]
+    c.update(cycle_weight=1, paired_weight=0)
+print(json.dumps(c, indent=1))
+PY
+}
+
+train() {
+  local run=$1 name=$1-s$steps
+  config_for "$run" > "$root/configs/$name.json"
+  build/bin/retarget-train --config "$root/configs/$name.json" --data build/data/mixamo \
+    --out "$models" > "$root/$name.train.log" 2>&1
+  echo "trained $name: $(tail -1 "$root/$name.train.log")"
+}
+
+pids=()
+for run in "${runs[@]}"; do
+  train "$run" &
+  pids+=($!)
+  if [ ${#pids[@]} -ge 2 ]; then wait "${pids[0]}"; pids=("${pids[@]:1}"); fi
+done
+for pid in "${pids[@]}"; do wait "$pid"; done
+
+[ -s build/results/exp-copy/scores.jsonl ] ||
+  scripts/score.sh copy exp-copy "${known_pairs[@]}" "${new_pairs[@]}" peer-san > /dev/null
+for run in "${runs[@]}"; do
+  scripts/score.sh "$models/$run-s$steps" "exp-$run-s$steps" "${known_pairs[@]}" "${new_pairs[@]}" \
+    ${PEER:+peer-san} > /dev/null
+  echo "scored $run-s$steps"
+done
