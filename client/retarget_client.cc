@@ -319,8 +319,10 @@ absl::StatusOr<StreamReport> RetargetClient::Stream(const StreamOptions& options
   report.result.motion.fps = options.fps;
   report.result.motion.joint_count = report.result.target.size();
 
-  const FrameSchedule schedule(SteadyClock::now(), options.fps, options.late_periods);
+  report.schedule_start = SteadyClock::now();
+  const FrameSchedule schedule(report.schedule_start, options.fps, options.late_periods);
   std::vector<char> answered(frames, 0);
+  if (options.keep_latencies) report.frame_latency_ms.assign(frames, -1.0);
   absl::Status answer_error;
   std::thread reader([&] {
     int64_t expected = 0;
@@ -335,7 +337,9 @@ absl::StatusOr<StreamReport> RetargetClient::Stream(const StreamOptions& options
       if (index < 0 || index >= frames || answered[index]) continue;
       answered[index] = 1;
       ++report.answered;
-      report.latency_ms.Add(MillisBetween(schedule.CaptureTime(index), now));
+      const double latency_ms = MillisBetween(schedule.CaptureTime(index), now);
+      report.latency_ms.Add(latency_ms);
+      if (options.keep_latencies) report.frame_latency_ms[index] = latency_ms;
       report.server_latency_ms.Add(frame.server_latency_us() / 1000.0);
       if (schedule.IsLate(index, now)) ++report.late;
       if (options.keep_frames && answer_error.ok()) {

@@ -13,6 +13,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "client/latency_stats.h"
+#include "client/pacing.h"
 #include "model/core/motion.h"
 #include "model/core/skeleton.h"
 #include "retarget/v1/retarget.grpc.pb.h"
@@ -74,6 +75,9 @@ struct StreamOptions {
   // See client/pacing.h: answered later than this many periods = late.
   double late_periods = 3.0;
   bool keep_frames = true;  // collect the answers into StreamReport::result
+  // Record every frame's latency by index (StreamReport::frame_latency_ms),
+  // so a benchmark can look at a time window (e.g. a model swap).
+  bool keep_latencies = false;
 };
 
 struct StreamReport {
@@ -88,6 +92,10 @@ struct StreamReport {
   LatencyStats server_latency_ms;  // RetargetedFrame.server_latency_us
   double open_ms = 0.0;            // OpenSession to SessionOpened
   double wall_s = 0.0;
+  // Frame i was captured at schedule_start + i / fps.
+  SteadyClock::time_point schedule_start;
+  // When keep_latencies: capture-to-answer ms per input index, -1 = no answer.
+  std::vector<double> frame_latency_ms;
   RetargetResult result;  // when keep_frames
 };
 

@@ -34,8 +34,9 @@ JointMap MapOrDie(const Skeleton& skeleton) {
   return *std::move(map);
 }
 
-absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const std::string& name,
-                                          unsigned seed, int64_t version) {
+absl::StatusOr<std::string> SaveRandomModel(const std::string& models_dir, const std::string& name,
+                                            int hidden_size, int layers, unsigned seed,
+                                            int64_t version) {
   std::vector<ClipFeatures> clips;
   for (const char* preset : {"average", "tall", "child"}) {
     for (const char* kind : {"walk", "turn", "jump"}) {
@@ -50,8 +51,8 @@ absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const s
   }
   ASSIGN_OR_RETURN(const Normalization normalization, ComputeNormalization(clips));
   NetworkConfig config;
-  config.hidden_size = 16;
-  config.layers = 2;
+  config.hidden_size = hidden_size;
+  config.layers = layers;
   torch::manual_seed(seed);
   NknNetwork network(config, normalization);
   {
@@ -64,6 +65,11 @@ absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const s
   manifest.training_step = 1;
   manifest.data = {{"fps", 30}};
   return SaveNetworkCheckpoint(models_dir, name, version, network, manifest);
+}
+
+absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const std::string& name,
+                                          unsigned seed, int64_t version) {
+  return SaveRandomModel(models_dir, name, /*hidden_size=*/16, /*layers=*/2, seed, version);
 }
 
 }  // namespace retarget::testing

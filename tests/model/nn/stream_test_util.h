@@ -1,6 +1,6 @@
-// Shared fixtures of the RetargetModel / RetargetStream tests: a tiny random
-// network (hidden 16) with normalisation from procedural clips, saved as a
-// checkpoint in a temporary MODELS_DIR.
+// Shared fixtures of the RetargetModel / RetargetStream tests (and bench/): a
+// random network (tiny for the tests) with normalisation from procedural
+// clips, saved as a checkpoint in a temporary MODELS_DIR.
 #pragma once
 
 #include <cstdint>
@@ -18,9 +18,15 @@ Animation ProceduralClip(const std::string& preset, const std::string& kind, int
                          double fps = 30.0);
 JointMap MapOrDie(const Skeleton& skeleton);
 
-// Saves a tiny perturbed random network (hidden 16, 2 layers) with
-// normalisation computed from procedural clips as MODELS_DIR/<name>/1 and
-// returns the version folder (MODELS_DIR/<name>/<version>).
+// Saves a perturbed random network (hidden_size x layers GRU) with
+// normalisation computed from procedural clips as MODELS_DIR/<name>/<version>
+// (through CheckpointWriter: the folder appears complete, atomically) and
+// returns the version folder. The benchmarks use it at the paper's size.
+absl::StatusOr<std::string> SaveRandomModel(const std::string& models_dir, const std::string& name,
+                                            int hidden_size, int layers, unsigned seed,
+                                            int64_t version);
+
+// SaveRandomModel at hidden 16, 2 layers: fast enough for every test.
 absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const std::string& name,
                                           unsigned seed = 7, int64_t version = 1);
 
