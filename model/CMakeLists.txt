@@ -25,7 +25,7 @@ if(Torch_FOUND)
     add_library(retarget_nn STATIC ${RETARGET_NN_SOURCES})
     target_include_directories(retarget_nn PUBLIC ${PROJECT_SOURCE_DIR})
     target_link_libraries(retarget_nn PUBLIC retarget_core retarget_checkpoint nlohmann_json::nlohmann_json
-      ${TORCH_LIBRARIES})
+      ${TORCH_LIBRARIES} ${CMAKE_DL_LIBS})
     # LibTorch's headers trip -Wextra; keep our own warnings on.
     target_include_directories(retarget_nn SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
   endif()

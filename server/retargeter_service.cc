@@ -168,9 +168,16 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       FinishOnce(ToGrpc(converted));
       return;
     }
+    // Features on this (gRPC) thread, so the inference thread only steps; the
+    // stream is ours until the step completes (one frame in flight).
+    const absl::Status prepared = session_.stream->Prepare(motion, 0);
+    if (!prepared.ok()) {
+      FinishOnce(ToGrpc(prepared));
+      return;
+    }
     input_index_ = frame.index();
     capture_time_us_ = frame.capture_time_us();
-    service_->batcher_->Submit(session_.stream.get(), std::move(motion),
+    service_->batcher_->Submit(session_.stream.get(),
                                [this](absl::Status status) { OnStepped(status); });
   }
 

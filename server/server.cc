@@ -85,7 +85,7 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
     raw->UpdateHealth();
   });
   impl->batcher = std::make_unique<StepBatcher>(
-      StepBatcherOptions{options.max_batch, options.max_wait_us}, &impl->metrics);
+      StepBatcherOptions{options.max_batch, options.max_wait_us, options.threads}, &impl->metrics);
   ServiceOptions service_options;
   service_options.max_streams = options.max_streams;
   service_options.max_clip_frames = options.max_clip_frames;

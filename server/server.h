@@ -8,6 +8,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "model/nn/cpu_threads.h"
 
 namespace retarget {
 
@@ -18,6 +19,8 @@ struct ServerOptions {
   std::string metrics_listen = "127.0.0.1:9464";  // empty: no metrics endpoint
   int max_batch = 64;
   int64_t max_wait_us = 2000;
+  // Threads of the inference thread's network steps (--torch-threads, --blas-threads).
+  CpuThreads threads = DefaultServingThreads();
   int max_streams = 256;
   int max_message_bytes = 16 << 20;
   int max_clip_frames = 100000;

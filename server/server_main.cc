@@ -1,6 +1,7 @@
 // retarget-server: the retargeting gRPC service.
 //   retarget-server --models DIR [--listen 127.0.0.1:50051] [--device auto|cpu|cuda[:N]]
 //     [--metrics-listen 127.0.0.1:9464 | ""] [--max-batch 64] [--max-wait-us 2000]
+//     [--torch-threads 1] [--blas-threads 1 (0: OPENBLAS_NUM_THREADS or one per core)]
 //     [--max-streams 256] [--max-message-bytes 16777216] [--max-clip-frames 100000]
 //     [--idle-timeout-s 60] [--grace-s 10] [--poll-ms 250]
 //     [--tls-cert FILE --tls-key FILE] [--token-file FILE]
@@ -37,7 +38,8 @@ void OnSignal(int signal_number) {
 int Usage(const std::string& error) {
   std::cerr << "retarget-server: " << error
             << "\nusage: retarget-server --models DIR [--listen ADDR] [--device auto|cpu|cuda[:N]]"
-               " [--metrics-listen ADDR] [--max-batch N] [--max-wait-us US] [--max-streams N]"
+               " [--metrics-listen ADDR] [--max-batch N] [--max-wait-us US] [--torch-threads N]"
+               " [--blas-threads N] [--max-streams N]"
                " [--max-message-bytes N] [--max-clip-frames N] [--idle-timeout-s S]"
                " [--grace-s S] [--poll-ms MS] [--tls-cert FILE --tls-key FILE]"
                " [--token-file FILE]\n";
@@ -85,6 +87,10 @@ int main(int argc, char** argv) {
       ok = as_int(&options.max_batch);
     } else if (name == "max-wait-us") {
       ok = as_int(&options.max_wait_us);
+    } else if (name == "torch-threads") {
+      ok = as_int(&options.threads.torch_threads) && options.threads.torch_threads >= 1;
+    } else if (name == "blas-threads") {
+      ok = as_int(&options.threads.blas_threads);
     } else if (name == "max-streams") {
       ok = as_int(&options.max_streams);
     } else if (name == "max-message-bytes") {
@@ -138,6 +144,11 @@ int main(int argc, char** argv) {
   std::cerr << "retarget-server: listening on port " << (*server)->port();
   if ((*server)->metrics_port() > 0) std::cerr << ", metrics on port " << (*server)->metrics_port();
   std::cerr << std::endl;
+  std::cerr << "retarget-server: inference threads: torch " << options.threads.torch_threads
+            << ", OpenBLAS "
+            << (options.threads.blas_threads > 0 ? std::to_string(options.threads.blas_threads)
+                                                 : std::string("as configured"))
+            << std::endl;
 
   unsigned char signal_number = 0;
   while (read(g_signal_pipe[0], &signal_number, 1) < 0 && errno == EINTR) {

@@ -3,8 +3,6 @@
 #include <algorithm>
 #include <vector>
 
-#include <torch/torch.h>
-
 #include "model/nn/stream_retargeter.h"
 #include "server/metrics.h"
 
@@ -23,24 +21,36 @@ void StepBatcher::AddStream(const RetargetModel* model) {
 }
 
 void StepBatcher::RemoveStream(const RetargetModel* model) {
+  bool wake = false;
   {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = streams_.find(model);
     if (it != streams_.end() && --it->second <= 0) streams_.erase(it);
+    wake = batching_ == model && BatchComplete(model);
   }
-  cv_.notify_all();  // fewer streams may complete a waiting batch
+  if (wake) cv_.notify_one();  // fewer streams completed the waiting batch
 }
 
-void StepBatcher::Submit(RetargetStream* stream, Motion frame, Done done) {
+bool StepBatcher::BatchComplete(const RetargetModel* model) const {
+  auto waiting = waiting_.find(model);
+  const int frames = waiting == waiting_.end() ? 0 : waiting->second;
+  auto open = streams_.find(model);
+  const int open_streams = open == streams_.end() ? 0 : open->second;
+  return frames >= options_.max_batch || frames >= open_streams;
+}
+
+void StepBatcher::Submit(RetargetStream* stream, Done done) {
+  bool wake = false;
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (!stop_) {
       Job job;
       job.stream = stream;
       job.model = &stream->model();
-      job.frame = std::move(frame);
       job.done = std::move(done);
       job.enqueued = Clock::now();
+      ++waiting_[job.model];
+      wake = idle_ || (batching_ == job.model && BatchComplete(job.model));
       queue_.push_back(std::move(job));
       done = nullptr;
     }
@@ -49,7 +59,7 @@ void StepBatcher::Submit(RetargetStream* stream, Motion frame, Done done) {
     done(absl::CancelledError("server is shutting down"));
     return;
   }
-  cv_.notify_all();
+  if (wake) cv_.notify_one();
 }
 
 void StepBatcher::Post(std::function<void()> work) {
@@ -73,12 +83,16 @@ void StepBatcher::Stop() {
 }
 
 void StepBatcher::Run() {
-  // This thread owns the cores for inference; BLAS threads under it.
-  torch::set_num_threads(1);
+  // This thread owns the cores for inference (cpu_threads.h: torch's OpenMP
+  // setting is per thread, OpenBLAS's per process).
+  ApplyCpuThreads(options_.threads);
   const auto max_wait = std::chrono::microseconds(options_.max_wait_us);
+  std::vector<RetargetStream*> streams;  // reused
   std::unique_lock<std::mutex> lock(mu_);
   while (true) {
+    idle_ = true;
     cv_.wait(lock, [this] { return stop_ || !queue_.empty(); });
+    idle_ = false;
     if (queue_.empty()) break;  // stopped and drained
     if (queue_.front().work) {
       std::function<void()> work = std::move(queue_.front().work);
@@ -92,21 +106,16 @@ void StepBatcher::Run() {
     // frame, or the oldest frame's wait reaches the bound.
     const RetargetModel* model = queue_.front().model;
     const Clock::time_point deadline = queue_.front().enqueued + max_wait;
-    auto ready = [&] {
-      if (stop_) return true;
-      int waiting = 0;
-      for (const Job& job : queue_) waiting += job.model == model && !job.work;
-      auto open = streams_.find(model);
-      const int open_streams = open == streams_.end() ? 0 : open->second;
-      return waiting >= options_.max_batch || waiting >= open_streams;
-    };
-    cv_.wait_until(lock, deadline, ready);
+    batching_ = model;
+    cv_.wait_until(lock, deadline, [&] { return stop_ || BatchComplete(model); });
+    batching_ = nullptr;
     std::vector<Job> batch;
     for (auto it = queue_.begin();
          it != queue_.end() && static_cast<int>(batch.size()) < options_.max_batch;) {
       if (!it->work && it->model == model) {
         batch.push_back(std::move(*it));
         it = queue_.erase(it);
+        if (--waiting_[model] <= 0) waiting_.erase(model);
       } else {
         ++it;
       }
@@ -114,31 +123,20 @@ void StepBatcher::Run() {
     lock.unlock();
 
     const Clock::time_point start = Clock::now();
-    std::vector<RetargetStream*> streams;
-    std::vector<size_t> stepped;
-    for (size_t i = 0; i < batch.size(); ++i) {
-      absl::Status prepared = batch[i].stream->Prepare(batch[i].frame, 0);
-      if (!prepared.ok()) {
-        batch[i].done(prepared);
-        batch[i].done = nullptr;
-        continue;
-      }
-      streams.push_back(batch[i].stream);
-      stepped.push_back(i);
-    }
-    absl::Status status = absl::OkStatus();
-    if (!streams.empty()) status = StepStreams(streams.front()->model(), streams);
+    streams.clear();
+    for (const Job& job : batch) streams.push_back(job.stream);
+    const absl::Status status = StepStreams(*model, streams);
     const Clock::time_point end = Clock::now();
-    if (metrics_ != nullptr && !streams.empty()) {
+    if (metrics_ != nullptr) {
       metrics_->batch_size.Observe(static_cast<double>(streams.size()));
       metrics_->compute_latency_us.Observe(
           std::chrono::duration<double, std::micro>(end - start).count());
-      for (const size_t i : stepped) {
+      for (const Job& job : batch) {
         metrics_->queue_latency_us.Observe(
-            std::chrono::duration<double, std::micro>(start - batch[i].enqueued).count());
+            std::chrono::duration<double, std::micro>(start - job.enqueued).count());
       }
     }
-    for (const size_t i : stepped) batch[i].done(status);
+    for (Job& job : batch) job.done(status);
     lock.lock();
   }
 }

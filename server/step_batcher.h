@@ -3,8 +3,12 @@
 // max_batch, each stream keeping its own recurrent state. A batch is stepped
 // when it is full, when every open stream of the version has a frame waiting,
 // or when its oldest frame has waited max_wait_us, so a stream alone never
-// waits for company longer than the bound. Completions run on this thread;
-// they must not block (the reactors just StartWrite).
+// waits for company longer than the bound. Frames arrive prepared (features
+// computed on the caller's thread, RetargetStream::Prepare), so this thread
+// only steps. Submit wakes it only when that can start a batch (it was idle,
+// or the batch it waits for is now complete), not once per frame.
+// Completions run on this thread; they must not block (the reactors just
+// StartWrite).
 #pragma once
 
 #include <chrono>
@@ -17,7 +21,7 @@
 #include <thread>
 
 #include "absl/status/status.h"
-#include "model/core/motion.h"
+#include "model/nn/cpu_threads.h"
 
 namespace retarget {
 
@@ -28,6 +32,7 @@ class RetargetStream;
 struct StepBatcherOptions {
   int max_batch = 64;
   int64_t max_wait_us = 2000;
+  CpuThreads threads = DefaultServingThreads();
 };
 
 class StepBatcher {
@@ -42,11 +47,11 @@ class StepBatcher {
   void AddStream(const RetargetModel* model);
   void RemoveStream(const RetargetModel* model);
 
-  // Prepares `frame` (a one-frame motion on the stream's source skeleton) on
-  // `stream` and steps it with the next batch of its model, then calls
-  // done(status); stream->output() holds the result when ok. The stream must
-  // stay alive and untouched until done runs. After Stop: done(Cancelled).
-  void Submit(RetargetStream* stream, Motion frame, Done done);
+  // Steps `stream` (its input already prepared: stream->has_pending()) with
+  // the next batch of its model, then calls done(status); stream->output()
+  // holds the result when ok. The stream must stay alive and untouched until
+  // done runs. After Stop: done(Cancelled).
+  void Submit(RetargetStream* stream, Done done);
   // Runs `work` on the inference thread between batches (whole clips).
   void Post(std::function<void()> work);
 
@@ -57,13 +62,14 @@ class StepBatcher {
   struct Job {
     RetargetStream* stream = nullptr;
     const RetargetModel* model = nullptr;
-    Motion frame;
     Done done;
     std::function<void()> work;  // a Post()ed job when set
     Clock::time_point enqueued;
   };
 
   void Run();
+  // Whether the batch of `model` may be stepped now (guarded by mu_).
+  bool BatchComplete(const RetargetModel* model) const;
 
   const StepBatcherOptions options_;
   Metrics* const metrics_;
@@ -71,6 +77,11 @@ class StepBatcher {
   std::condition_variable cv_;
   std::deque<Job> queue_;                        // guarded by mu_
   std::map<const RetargetModel*, int> streams_;  // guarded by mu_
+  std::map<const RetargetModel*, int> waiting_;  // frames queued per model, guarded by mu_
+  // What Run waits for, guarded by mu_: idle_ (any job), else the batch of
+  // batching_ (nullptr while it steps).
+  bool idle_ = false;
+  const RetargetModel* batching_ = nullptr;
   bool stop_ = false;
   std::thread thread_;
 };
