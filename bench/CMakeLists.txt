@@ -1,5 +1,19 @@
 # Benchmarks: small binaries, not unit tests. Each one only when its libraries are built.
+# scripts/bench.sh runs them and writes docs/BENCHMARKS.md.
 if(TARGET retarget_nn)
   add_executable(nn_step_bench nn_step_bench.cc)
   target_link_libraries(nn_step_bench PRIVATE retarget_nn)
+endif()
+
+# The serving benchmark: a real retarget-server, the client's load generator,
+# the in-process step, hot reload. The random paper-size model comes from the
+# tests' fixture (tests/model/nn/stream_test_util.h).
+if(TARGET retarget_nn AND TARGET retarget-server)
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(BENCH_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+  add_executable(stream_bench stream_bench.cc server_process.cc
+    ${PROJECT_SOURCE_DIR}/tests/model/nn/stream_test_util.cc)
+  target_link_libraries(stream_bench PRIVATE retarget_client_lib retarget_nn PkgConfig::BENCH_HTTPLIB)
+  # The server binary it starts.
+  add_dependencies(stream_bench retarget-server)
 endif()

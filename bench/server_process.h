@@ -1,0 +1,58 @@
+// A real retarget-server child process for the benchmarks: started on
+// loopback ports it picks itself (port 0), watched through /proc and its
+// /metrics endpoint, stopped with SIGTERM. No LibTorch, no gRPC here.
+#pragma once
+
+#include <sys/types.h>
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+
+namespace retarget::bench {
+
+// /proc/PID/status, in KiB.
+struct MemoryUsage {
+  long rss_kb = 0;  // VmRSS
+  long hwm_kb = 0;  // VmHWM (peak RSS)
+};
+
+class ServerProcess {
+ public:
+  // Runs `binary --models MODELS_DIR --listen 127.0.0.1:0 --metrics-listen
+  // 127.0.0.1:0 EXTRA_ARGS...` with stderr in `log_path` and waits (up to
+  // `timeout_s`) for its "listening on port" line. Unavailable with the log's
+  // tail when it exits or does not start in time.
+  static absl::StatusOr<std::unique_ptr<ServerProcess>> Start(
+      const std::string& binary, const std::string& models_dir,
+      const std::vector<std::string>& extra_args, const std::string& log_path,
+      double timeout_s = 30.0);
+  ~ServerProcess();  // Stop()
+
+  pid_t pid() const { return pid_; }
+  int port() const { return port_; }
+  std::string address() const;
+
+  absl::StatusOr<MemoryUsage> Memory() const;
+  // GET /metrics: every unlabelled sample ("name value") by name.
+  absl::StatusOr<std::map<std::string, double>> Metrics() const;
+
+  // SIGTERM and wait; the exit status (0 = a clean drain), -1 when killed.
+  int Stop(double grace_s = 20.0);
+
+ private:
+  ServerProcess() = default;
+
+  pid_t pid_ = -1;
+  int port_ = 0;
+  int metrics_port_ = 0;
+  std::string log_path_;
+};
+
+// The last `max_bytes` of a file (a log, for error messages).
+std::string FileTail(const std::string& path, size_t max_bytes = 2000);
+
+}  // namespace retarget::bench

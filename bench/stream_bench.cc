@@ -1,0 +1,581 @@
+// stream_bench: the serving benchmarks (issue 6), printed as Markdown tables.
+//   stream_bench [--short] [--streams 1,8,16,32,48,64,96] [--seconds 6]
+//                [--reload-streams 48] [--hidden 512] [--layers 2]
+//                [--server-bin DIR/retarget-server] [--server-arg ARG]...
+//                [--torch-threads N] [--blas-threads N] [--markdown FILE]
+// 1. The network's batched step in-process (no server) at every batch size,
+//    and one RetargetStream stepped alone (features + step + pose, batch 1).
+// 2. A real retarget-server (default: beside this binary) on loopback over a
+//    temporary MODELS_DIR holding a random-weight model of the paper's size;
+//    N client streams (client/ load generator, one connection each) paced at
+//    120 fps for --seconds: frames/s served, latency capture -> answer
+//    (p50/p99), late/dropped, server RSS, the server's own batch metrics.
+// 3. Hot reload: during the --reload-streams run a version 2 lands in the
+//    models folder (CheckpointWriter, as the trainer writes it); new streams
+//    are opened until one gets it. Time to served, failed RPCs, p99 during
+//    the swap vs before it.
+// --short (CI): N = 1 and 8 for 2 s, reload during the 8-stream run.
+// Exit 1 when something is broken (server start/stop, a failed RPC, the new
+// version never served, nothing answered); timing targets only print
+// "missed", since a noisy machine must not fail a build.
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <string>
+#include <thread>
+#include <type_traits>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "bench/server_process.h"
+#include "client/latency_stats.h"
+#include "client/retarget_client.h"
+#include "model/core/features.h"
+#include "model/core/status_macros.h"
+#include "model/nn/cpu_threads.h"
+#include "model/nn/retarget_model.h"
+#include "model/nn/stream_retargeter.h"
+#include "tests/model/nn/stream_test_util.h"
+
+namespace retarget::bench {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+constexpr double kFps = 120.0;
+constexpr char kModelName[] = "bench";
+// Targets (issue 6).
+constexpr double kP99TargetMs = 1000.0 / kFps;
+constexpr int kStreamsTarget = 48;
+constexpr double kSaturationRatioTarget = 0.7;
+constexpr double kReloadTargetS = 2.0;
+constexpr double kSwapP99Factor = 2.0;
+// Beyond this the new version is taken as never served (broken, not slow).
+constexpr double kReloadGiveUpS = 30.0;
+
+struct Options {
+  std::vector<int> streams = {1, 8, 16, 32, 48, 64, 96};
+  double seconds = 6.0;
+  int reload_streams = 48;
+  int hidden = 512;
+  int layers = 2;
+  CpuThreads threads = DefaultServingThreads();
+  std::string server_bin;
+  std::vector<std::string> server_args;
+  std::string markdown;
+};
+
+double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+
+// ---- in-process step rates ----
+
+struct StepRate {
+  int batch = 0;
+  double median_ms = 0;
+  double frames_per_s() const { return median_ms > 0 ? batch * 1000.0 / median_ms : 0; }
+};
+
+// Times `step` (one call = `batch` frames) for at least `min_s` and 10 calls,
+// after a warm-up; the median call.
+StepRate TimeCalls(int batch, double min_s, const std::function<void()>& step) {
+  for (int i = 0; i < 5; ++i) step();
+  std::vector<double> ms;
+  const Clock::time_point start = Clock::now();
+  while (ms.size() < 10 || Seconds(Clock::now() - start) < min_s) {
+    const Clock::time_point t0 = Clock::now();
+    step();
+    ms.push_back(1000.0 * Seconds(Clock::now() - t0));
+  }
+  std::sort(ms.begin(), ms.end());
+  return StepRate{batch, ms[ms.size() / 2]};
+}
+
+StepRate TimeNetworkStep(const RetargetModel& model, int batch, double min_s) {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor x = torch::randn({batch, kFrameFeatureSize});
+  const torch::Tensor s = torch::randn({batch, kPoseFeatureSize});
+  RecurrentState state = model.InitialState(batch);
+  return TimeCalls(batch, min_s, [&] { state = model.Step(x, s, state).state; });
+}
+
+// One RetargetStream through the whole per-frame path, batch 1.
+absl::StatusOr<StepRate> TimeStreamAlone(std::shared_ptr<const RetargetModel> model,
+                                         const Animation& source, const Skeleton& target,
+                                         double min_s) {
+  RetargetStreamOptions options;
+  options.fps = source.motion.fps;
+  ASSIGN_OR_RETURN(std::unique_ptr<RetargetStream> stream,
+                   RetargetStream::Create(std::move(model), source.skeleton,
+                                          testing::MapOrDie(source.skeleton), target,
+                                          testing::MapOrDie(target), options));
+  int frame = 0;
+  absl::Status status;
+  StepRate rate = TimeCalls(1, min_s, [&] {
+    if (!status.ok()) return;
+    status = stream->Push(source.motion, frame).status();
+    frame = (frame + 1) % source.motion.frame_count();
+  });
+  RETURN_IF_ERROR(status);
+  return rate;
+}
+
+// ---- served streams ----
+
+struct ServedRun {
+  int streams = 0;
+  int sent = 0, answered = 0, late = 0, missing = 0, failed = 0;
+  double served_per_s = 0;
+  LatencyStats latency;
+  MemoryUsage memory;
+  double mean_batch = 0, mean_compute_ms = 0, mean_queue_ms = 0;
+  std::string first_error;
+  std::vector<StreamReport> reports;
+  double offered_per_s() const { return streams * kFps; }
+  int dropped() const { return late + missing; }
+};
+
+double Delta(const std::map<std::string, double>& before, const std::map<std::string, double>& after,
+             const std::string& name) {
+  auto b = before.find(name);
+  auto a = after.find(name);
+  return (a == after.end() ? 0 : a->second) - (b == before.end() ? 0 : b->second);
+}
+
+void Summarize(const std::vector<StreamReport>& reports, ServedRun* run) {
+  double longest_s = 0;
+  for (const StreamReport& r : reports) {
+    run->sent += r.frames_sent;
+    run->answered += r.answered;
+    run->late += r.late;
+    run->missing += r.missing;
+    run->latency.Merge(r.latency_ms);
+    longest_s = std::max(longest_s, r.wall_s - r.open_ms / 1000.0);
+    if (!r.status.ok()) {
+      if (run->failed++ == 0) run->first_error = std::string(r.status.ToString());
+    }
+  }
+  run->served_per_s = longest_s > 0 ? run->answered / longest_s : 0;
+}
+
+struct Bench {
+  Options options;
+  ServerProcess* server = nullptr;
+  ClientOptions client;
+  StreamOptions stream;  // its source motion lasts options.seconds at 120 fps
+  StreamOptions probe;   // two frames: opens a session, checks its version
+};
+
+// Runs `n` streams; `during`, when set, runs on this thread meanwhile.
+ServedRun RunStreams(const Bench& bench, int n, const StreamOptions& stream,
+                     const std::function<void()>& during = nullptr) {
+  ServedRun run;
+  run.streams = n;
+  const auto before = bench.server->Metrics();
+  std::vector<StreamReport> reports;
+  std::thread load([&] { reports = RunConcurrentStreams(bench.client, stream, n); });
+  if (during) during();
+  load.join();
+  Summarize(reports, &run);
+  if (auto memory = bench.server->Memory(); memory.ok()) run.memory = *memory;
+  const auto after = bench.server->Metrics();
+  if (before.ok() && after.ok()) {
+    const double batches = Delta(*before, *after, "retarget_batch_size_count");
+    const double frames = Delta(*before, *after, "retarget_queue_latency_us_count");
+    if (batches > 0) {
+      run.mean_batch = Delta(*before, *after, "retarget_batch_size_sum") / batches;
+      run.mean_compute_ms = Delta(*before, *after, "retarget_compute_latency_us_sum") / batches / 1e3;
+    }
+    if (frames > 0) run.mean_queue_ms = Delta(*before, *after, "retarget_queue_latency_us_sum") / frames / 1e3;
+  }
+  run.reports = std::move(reports);
+  return run;
+}
+
+struct Reload {
+  bool served = false;
+  double write_s = 0;         // CheckpointWriter: write + rename
+  double served_after_s = 0;  // version folder complete -> a new stream opened on it
+  int probes = 0;
+  int failed_probes = 0;
+  std::string write_error;
+  double steady_p99_ms = 0, swap_p99_ms = 0;
+  int steady_frames = 0, swap_frames = 0;
+  ServedRun run;
+};
+
+// The n-stream run with version 2 landing a third of the way in.
+Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
+  Reload reload;
+  StreamOptions stream = bench.stream;
+  stream.keep_latencies = true;
+  Clock::time_point write_start, written, served;
+  reload.run = RunStreams(bench, n, stream, [&] {
+    std::this_thread::sleep_for(
+        std::chrono::milliseconds(static_cast<int64_t>(bench.options.seconds * 1000 / 3)));
+    write_start = Clock::now();
+    const absl::StatusOr<std::string> dir =
+        testing::SaveRandomModel(models_dir, kModelName, bench.options.hidden,
+                                 bench.options.layers, /*seed=*/8, /*version=*/2);
+    written = Clock::now();
+    reload.write_s = Seconds(written - write_start);
+    if (!dir.ok()) {
+      reload.write_error = std::string(dir.status().ToString());
+      return;
+    }
+    ClientOptions options = bench.client;
+    options.connection_id = 1 << 20;
+    auto client = RetargetClient::Create(options);
+    while (client.ok() && Seconds(Clock::now() - written) < kReloadGiveUpS) {
+      ++reload.probes;
+      absl::StatusOr<StreamReport> report = (*client)->Stream(bench.probe);
+      if (!report.ok() || !report->status.ok()) {
+        ++reload.failed_probes;
+      } else if (report->result.session.version() == 2) {
+        served = Clock::now();
+        reload.served = true;
+        reload.served_after_s = Seconds(served - written);
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+  });
+  if (!reload.served) return reload;
+  // Steady: after the first second, before the write. Swap: from the write to
+  // half a second after the new version was first served.
+  LatencyStats steady, swap;
+  const Clock::time_point swap_end = served + std::chrono::milliseconds(500);
+  for (const StreamReport& r : reload.run.reports) {
+    for (size_t i = 0; i < r.frame_latency_ms.size(); ++i) {
+      const Clock::time_point capture =
+          r.schedule_start + std::chrono::duration_cast<Clock::duration>(
+                                 std::chrono::duration<double>(i / kFps));
+      const double ms = r.frame_latency_ms[i];
+      if (ms < 0) continue;  // counted as missing
+      if (capture >= r.schedule_start + std::chrono::seconds(1) && capture < write_start) {
+        steady.Add(ms);
+      } else if (capture >= write_start && capture <= swap_end) {
+        swap.Add(ms);
+      }
+    }
+  }
+  reload.steady_p99_ms = steady.Percentile(99);
+  reload.swap_p99_ms = swap.Percentile(99);
+  reload.steady_frames = steady.count();
+  reload.swap_frames = swap.count();
+  return reload;
+}
+
+// ---- report ----
+
+const char* Verdict(bool met) { return met ? "met" : "**missed**"; }
+
+absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
+  Options options;
+  bool streams_given = false, seconds_given = false, reload_given = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    auto value = [&]() -> absl::StatusOr<std::string> {
+      if (i + 1 >= argc) return absl::InvalidArgumentError(arg + " needs a value");
+      return std::string(argv[++i]);
+    };
+    auto number = [&](auto* out) -> absl::Status {
+      ASSIGN_OR_RETURN(const std::string text, value());
+      double v = 0;
+      if (!absl::SimpleAtod(text, &v) || !(v >= 0)) {
+        return absl::InvalidArgumentError(absl::StrFormat("%s: bad value '%s'", arg, text));
+      }
+      *out = static_cast<std::remove_pointer_t<decltype(out)>>(v);
+      return absl::OkStatus();
+    };
+    if (arg == "--short") {
+      if (!streams_given) options.streams = {1, 8};
+      if (!seconds_given) options.seconds = 2.0;
+      if (!reload_given) options.reload_streams = 8;
+    } else if (arg == "--streams") {
+      ASSIGN_OR_RETURN(const std::string text, value());
+      options.streams.clear();
+      for (absl::string_view part : absl::StrSplit(text, ',')) {
+        int n = 0;
+        if (!absl::SimpleAtoi(part, &n) || n < 1) {
+          return absl::InvalidArgumentError("--streams: bad list '" + text + "'");
+        }
+        options.streams.push_back(n);
+      }
+      streams_given = true;
+    } else if (arg == "--seconds") {
+      RETURN_IF_ERROR(number(&options.seconds));
+      seconds_given = true;
+    } else if (arg == "--reload-streams") {
+      RETURN_IF_ERROR(number(&options.reload_streams));
+      reload_given = true;
+    } else if (arg == "--hidden") {
+      RETURN_IF_ERROR(number(&options.hidden));
+    } else if (arg == "--layers") {
+      RETURN_IF_ERROR(number(&options.layers));
+    } else if (arg == "--torch-threads") {
+      RETURN_IF_ERROR(number(&options.threads.torch_threads));
+    } else if (arg == "--blas-threads") {
+      RETURN_IF_ERROR(number(&options.threads.blas_threads));
+    } else if (arg == "--server-bin") {
+      ASSIGN_OR_RETURN(options.server_bin, value());
+    } else if (arg == "--server-arg") {
+      ASSIGN_OR_RETURN(std::string server_arg, value());
+      options.server_args.push_back(std::move(server_arg));
+    } else if (arg == "--markdown") {
+      ASSIGN_OR_RETURN(options.markdown, value());
+    } else {
+      return absl::InvalidArgumentError("unknown argument '" + arg + "'");
+    }
+  }
+  if (options.server_bin.empty()) {
+    options.server_bin = (fs::canonical("/proc/self/exe").parent_path() / "retarget-server").string();
+  }
+  if (!(options.seconds >= 1.0)) return absl::InvalidArgumentError("--seconds must be >= 1");
+  if (options.threads.torch_threads < 1) {
+    return absl::InvalidArgumentError("--torch-threads must be >= 1");
+  }
+  return options;
+}
+
+int Main(int argc, char** argv) {
+  absl::StatusOr<Options> parsed = ParseOptions(argc, argv);
+  if (!parsed.ok()) {
+    std::fprintf(stderr, "stream_bench: %s\n", std::string(parsed.status().message()).c_str());
+    return 2;
+  }
+  Bench bench;
+  bench.options = *parsed;
+  const Options& options = bench.options;
+  // The server's settings, here and there (it gets them as flags below).
+  ApplyCpuThreads(options.threads);
+  const std::string threads = DescribeCpuThreads();
+  std::string out;
+  int errors = 0;
+  auto error = [&](const std::string& what) {
+    ++errors;
+    std::fprintf(stderr, "stream_bench: ERROR: %s\n", what.c_str());
+    out += "\nERROR: " + what + "\n";
+  };
+
+  char pattern[] = "/tmp/stream_bench.XXXXXX";
+  if (mkdtemp(pattern) == nullptr) {
+    std::perror("mkdtemp");
+    return 1;
+  }
+  const std::string work = pattern;
+  const std::string models_dir = work + "/models";
+  fs::create_directories(models_dir);
+  const absl::StatusOr<std::string> version_dir = testing::SaveRandomModel(
+      models_dir, kModelName, options.hidden, options.layers, /*seed=*/7, /*version=*/1);
+  if (!version_dir.ok()) {
+    std::fprintf(stderr, "stream_bench: %s\n", version_dir.status().ToString().c_str());
+    return 1;
+  }
+  const int frames = static_cast<int>(options.seconds * kFps);
+  const Animation source = testing::ProceduralClip("average", "walk", frames, kFps);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1, kFps).skeleton;
+
+  // 1. In-process rates (the server is not running yet).
+  std::vector<int> batches = options.streams;
+  std::vector<StepRate> raw;
+  StepRate alone;
+  {
+    absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
+        RetargetModel::Load(*version_dir, torch::kCPU);
+    if (!model.ok()) {
+      std::fprintf(stderr, "stream_bench: %s\n", model.status().ToString().c_str());
+      return 1;
+    }
+    const double min_s = options.seconds >= 4 ? 1.0 : 0.3;
+    for (int b : batches) raw.push_back(TimeNetworkStep(**model, b, min_s));
+    absl::StatusOr<StepRate> stream_alone = TimeStreamAlone(*model, source, target, min_s);
+    if (stream_alone.ok()) {
+      alone = *stream_alone;
+    } else {
+      error("one stream alone: " + stream_alone.status().ToString());
+    }
+  }
+  auto raw_rate = [&](int streams) {
+    for (const StepRate& r : raw) {
+      if (r.batch == streams) return r.frames_per_s();
+    }
+    return 0.0;
+  };
+  out += absl::StrFormat("### Network step in-process (%d x %d GRU, %s)\n\n", options.layers,
+                         options.hidden, threads);
+  out += "| batch | step ms (median) | frames/s | x batch 1 |\n|---:|---:|---:|---:|\n";
+  for (const StepRate& r : raw) {
+    out += absl::StrFormat("| %d | %.2f | %.0f | %.1f |\n", r.batch, r.median_ms, r.frames_per_s(),
+                           raw.front().frames_per_s() > 0
+                               ? r.frames_per_s() / raw.front().frames_per_s()
+                               : 0.0);
+  }
+  out += absl::StrFormat(
+      "\nOne stream stepped alone (RetargetStream::Push: features, step, pose; batch 1): "
+      "%.2f ms/frame, %.0f frames/s.\n",
+      alone.median_ms, alone.frames_per_s());
+
+  // 2. The server.
+  std::vector<std::string> server_args = {
+      "--torch-threads", std::to_string(options.threads.torch_threads), "--blas-threads",
+      std::to_string(options.threads.blas_threads)};
+  server_args.insert(server_args.end(), options.server_args.begin(), options.server_args.end());
+  absl::StatusOr<std::unique_ptr<ServerProcess>> server =
+      ServerProcess::Start(options.server_bin, models_dir, server_args, work + "/server.log");
+  if (!server.ok()) {
+    std::fprintf(stderr, "stream_bench: %s\n", server.status().ToString().c_str());
+    return 1;
+  }
+  bench.server = server->get();
+  bench.client.address = bench.server->address();
+  bench.stream.session.model = kModelName;
+  bench.stream.session.source = source.skeleton;
+  bench.stream.session.target = target;
+  bench.stream.source_motion = source.motion;
+  bench.stream.fps = kFps;
+  bench.stream.keep_frames = false;
+  bench.probe = bench.stream;
+  bench.probe.source_motion = testing::ProceduralClip("average", "walk", 2, kFps).motion;
+  {
+    absl::StatusOr<std::unique_ptr<RetargetClient>> client = RetargetClient::Create(bench.client);
+    const Clock::time_point start = Clock::now();
+    bool serving = false;
+    while (client.ok() && !serving && Seconds(Clock::now() - start) < 60) {
+      absl::StatusOr<HealthReport> health = (*client)->Health();
+      serving = health.ok() && health->serving;
+      if (!serving) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    if (!serving) {
+      std::fprintf(stderr, "stream_bench: the server never became ready:\n%s\n",
+                   FileTail(work + "/server.log").c_str());
+      return 1;
+    }
+  }
+  const absl::StatusOr<MemoryUsage> idle_memory = bench.server->Memory();
+
+  std::vector<ServedRun> runs;
+  for (int n : options.streams) {
+    std::fprintf(stderr, "stream_bench: %d streams for %.0f s\n", n, options.seconds);
+    runs.push_back(RunStreams(bench, n, bench.stream));
+    const ServedRun& run = runs.back();
+    if (run.failed > 0) error(absl::StrFormat("%d streams: %d failed RPCs, first: %s", n, run.failed, run.first_error));
+    if (run.answered == 0) error(absl::StrFormat("%d streams: no frame answered", n));
+  }
+  out += absl::StrFormat(
+      "\n### Streams at %.0f fps for %.0f s each (server: %s)\n\n"
+      "| streams | offered frames/s | served frames/s | raw step frames/s | served / raw | "
+      "p50 ms | p99 ms | max ms | late | dropped | failed | mean batch | step ms | queue ms | "
+      "RSS MiB | peak RSS MiB |\n"
+      "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+      kFps, options.seconds, absl::StrJoin(server_args, " "));
+  for (const ServedRun& r : runs) {
+    const double raw_n = raw_rate(r.streams);
+    out += absl::StrFormat(
+        "| %d | %.0f | %.0f | %.0f | %.2f | %.2f | %.2f | %.2f | %d | %d | %d | %.1f | %.2f | %.2f "
+        "| %.0f | %.0f |\n",
+        r.streams, r.offered_per_s(), r.served_per_s, raw_n, raw_n > 0 ? r.served_per_s / raw_n : 0,
+        r.latency.Percentile(50), r.latency.Percentile(99), r.latency.Max(), r.late, r.dropped(),
+        r.failed, r.mean_batch, r.mean_compute_ms, r.mean_queue_ms, r.memory.rss_kb / 1024.0,
+        r.memory.hwm_kb / 1024.0);
+  }
+  if (idle_memory.ok()) {
+    out += absl::StrFormat("\nServer RSS with the model loaded, before any stream: %.0f MiB.\n",
+                           idle_memory->rss_kb / 1024.0);
+  }
+
+  // 3. Hot reload.
+  Reload reload;
+  if (options.reload_streams > 0) {
+    std::fprintf(stderr, "stream_bench: hot reload during %d streams\n", options.reload_streams);
+    reload = RunReload(bench, models_dir, options.reload_streams);
+    const int failed = reload.run.failed + reload.failed_probes;
+    if (!reload.write_error.empty()) error("writing version 2: " + reload.write_error);
+    if (!reload.served) {
+      error(absl::StrFormat("version 2 not served to a new stream within %.0f s", kReloadGiveUpS));
+    }
+    if (failed > 0) error(absl::StrFormat("hot reload: %d failed RPCs (%s)", failed, reload.run.first_error));
+    out += absl::StrFormat(
+        "\n### Hot reload during %d streams\n\n"
+        "| write version (s) | served to a new stream after (s) | probe streams | failed RPCs | "
+        "p99 steady ms (frames) | p99 swap ms (frames) | swap / steady | dropped |\n"
+        "|---:|---:|---:|---:|---:|---:|---:|---:|\n"
+        "| %.2f | %s | %d | %d | %.2f (%d) | %.2f (%d) | %.2f | %d |\n",
+        options.reload_streams, reload.write_s,
+        reload.served ? absl::StrFormat("%.2f", reload.served_after_s) : "never", reload.probes,
+        failed, reload.steady_p99_ms, reload.steady_frames, reload.swap_p99_ms, reload.swap_frames,
+        reload.steady_p99_ms > 0 ? reload.swap_p99_ms / reload.steady_p99_ms : 0.0,
+        reload.run.dropped());
+  }
+
+  const int exit_status = bench.server->Stop();
+  if (exit_status != 0) {
+    error(absl::StrFormat("the server did not drain and exit 0 on SIGTERM (status %d):\n%s",
+                          exit_status, FileTail(work + "/server.log")));
+  }
+
+  // Targets.
+  int clean = 0;
+  for (const ServedRun& r : runs) {
+    if (r.failed == 0 && r.dropped() == 0 && r.latency.Percentile(99) <= kP99TargetMs) {
+      clean = std::max(clean, r.streams);
+    }
+  }
+  // Saturation: the largest run whose served rate fell short of the offered one.
+  const ServedRun* saturated = nullptr;
+  for (const ServedRun& r : runs) {
+    if (r.served_per_s < 0.95 * r.offered_per_s()) saturated = &r;
+  }
+  out += "\n### Targets\n\n";
+  out += absl::StrFormat("- %d concurrent 120 fps streams with p99 <= %.1f ms and no drops: "
+                         "largest clean run %d streams: %s\n",
+                         kStreamsTarget, kP99TargetMs, clean, Verdict(clean >= kStreamsTarget));
+  if (saturated != nullptr) {
+    const double raw_n = raw_rate(saturated->streams);
+    out += absl::StrFormat(
+        "- served frames/s at saturation >= %.1f x raw batched step: %d streams served %.0f "
+        "frames/s, raw step at batch %d %.0f frames/s, ratio %.2f: %s\n",
+        kSaturationRatioTarget, saturated->streams, saturated->served_per_s, saturated->streams,
+        raw_n, raw_n > 0 ? saturated->served_per_s / raw_n : 0.0,
+        Verdict(raw_n > 0 && saturated->served_per_s >= kSaturationRatioTarget * raw_n));
+  } else {
+    out += "- saturation: not reached (every run was served at its offered rate)\n";
+  }
+  if (options.reload_streams > 0) {
+    const bool met = reload.served && reload.served_after_s <= kReloadTargetS &&
+                     reload.run.failed + reload.failed_probes == 0 &&
+                     reload.swap_p99_ms <= kSwapP99Factor * reload.steady_p99_ms;
+    out += absl::StrFormat(
+        "- hot reload within %.0f s, 0 failed RPCs, p99 during the swap <= %.0f x steady: %s\n",
+        kReloadTargetS, kSwapP99Factor, Verdict(met));
+  }
+
+  std::fputs(out.c_str(), stdout);
+  std::fflush(stdout);
+  if (!options.markdown.empty()) {
+    std::ofstream file(options.markdown);
+    file << out;
+    if (!file) error("cannot write " + options.markdown);
+  }
+  std::error_code ignored;
+  if (errors == 0) fs::remove_all(work, ignored);
+  else std::fprintf(stderr, "stream_bench: %d errors; files kept in %s\n", errors, work.c_str());
+  return errors == 0 ? 0 : 1;
+}
+
+}  // namespace
+}  // namespace retarget::bench
+
+int main(int argc, char** argv) { return retarget::bench::Main(argc, argv); }

@@ -1,0 +1,142 @@
+#!/usr/bin/env bash
+# The benchmarks of bench/ in one command. Builds nothing: it runs build/bin/*.
+#   scripts/bench.sh           streaming (N = 1..96 streams at 120 fps), hot reload
+#                              under 48 streams, the in-process step, training speed;
+#                              prints the tables and writes them into docs/BENCHMARKS.md
+#                              (between its bench:begin/end markers; the notes stay)
+#   scripts/bench.sh --short   a few seconds of the streaming bench (N = 1, 8, reload
+#                              under 8) and nothing written: CI runs it so it cannot rot.
+#                              Fails when the bench breaks, never on timing.
+# Arguments after the mode go to stream_bench (e.g. --seconds 10, --server-arg --max-wait-us
+# --server-arg 1000). Environment: BENCH_BIN (build/bin), BENCH_DATA (build/data/mixamo),
+# BENCH_OUT (docs/BENCHMARKS.md), BENCH_TRAIN_STEPS (cpu config, 60),
+# BENCH_TRAIN_STEPS_PAPER (paper config, 30), BENCH_TRAIN=0 to skip training.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+mode=full
+if [ "${1:-}" = "--short" ]; then
+  mode=short
+  shift
+fi
+bin=${BENCH_BIN:-build/bin}
+data=${BENCH_DATA:-build/data/mixamo}
+out_doc=${BENCH_OUT:-docs/BENCHMARKS.md}
+train_steps=${BENCH_TRAIN_STEPS:-60}
+train_steps_paper=${BENCH_TRAIN_STEPS_PAPER:-30}
+log_every=5  # training steps per logged interval; the first interval is warm-up
+
+for tool in stream_bench retarget-server; do
+  if [ ! -x "$bin/$tool" ]; then
+    echo "bench: $bin/$tool is missing; build it first (cmake --build --preset default)" >&2
+    exit 1
+  fi
+done
+
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+
+load() { cut -d' ' -f1-3 /proc/loadavg; }
+cores=$(nproc)
+cpu_model=$(sed -n 's/^model name[[:space:]]*: //p' /proc/cpuinfo | head -1)
+build_type=$(sed -n 's/^CMAKE_BUILD_TYPE:[A-Z]*=//p' "$bin/../CMakeCache.txt" 2>/dev/null || true)
+commit=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
+load_start=$(load)
+
+{
+  echo "Run $(date -u '+%Y-%m-%d %H:%M UTC'), commit $commit"
+  echo
+  echo "- Machine: $cores cores, ${cpu_model:-unknown CPU}, $(awk '/MemTotal/ {printf "%.0f GiB", $2 / 1048576}' /proc/meminfo)"
+  echo "- Build: ${build_type:-unknown} ($bin)"
+  echo "- Threads: OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-unset}," \
+       "OMP_NUM_THREADS=${OMP_NUM_THREADS:-unset}; the server's and the bench's own settings are" \
+       "in the tables' headings"
+  echo "- Load average (1/5/15 min) at the start: $load_start"
+  echo
+} > "$tmp/header.md"
+
+echo "bench: streaming ($mode)" >&2
+stream_args=("$@")
+[ "$mode" = short ] && stream_args=(--short "${stream_args[@]}")
+if ! "$bin/stream_bench" "${stream_args[@]}" --markdown "$tmp/stream.md" > /dev/null; then
+  [ -f "$tmp/stream.md" ] && cat "$tmp/stream.md"
+  echo "bench: stream_bench FAILED (the benchmark is broken, not slow)" >&2
+  exit 1
+fi
+
+# Training speed: a few dozen steps of each config, from the trainer's own log
+# (steps/s over each log interval, TrainStep only), skipping the first interval.
+train_row() {  # config steps
+  local config=$1 steps=$2 name
+  name=$(basename "$config" .json)
+  jq --argjson steps "$steps" --argjson every "$log_every" \
+    '.steps = $steps | .log_interval = $every | .checkpoint_interval = $steps
+     | .validation_windows = 4 | .model_name = "bench-train"' "$config" > "$tmp/$name.json"
+  local started=$SECONDS
+  if ! "$bin/retarget-train" --config "$tmp/$name.json" --data "$data" --out "$tmp/models-$name" \
+      > "$tmp/train-$name.log" 2>&1; then
+    tail -20 "$tmp/train-$name.log" >&2
+    echo "bench: retarget-train FAILED on $config" >&2
+    return 1
+  fi
+  local wall=$(( SECONDS - started ))
+  local device
+  device=$(sed -n 's/^training .* on \([^ ]*\)$/\1/p' "$tmp/train-$name.log" | head -1)
+  jq -rs --arg name "$name" --arg device "$device" --argjson every "$log_every" --argjson wall "$wall" '
+    [.[] | select(.steps_per_s != null and .step > $every)] as $rows
+    | ($rows | length * $every) as $steps
+    | ($rows | map($every / .steps_per_s) | add) as $seconds
+    | "| \($name) | \($device) | \($steps) | \(($steps / $seconds * 100 | round) / 100) | \(1000 * $seconds / $steps | round) | \($wall) |"' \
+    "$tmp/models-$name/bench-train/train_log.jsonl"
+}
+
+if [ "$mode" = full ] && [ "${BENCH_TRAIN:-1}" != 0 ]; then
+  if [ ! -d "$data" ]; then
+    echo "bench: $data is missing (the unpacked shared Mixamo data); BENCH_TRAIN=0 skips training" >&2
+    exit 1
+  fi
+  echo "bench: training speed" >&2
+  {
+    echo
+    echo "### Training ($data, batch 16, window 60; steps timed after a $log_every-step warm-up)"
+    echo
+    echo "| config | device | steps timed | steps/s | s per 1,000 steps | wall s (load + steps + checkpoint) |"
+    echo "|---|---|---:|---:|---:|---:|"
+    train_row configs/cpu.json "$train_steps"
+    train_row configs/paper.json "$train_steps_paper"
+    echo
+    echo "Hidden size x layers: cpu.json $(jq -r '"\(.hidden_size) x \(.layers), threads \(.threads)"' configs/cpu.json);" \
+         "paper.json $(jq -r '"\(.hidden_size) x \(.layers), threads \(.threads)"' configs/paper.json)."
+  } > "$tmp/train.md"
+fi
+
+{
+  cat "$tmp/header.md" "$tmp/stream.md"
+  [ -f "$tmp/train.md" ] && cat "$tmp/train.md"
+  echo
+  echo "Load average (1/5/15 min) at the end: $(load)"
+} > "$tmp/tables.md"
+cat "$tmp/tables.md"
+
+if [ "$mode" = full ]; then
+  mkdir -p "$(dirname "$out_doc")"
+  if [ -f "$out_doc" ] && grep -q '^<!-- bench:begin -->$' "$out_doc"; then
+    awk -v tables="$tmp/tables.md" '
+      /^<!-- bench:begin -->$/ { print; while ((getline line < tables) > 0) print line; skip = 1; next }
+      /^<!-- bench:end -->$/ { skip = 0 }
+      !skip { print }' "$out_doc" > "$tmp/doc.md"
+  else
+    {
+      echo "# Benchmarks"
+      echo
+      echo "Written by \`scripts/bench.sh\` (bench/); the tables between the markers are replaced"
+      echo "on every run, the rest is kept."
+      echo
+      echo "<!-- bench:begin -->"
+      cat "$tmp/tables.md"
+      echo "<!-- bench:end -->"
+    } > "$tmp/doc.md"
+  fi
+  cp "$tmp/doc.md" "$out_doc"
+  echo "bench: wrote $out_doc" >&2
+fi
