@@ -2,7 +2,8 @@
 //   stream_bench [--short] [--streams 1,8,16,32,48,64,96] [--seconds 6]
 //                [--reload-streams 48] [--hidden 512] [--layers 2]
 //                [--server-bin DIR/retarget-server] [--server-arg ARG]...
-//                [--torch-threads N] [--blas-threads N] [--markdown FILE]
+//                [--torch-threads N] [--blas-threads N] [--sweep-threads N]
+//                [--markdown FILE]
 // 1. The network's batched step in-process (no server) at every batch size,
 //    and one RetargetStream stepped alone (features + step + pose, batch 1).
 // 2. A real retarget-server (default: beside this binary) on loopback over a
@@ -14,6 +15,8 @@
 //    models folder (CheckpointWriter, as the trainer writes it); new streams
 //    are opened until one gets it. Time to served, failed RPCs, p99 during
 //    the swap vs before it.
+// 4. --sweep-threads N: for torch x OpenBLAS threads in {1, 2}^2, the step
+//    in-process and N served streams, each setting on a fresh server.
 // --short (CI): N = 1 and 8 for 2 s, reload during the 8-stream run.
 // Exit 1 when something is broken (server start/stop, a failed RPC, the new
 // version never served, nothing answered); timing targets only print
@@ -76,6 +79,7 @@ struct Options {
   std::string server_bin;
   std::vector<std::string> server_args;
   std::string markdown;
+  int sweep_streams = 0;  // > 0: compare thread settings at this many streams
 };
 
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
@@ -253,8 +257,8 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
     }
   });
   if (!reload.served) return reload;
-  // Steady: after the first second, before the write. Swap: from the write to
-  // half a second after the new version was first served.
+  // Steady: after a quarter second of warm-up, before the write. Swap: from
+  // the write to half a second after the new version was first served.
   LatencyStats steady, swap;
   const Clock::time_point swap_end = served + std::chrono::milliseconds(500);
   for (const StreamReport& r : reload.run.reports) {
@@ -264,7 +268,7 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
                                  std::chrono::duration<double>(i / kFps));
       const double ms = r.frame_latency_ms[i];
       if (ms < 0) continue;  // counted as missing
-      if (capture >= r.schedule_start + std::chrono::seconds(1) && capture < write_start) {
+      if (capture >= r.schedule_start + std::chrono::milliseconds(250) && capture < write_start) {
         steady.Add(ms);
       } else if (capture >= write_start && capture <= swap_end) {
         swap.Add(ms);
@@ -276,6 +280,34 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
   reload.steady_frames = steady.count();
   reload.swap_frames = swap.count();
   return reload;
+}
+
+// ---- the server ----
+
+std::vector<std::string> ServerArgs(const Options& options, const CpuThreads& threads) {
+  std::vector<std::string> args = {"--torch-threads", std::to_string(threads.torch_threads),
+                                   "--blas-threads", std::to_string(threads.blas_threads)};
+  args.insert(args.end(), options.server_args.begin(), options.server_args.end());
+  return args;
+}
+
+// Starts the server and waits until its health check says SERVING.
+absl::StatusOr<std::unique_ptr<ServerProcess>> StartServer(const Options& options,
+                                                           const std::vector<std::string>& args,
+                                                           const std::string& models_dir,
+                                                           const std::string& log) {
+  ASSIGN_OR_RETURN(std::unique_ptr<ServerProcess> server,
+                   ServerProcess::Start(options.server_bin, models_dir, args, log));
+  ClientOptions client_options;
+  client_options.address = server->address();
+  ASSIGN_OR_RETURN(std::unique_ptr<RetargetClient> client, RetargetClient::Create(client_options));
+  const Clock::time_point start = Clock::now();
+  while (Seconds(Clock::now() - start) < 60) {
+    absl::StatusOr<HealthReport> health = client->Health();
+    if (health.ok() && health->serving) return server;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return absl::UnavailableError("the server never became ready:\n" + FileTail(log));
 }
 
 // ---- report ----
@@ -334,6 +366,8 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
     } else if (arg == "--server-arg") {
       ASSIGN_OR_RETURN(std::string server_arg, value());
       options.server_args.push_back(std::move(server_arg));
+    } else if (arg == "--sweep-threads") {
+      RETURN_IF_ERROR(number(&options.sweep_streams));
     } else if (arg == "--markdown") {
       ASSIGN_OR_RETURN(options.markdown, value());
     } else {
@@ -392,14 +426,14 @@ int Main(int argc, char** argv) {
   std::vector<int> batches = options.streams;
   std::vector<StepRate> raw;
   StepRate alone;
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
+      RetargetModel::Load(*version_dir, torch::kCPU);
+  if (!model.ok()) {
+    std::fprintf(stderr, "stream_bench: %s\n", model.status().ToString().c_str());
+    return 1;
+  }
+  const double min_s = options.seconds >= 4 ? 1.0 : 0.3;
   {
-    absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
-        RetargetModel::Load(*version_dir, torch::kCPU);
-    if (!model.ok()) {
-      std::fprintf(stderr, "stream_bench: %s\n", model.status().ToString().c_str());
-      return 1;
-    }
-    const double min_s = options.seconds >= 4 ? 1.0 : 0.3;
     for (int b : batches) raw.push_back(TimeNetworkStep(**model, b, min_s));
     absl::StatusOr<StepRate> stream_alone = TimeStreamAlone(*model, source, target, min_s);
     if (stream_alone.ok()) {
@@ -429,12 +463,9 @@ int Main(int argc, char** argv) {
       alone.median_ms, alone.frames_per_s());
 
   // 2. The server.
-  std::vector<std::string> server_args = {
-      "--torch-threads", std::to_string(options.threads.torch_threads), "--blas-threads",
-      std::to_string(options.threads.blas_threads)};
-  server_args.insert(server_args.end(), options.server_args.begin(), options.server_args.end());
+  const std::vector<std::string> server_args = ServerArgs(options, options.threads);
   absl::StatusOr<std::unique_ptr<ServerProcess>> server =
-      ServerProcess::Start(options.server_bin, models_dir, server_args, work + "/server.log");
+      StartServer(options, server_args, models_dir, work + "/server.log");
   if (!server.ok()) {
     std::fprintf(stderr, "stream_bench: %s\n", server.status().ToString().c_str());
     return 1;
@@ -449,21 +480,6 @@ int Main(int argc, char** argv) {
   bench.stream.keep_frames = false;
   bench.probe = bench.stream;
   bench.probe.source_motion = testing::ProceduralClip("average", "walk", 2, kFps).motion;
-  {
-    absl::StatusOr<std::unique_ptr<RetargetClient>> client = RetargetClient::Create(bench.client);
-    const Clock::time_point start = Clock::now();
-    bool serving = false;
-    while (client.ok() && !serving && Seconds(Clock::now() - start) < 60) {
-      absl::StatusOr<HealthReport> health = (*client)->Health();
-      serving = health.ok() && health->serving;
-      if (!serving) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    if (!serving) {
-      std::fprintf(stderr, "stream_bench: the server never became ready:\n%s\n",
-                   FileTail(work + "/server.log").c_str());
-      return 1;
-    }
-  }
   const absl::StatusOr<MemoryUsage> idle_memory = bench.server->Memory();
 
   std::vector<ServedRun> runs;
@@ -524,6 +540,46 @@ int Main(int argc, char** argv) {
   if (exit_status != 0) {
     error(absl::StrFormat("the server did not drain and exit 0 on SIGTERM (status %d):\n%s",
                           exit_status, FileTail(work + "/server.log")));
+  }
+
+  // 4. Thread settings.
+  std::string sweep;
+  if (options.sweep_streams > 0) {
+    const int n = options.sweep_streams;
+    sweep = absl::StrFormat(
+        "\n### Thread settings (in-process step; %d served streams for %.0f s, a fresh server "
+        "each)\n\n| torch threads | OpenBLAS threads | step ms batch 1 | step ms batch %d | "
+        "served frames/s | p50 ms | p99 ms | dropped |\n|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        n, options.seconds, n);
+    for (const CpuThreads& threads :
+         {CpuThreads{1, 1}, CpuThreads{1, 2}, CpuThreads{2, 1}, CpuThreads{2, 2}}) {
+      std::fprintf(stderr, "stream_bench: threads torch %d, OpenBLAS %d\n", threads.torch_threads,
+                   threads.blas_threads);
+      ApplyCpuThreads(threads);
+      const StepRate one = TimeNetworkStep(**model, 1, min_s);
+      const StepRate many = TimeNetworkStep(**model, n, min_s);
+      absl::StatusOr<std::unique_ptr<ServerProcess>> sweep_server =
+          StartServer(options, ServerArgs(options, threads), models_dir, work + "/sweep.log");
+      if (!sweep_server.ok()) {
+        error("thread sweep: " + sweep_server.status().ToString());
+        continue;
+      }
+      Bench fresh = bench;
+      fresh.server = sweep_server->get();
+      fresh.client.address = fresh.server->address();
+      const ServedRun run = RunStreams(fresh, n, fresh.stream);
+      if (run.failed > 0) error("thread sweep: " + run.first_error);
+      if ((*sweep_server)->Stop() != 0) error("thread sweep: the server did not exit 0");
+      const bool is_default = threads.torch_threads == options.threads.torch_threads &&
+                              threads.blas_threads == options.threads.blas_threads;
+      sweep += absl::StrFormat("| %d%s | %d%s | %.2f | %.2f | %.0f | %.2f | %.2f | %d |\n",
+                               threads.torch_threads, is_default ? " (default)" : "",
+                               threads.blas_threads, is_default ? " (default)" : "", one.median_ms,
+                               many.median_ms, run.served_per_s, run.latency.Percentile(50),
+                               run.latency.Percentile(99), run.dropped());
+    }
+    ApplyCpuThreads(options.threads);
+    out += sweep;
   }
 
   // Targets.

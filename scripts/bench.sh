@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The benchmarks of bench/ in one command. Builds nothing: it runs build/bin/*.
 #   scripts/bench.sh           streaming (N = 1..96 streams at 120 fps), hot reload
-#                              under 48 streams, the in-process step, training speed;
+#                              under 48 streams, the in-process step, torch x OpenBLAS
+#                              thread settings at 48 streams, training speed;
 #                              prints the tables and writes them into docs/BENCHMARKS.md
 #                              (between its bench:begin/end markers; the notes stay)
 #   scripts/bench.sh --short   a few seconds of the streaming bench (N = 1, 8, reload
@@ -9,8 +10,8 @@
 #                              Fails when the bench breaks, never on timing.
 # Arguments after the mode go to stream_bench (e.g. --seconds 10, --server-arg --max-wait-us
 # --server-arg 1000). Environment: BENCH_BIN (build/bin), BENCH_DATA (build/data/mixamo),
-# BENCH_OUT (docs/BENCHMARKS.md), BENCH_TRAIN_STEPS (cpu config, 60),
-# BENCH_TRAIN_STEPS_PAPER (paper config, 30), BENCH_TRAIN=0 to skip training.
+# BENCH_OUT (docs/BENCHMARKS.md), BENCH_TRAIN_STEPS (cpu config, 40),
+# BENCH_TRAIN_STEPS_PAPER (paper config, 20), BENCH_TRAIN=0 to skip training.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -22,8 +23,8 @@ fi
 bin=${BENCH_BIN:-build/bin}
 data=${BENCH_DATA:-build/data/mixamo}
 out_doc=${BENCH_OUT:-docs/BENCHMARKS.md}
-train_steps=${BENCH_TRAIN_STEPS:-60}
-train_steps_paper=${BENCH_TRAIN_STEPS_PAPER:-30}
+train_steps=${BENCH_TRAIN_STEPS:-40}
+train_steps_paper=${BENCH_TRAIN_STEPS_PAPER:-20}
 log_every=5  # training steps per logged interval; the first interval is warm-up
 
 for tool in stream_bench retarget-server; do
@@ -57,7 +58,11 @@ load_start=$(load)
 
 echo "bench: streaming ($mode)" >&2
 stream_args=("$@")
-[ "$mode" = short ] && stream_args=(--short "${stream_args[@]}")
+if [ "$mode" = short ]; then
+  stream_args=(--short "${stream_args[@]}")
+else
+  stream_args=(--sweep-threads 48 "${stream_args[@]}")
+fi
 if ! "$bin/stream_bench" "${stream_args[@]}" --markdown "$tmp/stream.md" > /dev/null; then
   [ -f "$tmp/stream.md" ] && cat "$tmp/stream.md"
   echo "bench: stream_bench FAILED (the benchmark is broken, not slow)" >&2

@@ -11,6 +11,7 @@ packages=(
   libtorch-dev libopenblas0-pthread
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   python3-grpcio python3-protobuf libcpp-httplib-dev
+  jq  # scripts/bench.sh
 )
 
 missing=()
