@@ -43,9 +43,8 @@ std::string FileTail(const std::string& path, size_t max_bytes) {
 absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
     const std::string& binary, const std::string& models_dir,
     const std::vector<std::string>& extra_args, const std::string& log_path, double timeout_s) {
-  std::vector<std::string> args = {binary,         "--models",           models_dir,
-                                   "--listen",     "127.0.0.1:0",        "--metrics-listen",
-                                   "127.0.0.1:0"};
+  std::vector<std::string> args = {binary,        "--models",         models_dir,   "--listen",
+                                   "127.0.0.1:0", "--metrics-listen", "127.0.0.1:0"};
   args.insert(args.end(), extra_args.begin(), extra_args.end());
   std::vector<char*> argv;
   for (std::string& arg : args) argv.push_back(arg.data());

@@ -121,10 +121,10 @@ absl::StatusOr<StepRate> TimeStreamAlone(std::shared_ptr<const RetargetModel> mo
                                          double min_s) {
   RetargetStreamOptions options;
   options.fps = source.motion.fps;
-  ASSIGN_OR_RETURN(std::unique_ptr<RetargetStream> stream,
-                   RetargetStream::Create(std::move(model), source.skeleton,
-                                          testing::MapOrDie(source.skeleton), target,
-                                          testing::MapOrDie(target), options));
+  ASSIGN_OR_RETURN(
+      std::unique_ptr<RetargetStream> stream,
+      RetargetStream::Create(std::move(model), source.skeleton, testing::MapOrDie(source.skeleton),
+                             target, testing::MapOrDie(target), options));
   int frame = 0;
   absl::Status status;
   StepRate rate = TimeCalls(1, min_s, [&] {
@@ -151,8 +151,8 @@ struct ServedRun {
   int dropped() const { return late + missing; }
 };
 
-double Delta(const std::map<std::string, double>& before, const std::map<std::string, double>& after,
-             const std::string& name) {
+double Delta(const std::map<std::string, double>& before,
+             const std::map<std::string, double>& after, const std::string& name) {
   auto b = before.find(name);
   auto a = after.find(name);
   return (a == after.end() ? 0 : a->second) - (b == before.end() ? 0 : b->second);
@@ -200,9 +200,12 @@ ServedRun RunStreams(const Bench& bench, int n, const StreamOptions& stream,
     const double frames = Delta(*before, *after, "retarget_queue_latency_us_count");
     if (batches > 0) {
       run.mean_batch = Delta(*before, *after, "retarget_batch_size_sum") / batches;
-      run.mean_compute_ms = Delta(*before, *after, "retarget_compute_latency_us_sum") / batches / 1e3;
+      run.mean_compute_ms =
+          Delta(*before, *after, "retarget_compute_latency_us_sum") / batches / 1e3;
     }
-    if (frames > 0) run.mean_queue_ms = Delta(*before, *after, "retarget_queue_latency_us_sum") / frames / 1e3;
+    if (frames > 0) {
+      run.mean_queue_ms = Delta(*before, *after, "retarget_queue_latency_us_sum") / frames / 1e3;
+    }
   }
   run.reports = std::move(reports);
   return run;
@@ -231,8 +234,8 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
         std::chrono::milliseconds(static_cast<int64_t>(bench.options.seconds * 1000 / 3)));
     write_start = Clock::now();
     const absl::StatusOr<std::string> dir =
-        testing::SaveRandomModel(models_dir, kModelName, bench.options.hidden,
-                                 bench.options.layers, /*seed=*/8, /*version=*/2);
+        testing::SaveRandomModel(models_dir, kModelName, bench.options.hidden, bench.options.layers,
+                                 /*seed=*/8, /*version=*/2);
     written = Clock::now();
     reload.write_s = Seconds(written - write_start);
     if (!dir.ok()) {
@@ -264,8 +267,8 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
   for (const StreamReport& r : reload.run.reports) {
     for (size_t i = 0; i < r.frame_latency_ms.size(); ++i) {
       const Clock::time_point capture =
-          r.schedule_start + std::chrono::duration_cast<Clock::duration>(
-                                 std::chrono::duration<double>(i / kFps));
+          r.schedule_start +
+          std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(i / kFps));
       const double ms = r.frame_latency_ms[i];
       if (ms < 0) continue;  // counted as missing
       if (capture >= r.schedule_start + std::chrono::milliseconds(250) && capture < write_start) {
@@ -375,7 +378,8 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
     }
   }
   if (options.server_bin.empty()) {
-    options.server_bin = (fs::canonical("/proc/self/exe").parent_path() / "retarget-server").string();
+    options.server_bin =
+        (fs::canonical("/proc/self/exe").parent_path() / "retarget-server").string();
   }
   if (!(options.seconds >= 1.0)) return absl::InvalidArgumentError("--seconds must be >= 1");
   if (options.threads.torch_threads < 1) {
@@ -452,10 +456,9 @@ int Main(int argc, char** argv) {
                          options.hidden, threads);
   out += "| batch | step ms (median) | frames/s | x batch 1 |\n|---:|---:|---:|---:|\n";
   for (const StepRate& r : raw) {
-    out += absl::StrFormat("| %d | %.2f | %.0f | %.1f |\n", r.batch, r.median_ms, r.frames_per_s(),
-                           raw.front().frames_per_s() > 0
-                               ? r.frames_per_s() / raw.front().frames_per_s()
-                               : 0.0);
+    out += absl::StrFormat(
+        "| %d | %.2f | %.0f | %.1f |\n", r.batch, r.median_ms, r.frames_per_s(),
+        raw.front().frames_per_s() > 0 ? r.frames_per_s() / raw.front().frames_per_s() : 0.0);
   }
   out += absl::StrFormat(
       "\nOne stream stepped alone (RetargetStream::Push: features, step, pose; batch 1): "
@@ -487,7 +490,10 @@ int Main(int argc, char** argv) {
     std::fprintf(stderr, "stream_bench: %d streams for %.0f s\n", n, options.seconds);
     runs.push_back(RunStreams(bench, n, bench.stream));
     const ServedRun& run = runs.back();
-    if (run.failed > 0) error(absl::StrFormat("%d streams: %d failed RPCs, first: %s", n, run.failed, run.first_error));
+    if (run.failed > 0) {
+      error(
+          absl::StrFormat("%d streams: %d failed RPCs, first: %s", n, run.failed, run.first_error));
+    }
     if (run.answered == 0) error(absl::StrFormat("%d streams: no frame answered", n));
   }
   out += absl::StrFormat(
@@ -522,7 +528,9 @@ int Main(int argc, char** argv) {
     if (!reload.served) {
       error(absl::StrFormat("version 2 not served to a new stream within %.0f s", kReloadGiveUpS));
     }
-    if (failed > 0) error(absl::StrFormat("hot reload: %d failed RPCs (%s)", failed, reload.run.first_error));
+    if (failed > 0) {
+      error(absl::StrFormat("hot reload: %d failed RPCs (%s)", failed, reload.run.first_error));
+    }
     out += absl::StrFormat(
         "\n### Hot reload during %d streams\n\n"
         "| write version (s) | served to a new stream after (s) | probe streams | failed RPCs | "
@@ -549,7 +557,8 @@ int Main(int argc, char** argv) {
     sweep = absl::StrFormat(
         "\n### Thread settings (in-process step; %d served streams for %.0f s, a fresh server "
         "each)\n\n| torch threads | OpenBLAS threads | step ms batch 1 | step ms batch %d | "
-        "served frames/s | p50 ms | p99 ms | dropped |\n|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "served frames/s | p50 ms | p99 ms | dropped "
+        "|\n|---:|---:|---:|---:|---:|---:|---:|---:|\n",
         n, options.seconds, n);
     for (const CpuThreads& threads :
          {CpuThreads{1, 1}, CpuThreads{1, 2}, CpuThreads{2, 1}, CpuThreads{2, 2}}) {
@@ -595,9 +604,10 @@ int Main(int argc, char** argv) {
     if (r.served_per_s < 0.95 * r.offered_per_s()) saturated = &r;
   }
   out += "\n### Targets\n\n";
-  out += absl::StrFormat("- %d concurrent 120 fps streams with p99 <= %.1f ms and no drops: "
-                         "largest clean run %d streams: %s\n",
-                         kStreamsTarget, kP99TargetMs, clean, Verdict(clean >= kStreamsTarget));
+  out += absl::StrFormat(
+      "- %d concurrent 120 fps streams with p99 <= %.1f ms and no drops: "
+      "largest clean run %d streams: %s\n",
+      kStreamsTarget, kP99TargetMs, clean, Verdict(clean >= kStreamsTarget));
   if (saturated != nullptr) {
     const double raw_n = raw_rate(saturated->streams);
     out += absl::StrFormat(
@@ -626,8 +636,11 @@ int Main(int argc, char** argv) {
     if (!file) error("cannot write " + options.markdown);
   }
   std::error_code ignored;
-  if (errors == 0) fs::remove_all(work, ignored);
-  else std::fprintf(stderr, "stream_bench: %d errors; files kept in %s\n", errors, work.c_str());
+  if (errors == 0) {
+    fs::remove_all(work, ignored);
+  } else {
+    std::fprintf(stderr, "stream_bench: %d errors; files kept in %s\n", errors, work.c_str());
+  }
   return errors == 0 ? 0 : 1;
 }
 

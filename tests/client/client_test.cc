@@ -156,6 +156,7 @@ TEST(ClientEndToEnd, SlowAnswersCountAsLate) {
   options.source_motion = inputs.motion;
   options.fps = 100;
   options.late_periods = 3;
+  options.keep_latencies = true;
   auto report = MakeClient(server.address())->Stream(options);
   ASSERT_TRUE(report.ok()) << report.status();
   EXPECT_EQ(report->answered, 5);
@@ -163,6 +164,10 @@ TEST(ClientEndToEnd, SlowAnswersCountAsLate) {
   EXPECT_EQ(report->dropped(), 5);
   EXPECT_GE(report->latency_ms.Percentile(50), 40.0);
   EXPECT_GE(report->server_latency_ms.Percentile(50), 39.0);
+  // keep_latencies: one entry per frame index, the same samples as latency_ms.
+  ASSERT_EQ(report->frame_latency_ms.size(), 5u);
+  for (double ms : report->frame_latency_ms) EXPECT_GE(ms, 40.0);
+  EXPECT_LE(report->schedule_start, std::chrono::steady_clock::now());
 }
 
 TEST(ClientEndToEnd, ConcurrentStreams) {
