@@ -604,10 +604,14 @@ int Main(int argc, char** argv) {
     if (r.served_per_s < 0.95 * r.offered_per_s()) saturated = &r;
   }
   out += "\n### Targets\n\n";
+  const int largest = *std::max_element(options.streams.begin(), options.streams.end());
   out += absl::StrFormat(
       "- %d concurrent 120 fps streams with p99 <= %.1f ms and no drops: "
       "largest clean run %d streams: %s\n",
-      kStreamsTarget, kP99TargetMs, clean, Verdict(clean >= kStreamsTarget));
+      kStreamsTarget, kP99TargetMs, clean,
+      clean >= kStreamsTarget || largest >= kStreamsTarget
+          ? Verdict(clean >= kStreamsTarget)
+          : absl::StrFormat("not measured (largest run %d streams)", largest));
   if (saturated != nullptr) {
     const double raw_n = raw_rate(saturated->streams);
     out += absl::StrFormat(
@@ -624,8 +628,9 @@ int Main(int argc, char** argv) {
                      reload.run.failed + reload.failed_probes == 0 &&
                      reload.swap_p99_ms <= kSwapP99Factor * reload.steady_p99_ms;
     out += absl::StrFormat(
-        "- hot reload within %.0f s, 0 failed RPCs, p99 during the swap <= %.0f x steady: %s\n",
-        kReloadTargetS, kSwapP99Factor, Verdict(met));
+        "- hot reload (during %d streams; the target is at %d) within %.0f s, 0 failed RPCs, "
+        "p99 during the swap <= %.0f x steady: %s\n",
+        options.reload_streams, kStreamsTarget, kReloadTargetS, kSwapP99Factor, Verdict(met));
   }
 
   std::fputs(out.c_str(), stdout);
