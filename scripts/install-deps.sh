@@ -1,17 +1,46 @@
 #!/usr/bin/env bash
-# Installs every Debian 12 package the project builds, tests and runs with.
+# Installs the Debian 12 packages the project builds, tests and runs with.
+#   scripts/install-deps.sh [GROUP ...]    groups: build test fuzz runtime
+# No group: build test fuzz (a developer machine, CI). The container image's build
+# stage takes `build`, its runtime stage `runtime` (deploy/Dockerfile).
 # Idempotent: does nothing when all are present. Needs root (or sudo).
 set -euo pipefail
 
-packages=(
+# To build the binaries (retarget, retarget-server, retarget-client, retarget-train).
+build=(
   build-essential cmake ninja-build ccache pkg-config git python3
   libabsl-dev libglm-dev libtinygltf-dev nlohmann-json3-dev
-  libgtest-dev libgmock-dev libbenchmark-dev
-  clang-14 libclang-rt-14-dev
   libtorch-dev libopenblas0-pthread
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
-  python3-grpcio python3-protobuf libcpp-httplib-dev
+  libcpp-httplib-dev
 )
+# Tests, benchmarks, the Python client's tests, the manifest test (python3-yaml).
+test=(
+  libgtest-dev libgmock-dev libbenchmark-dev
+  python3-grpcio python3-protobuf python3-yaml
+)
+# The fuzz preset.
+fuzz=(clang-14 libclang-rt-14-dev)
+# What the built binaries load at run time (the image's runtime stage): the shared
+# libraries they link (objdump -p | NEEDED) and OpenBLAS, which LibTorch calls.
+runtime=(
+  libtorch1.13 libopenblas0-pthread
+  libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623
+  libcpp-httplib0.11 libtinygltf2d
+)
+
+groups=("$@")
+[ ${#groups[@]} -gt 0 ] || groups=(build test fuzz)
+packages=()
+for g in "${groups[@]}"; do
+  case "$g" in
+    build) packages+=("${build[@]}") ;;
+    test) packages+=("${test[@]}") ;;
+    fuzz) packages+=("${fuzz[@]}") ;;
+    runtime) packages+=("${runtime[@]}") ;;
+    *) echo "install-deps: unknown group '$g' (build test fuzz runtime)" >&2; exit 2 ;;
+  esac
+done
 
 missing=()
 for p in "${packages[@]}"; do
