@@ -17,6 +17,11 @@ if(CCACHE_PROGRAM)
   # clone (CI, a worktree) reuses the objects of any other checkout.
   set(CMAKE_CXX_COMPILER_LAUNCHER
       ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${CMAKE_SOURCE_DIR} ${CCACHE_PROGRAM})
+  # With -g ccache also hashes the build folder (hash_dir), so without this map no two
+  # checkouts ever shared an object; mapped, it hashes "./build" (and the container
+  # image's /src build hits a host build's objects). Debug info paths are then relative
+  # to the checkout: run gdb from its root or say `directory CHECKOUT`.
+  add_compile_options(-fdebug-prefix-map=${CMAKE_SOURCE_DIR}=.)
 endif()
 
 add_compile_options(-Wall -Wextra)
