@@ -92,3 +92,14 @@ if(TARGET retarget_server_lib)
     DEPENDS retarget retarget-server
     PROPERTIES TIMEOUT 300)
 endif()
+
+# deploy/ (Dockerfiles, compose, Kubernetes) agrees with the image and with the
+# binaries' --help: tests/deploy/manifests_test.py (Debian's python3-yaml).
+find_program(RETARGET_DEPLOY_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(RETARGET_DEPLOY_PYTHON AND TARGET retarget-server AND TARGET retarget-client
+   AND TARGET retarget-train)
+  add_test(NAME Deploy.Manifests
+    COMMAND ${RETARGET_DEPLOY_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/deploy/manifests_test.py
+            ${PROJECT_SOURCE_DIR} $<TARGET_FILE:retarget-server> $<TARGET_FILE:retarget-client>
+            $<TARGET_FILE:retarget-train>)
+endif()
