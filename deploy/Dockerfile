@@ -24,9 +24,10 @@ COPY server /src/server
 # the host's own cache.
 ARG CCACHE_MAXSIZE=5.0G
 ENV CCACHE_DIR=/ccache CCACHE_MAXSIZE=$CCACHE_MAXSIZE
-RUN cmake --preset default -DRETARGET_BUILD_TESTS=OFF > /dev/null \
+RUN export CCACHE_STATSLOG=/tmp/ccache-stats.log \
+ && cmake --preset default -DRETARGET_BUILD_TESTS=OFF > /dev/null \
  && nice cmake --build --preset default --target retarget-server retarget-client retarget-train \
- && (ccache --show-stats 2>/dev/null | grep -E "Hits|Misses" || true) \
+ && (ccache --show-log-stats 2>/dev/null | grep -E "Hits|Misses" || true) \
  && mkdir -p /out/bin \
  && cp build/bin/retarget-server build/bin/retarget-client build/bin/retarget-train /out/bin/ \
  && strip --strip-debug /out/bin/*
@@ -40,8 +41,11 @@ RUN rm -f /models/models-README.txt
 # ---- runtime stage: runtime libraries only ----------------------------------
 FROM debian:bookworm
 COPY scripts/install-deps.sh /tmp/install-deps.sh
-RUN /tmp/install-deps.sh runtime && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh \
- && useradd --system --uid 10001 --user-group --home-dir /nonexistent --no-create-home retarget \
+RUN /tmp/install-deps.sh runtime && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh
+# uid and gid 10001 (runAsUser/runAsGroup/fsGroup in deploy/k8s).
+RUN groupadd --system --gid 10001 retarget \
+ && useradd --system --uid 10001 --gid 10001 --home-dir /nonexistent --no-create-home \
+      --shell /usr/sbin/nologin retarget \
  && mkdir -p /models && chown retarget:retarget /models
 COPY --from=build /out/bin/ /usr/local/bin/
 COPY --from=models --chown=retarget:retarget /models/ /models/

@@ -55,7 +55,7 @@ def image_facts(path):
     stages = [i for i, (k, _) in enumerate(instructions) if k == "FROM"]
     final = instructions[stages[-1]:]  # the runtime stage
     facts = {"expose": set(), "volume": [], "env": {}, "user": None, "cmd": None,
-             "health": None, "uid": None, "from": final[0][1]}
+             "health": None, "uid": None, "gid": None, "from": final[0][1]}
     for keyword, rest in final:
         if keyword == "EXPOSE":
             facts["expose"] |= {int(p.split("/")[0]) for p in rest.split()}
@@ -75,6 +75,9 @@ def image_facts(path):
             m = re.search(r"useradd .*--uid (\d+)", rest)
             if m:
                 facts["uid"] = int(m.group(1))
+            m = re.search(r"groupadd .*--gid (\d+)", rest)
+            if m:
+                facts["gid"] = int(m.group(1))
         elif keyword == "ENTRYPOINT":
             failures.append(f"{path}: ENTRYPOINT would wrap the commands the manifests give")
     return facts
@@ -96,6 +99,13 @@ def flag_value(command, flag):
         if a.startswith(flag + "="):
             return a.split("=", 1)[1]
     return None
+
+
+def check_security(name, pod, image):
+    context = pod.get("securityContext", {})
+    check(context.get("runAsUser") == image["uid"], f"{name}: runAsUser is not the image's uid")
+    check(context.get("runAsGroup") == image["gid"], f"{name}: runAsGroup is not the image's gid")
+    check(context.get("fsGroup") == image["gid"], f"{name}: fsGroup is not the image's gid")
 
 
 def port_of(address):
@@ -147,9 +157,10 @@ def main():
           f"HEALTHCHECK {cpu['health']} does not check port {grpc_port}")
     check(cpu["user"] not in (None, "root", "0"), "the runtime stage runs as root")
     check(cpu["uid"] is not None, "no useradd --uid in the runtime stage")
+    check(cpu["gid"] is not None, "no groupadd --gid in the runtime stage")
     check(cuda["env"].items() >= cpu["env"].items(),
           f"Dockerfile.cuda ENV {cuda['env']} lacks Dockerfile's {cpu['env']}")
-    for key in ("expose", "volume", "user", "uid", "health"):
+    for key in ("expose", "volume", "user", "uid", "gid", "health"):
         check(cuda[key] == cpu[key],
               f"Dockerfile.cuda {key} {cuda[key]} differs from Dockerfile's {cpu[key]}")
     check(cuda["cmd"] == cmd, f"Dockerfile.cuda CMD {cuda['cmd']} differs from {cmd}")
@@ -183,8 +194,7 @@ def main():
         labels = d["spec"]["template"]["metadata"]["labels"]
         check(d["spec"]["selector"]["matchLabels"].items() <= labels.items(),
               f"{name}: selector does not match the pod labels")
-        check(pod.get("securityContext", {}).get("runAsUser") == cpu["uid"],
-              f"{name}: runAsUser is not the image's uid {cpu['uid']}")
+        check_security(name, pod, cpu)
         volumes = {v["name"]: v for v in pod["volumes"]}
         server_containers = [c for c in pod["containers"] if c["command"][0] == "retarget-server"]
         check(len(server_containers) == 1, f"{name}: no retarget-server container")
@@ -248,8 +258,7 @@ def main():
     for name, j in jobs:
         pod = j["spec"]["template"]["spec"]
         volumes = {v["name"]: v for v in pod["volumes"]}
-        check(pod.get("securityContext", {}).get("runAsUser") == cpu["uid"],
-              f"{name}: runAsUser is not the image's uid")
+        check_security(name, pod, cpu)
         for c in pod["containers"]:
             command = c["command"]
             check_command(f"{name} {c['name']}", command)
