@@ -24,7 +24,11 @@ volume=$name-models
 work=$(mktemp -d)
 chmod 777 "$work"   # the containers run as uid 10001
 cleanup() {
-  podman rm -f "$name" "$name-client" "$name-train" > /dev/null 2>&1 || true
+  # One at a time (podman rm stops at a missing name); -v: the anonymous /models
+  # volume of a container that mounted none.
+  for c in "$name-client" "$name-train" "$name"; do
+    podman rm -f -v --ignore "$c" > /dev/null 2>&1 || true
+  done
   podman volume rm -f "$volume" > /dev/null 2>&1 || true
   rm -rf "$work"
 }
