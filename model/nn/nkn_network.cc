@@ -15,6 +15,10 @@ namespace {
 constexpr int kJ = kCanonicalJointCount;
 constexpr int kRootOutputs = kVelocityFeatureSize + 1;  // v_t and the root height
 constexpr int kRootHeightIndex = 1;                     // y of the root's entry in p_t and s
+// Residual variant: tan(half angle) bound of the rotation correction (0.6: 62
+// degrees) and the bound of the relative root-velocity correction (+-50 %).
+constexpr double kMaxResidualHalfTangent = 0.6;
+constexpr double kMaxVelocityScale = 0.5;
 
 torch::Tensor ToTensor(const std::vector<double>& values) {
   return torch::tensor(values, torch::kFloat64).to(torch::kFloat32);
@@ -142,10 +146,17 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
   const torch::Tensor h = out.squeeze(1);  // (B, H)
   Frame f;
   const torch::Tensor raw_q = rotation_head_->forward(h).view({batch, kJ, 4});
-  torch::Tensor q = raw_q / raw_q.norm(2, -1, /*keepdim=*/true).clamp_min(1e-8);
+  torch::Tensor q;
   if (residual) {
-    q = QuaternionMultiply(in.copy_rotations, q);
+    // A bounded correction (at most ~62 degrees per joint): a pose far from the
+    // training data (lying down, an odd facing) cannot be turned into garbage.
+    const torch::Tensor axis = kMaxResidualHalfTangent * torch::tanh(raw_q.narrow(-1, 1, 3));
+    torch::Tensor correction = torch::cat({torch::ones_like(axis.narrow(-1, 0, 1)), axis}, -1);
+    correction = correction / correction.norm(2, -1, /*keepdim=*/true);
+    q = QuaternionMultiply(in.copy_rotations, correction);
     q = q / q.norm(2, -1, /*keepdim=*/true).clamp_min(1e-8);
+  } else {
+    q = raw_q / raw_q.norm(2, -1, /*keepdim=*/true).clamp_min(1e-8);
   }
   f.rotations = q;
   const torch::Tensor root = root_head_->forward(h);  // (B, 5)
@@ -156,7 +167,9 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
     const torch::Tensor v_source = in.x_raw.narrow(1, kPoseFeatureSize, kVelocityFeatureSize);
     const torch::Tensor v_copy = torch::cat(
         {v_source.narrow(1, 0, 3) * cond.ratio.unsqueeze(1), v_source.narrow(1, 3, 1)}, 1);
-    f.velocity = v_copy + velocity_std_ * head_velocity;
+    // A relative correction: a standing source stays put (an additive one
+    // integrates into drift over a long clip).
+    f.velocity = v_copy * (1.0 + kMaxVelocityScale * torch::tanh(head_velocity));
     v_norm = (f.velocity - velocity_mean_) / velocity_std_;
     f.height = cond.target_ground +
                cond.ratio * (in.x_raw.select(1, kRootHeightIndex) - cond.source_ground) + head_height;

@@ -28,8 +28,10 @@
 // q_copy (model/core/copy_prior.h) and the source skeleton:
 //   encoder input  [norm(x_t), q_copy_t (88)]
 //   decoder input  [x_hat_{t-1}, h_enc_t top, norm(s_target), norm(s_source)]
-//   q_hat_t  = normalise(q_copy_t * normalise_each_joint(W^p h_dec_t))
-//   v_hat_t  = [ratio v_t[0..2], v_t[3]] + velocity_std * r_t[0..3]
+//   q_hat_t  = normalise(q_copy_t * normalise(1, 0.6 tanh(W^p h_dec_t [x y z])))
+//              (a correction of at most 62 degrees per joint; the head's w unused)
+//   v_hat_t  = [ratio v_t[0..2], v_t[3]] * (1 + 0.5 tanh(r_t[0..3]))
+//              (relative, so a standing source does not drift)
 //   height_t = ground_tgt + ratio (x_t root height - ground_src) + pose_std[root y] * r_t[4]
 // with copy's ratio and grounds from the skeleton vectors (RestRootPlacement),
 // so zero head weights give copy's pose and root exactly.
