@@ -24,6 +24,10 @@ namespace {
 // accepted rotations are normalised.
 constexpr double kUnitQuaternionTolerance = 1e-3;
 
+// How long one slice of a RetargetClip may hold the inference thread before
+// the streams' waiting frames get their turn (at least one frame per slice).
+constexpr std::chrono::microseconds kClipSliceBudget{2000};
+
 grpc::Status ToGrpc(const absl::Status& status) {
   if (status.ok()) return grpc::Status::OK;
   return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
@@ -340,26 +344,38 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
     }
   }
   metrics_->frames_in.fetch_add(frames);
-  // The whole clip runs on the inference thread, through the stream path
-  // (Push = Prepare + a batch-of-one step), so it equals streaming the frames.
-  batcher_->Post([this, reactor, request, response, session, source, received] {
-    *response->mutable_session() = session->opened;
-    response->mutable_frames()->Reserve(source->frame_count());
-    for (int f = 0; f < source->frame_count(); ++f) {
+  // The clip runs on the inference thread through the stream path (Push =
+  // Prepare + a batch-of-one step), so it equals streaming the frames; in
+  // slices of about kClipSliceBudget, so open streams' batches run between.
+  auto next_frame = std::make_shared<int>(0);
+  *response->mutable_session() = session->opened;
+  response->mutable_frames()->Reserve(frames);
+  batcher_->PostSliced([this, context, reactor, request, response, session, source, received,
+                        next_frame] {
+    if (context->IsCancelled()) {
+      reactor->Finish(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
+      return true;
+    }
+    const Clock::time_point slice_end = Clock::now() + kClipSliceBudget;
+    int& f = *next_frame;
+    for (int stepped = 0; f < source->frame_count() && (stepped == 0 || Clock::now() < slice_end);
+         ++f, ++stepped) {
       absl::StatusOr<const Motion*> out = session->stream->Push(*source, f);
       if (!out.ok()) {
         reactor->Finish(ToGrpc(out.status()));
-        return;
+        return true;
       }
       *response->add_frames() = RetargetedFrameToProto(**out, 0, request->frames(f).index(),
                                                        request->frames(f).capture_time_us());
     }
+    if (f < source->frame_count()) return false;
     const int64_t latency = MicrosSince(received);
     for (v1::RetargetedFrame& frame : *response->mutable_frames()) {
       frame.set_server_latency_us(latency);
     }
     metrics_->frames_out.fetch_add(source->frame_count());
     reactor->Finish(grpc::Status::OK);
+    return true;
   });
   return reactor;
 }

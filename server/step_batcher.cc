@@ -52,11 +52,11 @@ void StepBatcher::Submit(RetargetStream* stream, Motion frame, Done done) {
   cv_.notify_all();
 }
 
-void StepBatcher::Post(std::function<void()> work) {
+void StepBatcher::PostSliced(Slice slice) {
   {
     std::lock_guard<std::mutex> lock(mu_);
     Job job;
-    job.work = std::move(work);
+    job.slice = std::move(slice);
     job.enqueued = Clock::now();
     queue_.push_back(std::move(job));
   }
@@ -80,12 +80,14 @@ void StepBatcher::Run() {
   while (true) {
     cv_.wait(lock, [this] { return stop_ || !queue_.empty(); });
     if (queue_.empty()) break;  // stopped and drained
-    if (queue_.front().work) {
-      std::function<void()> work = std::move(queue_.front().work);
+    if (queue_.front().slice) {
+      Job job = std::move(queue_.front());
       queue_.pop_front();
       lock.unlock();
-      work();
+      const bool finished = job.slice();
       lock.lock();
+      // Behind the frames that came in during the slice: they go first.
+      if (!finished) queue_.push_back(std::move(job));
       continue;
     }
     // Batch the oldest frame's model: wait until full, all its streams have a
@@ -95,7 +97,7 @@ void StepBatcher::Run() {
     auto ready = [&] {
       if (stop_) return true;
       int waiting = 0;
-      for (const Job& job : queue_) waiting += job.model == model && !job.work;
+      for (const Job& job : queue_) waiting += job.model == model && !job.slice;
       auto open = streams_.find(model);
       const int open_streams = open == streams_.end() ? 0 : open->second;
       return waiting >= options_.max_batch || waiting >= open_streams;
@@ -104,7 +106,7 @@ void StepBatcher::Run() {
     std::vector<Job> batch;
     for (auto it = queue_.begin();
          it != queue_.end() && static_cast<int>(batch.size()) < options_.max_batch;) {
-      if (!it->work && it->model == model) {
+      if (!it->slice && it->model == model) {
         batch.push_back(std::move(*it));
         it = queue_.erase(it);
       } else {

@@ -3,8 +3,11 @@
 // max_batch, each stream keeping its own recurrent state. A batch is stepped
 // when it is full, when every open stream of the version has a frame waiting,
 // or when its oldest frame has waited max_wait_us, so a stream alone never
-// waits for company longer than the bound. Completions run on this thread;
-// they must not block (the reactors just StartWrite).
+// waits for company longer than the bound. Long work (a whole clip) runs here
+// too, but one short slice at a time, each slice queued behind the frames that
+// arrived meanwhile, so open streams keep flowing while a clip is stepped.
+// Completions run on this thread; they must not block (the reactors just
+// StartWrite).
 #pragma once
 
 #include <chrono>
@@ -34,6 +37,8 @@ class StepBatcher {
  public:
   using Clock = std::chrono::steady_clock;
   using Done = std::function<void(absl::Status)>;
+  // Does one bounded piece of long work; true when the work is finished.
+  using Slice = std::function<bool()>;
 
   StepBatcher(StepBatcherOptions options, Metrics* metrics);
   ~StepBatcher();  // Stop()
@@ -47,8 +52,10 @@ class StepBatcher {
   // done(status); stream->output() holds the result when ok. The stream must
   // stay alive and untouched until done runs. After Stop: done(Cancelled).
   void Submit(RetargetStream* stream, Motion frame, Done done);
-  // Runs `work` on the inference thread between batches (whole clips).
-  void Post(std::function<void()> work);
+  // Runs `slice` on the inference thread between batches, again (at the back
+  // of the queue) until it returns true. Slices posted before Stop still run
+  // to the end.
+  void PostSliced(Slice slice);
 
   // Finishes the work queued so far, then joins the thread.
   void Stop();
@@ -59,7 +66,7 @@ class StepBatcher {
     const RetargetModel* model = nullptr;
     Motion frame;
     Done done;
-    std::function<void()> work;  // a Post()ed job when set
+    Slice slice;  // a PostSliced() job when set
     Clock::time_point enqueued;
   };
 
