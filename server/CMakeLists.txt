@@ -13,5 +13,9 @@ target_link_libraries(retarget_server_lib PUBLIC retarget_nn retarget_proto reta
 # Debian's cpp-httplib is a compiled library; the tests use its client too.
 target_link_libraries(retarget_server_lib PUBLIC PkgConfig::CPP_HTTPLIB)
 
-add_executable(retarget-server server_main.cc)
-target_link_libraries(retarget-server PRIVATE retarget_server_lib)
+# retarget-server is a libc-only launcher that execs retarget-server-main with
+# SIGTERM/SIGINT blocked (see server_launcher.cc: an early SIGTERM must drain).
+add_executable(retarget-server-main server_main.cc)
+target_link_libraries(retarget-server-main PRIVATE retarget_server_lib)
+add_executable(retarget-server server_launcher.cc)
+add_dependencies(retarget-server retarget-server-main)

@@ -1,11 +1,18 @@
-// retarget-server: the retargeting gRPC service.
+// retarget-server-main: the retargeting gRPC service, started through the
+// retarget-server launcher (server_launcher.cc), which execs it with SIGTERM
+// and SIGINT blocked.
 //   retarget-server --models DIR [--listen 127.0.0.1:50051] [--device auto|cpu|cuda[:N]]
 //     [--metrics-listen 127.0.0.1:9464 | ""] [--max-batch 64] [--max-wait-us 2000]
 //     [--max-streams 256] [--max-message-bytes 16777216] [--max-clip-frames 100000]
 //     [--idle-timeout-s 60] [--grace-s 10] [--poll-ms 250]
 //     [--tls-cert FILE --tls-key FILE] [--token-file FILE]
 // SIGTERM/SIGINT (through a self-pipe): stop taking new calls, let open streams finish for
-// --grace-s, then exit 0.
+// --grace-s, then exit 0 -- from the very start of the process: a signal that
+// came while this binary was being loaded is still blocked (the launcher's
+// mask) and is delivered once the handler is in place, which is the first
+// code of the process to run (.preinit_array, before the libraries' static
+// initialisers).
+#include <fcntl.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -33,6 +40,36 @@ void OnSignal(int signal_number) {
   [[maybe_unused]] const ssize_t written = write(g_signal_pipe[1], &byte, 1);
   errno = saved;
 }
+
+// A self-pipe: the handler (whichever thread runs it) only writes the signal
+// number, and main reads it once the server is up. A failure here is
+// reported by main (g_signal_pipe stays -1).
+void InstallSignalHandlers() {
+  if (g_signal_pipe[0] < 0 && pipe2(g_signal_pipe, O_CLOEXEC) != 0) {
+    g_signal_pipe[0] = g_signal_pipe[1] = -1;
+    return;
+  }
+  struct sigaction action {};
+  action.sa_handler = OnSignal;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGTERM, &action, nullptr);
+  sigaction(SIGINT, &action, nullptr);
+}
+
+// The earliest code of the process that can run: the dynamic loader calls the
+// executable's .preinit_array before any shared library's initialisers. Once
+// the handler is in place, the signals the launcher blocked are unblocked: one
+// that arrived during loading is delivered now and kept for main.
+void PreinitInstallSignalHandlers(int, char**, char**) {
+  InstallSignalHandlers();
+  sigset_t stop_signals;
+  sigemptyset(&stop_signals);
+  sigaddset(&stop_signals, SIGTERM);
+  sigaddset(&stop_signals, SIGINT);
+  sigprocmask(SIG_UNBLOCK, &stop_signals, nullptr);
+}
+__attribute__((section(".preinit_array"), used)) void (*g_preinit_signal_handlers)(
+    int, char**, char**) = PreinitInstallSignalHandlers;
 
 int Usage(const std::string& error) {
   std::cerr << "retarget-server: " << error
@@ -116,18 +153,12 @@ int main(int argc, char** argv) {
     if (!ok) return Usage("--" + name + ": bad value '" + value + "'");
   }
 
-  // A self-pipe: the handler (whichever thread runs it; libraries start
-  // threads before main, so blocking the signals here would not cover them)
-  // only writes the signal number, and main reads it.
-  if (pipe(g_signal_pipe) != 0) {
+  // Again, in case a library's initialiser replaced the handlers.
+  InstallSignalHandlers();
+  if (g_signal_pipe[0] < 0) {
     std::cerr << "retarget-server: pipe: " << std::strerror(errno) << "\n";
     return 1;
   }
-  struct sigaction action {};
-  action.sa_handler = OnSignal;
-  sigemptyset(&action.sa_mask);
-  sigaction(SIGTERM, &action, nullptr);
-  sigaction(SIGINT, &action, nullptr);
 
   absl::StatusOr<std::unique_ptr<retarget::RetargetServer>> server =
       retarget::RetargetServer::Start(options);
