@@ -71,24 +71,38 @@ endif()
 if(TARGET retarget_server_lib)
   find_package(Protobuf REQUIRED)
   find_package(gRPC CONFIG REQUIRED)
-  # Client stubs of grpc.health.v1 for the tests.
-  set(health_dir "${CMAKE_CURRENT_BINARY_DIR}/generated")
-  set(health_generated "${health_dir}/health.pb.cc" "${health_dir}/health.grpc.pb.cc")
-  add_custom_command(
-    OUTPUT ${health_generated} "${health_dir}/health.pb.h" "${health_dir}/health.grpc.pb.h"
-    COMMAND ${CMAKE_COMMAND} -E make_directory "${health_dir}"
-    COMMAND protobuf::protoc --proto_path=${CMAKE_CURRENT_SOURCE_DIR}/server
-            --cpp_out=${health_dir} --grpc_out=${health_dir}
-            --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN} ${CMAKE_CURRENT_SOURCE_DIR}/server/health.proto
-    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/health.proto)
-  add_library(retarget_test_health STATIC ${health_generated})
-  target_include_directories(retarget_test_health SYSTEM PUBLIC "${health_dir}")
-  target_link_libraries(retarget_test_health PUBLIC protobuf::libprotobuf gRPC::grpc++)
-  target_compile_options(retarget_test_health PRIVATE -w)
+  # Client stubs of grpc.health.v1 and grpc.reflection.v1alpha for the tests.
+  set(stubs_dir "${CMAKE_CURRENT_BINARY_DIR}/generated")
+  set(stubs_generated)
+  foreach(service health reflection)
+    set(proto "${CMAKE_CURRENT_SOURCE_DIR}/server/${service}.proto")
+    set(outputs "${stubs_dir}/${service}.pb.cc" "${stubs_dir}/${service}.grpc.pb.cc"
+                "${stubs_dir}/${service}.pb.h" "${stubs_dir}/${service}.grpc.pb.h")
+    add_custom_command(
+      OUTPUT ${outputs}
+      COMMAND ${CMAKE_COMMAND} -E make_directory "${stubs_dir}"
+      COMMAND protobuf::protoc --proto_path=${CMAKE_CURRENT_SOURCE_DIR}/server
+              --cpp_out=${stubs_dir} --grpc_out=${stubs_dir}
+              --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN} ${proto}
+      DEPENDS ${proto})
+    list(APPEND stubs_generated "${stubs_dir}/${service}.pb.cc" "${stubs_dir}/${service}.grpc.pb.cc")
+  endforeach()
+  add_library(retarget_test_grpc_stubs STATIC ${stubs_generated})
+  target_include_directories(retarget_test_grpc_stubs SYSTEM PUBLIC "${stubs_dir}")
+  target_link_libraries(retarget_test_grpc_stubs PUBLIC protobuf::libprotobuf gRPC::grpc++)
+  target_compile_options(retarget_test_grpc_stubs PRIVATE -w)
+  # ServerPythonClientTest runs the generated Python module against the server.
+  set(python_client_target "")
+  if(TARGET retarget_python_client AND RETARGET_PYTHON)
+    set(python_client_target retarget_python_client)
+  endif()
   retarget_test_suite(retarget_server_tests server
-    LIBS retarget_server_lib retarget_test_health
+    LIBS retarget_server_lib retarget_test_grpc_stubs nlohmann_json::nlohmann_json
     SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/server/server_test_util.cc
             ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/stream_test_util.cc
-    DEPENDS retarget retarget-server
+    DEPENDS retarget retarget-server ${python_client_target}
+    DEFINITIONS RETARGET_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                RETARGET_PYTHON="${RETARGET_PYTHON}"
+                RETARGET_PYTHON_MODULE_DIR="${CMAKE_BINARY_DIR}/python"
     PROPERTIES TIMEOUT 300)
 endif()

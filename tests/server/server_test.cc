@@ -1,10 +1,3 @@
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <signal.h>
-#include <sys/socket.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -16,13 +9,14 @@
 #include <thread>
 #include <vector>
 
+#include <google/protobuf/descriptor.pb.h>
 #include <gmock/gmock.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <httplib.h>
 
-#include "health.grpc.pb.h"
 #include "model/core/motion_io.h"
+#include "reflection.pb.h"
 #include "tests/model/nn/stream_test_util.h"
 #include "tests/server/server_test_util.h"
 #include "tests/test_data.h"
@@ -35,62 +29,7 @@ using ::testing::AllOf;
 using ::testing::HasSubstr;
 using Clock = std::chrono::steady_clock;
 
-class ServerTest : public ::testing::Test {
- protected:
-  void SetUp() override {
-    models_dir_ = testing::MakeTempDir();
-    absl::StatusOr<std::string> v1 = testing::SaveTinyModel(models_dir_, "tiny", 7, 1);
-    ASSERT_TRUE(v1.ok()) << v1.status();
-  }
-  void TearDown() override {
-    server_.reset();
-    fs::remove_all(models_dir_);
-  }
-
-  void StartServer(ServerOptions options = ServerOptions()) {
-    options.models_dir = models_dir_;
-    options.listen = "127.0.0.1:0";
-    options.device = "cpu";
-    options.metrics_listen = "127.0.0.1:0";
-    options.poll_interval = std::chrono::milliseconds(100);
-    absl::StatusOr<std::unique_ptr<RetargetServer>> server = RetargetServer::Start(options);
-    ASSERT_TRUE(server.ok()) << server.status();
-    server_ = *std::move(server);
-    channel_ = grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()),
-                                   grpc::InsecureChannelCredentials());
-    stub_ = v1::Retargeter::NewStub(channel_);
-    ASSERT_TRUE(WaitServing(std::chrono::seconds(10)));
-  }
-
-  bool WaitServing(std::chrono::milliseconds timeout) {
-    auto health = grpc::health::v1::Health::NewStub(channel_);
-    const auto deadline = Clock::now() + timeout;
-    while (Clock::now() < deadline) {
-      grpc::ClientContext context;
-      grpc::health::v1::HealthCheckRequest request;
-      grpc::health::v1::HealthCheckResponse response;
-      if (health->Check(&context, request, &response).ok() &&
-          response.status() == grpc::health::v1::HealthCheckResponse::SERVING) {
-        return true;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return false;
-  }
-
-  // The client sees a call end before the server's reactor is done.
-  bool WaitNoOpenStreams() {
-    for (int i = 0; i < 200 && server_->open_streams() != 0; ++i) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    return server_->open_streams() == 0;
-  }
-
-  std::string models_dir_;
-  std::unique_ptr<RetargetServer> server_;
-  std::shared_ptr<grpc::Channel> channel_;
-  std::unique_ptr<v1::Retargeter::Stub> stub_;
-};
+using testing::ServerTest;
 
 double QuatDistance(const v1::Quat& a, const glm::dquat& b) {
   const double s = a.w() * b.w + a.x() * b.x + a.y() * b.y + a.z() * b.z < 0 ? -1.0 : 1.0;
@@ -98,26 +37,16 @@ double QuatDistance(const v1::Quat& a, const glm::dquat& b) {
                    std::abs(a.z() - s * b.z)});
 }
 
-int RunCommand(const std::string& command, std::string* output) {
-  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
-  if (pipe == nullptr) return -1;
-  char buffer[4096];
-  size_t n;
-  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) output->append(buffer, n);
-  const int status = pclose(pipe);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
-
 TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
   StartServer();
   const std::string data = testing::MakeTempDir();
   std::string log;
   const std::string bin = testing::BinDir() + "/retarget";
-  ASSERT_EQ(RunCommand(bin + " generate --out " + data + " --frames 20", &log), 0) << log;
+  ASSERT_EQ(testing::RunShell(bin + " generate --out " + data + " --frames 20", &log), 0) << log;
   const std::string source_path = data + "/average/walk.bvh";
   const std::string target_path = data + "/tall/squat.bvh";
   const std::string out_path = data + "/out.bvh";
-  ASSERT_EQ(RunCommand(bin + " apply --model " + models_dir_ + "/tiny --source " + source_path +
+  ASSERT_EQ(testing::RunShell(bin + " apply --model " + models_dir_ + "/tiny --source " + source_path +
                            " --target " + target_path + " --out " + out_path + " --device cpu",
                        &log),
             0)
@@ -201,17 +130,7 @@ TEST_F(ServerTest, ServerListModelsHealthAndMetrics) {
 
 TEST_F(ServerTest, ServerHealthNotServingWithoutAModel) {
   fs::remove_all(models_dir_ + "/tiny");
-  ServerOptions options;
-  options.models_dir = models_dir_;
-  options.listen = "127.0.0.1:0";
-  options.device = "cpu";
-  options.metrics_listen = "";
-  options.poll_interval = std::chrono::milliseconds(100);
-  absl::StatusOr<std::unique_ptr<RetargetServer>> server = RetargetServer::Start(options);
-  ASSERT_TRUE(server.ok()) << server.status();
-  server_ = *std::move(server);
-  channel_ = grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()),
-                                 grpc::InsecureChannelCredentials());
+  StartServer(ServerOptions(), /*wait_until_serving=*/false);
   EXPECT_FALSE(WaitServing(std::chrono::milliseconds(500)));
   const std::string staging = testing::MakeTempDir();
   ASSERT_TRUE(testing::SaveTinyModel(staging, "tiny", 7, 1).ok());
@@ -230,23 +149,12 @@ TEST_F(ServerTest, ServerHotSwapsANewVersionWhileEightStreamsFinishOnTheOld) {
   std::atomic<int> opened{0};
   for (int i = 0; i < 8; ++i) {
     threads.emplace_back([&, i] {
-      grpc::ClientContext context;
-      auto stream = stub_->Stream(&context);
-      v1::StreamRequest request;
-      *request.mutable_open() = open;
-      v1::StreamResponse response;
-      if (!stream->Write(request) || !stream->Read(&response)) return;
-      results[i].opened = response.opened();
+      testing::ClientStream stream(stub_.get(), open);
+      if (!stream.is_open()) return;
+      results[i].opened = stream.opened();
       ++opened;
-      for (int f = 0; f < 40; ++f) {
-        request.Clear();
-        *request.mutable_frame() = testing::MakeFrame(source.motion, f);
-        if (!stream->Write(request) || !stream->Read(&response)) break;
-        results[i].frames.push_back(response.frame());
-        std::this_thread::sleep_for(std::chrono::milliseconds(50));
-      }
-      stream->WritesDone();
-      results[i].status = stream->Finish();
+      stream.SendAndReceive(source.motion, 0, 40, &results[i].frames, 50);
+      results[i].status = stream.Finish();
     });
   }
   while (opened < 8) std::this_thread::sleep_for(std::chrono::milliseconds(5));
@@ -339,16 +247,8 @@ TEST_F(ServerTest, ServerBadInputsGetTheirCodesAndTheServerKeepsServing) {
     }
     return stream->Finish();
   };
-  auto open_request = [](const v1::OpenSession& open) {
-    v1::StreamRequest request;
-    *request.mutable_open() = open;
-    return request;
-  };
-  auto frame_request = [](const v1::Frame& frame) {
-    v1::StreamRequest request;
-    *request.mutable_frame() = frame;
-    return request;
-  };
+  using testing::FrameRequest;
+  using testing::OpenRequest;
   auto expect_good_stream_works = [&] {
     testing::StreamResult ok = testing::RunStream(stub_.get(), good, source.motion, 3);
     EXPECT_TRUE(ok.status.ok()) << ok.status.error_message();
@@ -357,12 +257,12 @@ TEST_F(ServerTest, ServerBadInputsGetTheirCodesAndTheServerKeepsServing) {
 
   v1::OpenSession unknown = good;
   unknown.set_model("nope");
-  grpc::Status status = stream_with({open_request(unknown)});
+  grpc::Status status = stream_with({OpenRequest(unknown)});
   EXPECT_EQ(status.error_code(), grpc::StatusCode::NOT_FOUND);
   EXPECT_THAT(status.error_message(), HasSubstr("nope"));
   expect_good_stream_works();
 
-  status = stream_with({frame_request(testing::MakeFrame(source.motion, 0))});
+  status = stream_with({FrameRequest(testing::MakeFrame(source.motion, 0))});
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(status.error_message(), HasSubstr("before the open message"));
 
@@ -374,31 +274,31 @@ TEST_F(ServerTest, ServerBadInputsGetTheirCodesAndTheServerKeepsServing) {
     joint->set_parent(unmappable.source().joints_size() - 2);
     joint->mutable_rest_rotation()->set_w(1.0f);
   }
-  status = stream_with({open_request(unmappable)});
+  status = stream_with({OpenRequest(unmappable)});
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(status.error_message(), HasSubstr("open.source"));
 
   v1::OpenSession no_target = good;
   no_target.clear_target();
-  status = stream_with({open_request(no_target)});
+  status = stream_with({OpenRequest(no_target)});
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(status.error_message(), HasSubstr("open.target"));
 
   v1::Frame short_frame = testing::MakeFrame(source.motion, 0);
   short_frame.mutable_rotations()->RemoveLast();
-  status = stream_with({open_request(good), frame_request(short_frame)});
+  status = stream_with({OpenRequest(good), FrameRequest(short_frame)});
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(status.error_message(), HasSubstr("rotations: 21 rotations"));
 
   v1::Frame nan_frame = testing::MakeFrame(source.motion, 0);
   nan_frame.mutable_root_translation()->set_y(std::nanf(""));
-  status = stream_with({open_request(good), frame_request(nan_frame)});
+  status = stream_with({OpenRequest(good), FrameRequest(nan_frame)});
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(status.error_message(), HasSubstr("root_translation: has a non-finite component"));
 
   v1::Frame inf_frame = testing::MakeFrame(source.motion, 0);
   inf_frame.mutable_rotations(2)->set_x(INFINITY);
-  status = stream_with({open_request(good), frame_request(inf_frame)});
+  status = stream_with({OpenRequest(good), FrameRequest(inf_frame)});
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(status.error_message(),
               AllOf(HasSubstr("rotations[2] (joint '"), HasSubstr("has a non-finite component")));
@@ -408,7 +308,7 @@ TEST_F(ServerTest, ServerBadInputsGetTheirCodesAndTheServerKeepsServing) {
   long_quat.mutable_rotations(5)->set_x(0.0f);
   long_quat.mutable_rotations(5)->set_y(0.0f);
   long_quat.mutable_rotations(5)->set_z(0.0f);
-  status = stream_with({open_request(good), frame_request(long_quat)});
+  status = stream_with({OpenRequest(good), FrameRequest(long_quat)});
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(status.error_message(), AllOf(HasSubstr("frame[index 3].rotations[5] (joint '"),
                                             HasSubstr("is not a unit quaternion (|q| = 1.7)")));
@@ -440,27 +340,21 @@ TEST_F(ServerTest, ServerResetStartsTheMotionAfresh) {
   StartServer();
   const Animation source = testing::ProceduralClip("child", "turn", 6);
   const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
-  grpc::ClientContext context;
-  auto stream = stub_->Stream(&context);
-  v1::StreamRequest request;
-  *request.mutable_open() = testing::MakeOpen("tiny", source, target);
-  v1::StreamResponse response;
-  ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+  testing::ClientStream stream(stub_.get(), testing::MakeOpen("tiny", source, target));
+  ASSERT_TRUE(stream.is_open());
   std::vector<std::string> runs[2];
   for (int run = 0; run < 2; ++run) {
-    for (int f = 0; f < 6; ++f) {
-      request.Clear();
-      *request.mutable_frame() = testing::MakeFrame(source.motion, f);
-      ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
-      response.mutable_frame()->clear_server_latency_us();
-      runs[run].push_back(response.frame().SerializeAsString());
+    std::vector<v1::RetargetedFrame> answers;
+    ASSERT_TRUE(stream.SendAndReceive(source.motion, 0, 6, &answers));
+    for (v1::RetargetedFrame& answer : answers) {
+      answer.clear_server_latency_us();
+      runs[run].push_back(answer.SerializeAsString());
     }
-    request.Clear();
-    request.mutable_reset();
-    ASSERT_TRUE(stream->Write(request));
+    v1::StreamRequest reset;
+    reset.mutable_reset();
+    ASSERT_TRUE(stream.Send(reset));
   }
-  stream->WritesDone();
-  EXPECT_TRUE(stream->Finish().ok());
+  EXPECT_TRUE(stream.Finish().ok());
   EXPECT_EQ(runs[0], runs[1]);
 }
 
@@ -471,34 +365,21 @@ TEST_F(ServerTest, ServerClientCancelMidStreamAndIdleTimeout) {
   const Animation source = testing::ProceduralClip("average", "walk", 10);
   const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
   {
-    grpc::ClientContext context;
-    auto stream = stub_->Stream(&context);
-    v1::StreamRequest request;
-    *request.mutable_open() = testing::MakeOpen("tiny", source, target);
-    v1::StreamResponse response;
-    ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
-    for (int f = 0; f < 5; ++f) {
-      request.Clear();
-      *request.mutable_frame() = testing::MakeFrame(source.motion, f);
-      ASSERT_TRUE(stream->Write(request));
-      if (f < 4) {
-        ASSERT_TRUE(stream->Read(&response));  // the last one stays in flight
-      }
-    }
-    context.TryCancel();
-    EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::CANCELLED);
+    testing::ClientStream stream(stub_.get(), testing::MakeOpen("tiny", source, target));
+    ASSERT_TRUE(stream.is_open());
+    ASSERT_TRUE(stream.SendAndReceive(source.motion, 0, 4));
+    ASSERT_TRUE(stream.Send(source.motion, 4));  // stays in flight
+    stream.context()->TryCancel();
+    EXPECT_EQ(stream.Finish().error_code(), grpc::StatusCode::CANCELLED);
   }
   {
-    grpc::ClientContext context;
-    auto stream = stub_->Stream(&context);
-    v1::StreamRequest request;
-    *request.mutable_open() = testing::MakeOpen("tiny", source, target);
-    v1::StreamResponse response;
-    ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+    testing::ClientStream stream(stub_.get(), testing::MakeOpen("tiny", source, target));
+    ASSERT_TRUE(stream.is_open());
     const Clock::time_point start = Clock::now();
-    EXPECT_FALSE(stream->Read(&response));  // the server ends the idle stream
+    v1::RetargetedFrame answer;
+    EXPECT_FALSE(stream.Receive(&answer));  // the server ends the idle stream
     EXPECT_LT(Clock::now() - start, std::chrono::seconds(2));
-    const grpc::Status status = stream->Finish();
+    const grpc::Status status = stream.Finish();
     EXPECT_EQ(status.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
     EXPECT_THAT(status.error_message(), HasSubstr("idle"));
   }
@@ -532,12 +413,8 @@ TEST_F(ServerTest, ServerBatchesConcurrentStreamsAndBoundsTheWait) {
   EXPECT_LT(alone_max, 20000);
 
   // Beside an open but silent stream, a frame waits for the bound, not longer.
-  grpc::ClientContext idle_context;
-  auto idle = stub_->Stream(&idle_context);
-  v1::StreamRequest request;
-  *request.mutable_open() = open;
-  v1::StreamResponse response;
-  ASSERT_TRUE(idle->Write(request) && idle->Read(&response));
+  testing::ClientStream idle(stub_.get(), open);
+  ASSERT_TRUE(idle.is_open());
   testing::StreamResult waited = testing::RunStream(stub_.get(), open, source.motion, 5);
   ASSERT_TRUE(waited.status.ok());
   int64_t waited_min = INT64_MAX, waited_max = 0;
@@ -547,8 +424,7 @@ TEST_F(ServerTest, ServerBatchesConcurrentStreamsAndBoundsTheWait) {
   }
   EXPECT_GE(waited_min, 19000);
   EXPECT_LT(waited_max, 20000 + 50000);
-  idle->WritesDone();
-  EXPECT_TRUE(idle->Finish().ok());
+  EXPECT_TRUE(idle.Finish().ok());
 
   // Eight streams at once are stepped together.
   httplib::Client http("127.0.0.1", server_->metrics_port());
@@ -589,13 +465,9 @@ TEST_F(ServerTest, ServerRemovedVersionStaysWithItsOpenStream) {
   }
   ASSERT_TRUE(have_two);
   open.set_version(1);
-  grpc::ClientContext context;
-  auto stream = stub_->Stream(&context);
-  v1::StreamRequest request;
-  *request.mutable_open() = open;
-  v1::StreamResponse response;
-  ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
-  EXPECT_EQ(response.opened().version(), 1);
+  testing::ClientStream stream(stub_.get(), open);
+  ASSERT_TRUE(stream.is_open());
+  EXPECT_EQ(stream.opened().version(), 1);
   fs::remove_all(models_dir_ + "/tiny/1");
   bool gone = false;
   for (int i = 0; i < 100 && !gone; ++i) {
@@ -606,13 +478,8 @@ TEST_F(ServerTest, ServerRemovedVersionStaysWithItsOpenStream) {
     gone = list.models(0).versions_size() == 1 && list.models(0).versions(0).version() == 2;
   }
   EXPECT_TRUE(gone);
-  for (int f = 0; f < 10; ++f) {
-    request.Clear();
-    *request.mutable_frame() = testing::MakeFrame(source.motion, f);
-    ASSERT_TRUE(stream->Write(request) && stream->Read(&response)) << f;
-  }
-  stream->WritesDone();
-  EXPECT_TRUE(stream->Finish().ok());
+  EXPECT_TRUE(stream.SendAndReceive(source.motion, 0, 10));
+  EXPECT_TRUE(stream.Finish().ok());
   EXPECT_EQ(testing::RunStream(stub_.get(), open, source.motion, 1).status.error_code(),
             grpc::StatusCode::NOT_FOUND);
 }
@@ -620,22 +487,16 @@ TEST_F(ServerTest, ServerRemovedVersionStaysWithItsOpenStream) {
 TEST_F(ServerTest, ServerServesOverTls) {
   const std::string dir = testing::MakeTempDir();
   std::string log;
-  ASSERT_EQ(RunCommand("openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost "
+  ASSERT_EQ(testing::RunShell("openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost "
                        "-addext subjectAltName=DNS:localhost -keyout " +
                            dir + "/key.pem -out " + dir + "/cert.pem",
                        &log),
             0)
       << log;
   ServerOptions options;
-  options.models_dir = models_dir_;
-  options.listen = "127.0.0.1:0";
-  options.device = "cpu";
-  options.metrics_listen = "";
   options.tls_cert_file = dir + "/cert.pem";
   options.tls_key_file = dir + "/key.pem";
-  absl::StatusOr<std::unique_ptr<RetargetServer>> server = RetargetServer::Start(options);
-  ASSERT_TRUE(server.ok()) << server.status();
-  server_ = *std::move(server);
+  StartServer(options, /*wait_until_serving=*/false);
   std::ifstream cert_file(dir + "/cert.pem");
   grpc::SslCredentialsOptions ssl;
   ssl.pem_root_certs.assign(std::istreambuf_iterator<char>(cert_file),
@@ -697,7 +558,10 @@ TEST_F(ServerTest, ServerOpensAndCloses200StreamsWithoutLeaking) {
   const long after = ResidentKb();
   EXPECT_TRUE(WaitNoOpenStreams());
   std::cout << "[ 200 streams: RSS " << before << " kB -> " << after << " kB ]\n";
+#ifndef __SANITIZE_ADDRESS__
+  // Under ASan freed memory sits in its quarantine; LeakSanitizer checks at exit.
   EXPECT_LT(after - before, 20 * 1024);
+#endif
   httplib::Client http("127.0.0.1", server_->metrics_port());
   auto metrics = http.Get("/metrics");
   ASSERT_TRUE(metrics);
@@ -727,95 +591,64 @@ TEST_F(ServerTest, ServerTokenRequired) {
   EXPECT_TRUE(stub_->ListModels(&context, v1::ListModelsRequest(), &list).ok());
 }
 
-int FreePort() {
-  // Bind port 0 to learn a free port, then close the socket again.
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in address{};
-  address.sin_family = AF_INET;
-  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t length = sizeof(address);
-  int port = 0;
-  if (bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0 &&
-      getsockname(fd, reinterpret_cast<sockaddr*>(&address), &length) == 0) {
-    port = ntohs(address.sin_port);
-  }
-  close(fd);
-  return port;
-}
+// Server reflection as grpcurl uses it, against the real process (so the
+// descriptors are the server's, not this test binary's): list the services,
+// then fetch the file that defines retarget.v1.Retargeter.
+TEST_F(ServerTest, ServerReflectionListsServicesAndDescribesRetargeter) {
+  namespace reflection = retarget::testing::reflection;
+  testing::ServerProcess process(models_dir_, {});
+  channel_ = grpc::CreateChannel(process.address(), grpc::InsecureChannelCredentials());
+  ASSERT_TRUE(WaitServing(std::chrono::seconds(20))) << process.Log();
+  // What a generated stub's ServerReflectionInfo() does.
+  const grpc::internal::RpcMethod method(
+      "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo",
+      grpc::internal::RpcMethod::BIDI_STREAMING);
+  grpc::ClientContext context;
+  std::unique_ptr<grpc::ClientReaderWriter<reflection::ServerReflectionRequest,
+                                           reflection::ServerReflectionResponse>>
+      stream(grpc::internal::ClientReaderWriterFactory<
+             reflection::ServerReflectionRequest,
+             reflection::ServerReflectionResponse>::Create(channel_.get(), method, &context));
 
-TEST_F(ServerTest, ServerProcessDrainsOnSigtermAndExitsZero) {
-  const std::string bin = testing::BinDir() + "/retarget-server";
-  ASSERT_TRUE(fs::exists(bin));
-  const int port = FreePort();
-  const std::string listen = "127.0.0.1:" + std::to_string(port);
-  const std::string log = models_dir_ + "/../server-" + std::to_string(port) + ".log";
-  const pid_t pid = fork();
-  ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    if (freopen(log.c_str(), "w", stderr) == nullptr ||
-        freopen("/dev/null", "w", stdout) == nullptr) {
-      _exit(126);
-    }
-    execl(bin.c_str(), bin.c_str(), "--models", models_dir_.c_str(), "--listen", listen.c_str(),
-          "--device", "cpu", "--metrics-listen", "", "--grace-s", "5", nullptr);
-    _exit(127);
+  reflection::ServerReflectionRequest request;
+  request.set_list_services("*");
+  reflection::ServerReflectionResponse response;
+  ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+  ASSERT_TRUE(response.has_list_services_response()) << response.DebugString();
+  std::vector<std::string> services;
+  for (const reflection::ServiceResponse& service : response.list_services_response().service()) {
+    services.push_back(service.name());
   }
-  // Never leave the process behind, whatever fails below.
-  struct Reaper {
-    pid_t pid;
-    bool reaped = false;
-    ~Reaper() {
-      if (!reaped) {
-        kill(pid, SIGKILL);
-        waitpid(pid, nullptr, 0);
+  EXPECT_THAT(services, ::testing::IsSupersetOf({"retarget.v1.Retargeter", "grpc.health.v1.Health",
+                                                 "grpc.reflection.v1alpha.ServerReflection"}));
+
+  request.set_file_containing_symbol("retarget.v1.Retargeter");
+  ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+  ASSERT_TRUE(response.has_file_descriptor_response()) << response.DebugString();
+  std::vector<std::string> methods;
+  bool has_stream_request = false;
+  for (const std::string& bytes : response.file_descriptor_response().file_descriptor_proto()) {
+    google::protobuf::FileDescriptorProto file;
+    ASSERT_TRUE(file.ParseFromString(bytes));
+    if (file.package() != "retarget.v1") continue;
+    for (const auto& message : file.message_type()) {
+      has_stream_request |= message.name() == "StreamRequest";
+    }
+    for (const auto& service : file.service()) {
+      if (service.name() != "Retargeter") continue;
+      for (const auto& method : service.method()) {
+        methods.push_back(method.name());
+        if (method.name() == "Stream") {
+          EXPECT_TRUE(method.client_streaming() && method.server_streaming());
+          EXPECT_EQ(method.input_type(), ".retarget.v1.StreamRequest");
+        }
       }
     }
-  } reaper{pid};
-  channel_ = grpc::CreateChannel(listen, grpc::InsecureChannelCredentials());
-  stub_ = v1::Retargeter::NewStub(channel_);
-  ASSERT_TRUE(WaitServing(std::chrono::seconds(20)));
-
-  const Animation source = testing::ProceduralClip("average", "walk", 20);
-  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
-  grpc::ClientContext context;
-  auto stream = stub_->Stream(&context);
-  v1::StreamRequest request;
-  *request.mutable_open() = testing::MakeOpen("tiny", source, target);
-  v1::StreamResponse response;
-  ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
-  for (int f = 0; f < 5; ++f) {
-    request.Clear();
-    *request.mutable_frame() = testing::MakeFrame(source.motion, f);
-    ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
   }
-  const Clock::time_point term = Clock::now();
-  ASSERT_EQ(kill(pid, SIGTERM), 0);
-  std::this_thread::sleep_for(std::chrono::milliseconds(200));
-  EXPECT_FALSE(WaitServing(std::chrono::milliseconds(100)));
-  // New streams are refused; the open one finishes.
-  testing::StreamResult refused =
-      testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target), source.motion, 1);
-  EXPECT_EQ(refused.status.error_code(), grpc::StatusCode::UNAVAILABLE);
-  for (int f = 5; f < 20; ++f) {
-    request.Clear();
-    *request.mutable_frame() = testing::MakeFrame(source.motion, f);
-    ASSERT_TRUE(stream->Write(request) && stream->Read(&response)) << "frame " << f;
-    EXPECT_EQ(response.frame().input_index(), f);
-  }
+  EXPECT_THAT(methods, ::testing::UnorderedElementsAre("Stream", "RetargetClip", "ListModels"));
+  EXPECT_TRUE(has_stream_request);
   stream->WritesDone();
   EXPECT_TRUE(stream->Finish().ok());
-  int status = 0;
-  ASSERT_EQ(waitpid(pid, &status, 0), pid);
-  reaper.reaped = true;
-  std::ifstream log_file(log);
-  const std::string server_log((std::istreambuf_iterator<char>(log_file)),
-                               std::istreambuf_iterator<char>());
-  EXPECT_THAT(server_log, HasSubstr("stopped (0 streams cancelled at the deadline)"));
-  std::cout << "[ SIGTERM to exit: " << std::chrono::duration<double>(Clock::now() - term).count()
-            << " s ]\n";
-  EXPECT_TRUE(WIFEXITED(status));
-  EXPECT_EQ(WEXITSTATUS(status), 0);
-  fs::remove(log);
 }
 
 }  // namespace

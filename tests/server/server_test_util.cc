@@ -1,14 +1,29 @@
 #include "tests/server/server_test_util.h"
 
-#include <chrono>
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <thread>
 
+#include "health.grpc.pb.h"
 #include "proto/convert/proto_convert.h"
+#include "tests/model/nn/stream_test_util.h"
+#include "tests/test_data.h"
 
 namespace retarget::testing {
 
 namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
 
 v1::OpenSession MakeOpen(const std::string& model, const Animation& source,
                          const Skeleton& target) {
@@ -24,29 +39,100 @@ v1::Frame MakeFrame(const Motion& motion, int frame) {
   return FrameToProto(motion, frame, frame, 1000 * frame);
 }
 
+WalkJob AverageWalkOntoTall(int frames) {
+  WalkJob job;
+  job.source = ProceduralClip("average", "walk", frames);
+  job.target = ProceduralClip("tall", "walk", 1).skeleton;
+  job.open = MakeOpen("tiny", job.source, job.target);
+  return job;
+}
+
+v1::StreamRequest OpenRequest(const v1::OpenSession& open) {
+  v1::StreamRequest request;
+  *request.mutable_open() = open;
+  return request;
+}
+
+v1::StreamRequest FrameRequest(const v1::Frame& frame) {
+  v1::StreamRequest request;
+  *request.mutable_frame() = frame;
+  return request;
+}
+
+ClientStream::ClientStream(v1::Retargeter::Stub* stub, const v1::OpenSession& open)
+    : stream_(stub->Stream(&context_)) {
+  v1::StreamResponse response;
+  is_open_ = stream_->Write(OpenRequest(open)) && stream_->Read(&response) &&
+             response.has_opened();
+  if (is_open_) opened_ = response.opened();
+}
+
+ClientStream::~ClientStream() {
+  if (finished_) return;
+  context_.TryCancel();
+  Finish();
+}
+
+bool ClientStream::Send(const v1::StreamRequest& request) { return stream_->Write(request); }
+
+bool ClientStream::Send(const Motion& motion, int frame) {
+  return Send(FrameRequest(MakeFrame(motion, frame)));
+}
+
+bool ClientStream::Receive(v1::RetargetedFrame* frame) {
+  v1::StreamResponse response;
+  if (!stream_->Read(&response)) return false;
+  *frame = response.frame();
+  return true;
+}
+
+bool ClientStream::SendAndReceive(const Motion& motion, int first, int last,
+                                  std::vector<v1::RetargetedFrame>* answers, int pause_ms) {
+  for (int f = first; f < last; ++f) {
+    v1::RetargetedFrame answer;
+    if (!Send(motion, f) || !Receive(&answer)) return false;
+    if (answers != nullptr) answers->push_back(std::move(answer));
+    if (pause_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(pause_ms));
+  }
+  return true;
+}
+
+grpc::Status ClientStream::Finish() {
+  finished_ = true;
+  stream_->WritesDone();
+  v1::StreamResponse response;
+  while (stream_->Read(&response)) {
+  }
+  return stream_->Finish();
+}
+
 StreamResult RunStream(v1::Retargeter::Stub* stub, const v1::OpenSession& open,
                        const Motion& source, int frames, int pause_ms) {
   StreamResult result;
-  grpc::ClientContext context;
-  auto stream = stub->Stream(&context);
-  v1::StreamRequest request;
-  *request.mutable_open() = open;
-  v1::StreamResponse response;
-  if (stream->Write(request) && stream->Read(&response)) {
-    result.opened = response.opened();
-    for (int f = 0; f < frames; ++f) {
-      request.Clear();
-      *request.mutable_frame() = MakeFrame(source, f);
-      if (!stream->Write(request) || !stream->Read(&response)) break;
-      result.frames.push_back(response.frame());
-      if (pause_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(pause_ms));
-    }
+  ClientStream stream(stub, open);
+  if (stream.is_open()) {
+    result.opened = stream.opened();
+    stream.SendAndReceive(source, 0, frames, &result.frames, pause_ms);
   }
-  stream->WritesDone();
-  while (stream->Read(&response)) {
-  }
-  result.status = stream->Finish();
+  result.status = stream.Finish();
   return result;
+}
+
+bool WaitServing(const std::shared_ptr<grpc::Channel>& channel, std::chrono::milliseconds timeout) {
+  auto health = grpc::health::v1::Health::NewStub(channel);
+  const auto deadline = Clock::now() + timeout;
+  while (Clock::now() < deadline) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(1));
+    grpc::health::v1::HealthCheckRequest request;
+    grpc::health::v1::HealthCheckResponse response;
+    if (health->Check(&context, request, &response).ok() &&
+        response.status() == grpc::health::v1::HealthCheckResponse::SERVING) {
+      return true;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return false;
 }
 
 void CopyVersionInto(const std::string& version_dir, const std::string& models_dir,
@@ -56,6 +142,127 @@ void CopyVersionInto(const std::string& version_dir, const std::string& models_d
   const fs::path temp = model / (".tmp-copy-" + std::to_string(version));
   fs::copy(version_dir, temp, fs::copy_options::recursive);
   fs::rename(temp, model / std::to_string(version));
+}
+
+int RunShell(const std::string& command, std::string* output) {
+  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
+  if (pipe == nullptr) return -1;
+  char buffer[4096];
+  size_t n;
+  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) output->append(buffer, n);
+  const int status = pclose(pipe);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+int FreePort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t length = sizeof(address);
+  int port = 0;
+  if (bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0 &&
+      getsockname(fd, reinterpret_cast<sockaddr*>(&address), &length) == 0) {
+    port = ntohs(address.sin_port);
+  }
+  close(fd);
+  return port;
+}
+
+ServerProcess::ServerProcess(const std::string& models_dir, const std::vector<std::string>& args) {
+  const std::string bin = BinDir() + "/retarget-server";
+  const int port = FreePort();
+  address_ = "127.0.0.1:" + std::to_string(port);
+  log_path_ = MakeTempDir() + "/server.log";
+  std::vector<std::string> argv_strings = {bin,      "--models", models_dir, "--listen", address_,
+                                           "--device", "cpu",    "--metrics-listen", ""};
+  argv_strings.insert(argv_strings.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (std::string& arg : argv_strings) argv.push_back(arg.data());
+  argv.push_back(nullptr);
+  // Closed on exec: EOF on exec_done[0] says the child runs retarget-server.
+  int exec_done[2] = {-1, -1};
+  if (pipe2(exec_done, O_CLOEXEC) != 0) return;
+  pid_ = fork();
+  if (pid_ == 0) {
+    if (freopen(log_path_.c_str(), "w", stderr) == nullptr ||
+        freopen("/dev/null", "w", stdout) == nullptr) {
+      _exit(126);
+    }
+    execv(bin.c_str(), argv.data());
+    _exit(127);
+  }
+  close(exec_done[1]);
+  char byte;
+  while (pid_ > 0 && read(exec_done[0], &byte, 1) < 0 && errno == EINTR) {
+  }
+  close(exec_done[0]);
+}
+
+ServerProcess::~ServerProcess() {
+  if (pid_ > 0 && !reaped_) {
+    kill(pid_, SIGKILL);
+    waitpid(pid_, nullptr, 0);
+  }
+  fs::remove_all(fs::path(log_path_).parent_path());
+}
+
+bool ServerProcess::Signal(int signal_number) {
+  return pid_ > 0 && !reaped_ && kill(pid_, signal_number) == 0;
+}
+
+int ServerProcess::WaitExit(std::chrono::milliseconds timeout) {
+  if (pid_ <= 0 || reaped_) return -1;
+  const auto deadline = Clock::now() + timeout;
+  while (true) {
+    int status = 0;
+    if (waitpid(pid_, &status, WNOHANG) == pid_) {
+      reaped_ = true;
+      return status;
+    }
+    if (Clock::now() >= deadline) return -1;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+}
+
+std::string ServerProcess::Log() const {
+  std::ifstream in(log_path_);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+void ServerTest::SetUp() {
+  models_dir_ = MakeTempDir();
+  absl::StatusOr<std::string> v1 = SaveTinyModel(models_dir_, "tiny", 7, 1);
+  ASSERT_TRUE(v1.ok()) << v1.status();
+}
+
+void ServerTest::TearDown() {
+  server_.reset();
+  fs::remove_all(models_dir_);
+}
+
+void ServerTest::StartServer(ServerOptions options, bool wait_until_serving) {
+  options.models_dir = models_dir_;
+  options.listen = "127.0.0.1:0";
+  options.device = "cpu";
+  options.metrics_listen = "127.0.0.1:0";
+  options.poll_interval = std::chrono::milliseconds(100);
+  absl::StatusOr<std::unique_ptr<RetargetServer>> server = RetargetServer::Start(options);
+  ASSERT_TRUE(server.ok()) << server.status();
+  server_ = *std::move(server);
+  channel_ = grpc::CreateChannel("127.0.0.1:" + std::to_string(server_->port()),
+                                 grpc::InsecureChannelCredentials());
+  stub_ = v1::Retargeter::NewStub(channel_);
+  if (wait_until_serving) {
+    ASSERT_TRUE(WaitServing(std::chrono::seconds(10)));
+  }
+}
+
+bool ServerTest::WaitNoOpenStreams() {
+  for (int i = 0; i < 200 && server_->open_streams() != 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return server_->open_streams() == 0;
 }
 
 }  // namespace retarget::testing

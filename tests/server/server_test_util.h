@@ -1,12 +1,17 @@
 // Helpers of the server tests: an in-process server on a loopback port over a
-// temporary MODELS_DIR with tiny random models, and a synchronous client.
+// temporary MODELS_DIR with tiny random models (ServerTest), the real
+// retarget-server process (ServerProcess), and synchronous client streams.
 #pragma once
 
+#include <sys/types.h>
+
+#include <chrono>
 #include <memory>
 #include <string>
 #include <vector>
 
 #include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
 
 #include "model/core/animation.h"
 #include "retarget/v1/retarget.grpc.pb.h"
@@ -17,6 +22,53 @@ namespace retarget::testing {
 // Procedural source/target clips as wire messages.
 v1::OpenSession MakeOpen(const std::string& model, const Animation& source, const Skeleton& target);
 v1::Frame MakeFrame(const Motion& motion, int frame);
+v1::StreamRequest OpenRequest(const v1::OpenSession& open);
+
+// The tests' usual job: the procedural "average" walk (`frames` frames) onto
+// the "tall" character with the model "tiny".
+struct WalkJob {
+  Animation source;
+  Skeleton target;
+  v1::OpenSession open;
+};
+WalkJob AverageWalkOntoTall(int frames);
+v1::StreamRequest FrameRequest(const v1::Frame& frame);
+
+// One synchronous client stream, opened on construction: the open message is
+// sent and the SessionOpened answer read (is_open() says whether both went
+// through). Then frames, one at a time or many. The destructor cancels a
+// stream that was not finished.
+class ClientStream {
+ public:
+  ClientStream(v1::Retargeter::Stub* stub, const v1::OpenSession& open);
+  ~ClientStream();
+  ClientStream(const ClientStream&) = delete;
+  ClientStream& operator=(const ClientStream&) = delete;
+
+  bool is_open() const { return is_open_; }
+  const v1::SessionOpened& opened() const { return opened_; }
+  grpc::ClientContext* context() { return &context_; }
+
+  // Sends frame `frame` of `motion` (index `frame`) without waiting.
+  bool Send(const Motion& motion, int frame);
+  bool Send(const v1::StreamRequest& request);
+  // Reads the next answer; false when the stream ended.
+  bool Receive(v1::RetargetedFrame* frame);
+  // Sends frames [first, last) of `motion`, each after the answer to the one
+  // before, sleeping `pause_ms` after each answer. Appends the answers to
+  // *answers (when given); false at the first failed send or read.
+  bool SendAndReceive(const Motion& motion, int first, int last,
+                      std::vector<v1::RetargetedFrame>* answers = nullptr, int pause_ms = 0);
+  // Half-closes, reads what is left and returns the call's status.
+  grpc::Status Finish();
+
+ private:
+  grpc::ClientContext context_;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::StreamRequest, v1::StreamResponse>> stream_;
+  v1::SessionOpened opened_;
+  bool is_open_ = false;
+  bool finished_ = false;
+};
 
 struct StreamResult {
   grpc::Status status;
@@ -29,9 +81,71 @@ struct StreamResult {
 StreamResult RunStream(v1::Retargeter::Stub* stub, const v1::OpenSession& open,
                        const Motion& source, int frames, int pause_ms = 0);
 
+// Polls grpc.health.v1 on `channel` until SERVING or `timeout`.
+bool WaitServing(const std::shared_ptr<grpc::Channel>& channel, std::chrono::milliseconds timeout);
+
 // Copies a version folder into MODELS_DIR/<name>/<version> atomically (a
 // temporary sibling renamed into place).
 void CopyVersionInto(const std::string& version_dir, const std::string& models_dir,
                      const std::string& name, int64_t version);
+
+// Runs `command` with /bin/sh, stdout and stderr into *output; the exit code,
+// or -1 when it could not run or was killed.
+int RunShell(const std::string& command, std::string* output);
+
+// A free loopback TCP port (bound once, then released).
+int FreePort();
+
+// The real build/bin/retarget-server as a child process, stderr to a log
+// file; killed (SIGKILL) and reaped by the destructor if still running.
+class ServerProcess {
+ public:
+  // Starts `retarget-server --models MODELS_DIR --listen 127.0.0.1:<free>
+  // --device cpu --metrics-listen "" ARGS...` and returns once the child has
+  // exec'd it.
+  ServerProcess(const std::string& models_dir, const std::vector<std::string>& args);
+  ~ServerProcess();
+  ServerProcess(const ServerProcess&) = delete;
+  ServerProcess& operator=(const ServerProcess&) = delete;
+
+  pid_t pid() const { return pid_; }
+  const std::string& address() const { return address_; }
+  // Sends `signal_number`; false when the process is gone.
+  bool Signal(int signal_number);
+  // Waits up to `timeout` for the exit; the waitpid status, or -1 on timeout
+  // (the process is then left running for the destructor).
+  int WaitExit(std::chrono::milliseconds timeout);
+  // What the server wrote to stderr so far.
+  std::string Log() const;
+
+ private:
+  pid_t pid_ = -1;
+  bool reaped_ = false;
+  std::string address_;
+  std::string log_path_;
+};
+
+// An in-process server on a loopback port over a temporary MODELS_DIR holding
+// the tiny model "tiny" version 1 (seed 7).
+class ServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override;
+  void TearDown() override;
+
+  // Starts the server with `options` (models_dir, listen, device, metrics and
+  // poll interval are the test's), connects channel_ and stub_ in plaintext
+  // and, when `wait_until_serving`, waits until it is SERVING.
+  void StartServer(ServerOptions options = ServerOptions(), bool wait_until_serving = true);
+  bool WaitServing(std::chrono::milliseconds timeout) {
+    return testing::WaitServing(channel_, timeout);
+  }
+  // The client sees a call end before the server's reactor is done.
+  bool WaitNoOpenStreams();
+
+  std::string models_dir_;
+  std::unique_ptr<RetargetServer> server_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::Retargeter::Stub> stub_;
+};
 
 }  // namespace retarget::testing

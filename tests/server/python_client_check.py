@@ -1,0 +1,39 @@
+"""Driven by ServerPythonClientTest (python_client_test.cc): runs the Python
+client module (client/python/retarget_client) against a real retarget-server.
+
+  python3 python_client_check.py --server ADDR --input IN.json --output OUT.json
+
+IN.json: {"model", "fps", "source", "target", "frames"} in the module's plain
+data conventions. OUT.json: {"models": list_models(), "clip": retarget_clip(),
+"stream_opened": the stream's first item, "stream": its answers}.
+"""
+
+import argparse
+import json
+import sys
+
+import retarget_client
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--server", required=True)
+    parser.add_argument("--input", required=True)
+    parser.add_argument("--output", required=True)
+    args = parser.parse_args()
+    with open(args.input) as f:
+        job = json.load(f)
+    with retarget_client.connect(args.server, timeout=10) as client:
+        models = retarget_client.list_models(client)
+        clip = retarget_client.retarget_clip(
+            client, job["model"], job["source"], job["target"], job["frames"], fps=job["fps"])
+        items = list(retarget_client.stream(client, job["model"], job["source"], job["target"],
+                                            job["frames"], fps=job["fps"], pace=False))
+    with open(args.output, "w") as f:
+        json.dump({"models": models, "clip": clip, "stream_opened": items[0].get("opened"),
+                   "stream": items[1:]}, f)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

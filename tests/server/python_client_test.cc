@@ -1,0 +1,130 @@
+// The Python client module (client/python/retarget_client, generated into
+// build/python) against the real retarget-server on a tiny model: a clip and
+// a stream, checked against the C++ client's RetargetClip of the same frames.
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "tests/model/nn/stream_test_util.h"
+#include "tests/server/server_test_util.h"
+#include "tests/test_data.h"
+
+namespace retarget {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+class ServerPythonClientTest : public testing::ServerTest {};
+
+json Vec3(const v1::Vec3& v) { return {v.x(), v.y(), v.z()}; }
+json Quat(const v1::Quat& q) { return {q.w(), q.x(), q.y(), q.z()}; }
+
+// A skeleton in the Python module's plain-data form.
+json SkeletonJson(const v1::Skeleton& skeleton) {
+  json joints = json::array();
+  for (const v1::Joint& joint : skeleton.joints()) {
+    joints.push_back({{"name", joint.name()},
+                      {"parent", joint.parent()},
+                      {"rest_translation", Vec3(joint.rest_translation())},
+                      {"rest_rotation", Quat(joint.rest_rotation())},
+                      {"rest_scale", Vec3(joint.rest_scale())}});
+  }
+  return {{"joints", joints}};
+}
+
+// Worst difference between a Python answer dict and a C++ answer.
+double AnswerDifference(const json& answer, const v1::RetargetedFrame& expected) {
+  double worst = 0.0;
+  const json& t = answer.at("root_translation");
+  worst = std::max({worst, std::abs(t[0].get<double>() - expected.root_translation().x()),
+                    std::abs(t[1].get<double>() - expected.root_translation().y()),
+                    std::abs(t[2].get<double>() - expected.root_translation().z())});
+  const json& rotations = answer.at("rotations");
+  if (static_cast<int>(rotations.size()) != expected.rotations_size()) return INFINITY;
+  for (int j = 0; j < expected.rotations_size(); ++j) {
+    const v1::Quat& q = expected.rotations(j);
+    const double components[4] = {q.w(), q.x(), q.y(), q.z()};
+    for (int c = 0; c < 4; ++c) {
+      worst = std::max(worst, std::abs(rotations[j][c].get<double>() - components[c]));
+    }
+  }
+  return worst;
+}
+
+TEST_F(ServerPythonClientTest, ServerPythonClientClipAndStream) {
+  const std::string python = RETARGET_PYTHON;
+  if (python.empty()) GTEST_SKIP() << "no python3 with grpc and protobuf (python3-grpcio)";
+  const std::string module_dir = RETARGET_PYTHON_MODULE_DIR;
+  ASSERT_TRUE(fs::exists(module_dir + "/retarget_client/retarget_pb2_grpc.py"))
+      << "the Python module is not generated in " << module_dir;
+  testing::ServerProcess process(models_dir_, {});
+  channel_ = grpc::CreateChannel(process.address(), grpc::InsecureChannelCredentials());
+  stub_ = v1::Retargeter::NewStub(channel_);
+  ASSERT_TRUE(WaitServing(std::chrono::seconds(20))) << process.Log();
+
+  const int frames = 30;
+  const Animation source = testing::ProceduralClip("average", "walk", frames);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  const v1::OpenSession open = testing::MakeOpen("tiny", source, target);
+  json job = {{"model", "tiny"},
+              {"fps", open.fps()},
+              {"source", SkeletonJson(open.source())},
+              {"target", SkeletonJson(open.target())},
+              {"frames", json::array()}};
+  v1::RetargetClipRequest reference_request;
+  *reference_request.mutable_session() = open;
+  for (int f = 0; f < frames; ++f) {
+    const v1::Frame frame = testing::MakeFrame(source.motion, f);
+    json rotations = json::array();
+    for (const v1::Quat& q : frame.rotations()) rotations.push_back(Quat(q));
+    job["frames"].push_back(
+        {{"root_translation", Vec3(frame.root_translation())}, {"rotations", rotations}});
+    *reference_request.add_frames() = frame;
+  }
+  v1::RetargetClipResponse reference;
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->RetargetClip(&context, reference_request, &reference).ok());
+  }
+
+  const std::string dir = testing::MakeTempDir();
+  std::ofstream(dir + "/in.json") << job.dump();
+  const std::string command = "PYTHONPATH=" + module_dir + " " + python + " " +
+                              RETARGET_SOURCE_DIR "/tests/server/python_client_check.py --server " +
+                              process.address() + " --input " + dir + "/in.json --output " + dir +
+                              "/out.json";
+  std::string output;
+  ASSERT_EQ(testing::RunShell(command, &output), 0) << command << "\n" << output;
+  std::ifstream in(dir + "/out.json");
+  const json result = json::parse(in);
+
+  ASSERT_EQ(result.at("models").size(), 1u);
+  EXPECT_EQ(result["models"][0]["name"], "tiny");
+  EXPECT_EQ(result["models"][0]["versions"][0]["state"], "READY");
+  const json& clip = result.at("clip");
+  EXPECT_EQ(clip["model"], "tiny");
+  EXPECT_EQ(clip["version"], 1);
+  EXPECT_EQ(clip["target_joints"].size(), static_cast<size_t>(target.size()));
+  EXPECT_EQ(result["stream_opened"]["version"], 1);
+  ASSERT_EQ(clip["frames"].size(), static_cast<size_t>(frames));
+  ASSERT_EQ(result["stream"].size(), static_cast<size_t>(frames));
+  double worst = 0.0;
+  for (int f = 0; f < frames; ++f) {
+    EXPECT_EQ(clip["frames"][f]["index"], f);
+    EXPECT_EQ(result["stream"][f]["index"], f);
+    worst = std::max({worst, AnswerDifference(clip["frames"][f], reference.frames(f)),
+                      AnswerDifference(result["stream"][f], reference.frames(f))});
+  }
+  std::cout << "[ Python clip and stream vs the C++ client: max difference " << worst << " ]\n";
+  EXPECT_LT(worst, 1e-6);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace retarget

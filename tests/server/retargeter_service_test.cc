@@ -1,0 +1,206 @@
+// The service's limits (open streams, message size) and its scheduling: a
+// long RetargetClip is stepped in slices between the streams' batches.
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "tests/model/nn/stream_test_util.h"
+#include "tests/server/server_test_util.h"
+
+namespace retarget {
+namespace {
+
+using ::testing::HasSubstr;
+using Clock = std::chrono::steady_clock;
+
+class RetargeterServiceTest : public testing::ServerTest {
+ protected:
+  bool WaitOpenStreams(int count) {
+    for (int i = 0; i < 200 && server_->open_streams() != count; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return server_->open_streams() == count;
+  }
+};
+
+v1::RetargetClipRequest ClipRequest(const v1::OpenSession& open, const Motion& motion) {
+  v1::RetargetClipRequest request;
+  *request.mutable_session() = open;
+  for (int f = 0; f < motion.frame_count(); ++f) *request.add_frames() = testing::MakeFrame(motion, f);
+  return request;
+}
+
+TEST_F(RetargeterServiceTest, ServerMaxStreamsGivesResourceExhaustedAndOthersGoOn) {
+  ServerOptions options;
+  options.max_streams = 2;
+  StartServer(options);
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(10);
+  const Motion& source = walk.source.motion;
+  const v1::OpenSession& open = walk.open;
+
+  testing::ClientStream first(stub_.get(), open);
+  testing::ClientStream second(stub_.get(), open);
+  ASSERT_TRUE(first.is_open() && second.is_open());
+  {
+    testing::ClientStream third(stub_.get(), open);
+    EXPECT_FALSE(third.is_open());
+    const grpc::Status refused = third.Finish();
+    EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+    EXPECT_THAT(refused.error_message(), HasSubstr("too many open streams (limit 2)"));
+  }
+  // The open ones keep being served while the limit holds.
+  EXPECT_TRUE(first.SendAndReceive(source, 0, 5));
+  EXPECT_TRUE(second.SendAndReceive(source, 0, 5));
+  // A closed stream frees its place.
+  EXPECT_TRUE(first.Finish().ok());
+  ASSERT_TRUE(WaitOpenStreams(1));
+  testing::StreamResult next = testing::RunStream(stub_.get(), open, source, 3);
+  EXPECT_TRUE(next.status.ok()) << next.status.error_message();
+  EXPECT_EQ(next.frames.size(), 3u);
+  EXPECT_TRUE(second.SendAndReceive(source, 5, 10));
+  EXPECT_TRUE(second.Finish().ok());
+}
+
+TEST_F(RetargeterServiceTest, ServerRefusesAMessageOverMaxMessageBytesAndKeepsServing) {
+  ServerOptions options;
+  options.max_message_bytes = 64 * 1024;
+  StartServer(options);
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(400);
+  const Motion& source = walk.source.motion;
+  const v1::OpenSession& open = walk.open;
+
+  const v1::RetargetClipRequest big = ClipRequest(open, source);
+  ASSERT_GT(big.ByteSizeLong(), 64u * 1024u);
+  v1::RetargetClipResponse response;
+  grpc::Status status;
+  {
+    grpc::ClientContext context;
+    status = stub_->RetargetClip(&context, big, &response);
+  }
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(status.error_message(), HasSubstr("larger than max"));
+  std::cout << "[ clip of " << big.ByteSizeLong() << " bytes: " << status.error_message()
+            << " ]\n";
+
+  // On a stream: an open message with a huge skeleton ends that stream only.
+  v1::OpenSession huge = open;
+  for (int j = 0; j < 5000; ++j) {
+    v1::Joint* joint = huge.mutable_source()->add_joints();
+    joint->set_name("padding_joint_" + std::to_string(j));
+    joint->set_parent(0);
+  }
+  ASSERT_GT(huge.ByteSizeLong(), 64u * 1024u);
+  testing::ClientStream refused(stub_.get(), huge);
+  EXPECT_FALSE(refused.is_open());
+  status = refused.Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(status.error_message(), HasSubstr("larger than max"));
+
+  testing::StreamResult ok = testing::RunStream(stub_.get(), open, source, 3);
+  EXPECT_TRUE(ok.status.ok()) << ok.status.error_message();
+  EXPECT_EQ(ok.frames.size(), 3u);
+  v1::RetargetClipRequest small = big;
+  small.mutable_frames()->DeleteSubrange(20, big.frames_size() - 20);
+  grpc::ClientContext context;
+  EXPECT_TRUE(stub_->RetargetClip(&context, small, &response).ok());
+  EXPECT_EQ(response.frames_size(), 20);
+  EXPECT_TRUE(WaitNoOpenStreams());
+}
+
+// While a clip of thousands of frames is stepped, an open stream's frames keep
+// being answered within a bounded time (the clip goes in ~2 ms slices), and
+// both still give the same output for the same frames.
+TEST_F(RetargeterServiceTest, ServerLongClipDoesNotStallOpenStreams) {
+  ServerOptions options;
+  options.max_message_bytes = 256 << 20;
+  options.max_clip_frames = 1000000;
+  StartServer(options);
+  // The whole clip's answer is over the client's default 4 MB.
+  grpc::ChannelArguments arguments;
+  arguments.SetMaxReceiveMessageSize(-1);
+  stub_ = v1::Retargeter::NewStub(grpc::CreateCustomChannel(
+      "127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials(),
+      arguments));
+  // Size the clip to take about 2 s here, so a stall would show.
+  const testing::WalkJob calibration = testing::AverageWalkOntoTall(500);
+  const Clock::time_point calibration_start = Clock::now();
+  {
+    grpc::ClientContext context;
+    v1::RetargetClipResponse response;
+    ASSERT_TRUE(stub_->RetargetClip(&context,
+                                    ClipRequest(calibration.open, calibration.source.motion),
+                                    &response)
+                    .ok());
+  }
+  const double per_frame_s =
+      std::chrono::duration<double>(Clock::now() - calibration_start).count() / 500;
+  const int clip_frames = std::clamp(static_cast<int>(2.0 / per_frame_s), 2000, 200000);
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(clip_frames);
+  const Motion& source = walk.source.motion;
+  const v1::OpenSession& open = walk.open;
+
+  testing::ClientStream stream(stub_.get(), open);
+  ASSERT_TRUE(stream.is_open());
+  std::atomic<bool> clip_done{false};
+  grpc::Status clip_status;
+  v1::RetargetClipResponse clip;
+  Clock::time_point clip_end;
+  const v1::RetargetClipRequest clip_request = ClipRequest(open, source);
+  const Clock::time_point clip_start = Clock::now();
+  std::thread clip_thread([&] {
+    grpc::ClientContext context;
+    clip_status = stub_->RetargetClip(&context, clip_request, &clip);
+    clip_end = Clock::now();
+    clip_done = true;
+  });
+  // Stream frames one by one (each after the answer to the one before) for as
+  // long as the clip runs.
+  std::vector<v1::RetargetedFrame> answers;
+  std::vector<double> round_trips_ms;
+  while (!clip_done && static_cast<int>(answers.size()) < clip_frames) {
+    const Clock::time_point sent = Clock::now();
+    if (!stream.SendAndReceive(source, answers.size(), answers.size() + 1, &answers)) break;
+    if (!clip_done) {
+      round_trips_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - sent).count());
+    }
+  }
+  clip_thread.join();
+  EXPECT_TRUE(stream.Finish().ok());
+  ASSERT_TRUE(clip_status.ok()) << clip_status.error_message();
+  ASSERT_EQ(clip.frames_size(), clip_frames);
+  const double clip_s = std::chrono::duration<double>(clip_end - clip_start).count();
+
+  ASSERT_FALSE(round_trips_ms.empty());
+  std::vector<double> sorted = round_trips_ms;
+  std::sort(sorted.begin(), sorted.end());
+  const double p50 = sorted[sorted.size() / 2];
+  const double p99 = sorted[std::min(sorted.size() - 1, sorted.size() * 99 / 100)];
+  const double worst = sorted.back();
+  std::cout << "[ clip of " << clip_frames << " frames: " << clip_s << " s; meanwhile "
+            << round_trips_ms.size() << " stream frames, round trip p50 " << p50 << " ms, p99 "
+            << p99 << " ms, max " << worst << " ms ]\n";
+  // Stalled behind the clip, one frame would wait for (most of) the clip.
+  EXPECT_GE(round_trips_ms.size(), 20u);
+  EXPECT_LT(worst, std::min(250.0, 1000.0 * clip_s / 4));
+
+  // The clip, sliced, equals the stream of the same frames.
+  for (size_t f = 0; f < answers.size(); ++f) {
+    ASSERT_EQ(answers[f].rotations_size(), clip.frames(f).rotations_size());
+    for (int j = 0; j < answers[f].rotations_size(); ++j) {
+      EXPECT_EQ(answers[f].rotations(j).SerializeAsString(),
+                clip.frames(f).rotations(j).SerializeAsString())
+          << "frame " << f << " joint " << j;
+    }
+    EXPECT_EQ(answers[f].root_translation().SerializeAsString(),
+              clip.frames(f).root_translation().SerializeAsString());
+  }
+}
+
+}  // namespace
+}  // namespace retarget

@@ -1,0 +1,97 @@
+// The retarget-server process (server_main.cc): SIGTERM drains and exits 0,
+// however early it comes.
+#include <signal.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <string>
+#include <thread>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "tests/model/nn/stream_test_util.h"
+#include "tests/server/server_test_util.h"
+
+namespace retarget {
+namespace {
+
+using ::testing::HasSubstr;
+using Clock = std::chrono::steady_clock;
+
+class ServerMainTest : public testing::ServerTest {};
+
+// "exited 0", or what happened instead.
+std::string DescribeExit(int status) {
+  if (status == -1) return "still running";
+  if (WIFEXITED(status)) return "exited " + std::to_string(WEXITSTATUS(status));
+  if (WIFSIGNALED(status)) return "killed by signal " + std::to_string(WTERMSIG(status));
+  return "status " + std::to_string(status);
+}
+
+TEST_F(ServerMainTest, ServerProcessDrainsOnSigtermAndExitsZero) {
+  testing::ServerProcess process(models_dir_, {"--grace-s", "5"});
+  channel_ = grpc::CreateChannel(process.address(), grpc::InsecureChannelCredentials());
+  stub_ = v1::Retargeter::NewStub(channel_);
+  ASSERT_TRUE(WaitServing(std::chrono::seconds(20))) << process.Log();
+
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(20);
+  const Motion& source = walk.source.motion;
+  const v1::OpenSession& open = walk.open;
+  testing::ClientStream stream(stub_.get(), open);
+  ASSERT_TRUE(stream.is_open());
+  ASSERT_TRUE(stream.SendAndReceive(source, 0, 5));
+  const Clock::time_point term = Clock::now();
+  ASSERT_TRUE(process.Signal(SIGTERM));
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  EXPECT_FALSE(WaitServing(std::chrono::milliseconds(100)));
+  // New streams are refused; the open one finishes.
+  EXPECT_EQ(testing::RunStream(stub_.get(), open, source, 1).status.error_code(),
+            grpc::StatusCode::UNAVAILABLE);
+  std::vector<v1::RetargetedFrame> answers;
+  EXPECT_TRUE(stream.SendAndReceive(source, 5, 20, &answers));
+  ASSERT_EQ(answers.size(), 15u);
+  for (int i = 0; i < 15; ++i) EXPECT_EQ(answers[i].input_index(), 5 + i);
+  EXPECT_TRUE(stream.Finish().ok());
+  const int status = process.WaitExit(std::chrono::seconds(20));
+  EXPECT_EQ(DescribeExit(status), "exited 0") << process.Log();
+  EXPECT_THAT(process.Log(), HasSubstr("stopped (0 streams cancelled at the deadline)"));
+  std::cout << "[ SIGTERM to exit: " << std::chrono::duration<double>(Clock::now() - term).count()
+            << " s ]\n";
+}
+
+// SIGTERM while the process is still starting (the dynamic loader relocating
+// LibTorch, its static initialisers, flag parsing, the first model load) must
+// not kill it with 143: the launcher blocks the signal across the exec, the
+// handler goes in from .preinit_array, and main drains once it is up. (Only
+// the launcher's own first instant, well under a millisecond after its exec,
+// is left uncovered, hence 2 ms as the earliest here.)
+TEST_F(ServerMainTest, ServerProcessExitsZeroOnAVeryEarlySigterm) {
+  for (const int delay_ms : {2, 10, 30, 100, 200}) {
+    testing::ServerProcess process(models_dir_, {"--grace-s", "5"});
+    const Clock::time_point started = Clock::now();  // retarget-server was exec'd
+    std::this_thread::sleep_until(started + std::chrono::milliseconds(delay_ms));
+    ASSERT_TRUE(process.Signal(SIGTERM)) << delay_ms << " ms";
+    const int status = process.WaitExit(std::chrono::seconds(30));
+    const double exit_s = std::chrono::duration<double>(Clock::now() - started).count();
+    EXPECT_EQ(DescribeExit(status), "exited 0")
+        << "SIGTERM " << delay_ms << " ms after the exec; log:\n"
+        << process.Log();
+    EXPECT_THAT(process.Log(), HasSubstr("stopped (0 streams cancelled"));
+    std::cout << "[ SIGTERM " << delay_ms << " ms after the exec: exited after " << exit_s
+              << " s ]\n";
+  }
+  // And while the first model is loading: just after "listening" is logged
+  // (the load runs on the repository's thread from then on).
+  testing::ServerProcess process(models_dir_, {"--grace-s", "5"});
+  const Clock::time_point deadline = Clock::now() + std::chrono::seconds(20);
+  while (process.Log().find("listening") == std::string::npos && Clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  ASSERT_TRUE(process.Signal(SIGTERM));
+  const int status = process.WaitExit(std::chrono::seconds(30));
+  EXPECT_EQ(DescribeExit(status), "exited 0") << process.Log();
+}
+
+}  // namespace
+}  // namespace retarget
