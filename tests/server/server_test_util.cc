@@ -183,6 +183,8 @@ ServerProcess::ServerProcess(const std::string& models_dir, const std::vector<st
   // Closed on exec: EOF on exec_done[0] says the child runs retarget-server.
   int exec_done[2] = {-1, -1};
   if (pipe2(exec_done, O_CLOEXEC) != 0) return;
+  // Else the child's freopen would flush the test's pending output a second time.
+  std::fflush(nullptr);
   pid_ = fork();
   if (pid_ == 0) {
     if (freopen(log_path_.c_str(), "w", stderr) == nullptr ||
