@@ -7,6 +7,9 @@
 // computed on the caller's thread, RetargetStream::Prepare), so this thread
 // only steps. Submit wakes it only when that can start a batch (it was idle,
 // or the batch it waits for is now complete), not once per frame.
+// Long work (a whole clip) runs here too, but one short slice at a time, each
+// slice queued behind the frames that arrived meanwhile, so open streams keep
+// flowing while a clip is stepped.
 // Completions run on this thread; they must not block (the reactors just
 // StartWrite).
 #pragma once
@@ -39,6 +42,8 @@ class StepBatcher {
  public:
   using Clock = std::chrono::steady_clock;
   using Done = std::function<void(absl::Status)>;
+  // Does one bounded piece of long work; true when the work is finished.
+  using Slice = std::function<bool()>;
 
   StepBatcher(StepBatcherOptions options, Metrics* metrics);
   ~StepBatcher();  // Stop()
@@ -52,8 +57,10 @@ class StepBatcher {
   // holds the result when ok. The stream must stay alive and untouched until
   // done runs. After Stop: done(Cancelled).
   void Submit(RetargetStream* stream, Done done);
-  // Runs `work` on the inference thread between batches (whole clips).
-  void Post(std::function<void()> work);
+  // Runs `slice` on the inference thread between batches, again (at the back
+  // of the queue) until it returns true. Slices posted before Stop still run
+  // to the end.
+  void PostSliced(Slice slice);
 
   // Finishes the work queued so far, then joins the thread.
   void Stop();
@@ -63,7 +70,7 @@ class StepBatcher {
     RetargetStream* stream = nullptr;
     const RetargetModel* model = nullptr;
     Done done;
-    std::function<void()> work;  // a Post()ed job when set
+    Slice slice;  // a PostSliced() job when set
     Clock::time_point enqueued;
   };
 
