@@ -181,18 +181,22 @@ TEST_F(CheckpointStoreTest, ListModels) {
 }
 
 TEST_F(CheckpointStoreTest, BadNamesAreRefusedEverywhere) {
+  // MODELS_DIR one level down in a folder of our own, so "../x" would land
+  // where nothing else writes (the shared temp folder may hold an "x").
+  const std::string models_dir = models_dir_ + "/models";
+  fs::create_directories(models_dir);
   const std::string with_nul("x\0y", 3);
   for (const std::string& name :
        {std::string("../x"), std::string("a/b"), std::string(""), std::string("."),
         std::string(".."), with_nul, std::string("\xe6\xa8\xa1\xe5\x9e\x8b")}) {
     absl::StatusOr<std::string> dir = CheckpointWriter::WriteVersion(
-        models_dir_, name, std::nullopt, BaseManifest(), WriteText("w"));
+        models_dir, name, std::nullopt, BaseManifest(), WriteText("w"));
     EXPECT_EQ(dir.status().code(), absl::StatusCode::kInvalidArgument) << name;
-    EXPECT_EQ(ListVersions(models_dir_, name).status().code(), absl::StatusCode::kInvalidArgument);
-    EXPECT_EQ(ResolveModel(models_dir_, name).status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_EQ(ListVersions(models_dir, name).status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_EQ(ResolveModel(models_dir, name).status().code(), absl::StatusCode::kInvalidArgument);
   }
-  EXPECT_THAT(Entries(models_dir_), IsEmpty());
-  EXPECT_FALSE(fs::exists(fs::path(models_dir_).parent_path() / "x"));
+  EXPECT_THAT(Entries(models_dir), IsEmpty());
+  EXPECT_FALSE(fs::exists(fs::path(models_dir_) / "x"));
 }
 
 TEST_F(CheckpointStoreTest, ConcurrentWritersOfOneVersion) {
