@@ -26,14 +26,18 @@ std::string SpecLabel(const SkeletonSpec& spec) {
   return spec.name.empty() ? "fixed" : spec.name;
 }
 
-// One step on zeros must give finite outputs of the expected shapes.
+// One step on zeros (identity rotations) must give finite outputs of the
+// expected shapes.
 absl::Status CheckModel(const RetargetModel& model) {
   try {
     torch::NoGradGuard no_grad;
     const auto options = torch::TensorOptions().dtype(torch::kFloat32).device(model.device());
     const torch::Tensor x = torch::zeros({1, kFrameFeatureSize}, options);
     const torch::Tensor s = torch::zeros({1, kCanonicalJointCount * 3}, options);
-    StepResult result = model.Step(x, s, model.InitialState(1));
+    // Identity copy rotations: what the residual variant also needs (nkn ignores them).
+    torch::Tensor copy_rotations = torch::zeros({1, kCanonicalJointCount, 4}, options);
+    copy_rotations.select(2, 0).fill_(1.0);
+    StepResult result = model.Step(x, s, model.InitialState(1), s, copy_rotations);
     if (result.rotations.size(0) != 1 || !torch::isfinite(result.rotations).all().item<bool>() ||
         !torch::isfinite(result.velocity).all().item<bool>() ||
         !torch::isfinite(result.height).all().item<bool>()) {
