@@ -15,6 +15,7 @@
 #include <gtest/gtest.h>
 #include <httplib.h>
 
+#include "model/core/copy_retarget.h"
 #include "model/core/motion_io.h"
 #include "reflection.pb.h"
 #include "tests/model/nn/stream_test_util.h"
@@ -98,6 +99,30 @@ TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
   EXPECT_LT(worst, 1e-4);
   std::cout << "[ server vs retarget apply: max difference " << worst << " ]\n";
   fs::remove_all(data);
+}
+
+// The residual variant (the default model's) loads, passes the load check and
+// streams; with zero heads it is copy, so the stream must equal copy.
+TEST_F(ServerTest, ServerServesTheResidualVariant) {
+  ASSERT_TRUE(testing::SaveZeroHeadResidualModel(models_dir_, "residual").ok());
+  StartServer();
+  const Animation source = testing::ProceduralClip("average", "walk", 30);
+  const Skeleton target = testing::ProceduralClip("short_legs", "walk", 1).skeleton;
+  const v1::OpenSession open = testing::MakeOpen("residual", source, target);
+  testing::StreamResult streamed = testing::RunStream(stub_.get(), open, source.motion, 30);
+  ASSERT_TRUE(streamed.status.ok()) << streamed.status.error_message();
+  EXPECT_EQ(streamed.opened.model(), "residual");
+  ASSERT_EQ(static_cast<int>(streamed.frames.size()), 30);
+  absl::StatusOr<Motion> copy = CopyRetarget(source, testing::MapOrDie(source.skeleton), target,
+                                             testing::MapOrDie(target));
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  double worst = 0.0;
+  for (int f = 0; f < 30; ++f) {
+    for (int j = 0; j < target.size(); ++j) {
+      worst = std::max(worst, QuatDistance(streamed.frames[f].rotations(j), copy->rotation(f, j)));
+    }
+  }
+  EXPECT_LT(worst, 1e-4);
 }
 
 TEST_F(ServerTest, ServerListModelsHealthAndMetrics) {
