@@ -26,10 +26,10 @@ ARG CCACHE_MAXSIZE=5.0G
 ENV CCACHE_DIR=/ccache CCACHE_MAXSIZE=$CCACHE_MAXSIZE
 RUN export CCACHE_STATSLOG=/tmp/ccache-stats.log \
  && cmake --preset default -DRETARGET_BUILD_TESTS=OFF > /dev/null \
- && cmake --build --preset default --target retarget-server retarget-client retarget-train \
+ && cmake --build --preset default --target retarget-server retarget-server-main retarget-client retarget-train \
  && (ccache --show-log-stats 2>/dev/null | grep -E "Hits|Misses" || true) \
  && mkdir -p /out/bin \
- && cp build/bin/retarget-server build/bin/retarget-client build/bin/retarget-train /out/bin/ \
+ && cp build/bin/retarget-server build/bin/retarget-server-main build/bin/retarget-client build/bin/retarget-train /out/bin/ \
  && strip --strip-debug /out/bin/*
 
 # ---- the default model (models/ of the repository, when it has one) ----------
