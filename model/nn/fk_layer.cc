@@ -35,19 +35,33 @@ torch::Tensor QuaternionMultiply(const torch::Tensor& a, const torch::Tensor& b)
                       -1);
 }
 
+namespace {
+
+// chain[j][c] = 1 when j is c or one of its canonical ancestors: a joint's
+// rest height is its offsets' y summed along the chain, one matrix product.
+const torch::Tensor& ChainMatrix() {
+  static const torch::Tensor chain = [] {
+    std::vector<float> m(kJ * kJ, 0.f);
+    for (int c = 0; c < kJ; ++c) {
+      for (int j = c; j >= 0; j = kCanonicalParents[j]) m[j * kJ + c] = 1.f;
+    }
+    return torch::tensor(m).view({kJ, kJ});
+  }();
+  return chain;
+}
+
+}  // namespace
+
 RootPlacementTensors RestRootPlacement(const torch::Tensor& s) {
   TORCH_CHECK(s.dim() == 2 && s.size(1) == 3 * kJ, "RestRootPlacement: s must be (B, 66), got ",
               s.sizes());
   const torch::Tensor offset_y = s.view({s.size(0), kJ, 3}).select(2, 1);  // (B, 22)
-  std::array<torch::Tensor, kJ> height;
-  for (int c = 0; c < kJ; ++c) {
-    const int parent = kCanonicalParents[c];  // parents come first
-    height[c] = parent < 0 ? offset_y.select(1, c) : height[parent] + offset_y.select(1, c);
-  }
-  const torch::Tensor feet = torch::stack({height[kLeftFoot], height[kLeftToeBase],
-                                           height[kRightFoot], height[kRightToeBase]},
-                                          1);
-  return {height[kHips], std::get<0>(feet.min(1))};
+  const torch::Tensor height = offset_y.matmul(ChainMatrix().to(s.options()));  // (B, 22)
+  const torch::Tensor feet = height.index_select(
+      1, torch::tensor({int64_t{kLeftFoot}, int64_t{kLeftToeBase}, int64_t{kRightFoot},
+                        int64_t{kRightToeBase}},
+                       torch::TensorOptions().dtype(torch::kLong).device(s.device())));
+  return {height.select(1, kHips), std::get<0>(feet.min(1))};
 }
 
 torch::Tensor QuaternionToMatrix(const torch::Tensor& q) {
