@@ -244,6 +244,25 @@ TEST_F(RetargetCliTest, ApplyToAFolderWritesEveryFileAndNamesTheBadOne) {
   EXPECT_EQ(CountFiles(out + "2", ".bvh"), 2);
 }
 
+// Without --model the default model is used; when it is missing, a plain
+// apply says so and copies, an explicit --method model is an error naming it.
+TEST_F(RetargetCliTest, MissingDefaultModelFallsBackToCopyOrIsNamed) {
+  const std::string missing = dir_ + "/no-such-model";
+  setenv("RETARGET_DEFAULT_MODEL", missing.c_str(), 1);
+  const RunResult plain = Retarget({"apply", "--source", Clip("average", "walk"), "--target",
+                                    Clip("tall", "walk"), "--out", dir_ + "/fallback.bvh"});
+  const RunResult model = Retarget({"apply", "--method", "model", "--source",
+                                    Clip("average", "walk"), "--target", Clip("tall", "walk"),
+                                    "--out", dir_ + "/model.bvh"});
+  unsetenv("RETARGET_DEFAULT_MODEL");
+  EXPECT_EQ(plain.exit_code, 0) << plain.output;
+  EXPECT_THAT(plain.output, HasSubstr("no default model at '" + missing + "'; using the copy"));
+  EXPECT_TRUE(fs::is_regular_file(dir_ + "/fallback.bvh"));
+  EXPECT_NE(model.exit_code, 0);
+  EXPECT_THAT(model.output, HasSubstr(missing));
+  EXPECT_FALSE(fs::exists(dir_ + "/model.bvh"));
+}
+
 TEST_F(RetargetCliTest, FlagWithoutValueBeforeAnotherFlag) {
   const RunResult run = Retarget({"apply", "--source", Clip("average", "walk"), "--target",
                                   Clip("average", "walk"), "--out", "--method", "copy"});

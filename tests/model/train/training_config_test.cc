@@ -85,6 +85,25 @@ TEST(TrainConfigTest, BadTypeNamesKeyAndFile) {
   EXPECT_THAT(s.message(), HasSubstr("'steps'"));
 }
 
+// The keys the residual variant's configs add: each bad value names its key.
+TEST(TrainConfigTest, VariantAndLossWeightErrorsNameTheKey) {
+  std::string path;
+  absl::Status s = LoadError(R"({"variant": "transformer"})", &path);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("'variant'"));
+  s = LoadError(R"({"paired_weight": -1})", &path);
+  EXPECT_THAT(s.message(), HasSubstr("'paired_weight'"));
+  s = LoadError(R"({"cycle_weight": -1})", &path);
+  EXPECT_THAT(s.message(), HasSubstr("'cycle_weight'"));
+  // Neither the cycle nor the pairs: nothing ties the output to the input.
+  s = LoadError(R"({"cycle_weight": 0, "paired_weight": 0})", &path);
+  EXPECT_THAT(s.message(), HasSubstr("nothing ties the output"));
+  absl::StatusOr<TrainingConfig> ok = TrainingConfigFromJson(
+      nlohmann::json{{"variant", "residual"}, {"cycle_weight", 0}, {"paired_weight", 1}}, "x");
+  ASSERT_TRUE(ok.ok()) << ok.status();
+  EXPECT_TRUE(ok->network.residual());
+}
+
 TEST(TrainConfigTest, NBelowOneIsAnError) {
   std::string path;
   absl::Status s = LoadError(R"({"n": 0.5})", &path);
