@@ -3,6 +3,7 @@
 //                [--reload-streams 48] [--hidden 512] [--layers 2]
 //                [--server-bin DIR/retarget-server] [--server-arg ARG]...
 //                [--torch-threads N] [--blas-threads N] [--sweep-threads N]
+//                [--precision fp32|bf16]
 //                [--markdown FILE]
 // 1. The network's batched step in-process (no server) at every batch size,
 //    and one RetargetStream stepped alone (features + step + pose, batch 1).
@@ -76,6 +77,7 @@ struct Options {
   int hidden = 512;
   int layers = 2;
   CpuThreads threads = DefaultServingThreads();
+  Precision precision = Precision::kFloat32;  // the server's --precision and the in-process model's
   std::string server_bin;
   std::vector<std::string> server_args;
   std::string markdown;
@@ -289,7 +291,8 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
 
 std::vector<std::string> ServerArgs(const Options& options, const CpuThreads& threads) {
   std::vector<std::string> args = {"--torch-threads", std::to_string(threads.torch_threads),
-                                   "--blas-threads", std::to_string(threads.blas_threads)};
+                                   "--blas-threads",  std::to_string(threads.blas_threads),
+                                   "--precision",     PrecisionName(options.precision)};
   args.insert(args.end(), options.server_args.begin(), options.server_args.end());
   return args;
 }
@@ -364,6 +367,9 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
       RETURN_IF_ERROR(number(&options.threads.torch_threads));
     } else if (arg == "--blas-threads") {
       RETURN_IF_ERROR(number(&options.threads.blas_threads));
+    } else if (arg == "--precision") {
+      ASSIGN_OR_RETURN(const std::string name, value());
+      ASSIGN_OR_RETURN(options.precision, ParsePrecision(name));
     } else if (arg == "--server-bin") {
       ASSIGN_OR_RETURN(options.server_bin, value());
     } else if (arg == "--server-arg") {
@@ -399,7 +405,8 @@ int Main(int argc, char** argv) {
   const Options& options = bench.options;
   // The server's settings, here and there (it gets them as flags below).
   ApplyCpuThreads(options.threads);
-  const std::string threads = DescribeCpuThreads();
+  const std::string threads =
+      DescribeCpuThreads() + ", GRUs " + PrecisionName(options.precision);
   std::string out;
   int errors = 0;
   auto error = [&](const std::string& what) {
@@ -431,7 +438,7 @@ int Main(int argc, char** argv) {
   std::vector<StepRate> raw;
   StepRate alone;
   absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
-      RetargetModel::Load(*version_dir, torch::kCPU);
+      RetargetModel::Load(*version_dir, torch::kCPU, options.precision);
   if (!model.ok()) {
     std::fprintf(stderr, "stream_bench: %s\n", model.status().ToString().c_str());
     return 1;

@@ -2,14 +2,16 @@
 # The learned model's experiments of docs/RESULTS.md, at one step budget:
 #   Table 1 re-run: the "nkn" variant (configs/cpu.json) with n = 1, 2, 4, 8;
 #   ablation: "residual" trained as the paper trains (cycle + adversarial, no
-#   pairs) and with the paired term (configs/residual-cpu.json);
+#   pairs), with the paired term (configs/residual-cpu.json), and correcting
+#   only the legs with the trajectory term (configs/residual-legs-cpu.json);
 # every run with one character (BigVegas) held out of training, then scored on
 # the validation motions of known pairs, of pairs onto the held-out character,
 # and (PEER=1) on peer-san, beside copy.
 #
 #   scripts/experiments.sh STEPS [RUN...]   train and score RUNs (default: all) at STEPS
 #   scripts/experiments.sh --table          the tables of every run scored so far
-#   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 residual-unpaired residual-paired
+#   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 residual-unpaired residual-paired residual-legs
+#        residual-legs-notraj
 # A run's model is build/experiments/models/RUN-sSTEPS. Trains two at a time
 # (each one torch thread). Needs a build and the data.
 set -euo pipefail
@@ -40,7 +42,9 @@ config_for() {  # run -> JSON config on stdout
   python3 - "$1" "$steps" "$held_out" <<'PY'
 import json, sys
 run, steps, held = sys.argv[1], int(sys.argv[2]), sys.argv[3]
-base = "configs/cpu.json" if run.startswith("nkn") else "configs/residual-cpu.json"
+base = ("configs/cpu.json" if run.startswith("nkn") else
+        "configs/residual-legs-cpu.json" if run.startswith("residual-legs") else
+        "configs/residual-cpu.json")
 c = json.load(open(base))
 c.update(model_name="%s-s%d" % (run, steps), steps=steps, held_out_characters=[held],
          checkpoint_interval=steps, log_interval=max(1, steps // 20))
@@ -51,6 +55,8 @@ if run == "residual-unpaired":  # the paper's losses on the residual network
     for k in ("learning_rate", "adam_beta1", "adversarial_weight", "same_skeleton_probability"):
         c[k] = ref[k]
     c.update(cycle_weight=1, paired_weight=0)
+if run == "residual-legs-notraj":  # residual-legs without the trajectory term
+    c.update(trajectory_weight=0)
 print(json.dumps(c, indent=1))
 PY
 }

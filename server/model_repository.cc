@@ -112,7 +112,7 @@ void ModelRepository::ScanOnce() {
   for (const auto& [name, version] : to_load) {
     const std::string path = absl::StrCat(options_.models_dir, "/", name, "/", version);
     absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
-        RetargetModel::Load(path, device_->device);
+        RetargetModel::Load(path, device_->device, options_.precision);
     absl::Status status = model.status();
     if (status.ok()) status = CheckModel(**model);
     {

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "model/nn/precision.h"
 
 namespace retarget {
 
@@ -42,6 +43,7 @@ struct ModelInfo {
 struct ModelRepositoryOptions {
   std::string models_dir;
   std::string device = "auto";  // ParseDevice spelling
+  Precision precision = Precision::kFloat32;
   std::chrono::milliseconds poll_interval{250};
 };
 

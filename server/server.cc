@@ -73,6 +73,7 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
   ModelRepositoryOptions repository_options;
   repository_options.models_dir = options.models_dir;
   repository_options.device = options.device;
+  repository_options.precision = options.precision;
   repository_options.poll_interval = options.poll_interval;
   absl::StatusOr<std::unique_ptr<ModelRepository>> repository =
       ModelRepository::Create(repository_options);

@@ -9,6 +9,7 @@
 
 #include "absl/status/statusor.h"
 #include "model/nn/cpu_threads.h"
+#include "model/nn/precision.h"
 
 namespace retarget {
 
@@ -16,6 +17,8 @@ struct ServerOptions {
   std::string models_dir;
   std::string listen = "127.0.0.1:50051";  // port 0 picks one (see port())
   std::string device = "auto";
+  // The GRUs' arithmetic (--precision fp32|bf16, model/nn/precision.h).
+  Precision precision = Precision::kFloat32;
   std::string metrics_listen = "127.0.0.1:9464";  // empty: no metrics endpoint
   int max_batch = 64;
   int64_t max_wait_us = 2000;

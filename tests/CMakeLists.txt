@@ -44,7 +44,8 @@ if(TARGET retarget_nn)
   # The stream tests run `retarget apply --model` through the real binary.
   retarget_test_suite(retarget_nn_tests model/nn
     LIBS retarget_nn SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/stream_test_util.cc
-    DEPENDS retarget)
+    DEPENDS retarget
+    DEFINITIONS RETARGET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 
 if(TARGET retarget_train)

@@ -9,4 +9,15 @@ int CanonicalIndex(std::string_view name) {
   return -1;
 }
 
+bool IsCanonicalName(std::string_view name) { return CanonicalIndex(name) >= 0; }
+
+std::string CanonicalNameList() {
+  std::string list;
+  for (std::string_view name : kCanonicalNames) {
+    if (!list.empty()) list += ", ";
+    list += std::string(name);
+  }
+  return list;
+}
+
 }  // namespace retarget

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <array>
+#include <string>
 #include <string_view>
 
 namespace retarget {
@@ -44,5 +45,8 @@ inline constexpr std::array<int, kCanonicalJointCount> kCanonicalParents = {
 
 // Index of a canonical joint name (exact, case-sensitive), or -1.
 int CanonicalIndex(std::string_view name);
+bool IsCanonicalName(std::string_view name);
+// "Hips, Spine, ..." for error messages that list the valid names.
+std::string CanonicalNameList();
 
 }  // namespace retarget

@@ -72,6 +72,21 @@ torch::Tensor SelfReconstructionLoss(const torch::Tensor& p_out, const torch::Te
          VelocityError(v_out, v_in, scale.velocity);
 }
 
+torch::Tensor IntegrateRootPath(const torch::Tensor& v) {
+  TORCH_CHECK(v.defined() && v.dim() == 3 && v.size(2) == 4,
+              "IntegrateRootPath: root outputs must be (B, T, 4), got ", v.sizes());
+  const torch::Tensor theta = v.select(2, 3).cumsum(1);
+  const torch::Tensor c = theta.cos(), s = theta.sin();
+  const torch::Tensor vx = v.select(2, 0), vy = v.select(2, 1), vz = v.select(2, 2);
+  return torch::stack({c * vx + s * vz, vy, -s * vx + c * vz}, 2).cumsum(1);
+}
+
+torch::Tensor TrajectoryLoss(const torch::Tensor& v, const torch::Tensor& v_ref, double scale) {
+  CheckSameShape(v, v_ref, "TrajectoryLoss");
+  TORCH_CHECK(scale > 0.0, "TrajectoryLoss: scale must be > 0, got ", scale);
+  return ((IntegrateRootPath(v) - IntegrateRootPath(v_ref)) / scale).square().mean();
+}
+
 torch::Tensor TwistAngles(const torch::Tensor& q) {
   TORCH_CHECK(q.defined() && q.dim() >= 1 && q.size(-1) == 4,
               "TwistAngles: quaternions must be (..., 4), got ", q.sizes());
@@ -107,7 +122,8 @@ torch::Tensor SmoothingLoss(const torch::Tensor& v_hat) {
 absl::Status LossWeights::Validate() const {
   const std::pair<const char*, double> fields[] = {
       {"lambda", lambda},     {"omega", omega}, {"adversarial", adversarial},
-      {"identity", identity}, {"cycle", cycle}, {"paired", paired}};
+      {"identity", identity}, {"cycle", cycle}, {"paired", paired},
+      {"trajectory", trajectory}};
   for (const auto& [name, value] : fields) {
     if (!std::isfinite(value) || value < 0) {
       return absl::InvalidArgumentError(
@@ -122,7 +138,7 @@ std::vector<std::pair<std::string, double>> LossTerms::Scalars() const {
   return {{"cycle", value(cycle)},         {"adversarial", value(adversarial)},
           {"identity", value(identity)},   {"twist", value(twist)},
           {"smoothing", value(smoothing)}, {"paired", value(paired)},
-          {"total", value(total)}};
+          {"trajectory", value(trajectory)}, {"total", value(total)}};
 }
 
 LossTerms CombineLosses(LossTerms terms, const LossWeights& weights) {
@@ -134,6 +150,7 @@ LossTerms CombineLosses(LossTerms terms, const LossWeights& weights) {
   };
   add(terms.cycle, weights.cycle);
   add(terms.paired, weights.paired);
+  add(terms.trajectory, weights.trajectory);
   add(terms.identity, weights.identity);
   add(terms.adversarial, weights.adversarial);
   add(terms.twist, weights.lambda);

@@ -69,6 +69,16 @@ torch::Tensor SelfReconstructionLoss(const torch::Tensor& p_out, const torch::Te
 // The formula is invariant to the quaternion's sign and length. At gimbal lock
 // (Z angle +-90 deg, both arguments 0) the twist is taken as 0 with a finite
 // gradient.
+// The root path (B, T, 3) a velocity sequence v (B, T, 4) integrates to from the
+// origin, facing 0: RootIntegrator's rule, theta_t = theta_{t-1} + v_t[3],
+// root_t = root_{t-1} + R_y(theta_t) v_t[0..2], batched and differentiable.
+torch::Tensor IntegrateRootPath(const torch::Tensor& v);
+
+// Mean over (B, T, 3) of ((path(v) - path(v_ref)) / scale)^2: how far the
+// integrated root drifts from the reference's over the window. `scale` > 0 is one
+// length (e.g. the root height's std).
+torch::Tensor TrajectoryLoss(const torch::Tensor& v, const torch::Tensor& v_ref, double scale);
+
 torch::Tensor TwistAngles(const torch::Tensor& q);
 
 // L_T: mean over batch, time and all 22 joints (the root included, as in NKN) of
@@ -86,6 +96,7 @@ struct LossWeights {
   double identity = 1.0;       // A = B self-reconstruction, which replaces L_A there
   double cycle = 1.0;          // L_C (the paper: 1)
   double paired = 0.0;         // supervised A -> B against B's own clip (not in the paper)
+  double trajectory = 0.0;     // integrated root path against the paired clip's (not in the paper)
 
   // InvalidArgument (naming the field) for a negative or non-finite weight.
   absl::Status Validate() const;
@@ -100,6 +111,7 @@ struct LossTerms {
   torch::Tensor twist;        // L_T
   torch::Tensor smoothing;    // L_S
   torch::Tensor paired;       // A -> B against B's own clip of the motion, where paired
+  torch::Tensor trajectory;   // A -> B's integrated root path against the paired clip's
   torch::Tensor total;        // filled by CombineLosses
 
   // (name, value) of every term, unweighted, and the total, for the progress bar
@@ -108,7 +120,8 @@ struct LossTerms {
 };
 
 // total = cycle * w.cycle + identity * w.identity + adversarial * w.adversarial
-//       + twist * w.lambda + smoothing * w.omega + paired * w.paired.
+//       + twist * w.lambda + smoothing * w.omega + paired * w.paired
+//       + trajectory * w.trajectory.
 // Returns `terms` with `total` set; at least one term must be defined.
 LossTerms CombineLosses(LossTerms terms, const LossWeights& weights);
 

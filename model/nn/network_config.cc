@@ -6,7 +6,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "model/core/canonical_skeleton.h"
 
 namespace retarget {
 namespace {
@@ -39,6 +41,18 @@ absl::Status NetworkConfig::Validate() const {
     return FieldError("head_init_std",
                       absl::StrFormat("is %g, must be finite and >= 0", head_init_std));
   }
+  for (const std::string& joint : corrected_joints) {
+    if (!IsCanonicalName(joint)) {
+      return FieldError("corrected_joints", absl::StrCat("has '", joint,
+                                                         "', which is not a canonical joint (",
+                                                         CanonicalNameList(), ")"));
+    }
+  }
+  if (!corrected_joints.empty() && variant != kResidualVariant) {
+    return FieldError("corrected_joints",
+                      absl::StrFormat("is set but variant is '%s'; it is for '%s' only", variant,
+                                      kResidualVariant));
+  }
   return absl::OkStatus();
 }
 
@@ -49,6 +63,7 @@ nlohmann::json NetworkConfigToJson(const NetworkConfig& config) {
   j["layers"] = config.layers;
   j["dropout"] = config.dropout;
   j["head_init_std"] = config.head_init_std;
+  if (!config.corrected_joints.empty()) j["corrected_joints"] = config.corrected_joints;
   return j;
 }
 
@@ -77,6 +92,17 @@ absl::StatusOr<NetworkConfig> NetworkConfigFromJson(const nlohmann::json& json) 
         return FieldError(key.c_str(), "is not a number (" + value.dump() + ")");
       }
       (key == "dropout" ? config.dropout : config.head_init_std) = value.get<double>();
+    } else if (key == "corrected_joints") {
+      if (!value.is_array()) {
+        return FieldError("corrected_joints", "is not an array (" + value.dump() + ")");
+      }
+      for (const nlohmann::json& joint : value) {
+        if (!joint.is_string()) {
+          return FieldError("corrected_joints", "has a value that is not a string (" +
+                                                    joint.dump() + ")");
+        }
+        config.corrected_joints.push_back(joint.get<std::string>());
+      }
     } else {
       return FieldError(key.c_str(), "is unknown");
     }

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include <nlohmann/json_fwd.hpp>
 
@@ -35,13 +36,19 @@ struct NetworkConfig {
   // Standard deviation of the normal initialisation of the output heads'
   // weights (NKN: 0.002); the quaternion head's bias starts at the identity.
   double head_init_std = 0.002;
+  // Residual variant: the canonical joints whose rotation the network may
+  // correct; the others keep copy's rotation exactly. Empty = all 22. On Mixamo
+  // data the upper body of the ground truth is copy's (method.md, "baseline"),
+  // so correcting only the legs and the root cannot lose accuracy there.
+  std::vector<std::string> corrected_joints;
 
   // InvalidArgument naming the offending field.
   absl::Status Validate() const;
   bool residual() const { return variant == kResidualVariant; }
 };
 
-// {"variant": "nkn", "hidden_size": 512, "layers": 2, "dropout": 0.1, "head_init_std": 0.002}.
+// {"variant": "nkn", "hidden_size": 512, "layers": 2, "dropout": 0.1, "head_init_std": 0.002}
+// plus "corrected_joints" when it is not empty.
 nlohmann::json NetworkConfigToJson(const NetworkConfig& config);
 // A field that is absent keeps its default; an unknown field, a value of the
 // wrong type or one that fails Validate() is InvalidArgument naming the field.

@@ -6,6 +6,7 @@
 
 #include <torch/torch.h>
 
+#include "model/core/canonical_skeleton.h"
 #include "model/core/copy_prior.h"
 #include "model/nn/fk_layer.h"
 
@@ -22,6 +23,15 @@ constexpr double kMaxVelocityScale = 0.5;
 
 torch::Tensor ToTensor(const std::vector<double>& values) {
   return torch::tensor(values, torch::kFloat64).to(torch::kFloat32);
+}
+
+// One GRU call in `precision`, float32 in and out (a no-op cast at float32).
+std::tuple<torch::Tensor, torch::Tensor> RunGru(torch::nn::GRU& gru, Precision precision,
+                                                const torch::Tensor& input,
+                                                const torch::Tensor& hidden) {
+  if (precision == Precision::kFloat32) return gru->forward(input, hidden);
+  auto [out, h] = gru->forward(input.to(torch::kBFloat16), hidden.to(torch::kBFloat16));
+  return {out.to(torch::kFloat32), h.to(torch::kFloat32)};
 }
 
 torch::nn::GRU MakeGru(int input_size, const NetworkConfig& config) {
@@ -75,6 +85,22 @@ NknNetwork::NknNetwork(const NetworkConfig& config, const Normalization& normali
   pose_std_ = register_buffer("pose_std", ToTensor(normalization.pose_std));
   velocity_mean_ = register_buffer("velocity_mean", ToTensor(normalization.velocity_mean));
   velocity_std_ = register_buffer("velocity_std", ToTensor(normalization.velocity_std));
+  if (!config.corrected_joints.empty()) {
+    // Not a buffer: it follows from the config (saved in the manifest), and
+    // checkpoints without it keep loading.
+    correction_mask_ = torch::zeros({kJ, 1});
+    for (const std::string& joint : config.corrected_joints) {
+      correction_mask_[CanonicalIndex(joint)] = 1.0;
+    }
+  }
+}
+
+void NknNetwork::SetRecurrentPrecision(Precision precision) {
+  const torch::Dtype dtype =
+      precision == Precision::kBFloat16 ? torch::kBFloat16 : torch::kFloat32;
+  encoder_->to(dtype);
+  decoder_->to(dtype);
+  recurrent_precision_ = precision;
 }
 
 Normalization NknNetwork::normalization() const {
@@ -141,7 +167,7 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
   std::vector<torch::Tensor> parts = {previous_output, encoder_top, cond.s_target_norm};
   if (residual) parts.push_back(cond.s_source_norm);
   const torch::Tensor input = torch::cat(parts, -1).unsqueeze(1);
-  auto [out, hidden] = decoder_->forward(input, *decoder_hidden);
+  auto [out, hidden] = RunGru(decoder_, recurrent_precision_, input, *decoder_hidden);
   *decoder_hidden = hidden;
   const torch::Tensor h = out.squeeze(1);  // (B, H)
   Frame f;
@@ -150,7 +176,8 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
   if (residual) {
     // A bounded correction (at most ~62 degrees per joint): a pose far from the
     // training data (lying down, an odd facing) cannot be turned into garbage.
-    const torch::Tensor axis = kMaxResidualHalfTangent * torch::tanh(raw_q.narrow(-1, 1, 3));
+    torch::Tensor axis = kMaxResidualHalfTangent * torch::tanh(raw_q.narrow(-1, 1, 3));
+    if (correction_mask_.defined()) axis = axis * correction_mask_.to(axis.options());
     torch::Tensor correction = torch::cat({torch::ones_like(axis.narrow(-1, 0, 1)), axis}, -1);
     correction = correction / correction.norm(2, -1, /*keepdim=*/true);
     q = QuaternionMultiply(in.copy_rotations, correction);
@@ -192,8 +219,9 @@ NknNetwork::Frame NknNetwork::StepFrame(const FrameInput& in, const Conditioning
   if (!top.defined()) {
     // GRU wants contiguous hidden states; stacked or sliced states may be views.
     auto [encoder_out, encoder_hidden] =
-        encoder_->forward(EncoderInput(in.x_norm, in.copy_rotations).unsqueeze(1),
-                          state->encoder_hidden.contiguous());
+        RunGru(encoder_, recurrent_precision_,
+               EncoderInput(in.x_norm, in.copy_rotations).unsqueeze(1),
+               state->encoder_hidden.contiguous());
     state->encoder_hidden = encoder_hidden;
     top = encoder_out.squeeze(1);
   }
@@ -232,7 +260,8 @@ NknOutput NknNetwork::Forward(const torch::Tensor& x, const torch::Tensor& s_sou
   torch::Tensor encoder_out;  // (B, T, H) for kWholeSequence
   if (encoder_pass == EncoderPass::kWholeSequence && frames > 0) {
     std::tie(encoder_out, state.encoder_hidden) =
-        encoder_->forward(EncoderInput(x_norm, copy_rotations), state.encoder_hidden);
+        RunGru(encoder_, recurrent_precision_, EncoderInput(x_norm, copy_rotations),
+               state.encoder_hidden);
   }
   std::vector<torch::Tensor> positions, velocity, rotations, height;
   for (int64_t t = 0; t < frames; ++t) {

@@ -48,6 +48,7 @@
 
 #include "model/core/normalization.h"
 #include "model/nn/network_config.h"
+#include "model/nn/precision.h"
 
 namespace retarget {
 
@@ -116,6 +117,12 @@ class NknNetwork : public torch::nn::Module {
   // Zeros for `batch` streams, on the module's device and dtype.
   RecurrentState InitialState(int64_t batch) const;
 
+  // Inference only (training stays float32): the encoder and decoder GRUs'
+  // weights are cast to `precision` and each GRU call casts its input and
+  // state to it and its outputs back to float32 (model/nn/precision.h).
+  void SetRecurrentPrecision(Precision precision);
+  Precision recurrent_precision() const { return recurrent_precision_; }
+
   const NetworkConfig& config() const { return config_; }
   // The statistics the buffers were created from (the buffers are what
   // Forward/Step use; after torch::load they hold the loaded values).
@@ -155,6 +162,9 @@ class NknNetwork : public torch::nn::Module {
   torch::nn::Linear rotation_head_{nullptr};
   torch::nn::Linear root_head_{nullptr};
   torch::Tensor pose_mean_, pose_std_, velocity_mean_, velocity_std_;
+  Precision recurrent_precision_ = Precision::kFloat32;
+  // (22, 1): 1 for NetworkConfig::corrected_joints; undefined = all corrected.
+  torch::Tensor correction_mask_;
 };
 
 }  // namespace retarget

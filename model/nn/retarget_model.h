@@ -25,9 +25,10 @@ class RetargetModel {
   // FailedPrecondition for another variant or weights that do not fit the
   // config, DataLoss for a corrupt file); a model whose manifest targets a
   // fixed source or target skeleton is accepted (the caller chooses the
-  // skeletons). The network runs in eval mode on `device`.
-  static absl::StatusOr<std::shared_ptr<const RetargetModel>> Load(const std::string& path,
-                                                                   torch::Device device);
+  // skeletons). The network runs in eval mode on `device`, its GRUs in
+  // `precision` (model/nn/precision.h).
+  static absl::StatusOr<std::shared_ptr<const RetargetModel>> Load(
+      const std::string& path, torch::Device device, Precision precision = Precision::kFloat32);
 
   // Wraps a network already in memory (tests, the trainer's live evaluation).
   // FailedPrecondition when the network is null. The network is put in eval
@@ -48,6 +49,7 @@ class RetargetModel {
   // The version folder (empty for FromNetwork without one).
   const std::string& dir() const { return dir_; }
   torch::Device device() const { return device_; }
+  Precision precision() const { return network_->recurrent_precision(); }
   const NetworkConfig& config() const { return network_->config(); }
   // The frame rate the model was trained at (manifest data.fps), or 0 when the
   // manifest does not say.

@@ -16,6 +16,7 @@
 
 #ifdef RETARGET_HAVE_TORCH
 #include "model/nn/device.h"
+#include "model/nn/precision.h"
 #include "model/nn/model_retargeter.h"
 #include "model/nn/retarget_model.h"
 #endif
@@ -94,7 +95,8 @@ absl::Status RunApplyCommand(const std::vector<std::string>& args) {
   FlagSpec spec;
   spec.value_flags = {"method",           "source",           "target", "out",
                       "source-joint-map", "target-joint-map", "fps",    "source-skin",
-                      "source-animation", "target-skin",      "model",  "device"};
+                      "source-animation", "target-skin",      "model",  "device",
+                      "precision"};
   spec.required = {"source", "target", "out"};
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
   ApplyJob job;
@@ -123,6 +125,9 @@ absl::Status RunApplyCommand(const std::vector<std::string>& args) {
   if (job.method != RetargetMethod::kModel && !cl.Get("device").empty()) {
     return absl::InvalidArgumentError("--device applies to --model only");
   }
+  if (job.method != RetargetMethod::kModel && !cl.Get("precision").empty()) {
+    return absl::InvalidArgumentError("--precision applies to --model only");
+  }
   job.source_path = cl.Get("source");
   job.target_path = cl.Get("target");
   job.out_path = cl.Get("out");
@@ -138,8 +143,9 @@ absl::Status RunApplyCommand(const std::vector<std::string>& args) {
   if (!model_path.empty()) {
 #ifdef RETARGET_HAVE_TORCH
     ASSIGN_OR_RETURN(const torch::Device device, ParseDevice(cl.Get("device", "auto")));
+    ASSIGN_OR_RETURN(const Precision precision, ParsePrecision(cl.Get("precision", "fp32")));
     ASSIGN_OR_RETURN(std::shared_ptr<const RetargetModel> model,
-                     RetargetModel::Load(model_path, device));
+                     RetargetModel::Load(model_path, device, precision));
     job.model_retargeter = MakeModelClipRetargeter(std::move(model));
 #else
     return absl::FailedPreconditionError(

@@ -237,6 +237,7 @@ absl::Status Trainer::BuildOrResume() {
   weights_.identity = config_.identity_weight;
   weights_.cycle = config_.cycle_weight;
   weights_.paired = config_.paired_weight;
+  weights_.trajectory = config_.trajectory_weight;
   RETURN_IF_ERROR(weights_.Validate());
   JointWeightConfig mask_config;
   mask_config.n = config_.n;
@@ -469,10 +470,16 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
       const torch::Tensor rows = torch::tensor(paired_rows, torch::kLong).to(device_);
       const torch::Tensor x_pair = torch::stack(xpair);
       const int64_t n = x_pair.size(0);
+      const torch::Tensor v_pair_out = ab.velocity.index_select(0, rows);
+      const torch::Tensor v_pair = x_pair.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize);
       terms.paired = SelfReconstructionLoss(
-          ab.positions.index_select(0, rows), ab.velocity.index_select(0, rows),
-          x_pair.narrow(-1, 0, kPoseFeatureSize).reshape({n, window, 22, 3}),
-          x_pair.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize), mask_, scale_);
+          ab.positions.index_select(0, rows), v_pair_out,
+          x_pair.narrow(-1, 0, kPoseFeatureSize).reshape({n, window, 22, 3}), v_pair, mask_,
+          scale_);
+      if (config_.trajectory_weight > 0.0) {
+        // In root-height std units (pose_std's entry 1: the root's y).
+        terms.trajectory = TrajectoryLoss(v_pair_out, v_pair, normalization_.pose_std[1]);
+      }
     }
     if (same) {
       terms.identity = SelfReconstructionLoss(ab.positions, ab.velocity, p_a, v_a, mask_, scale_);

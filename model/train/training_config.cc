@@ -25,19 +25,6 @@ absl::Status KeyError(const std::string& key, const std::string& what) {
   return absl::InvalidArgumentError(absl::StrCat("key '", key, "': ", what));
 }
 
-bool IsCanonicalName(const std::string& name) {
-  return std::find(kCanonicalNames.begin(), kCanonicalNames.end(), name) != kCanonicalNames.end();
-}
-
-std::string CanonicalNameList() {
-  std::string list;
-  for (std::string_view name : kCanonicalNames) {
-    if (!list.empty()) list += ", ";
-    list += std::string(name);
-  }
-  return list;
-}
-
 absl::Status CheckPositive(const std::string& key, double value) {
   if (!std::isfinite(value) || value <= 0.0) {
     return KeyError(key, absl::StrFormat("is %g, must be > 0", value));
@@ -125,6 +112,7 @@ std::map<std::string, Reader> Readers(TrainingConfig* c) {
       {"layers", Int("layers", &c->network.layers)},
       {"dropout", Double("dropout", &c->network.dropout)},
       {"head_init_std", Double("head_init_std", &c->network.head_init_std)},
+      {"corrected_joints", Strings("corrected_joints", &c->network.corrected_joints)},
       {"learning_rate", Double("learning_rate", &c->learning_rate)},
       {"adam_beta1", Double("adam_beta1", &c->adam_beta1)},
       {"adam_beta2", Double("adam_beta2", &c->adam_beta2)},
@@ -138,6 +126,7 @@ std::map<std::string, Reader> Readers(TrainingConfig* c) {
       {"identity_weight", Double("identity_weight", &c->identity_weight)},
       {"cycle_weight", Double("cycle_weight", &c->cycle_weight)},
       {"paired_weight", Double("paired_weight", &c->paired_weight)},
+      {"trajectory_weight", Double("trajectory_weight", &c->trajectory_weight)},
       {"same_skeleton_probability",
        Double("same_skeleton_probability", &c->same_skeleton_probability)},
       {"n", Double("n", &c->n)},
@@ -196,6 +185,11 @@ absl::Status TrainingConfig::Validate() const {
   RETURN_IF_ERROR(CheckNonNegative("identity_weight", identity_weight));
   RETURN_IF_ERROR(CheckNonNegative("cycle_weight", cycle_weight));
   RETURN_IF_ERROR(CheckNonNegative("paired_weight", paired_weight));
+  RETURN_IF_ERROR(CheckNonNegative("trajectory_weight", trajectory_weight));
+  if (trajectory_weight > 0.0 && paired_weight == 0.0) {
+    return KeyError("trajectory_weight",
+                    "needs paired_weight > 0: the trajectory is compared with the paired clip's");
+  }
   if (cycle_weight == 0.0 && paired_weight == 0.0) {
     return KeyError("paired_weight",
                     "is 0 and so is cycle_weight: nothing ties the output to the input motion");
@@ -259,6 +253,7 @@ nlohmann::json TrainingConfigToJson(const TrainingConfig& c) {
       {"layers", c.network.layers},
       {"dropout", c.network.dropout},
       {"head_init_std", c.network.head_init_std},
+      {"corrected_joints", c.network.corrected_joints},
       {"learning_rate", c.learning_rate},
       {"adam_beta1", c.adam_beta1},
       {"adam_beta2", c.adam_beta2},
@@ -272,6 +267,7 @@ nlohmann::json TrainingConfigToJson(const TrainingConfig& c) {
       {"identity_weight", c.identity_weight},
       {"cycle_weight", c.cycle_weight},
       {"paired_weight", c.paired_weight},
+      {"trajectory_weight", c.trajectory_weight},
       {"same_skeleton_probability", c.same_skeleton_probability},
       {"n", c.n},
       {"weighted_joints", c.weighted_joints},

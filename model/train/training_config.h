@@ -2,10 +2,10 @@
 // (method.md, "Network" and "Losses"), read from a JSON file:
 //   retarget-train --config CONFIG.json --data DATA --out MODELS_DIR
 // Plain data, no LibTorch. Keys (all optional, defaults = the paper's setup):
-//   model_name, variant, hidden_size, layers, dropout, head_init_std,
+//   model_name, variant, hidden_size, layers, dropout, head_init_std, corrected_joints,
 //   learning_rate, adam_beta1, adam_beta2, grad_clip, batch_size, window, steps,
 //   lambda, omega, adversarial_weight, identity_weight, cycle_weight,
-//   paired_weight, same_skeleton_probability,
+//   paired_weight, trajectory_weight, same_skeleton_probability,
 //   n, weighted_joints (J_E), characters, held_out_characters, motions,
 //   held_out_motions, fps, seed, device, checkpoint_interval, log_interval,
 //   threads, validation_windows, validation_window.
@@ -52,6 +52,12 @@ struct TrainingConfig {
   // Mixamo data is paired), the A -> B output's masked squared error against
   // it, in the same units as L_C.
   double paired_weight = 0.0;
+  // Weight of the trajectory term (needs paired_weight > 0): the root path
+  // integrated from the A -> B velocities over the whole window against the
+  // paired clip's, in root-height std units. The per-frame velocity error of
+  // the paired term hardly sees a small constant scale error, which the
+  // scored global MSE sums over 120 frames.
+  double trajectory_weight = 0.0;
   double same_skeleton_probability = 0.2;
 
   // The joint-weight mask: J_E weighted n times (n = 1: no weighting).

@@ -8,6 +8,7 @@
 
 #include "model/core/canonical_skeleton.h"
 #include "model/core/euler.h"
+#include "model/core/features.h"
 #include "model/nn/joint_weights.h"
 
 namespace retarget {
@@ -203,13 +204,14 @@ TEST_F(LossTest, CombineLossesWeightsAndReportsEachTerm) {
   LossTerms out = CombineLosses(terms, LossWeights{});
   EXPECT_NEAR(out.total.item<double>(), 2.0 + 0.001 * 0.7 + 10 * 0.1 + 0.01 * 5.0, 1e-6);
   auto scalars = out.Scalars();
-  ASSERT_EQ(scalars.size(), 7u);
+  ASSERT_EQ(scalars.size(), 8u);
   EXPECT_EQ(scalars[0].first, "cycle");
   EXPECT_NEAR(scalars[0].second, 2.0, 1e-6);
   EXPECT_EQ(scalars[2].first, "identity");
   EXPECT_EQ(scalars[2].second, 0.0);  // undefined on an A != B step
   EXPECT_EQ(scalars[5].first, "paired");
-  EXPECT_NEAR(scalars[6].second, out.total.item<double>(), 1e-9);
+  EXPECT_EQ(scalars[6].first, "trajectory");
+  EXPECT_NEAR(scalars[7].second, out.total.item<double>(), 1e-9);
 
   // An A = B step: identity replaces the adversarial term, weighted 1.
   LossTerms same;
@@ -225,6 +227,35 @@ TEST_F(LossTest, CombineLossesWeightsAndReportsEachTerm) {
   g.twist = x * 1;
   CombineLosses(g, LossWeights{}).total.backward();
   EXPECT_NEAR(x.grad().item<double>(), 11.0, 1e-6);
+}
+
+// The batched path integration is RootIntegrator's (the CPU inverse of v_t) and
+// the trajectory loss is 0 for the same path, positive for a scaled one, with
+// gradients reaching the velocities.
+TEST(TrajectoryLossTest, IntegratesLikeRootIntegratorAndPenalisesDrift) {
+  torch::manual_seed(3);
+  const torch::Tensor v = torch::randn({2, 9, 4}, torch::kDouble) * 0.3;
+  const torch::Tensor path = IntegrateRootPath(v);
+  ASSERT_EQ(path.sizes(), (std::vector<int64_t>{2, 9, 3}));
+  for (int b = 0; b < 2; ++b) {
+    RootIntegrator integrator;
+    for (int t = 0; t < 9; ++t) {
+      float frame[4];
+      for (int k = 0; k < 4; ++k) frame[k] = static_cast<float>(v[b][t][k].item<double>());
+      const RootPose pose = integrator.Push(frame);
+      EXPECT_NEAR(path[b][t][0].item<double>(), pose.position.x, 1e-5) << b << " " << t;
+      EXPECT_NEAR(path[b][t][1].item<double>(), pose.position.y, 1e-5) << b << " " << t;
+      EXPECT_NEAR(path[b][t][2].item<double>(), pose.position.z, 1e-5) << b << " " << t;
+    }
+  }
+  EXPECT_EQ(TrajectoryLoss(v, v, 2.0).item<double>(), 0.0);
+  torch::Tensor scaled = (v * torch::tensor({1.1, 1.1, 1.1, 1.0}, torch::kDouble)).requires_grad_();
+  const torch::Tensor loss = TrajectoryLoss(scaled, v, 2.0);
+  EXPECT_GT(loss.item<double>(), 0.0);
+  loss.backward();
+  EXPECT_GT(scaled.grad().abs().sum().item<double>(), 0.0);
+  EXPECT_THROW(TrajectoryLoss(v, v, 0.0), c10::Error);
+  EXPECT_THROW(TrajectoryLoss(v, v.narrow(1, 0, 3), 1.0), c10::Error);
 }
 
 }  // namespace

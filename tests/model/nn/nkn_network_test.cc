@@ -454,6 +454,49 @@ TEST_F(ResidualNetworkTest, GradientsReachEveryParameter) {
   }
 }
 
+// With corrected_joints the other joints keep copy's rotation whatever the
+// weights, and the listed ones do get corrected.
+TEST_F(ResidualNetworkTest, OnlyCorrectedJointsLeaveCopysRotation) {
+  config_.corrected_joints = {"LeftUpLeg", "LeftLeg", "RightFoot"};
+  auto net = MakeNetwork();
+  torch::NoGradGuard no_grad;
+  for (auto& p : net->parameters()) p.add_(torch::randn_like(p) * 0.3);
+  const int64_t batch = 2, frames = 5;
+  const torch::Tensor q = RandomRotations(batch, frames);
+  const torch::Tensor s = RandomSkeletons(batch);
+  const NknOutput out = net->Forward(RandomFrames(batch, frames), s, s, EncoderPass::kPerFrame, q);
+  const torch::Tensor same = (out.rotations * q).sum(-1).abs();  // 1 where q_out = +-q
+  for (int j = 0; j < kJ; ++j) {
+    const bool corrected = j == kLeftUpLeg || j == kLeftLeg || j == kRightFoot;
+    const double worst = (same.select(2, j) - 1.0).abs().max().item<double>();
+    if (corrected) {
+      EXPECT_GT(worst, 1e-3) << kCanonicalNames[j];
+    } else {
+      EXPECT_LT(worst, 1e-6) << kCanonicalNames[j];
+    }
+  }
+}
+
+TEST(NetworkConfigVariantTest, CorrectedJointsAreCheckedAndRoundTrip) {
+  NetworkConfig c;
+  c.variant = kResidualVariant;
+  c.corrected_joints = {"LeftLeg", "Tail"};
+  EXPECT_THAT(std::string(c.Validate().message()), HasSubstr("'Tail'"));
+  c.corrected_joints = {"LeftLeg"};
+  ASSERT_TRUE(c.Validate().ok());
+  absl::StatusOr<NetworkConfig> back = NetworkConfigFromJson(NetworkConfigToJson(c));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->corrected_joints, c.corrected_joints);
+  c.variant = kNknVariant;
+  EXPECT_THAT(std::string(c.Validate().message()), HasSubstr("corrected_joints"));
+  EXPECT_THAT(std::string(NetworkConfigFromJson(nlohmann::json{{"corrected_joints", "LeftLeg"}})
+                              .status()
+                              .message()),
+              HasSubstr("corrected_joints"));
+  // A model saved without the key (all joints corrected) has none.
+  EXPECT_FALSE(NetworkConfigToJson(NetworkConfig{}).contains("corrected_joints"));
+}
+
 TEST(NetworkConfigVariantTest, UnknownVariantIsRejectedByName) {
   NetworkConfig c;
   c.variant = "transformer";

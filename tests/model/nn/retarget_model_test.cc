@@ -1,5 +1,6 @@
 #include "model/nn/retarget_model.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -59,6 +60,36 @@ TEST_F(RetargetModelTest, StepOfBatchOneIsDeterministic) {
   EXPECT_TRUE(torch::equal(a.rotations, b.rotations));
   EXPECT_FALSE(a.rotations.requires_grad());
   EXPECT_EQ(a.rotations.sizes(), (std::vector<int64_t>{1, 22, 4}));
+}
+
+// bf16 GRUs do run in bf16 (the outputs differ from float32) while outputs and
+// state stay float32. How close they stay on a trained model:
+// StreamTest.Bf16DefaultModelStaysWithinRoundingOfFloat32.
+TEST_F(RetargetModelTest, Bf16GrusKeepFloat32OutputsAndState) {
+  auto fp32 = RetargetModel::Load(version_dir_, torch::kCPU);
+  auto bf16 = RetargetModel::Load(version_dir_, torch::kCPU, Precision::kBFloat16);
+  ASSERT_TRUE(fp32.ok()) << fp32.status();
+  ASSERT_TRUE(bf16.ok()) << bf16.status();
+  EXPECT_EQ((*fp32)->precision(), Precision::kFloat32);
+  EXPECT_EQ((*bf16)->precision(), Precision::kBFloat16);
+  torch::manual_seed(5);
+  const int64_t batch = 3;
+  const torch::Tensor s = torch::randn({batch, 66}) * 10 + 20;
+  RecurrentState a = (*fp32)->InitialState(batch), b = (*bf16)->InitialState(batch);
+  double worst_rotation = 0.0;
+  for (int t = 0; t < 30; ++t) {
+    const torch::Tensor x = torch::randn({batch, 70});
+    const StepResult ra = (*fp32)->Step(x, s, a);
+    const StepResult rb = (*bf16)->Step(x, s, b);
+    EXPECT_EQ(rb.rotations.scalar_type(), torch::kFloat32);
+    EXPECT_EQ(rb.state.encoder_hidden.scalar_type(), torch::kFloat32);
+    worst_rotation = std::max(worst_rotation, (ra.rotations - rb.rotations).abs().max().item<double>());
+    a = ra.state;
+    b = rb.state;
+  }
+  EXPECT_GT(worst_rotation, 0.0);
+  EXPECT_EQ(ParsePrecision("bf16").value(), Precision::kBFloat16);
+  EXPECT_THAT(std::string(ParsePrecision("fp16").status().message()), ::testing::HasSubstr("'fp16'"));
 }
 
 TEST_F(RetargetModelTest, MissingCheckpointGivesTheLoadersError) {

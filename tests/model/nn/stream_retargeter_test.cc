@@ -86,6 +86,31 @@ double MaxDifference(const Motion& a, const Motion& b) {
   return worst;
 }
 
+// The committed default model (a trained one, unlike the random fixtures) with
+// bf16 GRUs follows its float32 self within bf16 rounding over a 90-frame walk.
+TEST_F(StreamTest, Bf16DefaultModelStaysWithinRoundingOfFloat32) {
+  const std::string path = std::string(RETARGET_SOURCE_DIR) + "/models/default";
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> fp32 =
+      RetargetModel::Load(path, torch::kCPU);
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> bf16 =
+      RetargetModel::Load(path, torch::kCPU, Precision::kBFloat16);
+  ASSERT_TRUE(fp32.ok()) << fp32.status();
+  ASSERT_TRUE(bf16.ok()) << bf16.status();
+  const Animation source = testing::ProceduralClip("average", "walk", 90);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  model_ = *fp32;
+  const std::vector<Motion> a = RunAlone(source, target, 90);
+  model_ = *bf16;
+  const std::vector<Motion> b = RunAlone(source, target, 90);
+  ASSERT_EQ(a.size(), 90u);
+  ASSERT_EQ(b.size(), 90u);
+  double worst = 0.0;
+  for (size_t f = 0; f < a.size(); ++f) worst = std::max(worst, MaxDifference(a[f], b[f]));
+  EXPECT_GT(worst, 0.0);   // it did run in bf16
+  EXPECT_LT(worst, 0.02);  // measured 2026-12-14: see docs/BENCHMARKS.md
+  std::printf("bf16 vs fp32, default model, 90 frames: max difference %.5f\n", worst);
+}
+
 TEST_F(StreamTest, ClipEqualsSteppingAStreamByHandBitForBit) {
   const Animation source = testing::ProceduralClip("average", "walk", 30);
   const Animation target = testing::ProceduralClip("tall", "walk", 1);

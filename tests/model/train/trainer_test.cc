@@ -177,7 +177,9 @@ TEST(TrainTrainerTest, ResidualVariantTrainsOnPairs) {
   const std::string models = testing::MakeTempDir();
   TrainingConfig config = TinyConfig();
   config.network.variant = kResidualVariant;
+  config.network.corrected_joints = {"Hips", "LeftUpLeg", "LeftLeg", "LeftFoot"};
   config.paired_weight = 1.0;
+  config.trajectory_weight = 1.0;
   config.cycle_weight = 0.0;
   config.adversarial_weight = 0.0;
   config.same_skeleton_probability = 0.0;
@@ -188,16 +190,18 @@ TEST(TrainTrainerTest, ResidualVariantTrainsOnPairs) {
   auto trainer = Trainer::Create(config, {MixamoDir(), models}, &out, &err);
   ASSERT_TRUE(trainer.ok()) << trainer.status();
   const ValidationScores before = (*trainer)->Validate();
-  double paired_sum = 0.0;
+  double paired_sum = 0.0, trajectory_sum = 0.0;
   for (int i = 0; i < 12; ++i) {
     auto terms = (*trainer)->TrainStep();
     ASSERT_TRUE(terms.ok()) << terms.status();
     for (const auto& [name, value] : *terms) {
       if (name == "paired") paired_sum += value;
+      if (name == "trajectory") trajectory_sum += value;
       if (name == "cycle") EXPECT_EQ(value, 0.0);  // skipped
     }
   }
   EXPECT_GT(paired_sum, 0.0);
+  EXPECT_GT(trajectory_sum, 0.0);
   const ValidationScores after = (*trainer)->Validate();
   EXPECT_LT(after.position_mse, before.position_mse);
   absl::StatusOr<std::string> dir = (*trainer)->SaveCheckpoint(after);
@@ -206,6 +210,7 @@ TEST(TrainTrainerTest, ResidualVariantTrainsOnPairs) {
   ASSERT_TRUE(checkpoint.ok()) << checkpoint.status();
   EXPECT_EQ(checkpoint->manifest.variant, "residual");
   EXPECT_EQ(checkpoint->manifest.network_config.at("variant"), "residual");
+  EXPECT_EQ(checkpoint->manifest.network_config.at("corrected_joints").size(), 4u);
   EXPECT_EQ(checkpoint->manifest.data.at("fps"), 30.0);
   EXPECT_EQ(checkpoint->manifest.data.at("facing_time_constant_s"), 0.1);
   EXPECT_TRUE(LoadNetworkCheckpoint(*dir).ok());

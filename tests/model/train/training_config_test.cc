@@ -98,6 +98,12 @@ TEST(TrainConfigTest, VariantAndLossWeightErrorsNameTheKey) {
   // Neither the cycle nor the pairs: nothing ties the output to the input.
   s = LoadError(R"({"cycle_weight": 0, "paired_weight": 0})", &path);
   EXPECT_THAT(s.message(), HasSubstr("nothing ties the output"));
+  s = LoadError(R"({"trajectory_weight": 1})", &path);  // paired_weight defaults to 0
+  EXPECT_THAT(s.message(), HasSubstr("'trajectory_weight'"));
+  s = LoadError(R"({"corrected_joints": ["LeftLeg"]})", &path);  // variant defaults to nkn
+  EXPECT_THAT(s.message(), HasSubstr("'corrected_joints'"));
+  s = LoadError(R"({"variant": "residual", "corrected_joints": ["Knee"]})", &path);
+  EXPECT_THAT(s.message(), HasSubstr("'Knee'"));
   absl::StatusOr<TrainingConfig> ok = TrainingConfigFromJson(
       nlohmann::json{{"variant", "residual"}, {"cycle_weight", 0}, {"paired_weight", 1}}, "x");
   ASSERT_TRUE(ok.ok()) << ok.status();
