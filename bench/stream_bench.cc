@@ -3,7 +3,7 @@
 //                [--reload-streams 48] [--hidden 512] [--layers 2]
 //                [--server-bin DIR/retarget-server] [--server-arg ARG]...
 //                [--torch-threads N] [--blas-threads N] [--sweep-threads N]
-//                [--precision fp32|bf16]
+//                [--precision auto|fp32|bf16 (default auto, as the server)]
 //                [--markdown FILE]
 // 1. The network's batched step in-process (no server) at every batch size,
 //    and one RetargetStream stepped alone (features + step + pose, batch 1).
@@ -77,7 +77,8 @@ struct Options {
   int hidden = 512;
   int layers = 2;
   CpuThreads threads = DefaultServingThreads();
-  Precision precision = Precision::kFloat32;  // the server's --precision and the in-process model's
+  // The server's --precision and the in-process model's ("auto" resolved).
+  Precision precision = ParsePrecision("auto").value();
   std::string server_bin;
   std::vector<std::string> server_args;
   std::string markdown;
@@ -369,7 +370,7 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
       RETURN_IF_ERROR(number(&options.threads.blas_threads));
     } else if (arg == "--precision") {
       ASSIGN_OR_RETURN(const std::string name, value());
-      ASSIGN_OR_RETURN(options.precision, ParsePrecision(name));
+      ASSIGN_OR_RETURN(options.precision, ParsePrecision(name));  // "auto": this CPU
     } else if (arg == "--server-bin") {
       ASSIGN_OR_RETURN(options.server_bin, value());
     } else if (arg == "--server-arg") {

@@ -2,7 +2,9 @@
 # The benchmarks of bench/ in one command. Builds nothing: it runs build/bin/*.
 #   scripts/bench.sh           streaming (N = 1..96 streams at 120 fps), hot reload
 #                              under 48 streams, the in-process step, torch x OpenBLAS
-#                              thread settings at 48 streams, training speed;
+#                              thread settings at 48 streams (all with the server's
+#                              default precision), the streams again with fp32 GRUs,
+#                              training speed;
 #                              prints the tables and writes them into docs/BENCHMARKS.md
 #                              (between its bench:begin/end markers; the notes stay)
 #   scripts/bench.sh --short   a few seconds of the streaming bench (N = 1, 8, reload
@@ -67,6 +69,19 @@ if ! "$bin/stream_bench" "${stream_args[@]}" --markdown "$tmp/stream.md" > /dev/
   [ -f "$tmp/stream.md" ] && cat "$tmp/stream.md"
   echo "bench: stream_bench FAILED (the benchmark is broken, not slow)" >&2
   exit 1
+fi
+
+# The same streams with float32 GRUs, for comparison (the run above uses the
+# server's default, --precision auto: bf16 on a CPU with native bf16).
+if [ "$mode" = full ]; then
+  echo "bench: streaming with --precision fp32 (comparison)" >&2
+  if ! "$bin/stream_bench" --precision fp32 --reload-streams 0 --streams 1,16,48,96 \
+      "$@" --markdown "$tmp/stream-fp32.md" > /dev/null; then
+    echo "bench: stream_bench --precision fp32 FAILED" >&2
+    exit 1
+  fi
+  { echo; echo "## Comparison: the same bench with --precision fp32 (float32 GRUs)"; echo
+    sed 's/^### /#### /' "$tmp/stream-fp32.md"; } >> "$tmp/stream.md"
 fi
 
 # Training speed: a few dozen steps of each config, from the trainer's own log

@@ -55,9 +55,13 @@ absl::StatusOr<std::unique_ptr<ModelRepository>> ModelRepository::Create(
     ModelRepositoryOptions options) {
   absl::StatusOr<torch::Device> device = ParseDevice(options.device);
   if (!device.ok()) return device.status();
+  absl::StatusOr<Precision> precision = ParsePrecision(options.precision, device->is_cuda());
+  if (!precision.ok()) return precision.status();
   const std::string name = device->str();
-  return std::unique_ptr<ModelRepository>(new ModelRepository(
+  auto repository = std::unique_ptr<ModelRepository>(new ModelRepository(
       std::move(options), std::make_unique<DeviceHolder>(DeviceHolder{*device}), name));
+  repository->precision_ = *precision;
+  return repository;
 }
 
 ModelRepository::ModelRepository(ModelRepositoryOptions options,
@@ -112,7 +116,7 @@ void ModelRepository::ScanOnce() {
   for (const auto& [name, version] : to_load) {
     const std::string path = absl::StrCat(options_.models_dir, "/", name, "/", version);
     absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
-        RetargetModel::Load(path, device_->device, options_.precision);
+        RetargetModel::Load(path, device_->device, precision_);
     absl::Status status = model.status();
     if (status.ok()) status = CheckModel(**model);
     {

@@ -43,7 +43,7 @@ struct ModelInfo {
 struct ModelRepositoryOptions {
   std::string models_dir;
   std::string device = "auto";  // ParseDevice spelling
-  Precision precision = Precision::kFloat32;
+  std::string precision = "auto";  // ParsePrecision spelling, resolved for the device
   std::chrono::milliseconds poll_interval{250};
 };
 
@@ -75,6 +75,8 @@ class ModelRepository {
   bool AnyReady() const;
   // "cpu", "cuda:0".
   const std::string& device_name() const { return device_name_; }
+  // The GRUs' arithmetic every version is loaded with.
+  Precision precision() const { return precision_; }
   int64_t versions_loaded() const;
 
  private:
@@ -90,6 +92,7 @@ class ModelRepository {
   ModelRepositoryOptions options_;
   std::unique_ptr<DeviceHolder> device_;
   std::string device_name_;
+  Precision precision_ = Precision::kFloat32;
   LoadListener listener_;
 
   mutable std::mutex mu_;

@@ -57,6 +57,7 @@ RetargetServer::~RetargetServer() { Shutdown(std::chrono::milliseconds(0)); }
 
 int RetargetServer::port() const { return impl_->port; }
 int RetargetServer::open_streams() const { return impl_->service->open_streams(); }
+Precision RetargetServer::precision() const { return impl_->repository->precision(); }
 int RetargetServer::metrics_port() const {
   return impl_->http == nullptr ? 0 : impl_->http->port();
 }

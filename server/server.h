@@ -17,8 +17,8 @@ struct ServerOptions {
   std::string models_dir;
   std::string listen = "127.0.0.1:50051";  // port 0 picks one (see port())
   std::string device = "auto";
-  // The GRUs' arithmetic (--precision fp32|bf16, model/nn/precision.h).
-  Precision precision = Precision::kFloat32;
+  // The GRUs' arithmetic (--precision fp32|bf16|auto, model/nn/precision.h).
+  std::string precision = "auto";
   std::string metrics_listen = "127.0.0.1:9464";  // empty: no metrics endpoint
   int max_batch = 64;
   int64_t max_wait_us = 2000;
@@ -43,6 +43,8 @@ class RetargetServer {
 
   int port() const;
   int metrics_port() const;
+  // --precision resolved for the device.
+  Precision precision() const;
   int open_streams() const;
 
   // Health NOT_SERVING and new calls refused; open streams may finish until

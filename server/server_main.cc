@@ -2,7 +2,7 @@
 // retarget-server launcher (server_launcher.cc), which execs it with SIGTERM
 // and SIGINT blocked.
 //   retarget-server --models DIR [--listen 127.0.0.1:50051] [--device auto|cpu|cuda[:N]]
-//     [--precision fp32|bf16]
+//     [--precision auto|fp32|bf16 (auto: bf16 on a CPU with native bf16)]
 //     [--metrics-listen 127.0.0.1:9464 | ""] [--max-batch 64] [--max-wait-us 2000]
 //     [--torch-threads 1] [--blas-threads 1 (0: OPENBLAS_NUM_THREADS or one per core)]
 //     [--max-streams 256] [--max-message-bytes 16777216] [--max-clip-frames 100000]
@@ -76,7 +76,7 @@ __attribute__((section(".preinit_array"), used)) void (*g_preinit_signal_handler
 int Usage(const std::string& error) {
   std::cerr << "retarget-server: " << error
             << "\nusage: retarget-server --models DIR [--listen ADDR] [--device auto|cpu|cuda[:N]]"
-               " [--precision fp32|bf16] [--metrics-listen ADDR] [--max-batch N] [--max-wait-us US]"
+               " [--precision auto|fp32|bf16] [--metrics-listen ADDR] [--max-batch N] [--max-wait-us US]"
                " [--torch-threads N]"
                " [--blas-threads N] [--max-streams N]"
                " [--max-message-bytes N] [--max-clip-frames N] [--idle-timeout-s S]"
@@ -121,9 +121,10 @@ int main(int argc, char** argv) {
     } else if (name == "device") {
       options.device = value;
     } else if (name == "precision") {
-      absl::StatusOr<retarget::Precision> precision = retarget::ParsePrecision(value);
-      if (!precision.ok()) return Usage("--precision: " + std::string(precision.status().message()));
-      options.precision = *precision;
+      if (absl::Status s = retarget::ParsePrecision(value).status(); !s.ok()) {
+        return Usage("--precision: " + std::string(s.message()));
+      }
+      options.precision = value;
     } else if (name == "metrics-listen") {
       options.metrics_listen = value;
     } else if (name == "max-batch") {
@@ -181,8 +182,8 @@ int main(int argc, char** argv) {
   std::cerr << "retarget-server: listening on port " << (*server)->port();
   if ((*server)->metrics_port() > 0) std::cerr << ", metrics on port " << (*server)->metrics_port();
   std::cerr << std::endl;
-  std::cerr << "retarget-server: GRU precision " << retarget::PrecisionName(options.precision)
-            << std::endl;
+  std::cerr << "retarget-server: GRU precision " << retarget::PrecisionName((*server)->precision())
+            << " (--precision " << options.precision << ")" << std::endl;
   std::cerr << "retarget-server: inference threads: torch " << options.threads.torch_threads
             << ", OpenBLAS "
             << (options.threads.blas_threads > 0 ? std::to_string(options.threads.blas_threads)

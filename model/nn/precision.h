@@ -17,8 +17,12 @@ namespace retarget {
 
 enum class Precision { kFloat32, kBFloat16 };
 
-// "fp32" or "bf16"; InvalidArgument naming the value otherwise.
-absl::StatusOr<Precision> ParsePrecision(std::string_view name);
+// "fp32", "bf16", or "auto": bf16 on a CPU device whose processor has native
+// bf16 arithmetic (CpuHasNativeBf16), fp32 otherwise (and on CUDA, where the
+// step is not the bottleneck). InvalidArgument naming the value otherwise.
+absl::StatusOr<Precision> ParsePrecision(std::string_view name, bool cuda_device = false);
+// AVX512-BF16 or AMX-BF16: without them bf16 is emulated and slower than fp32.
+bool CpuHasNativeBf16();
 const char* PrecisionName(Precision precision);
 
 }  // namespace retarget

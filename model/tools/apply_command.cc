@@ -143,7 +143,7 @@ absl::Status RunApplyCommand(const std::vector<std::string>& args) {
   if (!model_path.empty()) {
 #ifdef RETARGET_HAVE_TORCH
     ASSIGN_OR_RETURN(const torch::Device device, ParseDevice(cl.Get("device", "auto")));
-    ASSIGN_OR_RETURN(const Precision precision, ParsePrecision(cl.Get("precision", "fp32")));
+    ASSIGN_OR_RETURN(const Precision precision, ParsePrecision(cl.Get("precision", "fp32"), device.is_cuda()));
     ASSIGN_OR_RETURN(std::shared_ptr<const RetargetModel> model,
                      RetargetModel::Load(model_path, device, precision));
     job.model_retargeter = MakeModelClipRetargeter(std::move(model));

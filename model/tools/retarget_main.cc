@@ -14,7 +14,7 @@ constexpr char kUsage[] =
     "commands:\n"
     "  apply    --source IN --target REF --out OUT [--method model|copy]\n"
     "           [--model MODELS_DIR/NAME[/VERSION]] [--device auto|cpu|cuda[:N]]\n"
-    "           [--precision fp32|bf16]\n"
+    "           [--precision fp32|bf16|auto (default fp32)]\n"
     "           (no --model: the default model, $RETARGET_DEFAULT_MODEL or models/default)\n"
     "           IN may be a folder: every .bvh/.glb/.gltf in it goes to OUT/<name>\n"
     "           [--source-joint-map F.json] [--target-joint-map F.json]\n"

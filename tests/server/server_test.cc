@@ -125,6 +125,43 @@ TEST_F(ServerTest, ServerServesTheResidualVariant) {
   EXPECT_LT(worst, 1e-4);
 }
 
+// --precision bf16 serves end to end (the zero-head residual model is copy in
+// any precision: its heads multiply the bf16 GRUs' outputs by 0); a bad
+// spelling is refused before anything starts.
+TEST_F(ServerTest, ServerServesWithBf16GrusAndRefusesAnUnknownPrecision) {
+  ASSERT_TRUE(testing::SaveZeroHeadResidualModel(models_dir_, "residual").ok());
+  ServerOptions options;
+  options.precision = "bf16";
+  StartServer(options);
+  EXPECT_EQ(server_->precision(), Precision::kBFloat16);
+  const Animation source = testing::ProceduralClip("average", "walk", 20);
+  const Skeleton target = testing::ProceduralClip("short_legs", "walk", 1).skeleton;
+  testing::StreamResult streamed = testing::RunStream(
+      stub_.get(), testing::MakeOpen("residual", source, target), source.motion, 20);
+  ASSERT_TRUE(streamed.status.ok()) << streamed.status.error_message();
+  absl::StatusOr<Motion> copy = CopyRetarget(source, testing::MapOrDie(source.skeleton), target,
+                                             testing::MapOrDie(target));
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  ASSERT_EQ(static_cast<int>(streamed.frames.size()), 20);
+  double worst = 0.0;
+  for (int f = 0; f < 20; ++f) {
+    for (int j = 0; j < target.size(); ++j) {
+      worst = std::max(worst, QuatDistance(streamed.frames[f].rotations(j), copy->rotation(f, j)));
+    }
+  }
+  EXPECT_LT(worst, 1e-4);
+
+  ServerOptions bad;
+  bad.models_dir = models_dir_;
+  bad.listen = "127.0.0.1:0";
+  bad.metrics_listen = "";
+  bad.precision = "fp16";
+  absl::StatusOr<std::unique_ptr<RetargetServer>> refused = RetargetServer::Start(bad);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(refused.status().message()), ::testing::HasSubstr("'fp16'"));
+}
+
 TEST_F(ServerTest, ServerListModelsHealthAndMetrics) {
   StartServer();
   v1::ListModelsResponse list;

@@ -247,6 +247,8 @@ void ServerTest::StartServer(ServerOptions options, bool wait_until_serving) {
   options.models_dir = models_dir_;
   options.listen = "127.0.0.1:0";
   options.device = "cpu";
+  // Exact comparisons with `retarget apply` (fp32) unless a test asks for bf16.
+  if (options.precision == "auto") options.precision = "fp32";
   options.metrics_listen = "127.0.0.1:0";
   options.poll_interval = std::chrono::milliseconds(100);
   absl::StatusOr<std::unique_ptr<RetargetServer>> server = RetargetServer::Start(options);
