@@ -48,6 +48,11 @@ absl::Status NetworkConfig::Validate() const {
                                                          CanonicalNameList(), ")"));
     }
   }
+  if (root_scale_from_skeletons && variant != kResidualVariant) {
+    return FieldError("root_scale_from_skeletons",
+                      absl::StrFormat("is true but variant is '%s'; it is for '%s' only", variant,
+                                      kResidualVariant));
+  }
   if (!corrected_joints.empty() && variant != kResidualVariant) {
     return FieldError("corrected_joints",
                       absl::StrFormat("is set but variant is '%s'; it is for '%s' only", variant,
@@ -64,6 +69,7 @@ nlohmann::json NetworkConfigToJson(const NetworkConfig& config) {
   j["dropout"] = config.dropout;
   j["head_init_std"] = config.head_init_std;
   if (!config.corrected_joints.empty()) j["corrected_joints"] = config.corrected_joints;
+  if (config.root_scale_from_skeletons) j["root_scale_from_skeletons"] = true;
   return j;
 }
 
@@ -92,6 +98,11 @@ absl::StatusOr<NetworkConfig> NetworkConfigFromJson(const nlohmann::json& json) 
         return FieldError(key.c_str(), "is not a number (" + value.dump() + ")");
       }
       (key == "dropout" ? config.dropout : config.head_init_std) = value.get<double>();
+    } else if (key == "root_scale_from_skeletons") {
+      if (!value.is_boolean()) {
+        return FieldError("root_scale_from_skeletons", "is not a boolean (" + value.dump() + ")");
+      }
+      config.root_scale_from_skeletons = value.get<bool>();
     } else if (key == "corrected_joints") {
       if (!value.is_array()) {
         return FieldError("corrected_joints", "is not an array (" + value.dump() + ")");

@@ -41,6 +41,13 @@ struct NetworkConfig {
   // data the upper body of the ground truth is copy's (method.md, "baseline"),
   // so correcting only the legs and the root cannot lose accuracy there.
   std::vector<std::string> corrected_joints;
+  // Residual variant: the root's travel is copy's times two factors, one
+  // horizontal and one vertical, each 1 + 0.5 tanh(.) of a linear function of
+  // the two skeleton vectors: one pair of factors per skeleton pair, as Mixamo's
+  // own retargets scale the root (method.md), instead of a per-frame correction
+  // from the decoder that can follow the pose into drift. The decoder's root
+  // height term stays.
+  bool root_scale_from_skeletons = false;
 
   // InvalidArgument naming the offending field.
   absl::Status Validate() const;

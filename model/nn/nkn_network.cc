@@ -81,6 +81,13 @@ NknNetwork::NknNetwork(const NetworkConfig& config, const Normalization& normali
     root_head_->weight.normal_(0.0, config.head_init_std);
     root_head_->bias.zero_();
   }
+  if (config.root_scale_from_skeletons) {
+    root_scale_head_ =
+        register_module("root_scale_head", torch::nn::Linear(2 * kPoseFeatureSize, 2));
+    torch::NoGradGuard no_grad;
+    root_scale_head_->weight.normal_(0.0, config.head_init_std);
+    root_scale_head_->bias.zero_();
+  }
   pose_mean_ = register_buffer("pose_mean", ToTensor(normalization.pose_mean));
   pose_std_ = register_buffer("pose_std", ToTensor(normalization.pose_std));
   velocity_mean_ = register_buffer("velocity_mean", ToTensor(normalization.velocity_mean));
@@ -148,6 +155,15 @@ NknNetwork::Conditioning NknNetwork::Condition(const torch::Tensor& s_source,
     cond.target_ground = target.ground;
     cond.ratio = (target.hips_height - target.ground) /
                  (source.hips_height - source.ground).clamp_min(1e-6);
+    cond.source_hips = source.hips_height;
+    cond.target_hips = target.hips_height;
+    if (root_scale_head_) {
+      // F::linear: Condition is const and Linear::forward is not.
+      const torch::Tensor skeletons = torch::cat({cond.s_source_norm, cond.s_target_norm}, -1);
+      cond.root_scale = 1.0 + kMaxVelocityScale *
+                                  torch::tanh(torch::nn::functional::linear(
+                                      skeletons, root_scale_head_->weight, root_scale_head_->bias));
+    }
   }
   return cond;
 }
@@ -194,12 +210,25 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
     const torch::Tensor v_source = in.x_raw.narrow(1, kPoseFeatureSize, kVelocityFeatureSize);
     const torch::Tensor v_copy = torch::cat(
         {v_source.narrow(1, 0, 3) * cond.ratio.unsqueeze(1), v_source.narrow(1, 3, 1)}, 1);
-    // A relative correction: a standing source stays put (an additive one
-    // integrates into drift over a long clip).
-    f.velocity = v_copy * (1.0 + kMaxVelocityScale * torch::tanh(head_velocity));
+    const torch::Tensor source_height = in.x_raw.select(1, kRootHeightIndex);
+    if (cond.root_scale.defined()) {
+      // Copy's travel times the pair's factors: x, z horizontal; y vertical;
+      // the facing rate as it is. Height: the vertical factor scales the
+      // excursion from the rest hip height (at 1 this is copy's placement).
+      const torch::Tensor h = cond.root_scale.select(1, 0).unsqueeze(1);
+      const torch::Tensor v = cond.root_scale.select(1, 1).unsqueeze(1);
+      f.velocity = v_copy * torch::cat({h, v, h, torch::ones_like(h)}, 1);
+      f.height = cond.target_hips +
+                 cond.root_scale.select(1, 1) * cond.ratio * (source_height - cond.source_hips) +
+                 head_height;
+    } else {
+      // A relative correction: a standing source stays put (an additive one
+      // integrates into drift over a long clip).
+      f.velocity = v_copy * (1.0 + kMaxVelocityScale * torch::tanh(head_velocity));
+      f.height = cond.target_ground + cond.ratio * (source_height - cond.source_ground) +
+                 head_height;
+    }
     v_norm = (f.velocity - velocity_mean_) / velocity_std_;
-    f.height = cond.target_ground +
-               cond.ratio * (in.x_raw.select(1, kRootHeightIndex) - cond.source_ground) + head_height;
   } else {
     f.velocity = velocity_mean_ + velocity_std_ * head_velocity;
     v_norm = head_velocity;

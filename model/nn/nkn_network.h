@@ -136,6 +136,9 @@ class NknNetwork : public torch::nn::Module {
   struct Conditioning {
     torch::Tensor s_target_raw, s_target_norm, s_source_norm;  // (B, 66)
     torch::Tensor ratio, source_ground, target_ground;         // (B), residual only
+    torch::Tensor source_hips, target_hips;                     // (B), residual only
+    // (B, 2) horizontal and vertical travel factors (root_scale_from_skeletons).
+    torch::Tensor root_scale;
   };
   // One frame's inputs: raw and normalised x_t (B, 70), copy's rotations
   // (B, 22, 4; residual only).
@@ -161,6 +164,7 @@ class NknNetwork : public torch::nn::Module {
   torch::nn::GRU decoder_{nullptr};
   torch::nn::Linear rotation_head_{nullptr};
   torch::nn::Linear root_head_{nullptr};
+  torch::nn::Linear root_scale_head_{nullptr};  // root_scale_from_skeletons only
   torch::Tensor pose_mean_, pose_std_, velocity_mean_, velocity_std_;
   Precision recurrent_precision_ = Precision::kFloat32;
   // (22, 1): 1 for NetworkConfig::corrected_joints; undefined = all corrected.

@@ -84,6 +84,13 @@ Reader Double(const std::string& key, double* out) {
     return absl::OkStatus();
   };
 }
+Reader Bool(const std::string& key, bool* out) {
+  return [key, out](const nlohmann::json& v) -> absl::Status {
+    if (!v.is_boolean()) return KeyError(key, "expected true or false, got " + v.dump());
+    *out = v.get<bool>();
+    return absl::OkStatus();
+  };
+}
 Reader String(const std::string& key, std::string* out) {
   return [key, out](const nlohmann::json& v) -> absl::Status {
     if (!v.is_string()) return KeyError(key, "expected a string, got " + v.dump());
@@ -113,6 +120,8 @@ std::map<std::string, Reader> Readers(TrainingConfig* c) {
       {"dropout", Double("dropout", &c->network.dropout)},
       {"head_init_std", Double("head_init_std", &c->network.head_init_std)},
       {"corrected_joints", Strings("corrected_joints", &c->network.corrected_joints)},
+      {"root_scale_from_skeletons",
+       Bool("root_scale_from_skeletons", &c->network.root_scale_from_skeletons)},
       {"learning_rate", Double("learning_rate", &c->learning_rate)},
       {"adam_beta1", Double("adam_beta1", &c->adam_beta1)},
       {"adam_beta2", Double("adam_beta2", &c->adam_beta2)},
@@ -254,6 +263,7 @@ nlohmann::json TrainingConfigToJson(const TrainingConfig& c) {
       {"dropout", c.network.dropout},
       {"head_init_std", c.network.head_init_std},
       {"corrected_joints", c.network.corrected_joints},
+      {"root_scale_from_skeletons", c.network.root_scale_from_skeletons},
       {"learning_rate", c.learning_rate},
       {"adam_beta1", c.adam_beta1},
       {"adam_beta2", c.adam_beta2},

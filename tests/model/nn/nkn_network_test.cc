@@ -454,6 +454,44 @@ TEST_F(ResidualNetworkTest, GradientsReachEveryParameter) {
   }
 }
 
+// root_scale_from_skeletons: zero heads are copy's root; trained (random) heads
+// scale copy's travel by one horizontal and one vertical factor per stream,
+// constant over time, within 1 +- 0.5, and leave the facing rate alone.
+TEST_F(ResidualNetworkTest, RootScaleFromSkeletonsIsOneFactorPairPerStream) {
+  config_.root_scale_from_skeletons = true;
+  config_.head_init_std = 0.0;
+  const int64_t batch = 2, frames = 7;
+  const torch::Tensor x = RandomFrames(batch, frames);
+  const torch::Tensor q = RandomRotations(batch, frames);
+  const torch::Tensor s_source = RandomSkeletons(batch), s_target = RandomSkeletons(batch);
+  const RootPlacementTensors src = RestRootPlacement(s_source), tgt = RestRootPlacement(s_target);
+  const torch::Tensor ratio = (tgt.hips_height - tgt.ground) / (src.hips_height - src.ground);
+  const torch::Tensor v_copy = x.narrow(2, kPoseFeatureSize, 3) * ratio.view({batch, 1, 1});
+  torch::NoGradGuard no_grad;
+  {
+    auto zero = MakeNetwork();
+    const NknOutput out = zero->Forward(x, s_source, s_target, EncoderPass::kPerFrame, q);
+    EXPECT_LT(MaxAbsDiff(out.velocity.narrow(2, 0, 3), v_copy), 1e-4);
+    const torch::Tensor height = tgt.ground.unsqueeze(1) +
+                                 ratio.unsqueeze(1) * (x.select(2, 1) - src.ground.unsqueeze(1));
+    EXPECT_LT(MaxAbsDiff(out.height, height), 1e-3);
+  }
+  auto net = MakeNetwork();
+  for (auto& p : net->parameters()) p.add_(torch::randn_like(p) * 0.3);
+  const NknOutput out = net->Forward(x, s_source, s_target, EncoderPass::kPerFrame, q);
+  const torch::Tensor factor = out.velocity.narrow(2, 0, 3) / v_copy;  // (B, T, 3)
+  for (int64_t b = 0; b < batch; ++b) {
+    const double h = factor[b][0][0].item<double>(), v = factor[b][0][1].item<double>();
+    EXPECT_GE(h, 0.5);
+    EXPECT_LE(h, 1.5);
+    EXPECT_NE(h, 1.0);
+    EXPECT_LT((factor[b].select(1, 0) - h).abs().max().item<double>(), 1e-4);
+    EXPECT_LT((factor[b].select(1, 2) - h).abs().max().item<double>(), 1e-4);
+    EXPECT_LT((factor[b].select(1, 1) - v).abs().max().item<double>(), 1e-4);
+  }
+  EXPECT_LT(MaxAbsDiff(out.velocity.select(2, 3), x.select(2, kPoseFeatureSize + 3)), 1e-6);
+}
+
 // With corrected_joints the other joints keep copy's rotation whatever the
 // weights, and the listed ones do get corrected.
 TEST_F(ResidualNetworkTest, OnlyCorrectedJointsLeaveCopysRotation) {
@@ -495,6 +533,17 @@ TEST(NetworkConfigVariantTest, CorrectedJointsAreCheckedAndRoundTrip) {
               HasSubstr("corrected_joints"));
   // A model saved without the key (all joints corrected) has none.
   EXPECT_FALSE(NetworkConfigToJson(NetworkConfig{}).contains("corrected_joints"));
+  c.variant = kNknVariant;
+  c.corrected_joints.clear();
+  c.root_scale_from_skeletons = true;
+  EXPECT_THAT(std::string(c.Validate().message()), HasSubstr("root_scale_from_skeletons"));
+  c.variant = kResidualVariant;
+  absl::StatusOr<NetworkConfig> scaled = NetworkConfigFromJson(NetworkConfigToJson(c));
+  ASSERT_TRUE(scaled.ok()) << scaled.status();
+  EXPECT_TRUE(scaled->root_scale_from_skeletons);
+  EXPECT_FALSE(NetworkConfigFromJson(nlohmann::json{{"variant", "residual"},
+                                                    {"root_scale_from_skeletons", 1}})
+                   .ok());
 }
 
 TEST(NetworkConfigVariantTest, UnknownVariantIsRejectedByName) {
