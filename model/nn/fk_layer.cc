@@ -1,5 +1,6 @@
 #include "model/nn/fk_layer.h"
 
+#include <algorithm>
 #include <array>
 #include <vector>
 
@@ -82,6 +83,60 @@ torch::Tensor QuaternionToMatrix(const torch::Tensor& q) {
   return m.reshape(shape);
 }
 
+namespace {
+
+// Inference (no autograd) on CPU float32: the same arithmetic as the tensor
+// path below in a plain loop. The tensor path is ~90 small LibTorch ops per
+// call, which cost more than the serving step's GRUs in bf16.
+torch::Tensor ForwardKinematicsCpu(const torch::Tensor& q_in, const torch::Tensor& offsets_in,
+                                   const torch::Tensor& height_in) {
+  const torch::Tensor q = q_in.contiguous(), offsets = offsets_in.contiguous(),
+                      height = height_in.contiguous();
+  const int64_t batch = q.size(0), frames = q.size(1);
+  torch::Tensor out = torch::empty({batch, frames, kJ, 3}, q.options());
+  const float* qd = q.data_ptr<float>();
+  const float* od = offsets.data_ptr<float>();
+  const float* hd = height.data_ptr<float>();
+  float* pd = out.data_ptr<float>();
+  std::array<std::array<float, 9>, kJ> world;
+  for (int64_t b = 0; b < batch; ++b) {
+    const float* offset = od + b * kJ * 3;
+    for (int64_t t = 0; t < frames; ++t) {
+      const int64_t frame = b * frames + t;
+      const float* qf = qd + frame * kJ * 4;
+      float* p = pd + frame * kJ * 3;
+      for (int c = 0; c < kJ; ++c) {
+        const float w = qf[4 * c], x = qf[4 * c + 1], y = qf[4 * c + 2], z = qf[4 * c + 3];
+        const float local[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                                2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                                2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)};
+        if (c == 0) {
+          std::copy(local, local + 9, world[0].begin());
+          p[0] = 0.f;
+          p[1] = hd[frame];
+          p[2] = 0.f;
+          continue;
+        }
+        const int parent = kCanonicalParents[c];
+        const float* r = world[parent].data();
+        const float* s = offset + 3 * c;
+        for (int i = 0; i < 3; ++i) {
+          p[3 * c + i] = p[3 * parent + i] + r[3 * i] * s[0] + r[3 * i + 1] * s[1] + r[3 * i + 2] * s[2];
+        }
+        for (int i = 0; i < 3; ++i) {
+          for (int k = 0; k < 3; ++k) {
+            world[c][3 * i + k] = r[3 * i] * local[k] + r[3 * i + 1] * local[3 + k] +
+                                  r[3 * i + 2] * local[6 + k];
+          }
+        }
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
 torch::Tensor ForwardKinematicsLayer(const torch::Tensor& q, const torch::Tensor& offsets,
                                      const torch::Tensor& height) {
   TORCH_CHECK(q.dim() == 4 && q.size(2) == kJ && q.size(3) == 4,
@@ -94,6 +149,11 @@ torch::Tensor ForwardKinematicsLayer(const torch::Tensor& q, const torch::Tensor
   TORCH_CHECK(height.dim() == 2 && height.size(0) == batch && height.size(1) == frames,
               "ForwardKinematicsLayer: height must be (B, T) = (", batch, ", ", frames, "), got ",
               height.sizes());
+  if (!torch::GradMode::is_enabled() && q.device().is_cpu() &&
+      q.scalar_type() == torch::kFloat32 && offsets.scalar_type() == torch::kFloat32 &&
+      height.scalar_type() == torch::kFloat32) {
+    return ForwardKinematicsCpu(q, offsets, height);
+  }
   static constexpr std::array<bool, kJ> kHasChild = HasChild();
 
   const torch::Tensor local = QuaternionToMatrix(q);                // (B, T, J, 3, 3)

@@ -39,7 +39,8 @@ struct RootPlacementTensors {
 RootPlacementTensors RestRootPlacement(const torch::Tensor& s);
 
 // q (B, T, 22, 4), offsets (B, 22, 3), height (B, T) -> positions (B, T, 22, 3).
-// Shape mismatches throw c10::Error.
+// Shape mismatches throw c10::Error. Without autograd (inference) on CPU
+// float32 it runs as a plain loop, the same arithmetic (the serving step).
 torch::Tensor ForwardKinematicsLayer(const torch::Tensor& q, const torch::Tensor& offsets,
                                      const torch::Tensor& height);
 

@@ -106,6 +106,17 @@ TEST_F(FkLayerTest, MatchesGlmReferenceOnRandomInputs) {
       q.to(torch::kFloat32), offsets.to(torch::kFloat32), height.to(torch::kFloat32));
   EXPECT_EQ(p32.scalar_type(), torch::kFloat32);
   EXPECT_LT((p32.to(torch::kFloat64) - p).abs().max().item<double>(), 1e-3);
+  // Without autograd, float32 on CPU takes the plain-loop path: the same
+  // numbers as the tensor path to float rounding.
+  torch::Tensor p32_loop;
+  {
+    torch::NoGradGuard no_grad;
+    p32_loop = ForwardKinematicsLayer(q.to(torch::kFloat32), offsets.to(torch::kFloat32),
+                                      height.to(torch::kFloat32));
+  }
+  EXPECT_EQ(p32_loop.sizes(), p32.sizes());
+  EXPECT_LT((p32_loop - p32).abs().max().item<double>(), 1e-3);
+  EXPECT_LT((p32_loop.to(torch::kFloat64) - p).abs().max().item<double>(), 1e-3);
 }
 
 TEST_F(FkLayerTest, GradientsFlowAndMatchFiniteDifferences) {
