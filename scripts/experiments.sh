@@ -26,7 +26,7 @@ if [ "${1:-}" = --table ]; then
   for f in build/results/exp-*/scores.jsonl; do
     name=${f#build/results/exp-}
     name=${name%/scores.jsonl}
-    case $name in copy|default|peer-*) ;; *) args+=(--run "$name=$f") ;; esac
+    case $name in copy|default*|peer-*) ;; *) args+=(--run "$name=$f") ;; esac
   done
   exec python3 scripts/results_table.py --copy build/results/exp-copy/scores.jsonl \
     --known "${known_pairs[@]}" --new "${new_pairs[@]}" "${args[@]}"
