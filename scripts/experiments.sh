@@ -11,7 +11,7 @@
 #   scripts/experiments.sh STEPS [RUN...]   train and score RUNs (default: all) at STEPS
 #   scripts/experiments.sh --table          the tables of every run scored so far
 #   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 residual-unpaired residual-paired residual-legs
-#        residual-legs-notraj residual-legs-rootscale
+#        residual-legs-notraj residual-legs-rootscale residual-legs-rootscale-notraj
 # A run's model is build/experiments/models/RUN-sSTEPS. Trains two at a time
 # (each one torch thread). Needs a build and the data.
 set -euo pipefail
@@ -57,8 +57,10 @@ if run == "residual-unpaired":  # the paper's losses on the residual network
     c.update(cycle_weight=1, paired_weight=0)
 if run == "residual-legs-notraj":  # residual-legs without the trajectory term
     c.update(trajectory_weight=0)
-if run == "residual-legs-rootscale":  # residual-legs, root travel scaled per skeleton pair
+if run.startswith("residual-legs-rootscale"):  # root travel scaled per skeleton pair
     c.update(root_scale_from_skeletons=True)
+if run == "residual-legs-rootscale-notraj":  # ... without the trajectory term
+    c.update(trajectory_weight=0)
 print(json.dumps(c, indent=1))
 PY
 }
