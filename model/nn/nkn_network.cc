@@ -151,8 +151,6 @@ NknNetwork::Conditioning NknNetwork::Condition(const torch::Tensor& s_source,
     cond.s_source_norm = NormalizePose(s_source);
     const RootPlacementTensors source = RestRootPlacement(s_source);
     const RootPlacementTensors target = RestRootPlacement(s_target);
-    cond.source_ground = source.ground;
-    cond.target_ground = target.ground;
     cond.ratio = (target.hips_height - target.ground) /
                  (source.hips_height - source.ground).clamp_min(1e-6);
     cond.source_hips = source.hips_height;
@@ -210,24 +208,24 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
     const torch::Tensor v_source = in.x_raw.narrow(1, kPoseFeatureSize, kVelocityFeatureSize);
     const torch::Tensor v_copy = torch::cat(
         {v_source.narrow(1, 0, 3) * cond.ratio.unsqueeze(1), v_source.narrow(1, 3, 1)}, 1);
-    const torch::Tensor source_height = in.x_raw.select(1, kRootHeightIndex);
+    // Copy places the root height at target_hips + ratio (h - source_hips)
+    // (the same as its rule over the grounds, by the definition of ratio).
+    torch::Tensor vertical = cond.ratio;
     if (cond.root_scale.defined()) {
       // Copy's travel times the pair's factors: x, z horizontal; y vertical;
-      // the facing rate as it is. Height: the vertical factor scales the
-      // excursion from the rest hip height (at 1 this is copy's placement).
+      // the facing rate as it is. The vertical factor also scales the height's
+      // excursion from the rest hip height.
       const torch::Tensor h = cond.root_scale.select(1, 0).unsqueeze(1);
       const torch::Tensor v = cond.root_scale.select(1, 1).unsqueeze(1);
       f.velocity = v_copy * torch::cat({h, v, h, torch::ones_like(h)}, 1);
-      f.height = cond.target_hips +
-                 cond.root_scale.select(1, 1) * cond.ratio * (source_height - cond.source_hips) +
-                 head_height;
+      vertical = vertical * cond.root_scale.select(1, 1);
     } else {
       // A relative correction: a standing source stays put (an additive one
       // integrates into drift over a long clip).
       f.velocity = v_copy * (1.0 + kMaxVelocityScale * torch::tanh(head_velocity));
-      f.height = cond.target_ground + cond.ratio * (source_height - cond.source_ground) +
-                 head_height;
     }
+    f.height = cond.target_hips +
+               vertical * (in.x_raw.select(1, kRootHeightIndex) - cond.source_hips) + head_height;
     v_norm = (f.velocity - velocity_mean_) / velocity_std_;
   } else {
     f.velocity = velocity_mean_ + velocity_std_ * head_velocity;

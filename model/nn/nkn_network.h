@@ -32,9 +32,13 @@
 //              (a correction of at most 62 degrees per joint; the head's w unused)
 //   v_hat_t  = [ratio v_t[0..2], v_t[3]] * (1 + 0.5 tanh(r_t[0..3]))
 //              (relative, so a standing source does not drift)
-//   height_t = ground_tgt + ratio (x_t root height - ground_src) + pose_std[root y] * r_t[4]
-// with copy's ratio and grounds from the skeleton vectors (RestRootPlacement),
-// so zero head weights give copy's pose and root exactly.
+//   height_t = hips_tgt + ratio (x_t root height - hips_src) + pose_std[root y] * r_t[4]
+// with copy's ratio ((hips - ground) of target over source) and rest hip
+// heights from the skeleton vectors (RestRootPlacement), so zero head weights
+// give copy's pose and root exactly. Options (NetworkConfig): corrected_joints
+// zeroes the correction of the other joints; root_scale_from_skeletons replaces
+// the (1 + 0.5 tanh r) velocity factor by per-pair factors (k_h, k_v, k_h, 1)
+// and multiplies the height's ratio by k_v.
 // Dropout (NetworkConfig::dropout) acts between stacked GRU layers in training
 // mode only; call eval() for inference.
 #pragma once
@@ -135,8 +139,8 @@ class NknNetwork : public torch::nn::Module {
   // What stays fixed over a call: the skeletons and (residual) copy's root placement.
   struct Conditioning {
     torch::Tensor s_target_raw, s_target_norm, s_source_norm;  // (B, 66)
-    torch::Tensor ratio, source_ground, target_ground;         // (B), residual only
-    torch::Tensor source_hips, target_hips;                     // (B), residual only
+    // (B), residual only: copy's hip-height ratio and the rest hip heights.
+    torch::Tensor ratio, source_hips, target_hips;
     // (B, 2) horizontal and vertical travel factors (root_scale_from_skeletons).
     torch::Tensor root_scale;
   };

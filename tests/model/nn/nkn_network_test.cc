@@ -389,6 +389,27 @@ class ResidualNetworkTest : public NknNetworkTest {
     torch::Tensor q = torch::randn({batch, frames, kJ, 4});
     return q / q.norm(2, -1, true);
   }
+  // Random inputs of a residual network: frames, copy rotations, skeletons.
+  struct Inputs {
+    torch::Tensor x, q, s_source, s_target;
+  };
+  Inputs RandomInputs(int64_t batch, int64_t frames) {
+    return {RandomFrames(batch, frames), RandomRotations(batch, frames), RandomSkeletons(batch),
+            RandomSkeletons(batch)};
+  }
+  // Copy's root for `in`: velocity (B, T, 3) and height (B, T), as copy places it.
+  struct CopyRoot {
+    torch::Tensor velocity, height;
+  };
+  static CopyRoot CopyRootOf(const Inputs& in) {
+    const int64_t batch = in.x.size(0);
+    const RootPlacementTensors src = RestRootPlacement(in.s_source);
+    const RootPlacementTensors tgt = RestRootPlacement(in.s_target);
+    const torch::Tensor ratio = (tgt.hips_height - tgt.ground) / (src.hips_height - src.ground);
+    return {in.x.narrow(2, kPoseFeatureSize, 3) * ratio.view({batch, 1, 1}),
+            tgt.ground.unsqueeze(1) +
+                ratio.unsqueeze(1) * (in.x.select(2, 1) - src.ground.unsqueeze(1))};
+  }
 };
 
 TEST_F(ResidualNetworkTest, StepMatchesForwardAndNeedsTheCopyPrior) {
@@ -399,9 +420,7 @@ TEST_F(ResidualNetworkTest, StepMatchesForwardAndNeedsTheCopyPrior) {
   }
   torch::NoGradGuard no_grad;
   const int64_t batch = 3, frames = 40;
-  const torch::Tensor x = RandomFrames(batch, frames);
-  const torch::Tensor q = RandomRotations(batch, frames);
-  const torch::Tensor s_source = RandomSkeletons(batch), s_target = RandomSkeletons(batch);
+  const auto [x, q, s_source, s_target] = RandomInputs(batch, frames);
   const NknOutput whole = net->Forward(x, s_source, s_target, EncoderPass::kPerFrame, q);
   RecurrentState state = net->InitialState(batch);
   double worst = 0.0;
@@ -422,21 +441,16 @@ TEST_F(ResidualNetworkTest, ZeroHeadsGiveCopysRotationsVelocityAndHeight) {
   auto net = MakeNetwork();
   torch::NoGradGuard no_grad;
   const int64_t batch = 2, frames = 6;
-  const torch::Tensor x = RandomFrames(batch, frames);
-  const torch::Tensor q = RandomRotations(batch, frames);
-  const torch::Tensor s_source = RandomSkeletons(batch), s_target = RandomSkeletons(batch);
-  const NknOutput out = net->Forward(x, s_source, s_target, EncoderPass::kPerFrame, q);
+  const Inputs in = RandomInputs(batch, frames);
+  const NknOutput out =
+      net->Forward(in.x, in.s_source, in.s_target, EncoderPass::kPerFrame, in.q);
   // q and -q are one rotation.
-  EXPECT_LT(MaxAbsDiff((out.rotations * q).sum(-1).abs(), torch::ones({batch, frames, kJ})), 1e-5);
-  const RootPlacementTensors src = RestRootPlacement(s_source), tgt = RestRootPlacement(s_target);
-  const torch::Tensor ratio = (tgt.hips_height - tgt.ground) / (src.hips_height - src.ground);
-  const torch::Tensor v = x.narrow(2, kPoseFeatureSize, 4);
-  EXPECT_LT(MaxAbsDiff(out.velocity.narrow(2, 0, 3), v.narrow(2, 0, 3) * ratio.view({batch, 1, 1})),
-            1e-4);
-  EXPECT_LT(MaxAbsDiff(out.velocity.select(2, 3), v.select(2, 3)), 1e-6);
-  const torch::Tensor height = tgt.ground.unsqueeze(1) +
-                               ratio.unsqueeze(1) * (x.select(2, 1) - src.ground.unsqueeze(1));
-  EXPECT_LT(MaxAbsDiff(out.height, height), 1e-3);
+  EXPECT_LT(MaxAbsDiff((out.rotations * in.q).sum(-1).abs(), torch::ones({batch, frames, kJ})),
+            1e-5);
+  const CopyRoot copy = CopyRootOf(in);
+  EXPECT_LT(MaxAbsDiff(out.velocity.narrow(2, 0, 3), copy.velocity), 1e-4);
+  EXPECT_LT(MaxAbsDiff(out.velocity.select(2, 3), in.x.select(2, kPoseFeatureSize + 3)), 1e-6);
+  EXPECT_LT(MaxAbsDiff(out.height, copy.height), 1e-3);
 }
 
 TEST_F(ResidualNetworkTest, GradientsReachEveryParameter) {
@@ -461,20 +475,15 @@ TEST_F(ResidualNetworkTest, RootScaleFromSkeletonsIsOneFactorPairPerStream) {
   config_.root_scale_from_skeletons = true;
   config_.head_init_std = 0.0;
   const int64_t batch = 2, frames = 7;
-  const torch::Tensor x = RandomFrames(batch, frames);
-  const torch::Tensor q = RandomRotations(batch, frames);
-  const torch::Tensor s_source = RandomSkeletons(batch), s_target = RandomSkeletons(batch);
-  const RootPlacementTensors src = RestRootPlacement(s_source), tgt = RestRootPlacement(s_target);
-  const torch::Tensor ratio = (tgt.hips_height - tgt.ground) / (src.hips_height - src.ground);
-  const torch::Tensor v_copy = x.narrow(2, kPoseFeatureSize, 3) * ratio.view({batch, 1, 1});
+  const auto [x, q, s_source, s_target] = RandomInputs(batch, frames);
+  const CopyRoot copy = CopyRootOf({x, q, s_source, s_target});
+  const torch::Tensor& v_copy = copy.velocity;
   torch::NoGradGuard no_grad;
   {
     auto zero = MakeNetwork();
     const NknOutput out = zero->Forward(x, s_source, s_target, EncoderPass::kPerFrame, q);
     EXPECT_LT(MaxAbsDiff(out.velocity.narrow(2, 0, 3), v_copy), 1e-4);
-    const torch::Tensor height = tgt.ground.unsqueeze(1) +
-                                 ratio.unsqueeze(1) * (x.select(2, 1) - src.ground.unsqueeze(1));
-    EXPECT_LT(MaxAbsDiff(out.height, height), 1e-3);
+    EXPECT_LT(MaxAbsDiff(out.height, copy.height), 1e-3);
   }
   auto net = MakeNetwork();
   for (auto& p : net->parameters()) p.add_(torch::randn_like(p) * 0.3);
