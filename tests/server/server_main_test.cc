@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include "tests/model/nn/stream_test_util.h"
+#include "tests/run_binary.h"
 #include "tests/server/server_test_util.h"
 
 namespace retarget {
@@ -27,6 +28,15 @@ std::string DescribeExit(int status) {
   if (WIFEXITED(status)) return "exited " + std::to_string(WEXITSTATUS(status));
   if (WIFSIGNALED(status)) return "killed by signal " + std::to_string(WTERMSIG(status));
   return "status " + std::to_string(status);
+}
+
+// A bad --precision is refused with its name before anything starts.
+TEST_F(ServerMainTest, ServerProcessRefusesAnUnknownPrecision) {
+  const testing::RunResult run = testing::RunBinary(
+      "retarget-server", {"--models", models_dir_, "--precision", "fp16", "--listen",
+                          "127.0.0.1:0", "--metrics-listen", ""});
+  EXPECT_NE(run.exit_code, 0);
+  EXPECT_THAT(run.output, HasSubstr("--precision: precision 'fp16'"));
 }
 
 TEST_F(ServerMainTest, ServerProcessDrainsOnSigtermAndExitsZero) {

@@ -288,6 +288,21 @@ TEST_F(StreamTest, RetargetApplyWithModelWritesAReadableBvh) {
                 "--target", target, "--out", out});
   EXPECT_NE(conflict.exit_code, 0);
   EXPECT_THAT(conflict.output, HasSubstr("--model needs --method model"));
+  // --precision: a bad spelling is named; with the copy baseline it is refused.
+  const testing::RunResult bad_precision =
+      Retarget({"apply", "--model", models_dir_ + "/tiny", "--precision", "fp16", "--source",
+                source, "--target", target, "--out", out});
+  EXPECT_NE(bad_precision.exit_code, 0);
+  EXPECT_THAT(bad_precision.output, HasSubstr("precision 'fp16'"));
+  const testing::RunResult copy_precision =
+      Retarget({"apply", "--method", "copy", "--precision", "bf16", "--source", source,
+                "--target", target, "--out", out});
+  EXPECT_NE(copy_precision.exit_code, 0);
+  EXPECT_THAT(copy_precision.output, HasSubstr("--precision applies to --model only"));
+  const testing::RunResult bf16 =
+      Retarget({"apply", "--model", models_dir_ + "/tiny", "--precision", "bf16", "--source",
+                source, "--target", target, "--out", out, "--device", "cpu"});
+  EXPECT_EQ(bf16.exit_code, 0) << bf16.output;
   fs::remove_all(data);
 }
 
