@@ -4,34 +4,65 @@
 #   ablation: "residual" trained as the paper trains (cycle + adversarial, no
 #   pairs), with the paired term (configs/residual-cpu.json), and correcting
 #   only the legs with the trajectory term (configs/residual-legs-cpu.json);
-# every run with one character (BigVegas) held out of training, then scored on
-# the validation motions of known pairs, of pairs onto the held-out character,
-# and (PEER=1) on peer-san, beside copy.
+# every run with one character (BigVegas, or HELD_OUT) held out of training,
+# then scored on the validation motions of known pairs, of pairs onto the
+# held-out character, and (PEER=1) on peer-san, beside copy.
 #
 #   scripts/experiments.sh STEPS [RUN...]   train and score RUNs (default: all) at STEPS
 #   scripts/experiments.sh --table          the tables of every run scored so far
+#   HELD_OUT=Aj scripts/experiments.sh ...  hold out another character instead
 #   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 residual-unpaired residual-paired residual-legs
 #        residual-legs-notraj residual-legs-rootscale residual-legs-rootscale-notraj
-# A run's model is build/experiments/models/RUN-sSTEPS. Trains two at a time
-# (each one torch thread). Needs a build and the data.
+# A run's model is build/experiments/models/RUN-sSTEPS (RUN-sSTEPS-noCHARACTER
+# when HELD_OUT is not BigVegas). Trains two at a time (each one torch
+# thread). Needs a build and the data.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=build/experiments
 models=$root/models
-held_out=BigVegas
-known_pairs=(Aj:Kaya Kaya:Goblin_m Goblin_m:Vampire_m Vampire_m:Mremireh_m Mremireh_m:Aj)
-new_pairs=(Aj:BigVegas Kaya:BigVegas Goblin_m:BigVegas Mremireh_m:BigVegas Vampire_m:BigVegas)
-if [ "${1:-}" = --table ]; then
-  args=()
-  for f in build/results/exp-*/scores.jsonl; do
-    name=${f#build/results/exp-}
-    name=${name%/scores.jsonl}
-    case $name in copy|default*|peer-*) ;; *) args+=(--run "$name=$f") ;; esac
+characters=(Aj Kaya Goblin_m Vampire_m Mremireh_m BigVegas)
+
+# Sets held_out, suffix (of run and result names), known_pairs (a cycle through
+# the five trained characters) and new_pairs (each of them onto the held-out one).
+hold_out() {
+  held_out=$1
+  case " ${characters[*]} " in *" $held_out "*) ;; *)
+    echo "experiments: HELD_OUT '$held_out' is not one of: ${characters[*]}" >&2; exit 2 ;; esac
+  suffix=""
+  [ "$held_out" = BigVegas ] || suffix=-no$held_out
+  local trained=() c
+  for c in "${characters[@]}"; do [ "$c" = "$held_out" ] || trained+=("$c"); done
+  known_pairs=() new_pairs=()
+  for i in "${!trained[@]}"; do
+    known_pairs+=("${trained[$i]}:${trained[$(((i + 1) % ${#trained[@]}))]}")
   done
-  exec python3 scripts/results_table.py --copy build/results/exp-copy/scores.jsonl \
-    --known "${known_pairs[@]}" --new "${new_pairs[@]}" "${args[@]}"
+  for c in Aj Kaya Goblin_m Mremireh_m Vampire_m BigVegas; do
+    [ "$c" = "$held_out" ] || new_pairs+=("$c:$held_out")
+  done
+}
+
+if [ "${1:-}" = --table ]; then
+  for c in "${characters[@]}"; do
+    hold_out "$c"
+    [ -s "build/results/exp-copy$suffix/scores.jsonl" ] || continue
+    args=()
+    for f in build/results/exp-*"$suffix"/scores.jsonl; do
+      name=${f#build/results/exp-}
+      name=${name%/scores.jsonl}
+      case $name in copy*|default*|peer-*) continue ;; esac
+      if [ -z "$suffix" ]; then case $name in *-no[A-Z]*) continue ;; esac; fi
+      args+=(--run "$name=$f")
+    done
+    echo "## $held_out held out"
+    echo
+    python3 scripts/results_table.py --copy "build/results/exp-copy$suffix/scores.jsonl" \
+      --known "${known_pairs[@]}" --new "${new_pairs[@]}" "${args[@]}"
+    echo
+  done
+  exit 0
 fi
-[ $# -ge 1 ] || { sed -n '2,16p' "$0" >&2; exit 2; }
+hold_out "${HELD_OUT:-BigVegas}"
+[ $# -ge 1 ] || { sed -n '2,19p' "$0" >&2; exit 2; }
 steps=$1
 shift
 runs=("$@")
@@ -39,14 +70,14 @@ runs=("$@")
 mkdir -p "$root/configs" "$models"
 
 config_for() {  # run -> JSON config on stdout
-  python3 - "$1" "$steps" "$held_out" <<'PY'
+  python3 - "$1" "$steps" "$held_out" "$suffix" <<'PY'
 import json, sys
-run, steps, held = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+run, steps, held, suffix = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
 base = ("configs/cpu.json" if run.startswith("nkn") else
         "configs/residual-legs-cpu.json" if run.startswith("residual-legs") else
         "configs/residual-cpu.json")
 c = json.load(open(base))
-c.update(model_name="%s-s%d" % (run, steps), steps=steps, held_out_characters=[held],
+c.update(model_name="%s-s%d%s" % (run, steps, suffix), steps=steps, held_out_characters=[held],
          checkpoint_interval=steps, log_interval=max(1, steps // 20))
 if run.startswith("nkn-n"):
     c["n"] = float(run[5:])
@@ -66,7 +97,7 @@ PY
 }
 
 train() {
-  local run=$1 name=$1-s$steps
+  local run=$1 name=$1-s$steps$suffix
   config_for "$run" > "$root/configs/$name.json"
   build/bin/retarget-train --config "$root/configs/$name.json" --data build/data/mixamo \
     --out "$models" > "$root/$name.train.log" 2>&1
@@ -81,10 +112,10 @@ for run in "${runs[@]}"; do
 done
 for pid in "${pids[@]}"; do wait "$pid"; done
 
-[ -s build/results/exp-copy/scores.jsonl ] ||
-  scripts/score.sh copy exp-copy "${known_pairs[@]}" "${new_pairs[@]}" peer-san > /dev/null
+[ -s "build/results/exp-copy$suffix/scores.jsonl" ] ||
+  scripts/score.sh copy "exp-copy$suffix" "${known_pairs[@]}" "${new_pairs[@]}" peer-san > /dev/null
 for run in "${runs[@]}"; do
-  scripts/score.sh "$models/$run-s$steps" "exp-$run-s$steps" "${known_pairs[@]}" "${new_pairs[@]}" \
+  scripts/score.sh "$models/$run-s$steps$suffix" "exp-$run-s$steps$suffix" "${known_pairs[@]}" "${new_pairs[@]}" \
     ${PEER:+peer-san} > /dev/null
-  echo "scored $run-s$steps"
+  echo "scored $run-s$steps$suffix"
 done
