@@ -62,7 +62,7 @@ if [ "${1:-}" = --table ]; then
   exit 0
 fi
 hold_out "${HELD_OUT:-BigVegas}"
-[ $# -ge 1 ] || { sed -n '2,19p' "$0" >&2; exit 2; }
+[ $# -ge 1 ] || { sed -n '2,18p' "$0" >&2; exit 2; }
 steps=$1
 shift
 runs=("$@")
