@@ -53,6 +53,12 @@ absl::Status NetworkConfig::Validate() const {
                       absl::StrFormat("is true but variant is '%s'; it is for '%s' only", variant,
                                       kResidualVariant));
   }
+  if (!root_height_head && variant != kResidualVariant) {
+    return FieldError("root_height_head",
+                      absl::StrFormat("is false but variant is '%s': only '%s' has a height "
+                                      "rule to fall back on",
+                                      variant, kResidualVariant));
+  }
   if (!corrected_joints.empty() && variant != kResidualVariant) {
     return FieldError("corrected_joints",
                       absl::StrFormat("is set but variant is '%s'; it is for '%s' only", variant,
@@ -70,6 +76,7 @@ nlohmann::json NetworkConfigToJson(const NetworkConfig& config) {
   j["head_init_std"] = config.head_init_std;
   if (!config.corrected_joints.empty()) j["corrected_joints"] = config.corrected_joints;
   if (config.root_scale_from_skeletons) j["root_scale_from_skeletons"] = true;
+  if (!config.root_height_head) j["root_height_head"] = false;
   return j;
 }
 
@@ -98,11 +105,12 @@ absl::StatusOr<NetworkConfig> NetworkConfigFromJson(const nlohmann::json& json) 
         return FieldError(key.c_str(), "is not a number (" + value.dump() + ")");
       }
       (key == "dropout" ? config.dropout : config.head_init_std) = value.get<double>();
-    } else if (key == "root_scale_from_skeletons") {
+    } else if (key == "root_scale_from_skeletons" || key == "root_height_head") {
       if (!value.is_boolean()) {
-        return FieldError("root_scale_from_skeletons", "is not a boolean (" + value.dump() + ")");
+        return FieldError(key.c_str(), "is not a boolean (" + value.dump() + ")");
       }
-      config.root_scale_from_skeletons = value.get<bool>();
+      (key == "root_height_head" ? config.root_height_head : config.root_scale_from_skeletons) =
+          value.get<bool>();
     } else if (key == "corrected_joints") {
       if (!value.is_array()) {
         return FieldError("corrected_joints", "is not an array (" + value.dump() + ")");

@@ -46,8 +46,14 @@ struct NetworkConfig {
   // the two skeleton vectors: one pair of factors per skeleton pair, as Mixamo's
   // own retargets scale the root (method.md), instead of a per-frame correction
   // from the decoder that can follow the pose into drift. The decoder's root
-  // height term stays.
+  // height term stays unless root_height_head is false.
   bool root_scale_from_skeletons = false;
+  // Residual variant: whether the decoder adds a per-frame term to copy's root
+  // height (rest hip height + ratio x excursion, times the vertical factor with
+  // root_scale_from_skeletons). false: the height is that rule alone. Trained
+  // on five bodies, the per-frame term made the vertical root error 6-10x
+  // copy's on new motions (docs/RESULTS.md, "Root height").
+  bool root_height_head = true;
 
   // InvalidArgument naming the offending field.
   absl::Status Validate() const;
@@ -55,7 +61,8 @@ struct NetworkConfig {
 };
 
 // {"variant": "nkn", "hidden_size": 512, "layers": 2, "dropout": 0.1, "head_init_std": 0.002}
-// plus "corrected_joints" when it is not empty.
+// plus "corrected_joints" when it is not empty, "root_scale_from_skeletons" when
+// true and "root_height_head" when false (a model saved without them has the defaults).
 nlohmann::json NetworkConfigToJson(const NetworkConfig& config);
 // A field that is absent keeps its default; an unknown field, a value of the
 // wrong type or one that fails Validate() is InvalidArgument naming the field.

@@ -224,8 +224,9 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
       // integrates into drift over a long clip).
       f.velocity = v_copy * (1.0 + kMaxVelocityScale * torch::tanh(head_velocity));
     }
-    f.height = cond.target_hips +
-               vertical * (in.x_raw.select(1, kRootHeightIndex) - cond.source_hips) + head_height;
+    f.height =
+        cond.target_hips + vertical * (in.x_raw.select(1, kRootHeightIndex) - cond.source_hips);
+    if (config_.root_height_head) f.height = f.height + head_height;
     v_norm = (f.velocity - velocity_mean_) / velocity_std_;
   } else {
     f.velocity = velocity_mean_ + velocity_std_ * head_velocity;

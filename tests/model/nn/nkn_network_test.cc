@@ -501,6 +501,28 @@ TEST_F(ResidualNetworkTest, RootScaleFromSkeletonsIsOneFactorPairPerStream) {
   EXPECT_LT(MaxAbsDiff(out.velocity.select(2, 3), x.select(2, kPoseFeatureSize + 3)), 1e-6);
 }
 
+// root_height_head = false: whatever the weights, the root height is copy's
+// rule (here without root scale factors: exactly copy's height); with the head
+// the same weights move it.
+TEST_F(ResidualNetworkTest, WithoutHeightHeadTheRootHeightIsCopysRule) {
+  const int64_t batch = 2, frames = 6;
+  const auto [x, q, s_source, s_target] = RandomInputs(batch, frames);
+  const CopyRoot copy = CopyRootOf({x, q, s_source, s_target});
+  torch::NoGradGuard no_grad;
+  for (const bool head : {false, true}) {
+    config_.root_height_head = head;
+    torch::manual_seed(7);
+    auto net = MakeNetwork();
+    for (auto& p : net->parameters()) p.add_(torch::randn_like(p) * 0.3);
+    const NknOutput out = net->Forward(x, s_source, s_target, EncoderPass::kPerFrame, q);
+    if (head) {
+      EXPECT_GT(MaxAbsDiff(out.height, copy.height), 1e-2);
+    } else {
+      EXPECT_LT(MaxAbsDiff(out.height, copy.height), 1e-3);
+    }
+  }
+}
+
 // With corrected_joints the other joints keep copy's rotation whatever the
 // weights, and the listed ones do get corrected.
 TEST_F(ResidualNetworkTest, OnlyCorrectedJointsLeaveCopysRotation) {
@@ -553,6 +575,27 @@ TEST(NetworkConfigVariantTest, CorrectedJointsAreCheckedAndRoundTrip) {
   EXPECT_FALSE(NetworkConfigFromJson(nlohmann::json{{"variant", "residual"},
                                                     {"root_scale_from_skeletons", 1}})
                    .ok());
+}
+
+TEST(NetworkConfigVariantTest, RootHeightHeadIsCheckedAndRoundTrips) {
+  NetworkConfig c;
+  c.root_height_head = false;  // the nkn variant has no height rule without it
+  EXPECT_THAT(std::string(c.Validate().message()), HasSubstr("root_height_head"));
+  c.variant = kResidualVariant;
+  ASSERT_TRUE(c.Validate().ok());
+  const nlohmann::json j = NetworkConfigToJson(c);
+  EXPECT_EQ(j.at("root_height_head"), false);
+  absl::StatusOr<NetworkConfig> back = NetworkConfigFromJson(j);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_FALSE(back->root_height_head);
+  // Models saved before the key existed (and every model with the head) omit it.
+  EXPECT_FALSE(NetworkConfigToJson(NetworkConfig{}).contains("root_height_head"));
+  EXPECT_TRUE(NetworkConfigFromJson(nlohmann::json{{"variant", "residual"}})->root_height_head);
+  EXPECT_THAT(std::string(NetworkConfigFromJson(nlohmann::json{{"variant", "residual"},
+                                                               {"root_height_head", "no"}})
+                              .status()
+                              .message()),
+              HasSubstr("'root_height_head' is not a boolean"));
 }
 
 TEST(NetworkConfigVariantTest, UnknownVariantIsRejectedByName) {
