@@ -13,6 +13,7 @@
 #   HELD_OUT=Aj scripts/experiments.sh ...  hold out another character instead
 #   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 residual-unpaired residual-paired residual-legs
 #        residual-legs-notraj residual-legs-rootscale residual-legs-rootscale-notraj
+#        residual-legs-rootscale-noheight
 # A run's model is build/experiments/models/RUN-sSTEPS (RUN-sSTEPS-noCHARACTER
 # when HELD_OUT is not BigVegas). Trains two at a time (each one torch
 # thread). Needs a build and the data.
@@ -62,7 +63,7 @@ if [ "${1:-}" = --table ]; then
   exit 0
 fi
 hold_out "${HELD_OUT:-BigVegas}"
-[ $# -ge 1 ] || { sed -n '2,18p' "$0" >&2; exit 2; }
+[ $# -ge 1 ] || { sed -n '2,19p' "$0" >&2; exit 2; }
 steps=$1
 shift
 runs=("$@")
@@ -92,6 +93,8 @@ if run.startswith("residual-legs-rootscale"):  # root travel scaled per skeleton
     c.update(root_scale_from_skeletons=True)
 if run == "residual-legs-rootscale-notraj":  # ... without the trajectory term
     c.update(trajectory_weight=0)
+if run == "residual-legs-rootscale-noheight":  # ... height by copy's rule x the factor alone
+    c.update(root_height_head=False)
 print(json.dumps(c, indent=1))
 PY
 }
