@@ -59,6 +59,17 @@ absl::Status NetworkConfig::Validate() const {
                                       "rule to fall back on",
                                       variant, kResidualVariant));
   }
+  if (!serve_root_height_head && !root_height_head) {
+    return FieldError("serve_root_height_head",
+                      "is false but root_height_head is false too: there is no height term "
+                      "to leave out (set only root_height_head)");
+  }
+  if (!serve_root_height_head && variant != kResidualVariant) {
+    return FieldError("serve_root_height_head",
+                      absl::StrFormat("is false but variant is '%s': only '%s' has a height "
+                                      "rule to serve",
+                                      variant, kResidualVariant));
+  }
   if (!corrected_joints.empty() && variant != kResidualVariant) {
     return FieldError("corrected_joints",
                       absl::StrFormat("is set but variant is '%s'; it is for '%s' only", variant,
@@ -77,6 +88,7 @@ nlohmann::json NetworkConfigToJson(const NetworkConfig& config) {
   if (!config.corrected_joints.empty()) j["corrected_joints"] = config.corrected_joints;
   if (config.root_scale_from_skeletons) j["root_scale_from_skeletons"] = true;
   if (!config.root_height_head) j["root_height_head"] = false;
+  if (!config.serve_root_height_head) j["serve_root_height_head"] = false;
   return j;
 }
 
@@ -105,12 +117,15 @@ absl::StatusOr<NetworkConfig> NetworkConfigFromJson(const nlohmann::json& json) 
         return FieldError(key.c_str(), "is not a number (" + value.dump() + ")");
       }
       (key == "dropout" ? config.dropout : config.head_init_std) = value.get<double>();
-    } else if (key == "root_scale_from_skeletons" || key == "root_height_head") {
+    } else if (key == "root_scale_from_skeletons" || key == "root_height_head" ||
+               key == "serve_root_height_head") {
       if (!value.is_boolean()) {
         return FieldError(key.c_str(), "is not a boolean (" + value.dump() + ")");
       }
-      (key == "root_height_head" ? config.root_height_head : config.root_scale_from_skeletons) =
-          value.get<bool>();
+      bool* field = key == "root_height_head"         ? &config.root_height_head
+                    : key == "serve_root_height_head" ? &config.serve_root_height_head
+                                                      : &config.root_scale_from_skeletons;
+      *field = value.get<bool>();
     } else if (key == "corrected_joints") {
       if (!value.is_array()) {
         return FieldError("corrected_joints", "is not an array (" + value.dump() + ")");

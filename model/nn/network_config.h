@@ -54,6 +54,12 @@ struct NetworkConfig {
   // on five bodies, the per-frame term made the vertical root error 6-10x
   // copy's on new motions (docs/RESULTS.md, "Root height").
   bool root_height_head = true;
+  // Residual variant with root_height_head: whether inference (eval mode) adds
+  // the term too. false: the term is used in training only, where it takes up
+  // the height misfit the rule leaves (trained without it, the leg correction
+  // bent the legs to make up for it: local error up to copy's), and the served
+  // height is the rule's.
+  bool serve_root_height_head = true;
 
   // InvalidArgument naming the offending field.
   absl::Status Validate() const;
@@ -62,7 +68,8 @@ struct NetworkConfig {
 
 // {"variant": "nkn", "hidden_size": 512, "layers": 2, "dropout": 0.1, "head_init_std": 0.002}
 // plus "corrected_joints" when it is not empty, "root_scale_from_skeletons" when
-// true and "root_height_head" when false (a model saved without them has the defaults).
+// true, "root_height_head" and "serve_root_height_head" when false (a model saved
+// without them has the defaults).
 nlohmann::json NetworkConfigToJson(const NetworkConfig& config);
 // A field that is absent keeps its default; an unknown field, a value of the
 // wrong type or one that fails Validate() is InvalidArgument naming the field.

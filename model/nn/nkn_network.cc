@@ -226,7 +226,9 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
     }
     f.height =
         cond.target_hips + vertical * (in.x_raw.select(1, kRootHeightIndex) - cond.source_hips);
-    if (config_.root_height_head) f.height = f.height + head_height;
+    if (config_.root_height_head && (is_training() || config_.serve_root_height_head)) {
+      f.height = f.height + head_height;
+    }
     v_norm = (f.velocity - velocity_mean_) / velocity_std_;
   } else {
     f.velocity = velocity_mean_ + velocity_std_ * head_velocity;

@@ -3,7 +3,7 @@
 //   retarget-train --config CONFIG.json --data DATA --out MODELS_DIR
 // Plain data, no LibTorch. Keys (all optional, defaults = the paper's setup):
 //   model_name, variant, hidden_size, layers, dropout, head_init_std, corrected_joints,
-//   root_scale_from_skeletons, root_height_head,
+//   root_scale_from_skeletons, root_height_head, serve_root_height_head,
 //   learning_rate, adam_beta1, adam_beta2, grad_clip, batch_size, window, steps,
 //   lambda, omega, adversarial_weight, identity_weight, cycle_weight,
 //   paired_weight, trajectory_weight, same_skeleton_probability,

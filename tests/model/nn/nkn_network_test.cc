@@ -523,6 +523,41 @@ TEST_F(ResidualNetworkTest, WithoutHeightHeadTheRootHeightIsCopysRule) {
   }
 }
 
+// serve_root_height_head = false: the term moves the height in training mode
+// (where its gradients flow) and is left out in eval mode, the serving path.
+TEST_F(ResidualNetworkTest, HeightHeadForTrainingOnlyIsLeftOutInEvalMode) {
+  config_.serve_root_height_head = false;
+  config_.dropout = 0.0;  // train and eval then differ only by the height term
+  const int64_t batch = 2, frames = 6;
+  const auto [x, q, s_source, s_target] = RandomInputs(batch, frames);
+  const CopyRoot copy = CopyRootOf({x, q, s_source, s_target});
+  auto net = MakeNetwork();
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& p : net->parameters()) p.add_(torch::randn_like(p) * 0.3);
+  }
+  net->train();
+  const NknOutput trained = net->Forward(x, s_source, s_target, EncoderPass::kPerFrame, q);
+  EXPECT_GT(MaxAbsDiff(trained.height, copy.height), 1e-2);
+  trained.height.sum().backward();
+  bool root_head_has_gradient = false;
+  for (const auto& item : net->named_parameters()) {
+    if (item.key().find("root_head") != std::string::npos && item.value().grad().defined() &&
+        item.value().grad().abs().sum().item<double>() > 0.0) {
+      root_head_has_gradient = true;
+    }
+  }
+  EXPECT_TRUE(root_head_has_gradient);
+  net->eval();
+  torch::NoGradGuard no_grad;
+  const NknOutput served = net->Forward(x, s_source, s_target, EncoderPass::kPerFrame, q);
+  EXPECT_LT(MaxAbsDiff(served.height, copy.height), 1e-3);
+  // Frame 0 sees the same (zero) previous output in both modes; later frames
+  // are fed back a pose at the other height, so they may differ.
+  EXPECT_LT(MaxAbsDiff(served.rotations.select(1, 0), trained.rotations.detach().select(1, 0)),
+            1e-5);
+}
+
 // With corrected_joints the other joints keep copy's rotation whatever the
 // weights, and the listed ones do get corrected.
 TEST_F(ResidualNetworkTest, OnlyCorrectedJointsLeaveCopysRotation) {
@@ -596,6 +631,17 @@ TEST(NetworkConfigVariantTest, RootHeightHeadIsCheckedAndRoundTrips) {
                               .status()
                               .message()),
               HasSubstr("'root_height_head' is not a boolean"));
+  // Serving without the term needs a term (and the residual variant's rule).
+  c.serve_root_height_head = false;
+  EXPECT_THAT(std::string(c.Validate().message()), HasSubstr("serve_root_height_head"));
+  c.root_height_head = true;
+  ASSERT_TRUE(c.Validate().ok());
+  absl::StatusOr<NetworkConfig> served = NetworkConfigFromJson(NetworkConfigToJson(c));
+  ASSERT_TRUE(served.ok()) << served.status();
+  EXPECT_FALSE(served->serve_root_height_head);
+  EXPECT_FALSE(NetworkConfigToJson(NetworkConfig{}).contains("serve_root_height_head"));
+  c.variant = kNknVariant;
+  EXPECT_THAT(std::string(c.Validate().message()), HasSubstr("serve_root_height_head"));
 }
 
 TEST(NetworkConfigVariantTest, UnknownVariantIsRejectedByName) {
