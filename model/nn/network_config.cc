@@ -48,32 +48,30 @@ absl::Status NetworkConfig::Validate() const {
                                                          CanonicalNameList(), ")"));
     }
   }
-  if (root_scale_from_skeletons && variant != kResidualVariant) {
-    return FieldError("root_scale_from_skeletons",
-                      absl::StrFormat("is true but variant is '%s'; it is for '%s' only", variant,
-                                      kResidualVariant));
-  }
-  if (!root_height_head && variant != kResidualVariant) {
-    return FieldError("root_height_head",
-                      absl::StrFormat("is false but variant is '%s': only '%s' has a height "
-                                      "rule to fall back on",
-                                      variant, kResidualVariant));
-  }
   if (!serve_root_height_head && !root_height_head) {
     return FieldError("serve_root_height_head",
                       "is false but root_height_head is false too: there is no height term "
                       "to leave out (set only root_height_head)");
   }
-  if (!serve_root_height_head && variant != kResidualVariant) {
-    return FieldError("serve_root_height_head",
-                      absl::StrFormat("is false but variant is '%s': only '%s' has a height "
-                                      "rule to serve",
-                                      variant, kResidualVariant));
-  }
-  if (!corrected_joints.empty() && variant != kResidualVariant) {
-    return FieldError("corrected_joints",
-                      absl::StrFormat("is set but variant is '%s'; it is for '%s' only", variant,
-                                      kResidualVariant));
+  if (variant != kResidualVariant) {
+    // Options of the residual variant, each with how it is set away from its default.
+    const struct {
+      const char* field;
+      bool set;
+      const char* how;
+    } residual_only[] = {
+        {"corrected_joints", !corrected_joints.empty(), "is set"},
+        {"root_scale_from_skeletons", root_scale_from_skeletons, "is true"},
+        {"root_height_head", !root_height_head, "is false"},
+        {"serve_root_height_head", !serve_root_height_head, "is false"},
+    };
+    for (const auto& option : residual_only) {
+      if (option.set) {
+        return FieldError(option.field,
+                          absl::StrFormat("%s but variant is '%s'; it is for '%s' only", option.how,
+                                          variant, kResidualVariant));
+      }
+    }
   }
   return absl::OkStatus();
 }
