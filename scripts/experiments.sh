@@ -37,9 +37,7 @@ hold_out() {
   for i in "${!trained[@]}"; do
     known_pairs+=("${trained[$i]}:${trained[$(((i + 1) % ${#trained[@]}))]}")
   done
-  for c in Aj Kaya Goblin_m Mremireh_m Vampire_m BigVegas; do
-    [ "$c" = "$held_out" ] || new_pairs+=("$c:$held_out")
-  done
+  for c in "${trained[@]}"; do new_pairs+=("$c:$held_out"); done
 }
 
 if [ "${1:-}" = --table ]; then
