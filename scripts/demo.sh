@@ -13,7 +13,19 @@ if [ -z "$(ls -d models/default/*/ 2>/dev/null)" ]; then
   echo "demo: default model (or put a retarget-train version folder there)" >&2
   exit 1
 fi
-mkdir -p build && scripts/build.sh > build/demo-build.log 2>&1 || { cat build/demo-build.log; exit 1; }
+echo "== 0. install and build (scripts/build.sh; the whole log: build/demo-build.log)"
+echo "   a first build compiles LibTorch code for 15-25 minutes on 2 cores; later ones take seconds"
+mkdir -p build
+# The build's own progress, about every 5 % of its steps, and apt's and CMake's stage lines.
+set +e
+scripts/build.sh 2>&1 | tee build/demo-build.log | awk '
+  /^\[[0-9]+\/[0-9]+\]/ { split(substr($1, 2), n, "/"); pct = int(100 * n[1] / n[2]);
+                           if (pct >= shown + 5 || n[1] == n[2]) { shown = pct;
+                             printf "   build: %d of %d steps (%d %%)\n", n[1], n[2], pct; fflush() } ; next }
+  /^install-deps|^-- Configuring done|^-- Build files/ { print "   " $0; fflush() }'
+build_status=${PIPESTATUS[0]}
+set -e
+if [ "$build_status" -ne 0 ]; then tail -40 build/demo-build.log; echo "demo: the build failed (build/demo-build.log)" >&2; exit 1; fi
 bin=build/bin/retarget
 demo=build/demo
 rm -rf "$demo" && mkdir -p "$demo/out"
@@ -27,7 +39,7 @@ echo "== 2. retarget 'average' walk onto the 'short_legs' character (copy baseli
 "$bin" apply --method copy --source "$demo/procedural/average/walk.bvh" \
   --target "$demo/procedural/short_legs/walk.bvh" --out "$demo/out/walk_on_short_legs.glb"
 
-echo "== 3. sanity: the same character retargeted onto itself scores 0"
+echo "== 3. sanity: the same character retargeted onto itself scores 0 (the default model leaves a body of the source's own proportions to copy)"
 "$bin" apply --source "$demo/procedural/child/jump.bvh" --target "$demo/procedural/child/squat.bvh" \
   --out "$demo/out/jump_on_child.bvh" > /dev/null
 "$bin" eval --pred "$demo/out/jump_on_child.bvh" --truth "$demo/procedural/child/jump.bvh" | sed -n 1,6p

@@ -11,9 +11,16 @@
 #   scripts/experiments.sh STEPS [RUN...]   train and score RUNs (default: all) at STEPS
 #   scripts/experiments.sh --table          the tables of every run scored so far
 #   HELD_OUT=Aj scripts/experiments.sh ...  hold out another character instead
+#   scripts/experiments.sh --folds STEPS RUN  leave-one-out: RUN trained with each of the six
+#                                           characters held out in turn (two at a time),
+#                                           each fold scored on the pairs onto its held-out
+#                                           character, then the summary below
+#   scripts/experiments.sh --summary NAME [MODEL]  the six-fold table of results exp-NAME[-noX]
+#                                           (ratios to copy, targets), and with MODEL (a model
+#                                           trained on all six) X Bot <-> Y Bot beside copy
 #   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 residual-unpaired residual-paired residual-legs
 #        residual-legs-notraj residual-legs-rootscale residual-legs-rootscale-notraj
-#        residual-legs-rootscale-noheight
+#        residual-legs-rootscale-noheight residual-legs-ratios residual-legs-ratios-noprior
 # A run's model is build/experiments/models/RUN-sSTEPS (RUN-sSTEPS-noCHARACTER
 # when HELD_OUT is not BigVegas). Trains two at a time (each one torch
 # thread). Needs a build and the data.
@@ -61,7 +68,30 @@ if [ "${1:-}" = --table ]; then
   exit 0
 fi
 hold_out "${HELD_OUT:-BigVegas}"
-[ $# -ge 1 ] || { sed -n '2,19p' "$0" >&2; exit 2; }
+if [ "${1:-}" = --folds ]; then
+  [ $# -eq 3 ] || { sed -n '2,27p' "$0" >&2; exit 2; }
+  mkdir -p "$root"
+  pids=()
+  for c in "${characters[@]}"; do
+    HELD_OUT=$c NEW_ONLY=1 "$0" "$2" "$3" > "$root/fold-$3-s$2-$c.log" 2>&1 &
+    pids+=($!)
+    if [ ${#pids[@]} -ge 2 ]; then wait "${pids[0]}"; pids=("${pids[@]:1}"); fi
+  done
+  for pid in "${pids[@]}"; do wait "$pid"; done
+  exec "$0" --summary "$3-s$2"
+fi
+if [ "${1:-}" = --summary ]; then
+  [ $# -ge 2 ] || { sed -n '2,27p' "$0" >&2; exit 2; }
+  name=$2 model=${3:-}
+  if [ -n "$model" ]; then
+    [ -s build/results/exp-copy-xy/scores.jsonl ] ||
+      scripts/score.sh copy exp-copy-xy xbot-ybot > /dev/null
+    scripts/score.sh "$model" "exp-$name-xy" xbot-ybot > /dev/null
+  fi
+  exec python3 scripts/folds_table.py --name "$name" --characters "${characters[@]}" \
+    ${model:+--xy}
+fi
+[ $# -ge 1 ] || { sed -n '2,27p' "$0" >&2; exit 2; }
 steps=$1
 shift
 runs=("$@")
@@ -93,6 +123,14 @@ if run == "residual-legs-rootscale-notraj":  # ... without the trajectory term
     c.update(trajectory_weight=0)
 if run == "residual-legs-rootscale-noheight":  # ... height by copy's rule x the factor alone
     c.update(root_height_head=False)
+if run.startswith("residual-legs-ratios"):
+    # The root height by copy's rule when served; the decoder's term in training only.
+    c.update(serve_root_height_head=False, same_body_width=0.03,
+             trust_region={"inside": 0.05, "beyond": 0.3})
+if run.startswith("residual-legs-ratios"):  # bounded root scale from body-ratio differences
+    c.update(root_scale_from_body_ratios=True, root_scale_bound=0.1, root_scale_prior_weight=1e-3)
+if run == "residual-legs-ratios-noprior":
+    c.update(root_scale_prior_weight=0)
 print(json.dumps(c, indent=1))
 PY
 }
@@ -114,9 +152,11 @@ done
 for pid in "${pids[@]}"; do wait "$pid"; done
 
 [ -s "build/results/exp-copy$suffix/scores.jsonl" ] ||
-  scripts/score.sh copy "exp-copy$suffix" "${known_pairs[@]}" "${new_pairs[@]}" peer-san > /dev/null
+  scripts/score.sh copy "exp-copy$suffix" ${known_pairs[@]+"${known_pairs[@]}"} "${new_pairs[@]}" peer-san > /dev/null
+# NEW_ONLY=1 (a fold of --folds): only the pairs onto the held-out character.
+[ -z "${NEW_ONLY:-}" ] || known_pairs=()
 for run in "${runs[@]}"; do
-  scripts/score.sh "$models/$run-s$steps$suffix" "exp-$run-s$steps$suffix" "${known_pairs[@]}" "${new_pairs[@]}" \
+  scripts/score.sh "$models/$run-s$steps$suffix" "exp-$run-s$steps$suffix" ${known_pairs[@]+"${known_pairs[@]}"} "${new_pairs[@]}" \
     ${PEER:+peer-san} > /dev/null
   echo "scored $run-s$steps$suffix"
 done

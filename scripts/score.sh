@@ -7,7 +7,9 @@
 #   scripts/score.sh METHOD NAME PAIR...
 #     METHOD  copy, or a model path (MODELS_DIR/<name>[/<version>])
 #     NAME    results go to build/results/NAME/<pair>/ and build/results/NAME/scores.jsonl
-#     PAIR    SRC:TGT (e.g. Aj:Kaya) or peer-san
+#     PAIR    SRC:TGT (e.g. Aj:Kaya), peer-san, or xbot-ybot (two bodies outside the six:
+#             Mixamo's 'dance' and 'dance1' on X Bot and Y Bot, ../shared/data/gltf, both
+#             directions; each row is one clip's windows, MSEs in m2)
 #
 # Prints one markdown row per pair (local/global MSE, normalised error, foot
 # skate: mean +- SE over 120-frame windows, as `retarget eval`).
@@ -56,6 +58,24 @@ for pair in "$@"; do
         --out "$dir/$(basename "$f")" > /dev/null
     done
     record "peer-san Aj -> BigVegas" "$("$bin" eval --pred "$dir" --truth "$peer/target" --json 2>/dev/null)"
+    continue
+  fi
+  if [ "$pair" = xbot-ybot ]; then
+    gltf=../shared/data/gltf/xbot-ybot-dance
+    [ -f "$gltf/Xbot.glb" ] || { echo "score: $gltf missing" >&2; exit 1; }
+    mkdir -p "$out/xbot-ybot"
+    for direction in Xbot:Ybot Ybot:Xbot; do
+      src=${direction%%:*} tgt=${direction#*:}
+      for clip in dance dance1; do
+        result=$out/xbot-ybot/${src}_to_${tgt}_$clip.glb
+        # REF is the target file itself: apply uses its skeleton only; the result keeps
+        # REF's animations first and adds 'retargeted', which is what is scored.
+        "$bin" apply "${how[@]}" --source "$gltf/$src.glb" --source-animation "$clip" \
+          --target "$gltf/$tgt.glb" --out "$result" > /dev/null
+        record "$src -> $tgt $clip" "$("$bin" eval --pred "$result" --pred-animation retargeted \
+          --truth "$gltf/$tgt.glb" --truth-animation "$clip" --json 2>/dev/null)"
+      done
+    done
     continue
   fi
   src=${pair%%:*} tgt=${pair#*:}

@@ -131,6 +131,7 @@ void ModelRepository::ScanOnce() {
         info.source_skeleton = SpecLabel((*model)->manifest().source);
         info.target_skeleton = SpecLabel((*model)->manifest().target);
         info.training_step = (*model)->manifest().training_step;
+        info.trust_region = (*model)->config().trust();
         entry->second.model = *model;
       } else {
         info.state = VersionState::kFailed;

@@ -13,11 +13,13 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "model/core/body_ratios.h"
 #include "model/nn/precision.h"
 
 namespace retarget {
@@ -33,6 +35,7 @@ struct VersionInfo {
   std::string source_skeleton;  // "any" or the skeleton's label
   std::string target_skeleton;
   int64_t training_step = 0;
+  std::optional<TrustRegion> trust_region;  // the model's, when it has one
 };
 
 struct ModelInfo {

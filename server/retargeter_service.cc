@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "model/core/body_ratios.h"
 #include "model/core/motion.h"
 #include "model/nn/retarget_model.h"
 #include "model/nn/stream_retargeter.h"
@@ -142,7 +143,8 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       return;
     }
     absl::StatusOr<Session> session =
-        OpenRetargetSession(*service_->repository_, request_.open(), "open");
+        OpenRetargetSession(*service_->repository_, request_.open(), "open",
+                            service_->options_.max_joints);
     if (!session.ok()) {
       FinishOnce(ToGrpc(session.status()));
       return;
@@ -247,8 +249,18 @@ grpc::Status RetargeterService::Admit(const grpc::CallbackServerContext* context
   if (!options_.token.empty()) {
     const auto& metadata = context->client_metadata();
     auto it = metadata.find("authorization");
-    if (it == metadata.end() ||
-        std::string(it->second.data(), it->second.size()) != "Bearer " + options_.token) {
+    const std::string expected = "Bearer " + options_.token;
+    // Constant time in the token's content: a wrong guess takes as long
+    // whichever byte is wrong (only the length may differ in timing).
+    bool same = it != metadata.end() && it->second.size() == expected.size();
+    if (same) {
+      unsigned char diff = 0;
+      for (size_t i = 0; i < expected.size(); ++i) {
+        diff |= static_cast<unsigned char>(it->second.data()[i] ^ expected[i]);
+      }
+      same = diff == 0;
+    }
+    if (!same) {
       return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
                           "authorization: missing or wrong bearer token");
     }
@@ -292,7 +304,14 @@ void RetargeterService::SweepIdle() {
 
 bool RetargeterService::WaitForStreams(Clock::time_point deadline) {
   std::unique_lock<std::mutex> lock(mu_);
-  return cv_.wait_until(lock, deadline, [this] { return open_streams_.load() == 0; });
+  return cv_.wait_until(lock, deadline,
+                        [this] { return open_streams_.load() == 0 && open_clips_.load() == 0; });
+}
+
+void RetargeterService::ClipDone() {
+  open_clips_.fetch_sub(1);
+  std::lock_guard<std::mutex> lock(mu_);
+  cv_.notify_all();
 }
 
 grpc::ServerBidiReactor<v1::StreamRequest, v1::StreamResponse>* RetargeterService::Stream(
@@ -321,21 +340,48 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
     reactor->Finish(admitted);
     return reactor;
   }
+  // From here on the clip is open work (Shutdown's drain waits for it) until
+  // `finish` has run, exactly once, on every path.
+  const int clips = open_clips_.fetch_add(1) + 1;
+  auto finish = [this, reactor](const grpc::Status& status) {
+    reactor->Finish(status);
+    ClipDone();
+  };
+  if (clips > options_.max_clips) {
+    finish(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        absl::StrCat("too many clips in progress (limit ", options_.max_clips,
+                                     ", --max-clips)")));
+    return reactor;
+  }
   const int frames = request->frames_size();
   if (frames == 0) {
-    reactor->Finish(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "frames: empty clip"));
+    finish(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "frames: empty clip"));
     return reactor;
   }
   if (frames > options_.max_clip_frames) {
-    reactor->Finish(
+    finish(
         grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                      absl::StrCat("frames: ", frames, " frames, more than the limit of ",
                                   options_.max_clip_frames)));
     return reactor;
   }
-  absl::StatusOr<Session> opened = OpenRetargetSession(*repository_, request->session(), "session");
+  absl::StatusOr<Session> opened =
+      OpenRetargetSession(*repository_, request->session(), "session", options_.max_joints);
   if (!opened.ok()) {
-    reactor->Finish(ToGrpc(opened.status()));
+    finish(ToGrpc(opened.status()));
+    return reactor;
+  }
+  // The answer's size is known now (frames x target joints): refuse what gRPC
+  // could not send before stepping a single frame.
+  const int64_t answer_bytes =
+      ClipResponseBytesBound(opened->opened, frames, opened->target.size());
+  if (answer_bytes > options_.max_response_bytes) {
+    finish(grpc::Status(
+        grpc::StatusCode::RESOURCE_EXHAUSTED,
+        absl::StrCat("the answer would be up to ", answer_bytes, " bytes (", frames, " frames x ",
+                     opened->target.size(), " target joints), more than the limit of ",
+                     options_.max_response_bytes,
+                     " (--max-message-bytes): send the clip in shorter pieces")));
     return reactor;
   }
   auto session = std::make_shared<Session>(*std::move(opened));
@@ -346,7 +392,7 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
         FrameFromProto(request->frames(f), session->source, source.get(),
                        absl::StrCat("frames[", f, "]"), kUnitQuaternionTolerance);
     if (!converted.ok()) {
-      reactor->Finish(ToGrpc(converted));
+      finish(ToGrpc(converted));
       return reactor;
     }
   }
@@ -357,10 +403,10 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
   auto next_frame = std::make_shared<int>(0);
   *response->mutable_session() = session->opened;
   response->mutable_frames()->Reserve(frames);
-  batcher_->PostSliced([this, context, reactor, request, response, session, source, received,
+  batcher_->PostSliced([this, context, finish, request, response, session, source, received,
                         next_frame] {
     if (context->IsCancelled()) {
-      reactor->Finish(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
+      finish(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
       return true;
     }
     const Clock::time_point slice_end = Clock::now() + kClipSliceBudget;
@@ -369,7 +415,7 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
          ++f, ++stepped) {
       absl::StatusOr<const Motion*> out = session->stream->Push(*source, f);
       if (!out.ok()) {
-        reactor->Finish(ToGrpc(out.status()));
+        finish(ToGrpc(out.status()));
         return true;
       }
       *response->add_frames() = RetargetedFrameToProto(**out, 0, request->frames(f).index(),
@@ -381,7 +427,7 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
       frame.set_server_latency_us(latency);
     }
     metrics_->frames_out.fetch_add(source->frame_count());
-    reactor->Finish(grpc::Status::OK);
+    finish(grpc::Status::OK);
     return true;
   });
   return reactor;
@@ -418,6 +464,16 @@ grpc::ServerUnaryReactor* RetargeterService::ListModels(grpc::CallbackServerCont
       out->set_target_skeleton(version.target_skeleton);
       out->set_device(repository_->device_name());
       out->set_training_step(version.training_step);
+      if (version.trust_region) {
+        v1::TrainingBodies* bodies = out->mutable_training_bodies();
+        for (int i = 0; i < kBodyRatioCount; ++i) {
+          bodies->add_ratios(std::string(kBodyRatioNames[i]));
+          bodies->add_min(version.trust_region->span.min[i]);
+          bodies->add_max(version.trust_region->span.max[i]);
+        }
+        bodies->set_inside(version.trust_region->inside);
+        bodies->set_beyond(version.trust_region->beyond);
+      }
     }
   }
   reactor->Finish(grpc::Status::OK);

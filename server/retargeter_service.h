@@ -26,6 +26,15 @@ class StreamReactor;
 struct ServiceOptions {
   int max_streams = 256;
   int max_clip_frames = 100000;
+  // Joints of a source or target skeleton (per-frame work and answers grow
+  // with them on the shared inference thread).
+  int max_joints = 512;
+  // Clips in progress at once; more get RESOURCE_EXHAUSTED (each one's slices
+  // take turns with the streams' batches on the one inference thread).
+  int max_clips = 8;
+  // A clip whose answer could exceed this (gRPC's send limit) is refused
+  // before any work: frames x target joints bound its size.
+  int64_t max_response_bytes = 16 << 20;
   // A stream that sends nothing for this long is ended (DEADLINE_EXCEEDED).
   std::chrono::milliseconds idle_timeout{60000};
   // When set, calls need "authorization: Bearer <token>".
@@ -50,7 +59,9 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
   // New calls get UNAVAILABLE from now on; open streams go on.
   void StopAccepting() { accepting_ = false; }
   int open_streams() const { return open_streams_.load(); }
-  // Waits until no stream is open or `deadline`; true when none is open.
+  int open_clips() const { return open_clips_.load(); }
+  // Waits until no stream is open and no clip in progress, or `deadline`;
+  // true when none is left (a drain lets clips finish as it lets streams).
   bool WaitForStreams(std::chrono::steady_clock::time_point deadline);
 
  private:
@@ -61,6 +72,8 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
   void Register(StreamReactor* reactor);
   void Unregister(StreamReactor* reactor);
   void SweepIdle();
+  // A clip admitted by RetargetClip is finished: counted off, waiters woken.
+  void ClipDone();
 
   ModelRepository* const repository_;
   StepBatcher* const batcher_;
@@ -68,6 +81,7 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
   const ServiceOptions options_;
   std::atomic<bool> accepting_{true};
   std::atomic<int> open_streams_{0};
+  std::atomic<int> open_clips_{0};
 
   std::mutex mu_;
   std::condition_variable cv_;

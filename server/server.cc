@@ -57,6 +57,8 @@ RetargetServer::~RetargetServer() { Shutdown(std::chrono::milliseconds(0)); }
 
 int RetargetServer::port() const { return impl_->port; }
 int RetargetServer::open_streams() const { return impl_->service->open_streams(); }
+
+int RetargetServer::open_clips() const { return impl_->service->open_clips(); }
 Precision RetargetServer::precision() const { return impl_->repository->precision(); }
 int RetargetServer::metrics_port() const {
   return impl_->http == nullptr ? 0 : impl_->http->port();
@@ -67,6 +69,8 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
   if (options.models_dir.empty()) return absl::InvalidArgumentError("--models: required");
   if (options.max_batch < 1) return absl::InvalidArgumentError("--max-batch: must be >= 1");
   if (options.max_wait_us < 0) return absl::InvalidArgumentError("--max-wait-us: must be >= 0");
+  if (options.max_joints < 1) return absl::InvalidArgumentError("--max-joints: must be >= 1");
+  if (options.max_clips < 1) return absl::InvalidArgumentError("--max-clips: must be >= 1");
   if (options.tls_cert_file.empty() != options.tls_key_file.empty()) {
     return absl::InvalidArgumentError("--tls-cert and --tls-key go together");
   }
@@ -91,6 +95,9 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
   ServiceOptions service_options;
   service_options.max_streams = options.max_streams;
   service_options.max_clip_frames = options.max_clip_frames;
+  service_options.max_joints = options.max_joints;
+  service_options.max_clips = options.max_clips;
+  service_options.max_response_bytes = options.max_message_bytes;
   service_options.idle_timeout = options.idle_timeout;
   service_options.token = options.token;
   impl->service = std::make_unique<RetargeterService>(impl->repository.get(), impl->batcher.get(),

@@ -27,6 +27,8 @@ struct ServerOptions {
   int max_streams = 256;
   int max_message_bytes = 16 << 20;
   int max_clip_frames = 100000;
+  int max_joints = 512;  // per source or target skeleton
+  int max_clips = 8;     // RetargetClip calls in progress at once
   std::chrono::milliseconds idle_timeout{60000};
   std::chrono::milliseconds poll_interval{250};
   std::string tls_cert_file;  // both or neither
@@ -46,6 +48,7 @@ class RetargetServer {
   // --precision resolved for the device.
   Precision precision() const;
   int open_streams() const;
+  int open_clips() const;
 
   // Health NOT_SERVING and new calls refused; open streams may finish until
   // `grace` has passed, then the rest are cancelled and everything stops.

@@ -6,6 +6,7 @@
 //     [--metrics-listen 127.0.0.1:9464 | ""] [--max-batch 64] [--max-wait-us 2000]
 //     [--torch-threads 1] [--blas-threads 1 (0: OPENBLAS_NUM_THREADS or one per core)]
 //     [--max-streams 256] [--max-message-bytes 16777216] [--max-clip-frames 100000]
+//     [--max-joints 512] [--max-clips 8]
 //     [--idle-timeout-s 60] [--grace-s 10] [--poll-ms 250]
 //     [--tls-cert FILE --tls-key FILE] [--token-file FILE]
 // SIGTERM/SIGINT (through a self-pipe): stop taking new calls, let open streams finish for
@@ -79,7 +80,8 @@ int Usage(const std::string& error) {
                " [--precision auto|fp32|bf16] [--metrics-listen ADDR] [--max-batch N] [--max-wait-us US]"
                " [--torch-threads N]"
                " [--blas-threads N] [--max-streams N]"
-               " [--max-message-bytes N] [--max-clip-frames N] [--idle-timeout-s S]"
+               " [--max-message-bytes N] [--max-clip-frames N] [--max-joints N] [--max-clips N]"
+               " [--idle-timeout-s S]"
                " [--grace-s S] [--poll-ms MS] [--tls-cert FILE --tls-key FILE]"
                " [--token-file FILE]\n";
   return 2;
@@ -141,6 +143,10 @@ int main(int argc, char** argv) {
       ok = as_int(&options.max_message_bytes);
     } else if (name == "max-clip-frames") {
       ok = as_int(&options.max_clip_frames);
+    } else if (name == "max-joints") {
+      ok = as_int(&options.max_joints);
+    } else if (name == "max-clips") {
+      ok = as_int(&options.max_clips);
     } else if (name == "idle-timeout-s") {
       ok = absl::SimpleAtod(value, &seconds) && seconds > 0;
       options.idle_timeout = std::chrono::milliseconds(static_cast<int64_t>(seconds * 1000));

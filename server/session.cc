@@ -45,7 +45,16 @@ Session::Session(Session&&) noexcept = default;
 Session& Session::operator=(Session&&) noexcept = default;
 
 absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
-                                            const v1::OpenSession& open, const std::string& field) {
+                                            const v1::OpenSession& open, const std::string& field,
+                                            int max_joints) {
+  for (const auto& [name, skeleton] :
+       {std::pair{".source", &open.source()}, std::pair{".target", &open.target()}}) {
+    if (skeleton->joints_size() > max_joints) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat(field, name, ": ", skeleton->joints_size(),
+                       " joints, more than the limit of ", max_joints, " (--max-joints)"));
+    }
+  }
   Session session;
   const double fps = open.fps() == 0.0 ? 30.0 : open.fps();
   if (!std::isfinite(fps) || fps <= 0.0 || fps > 1000.0) {
@@ -128,7 +137,23 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
   }
   *session.opened.mutable_target() = *std::move(target_proto);
   session.opened.set_device(session.model->device().str());
+  if (session.model->config().trust()) {
+    session.opened.set_correction_trust(static_cast<float>(session.stream->trust().trust));
+    session.opened.set_correction_note(session.stream->trust().outside);
+  }
   return session;
+}
+
+int64_t ClipResponseBytesBound(const v1::SessionOpened& opened, int64_t frames,
+                               int64_t target_joints) {
+  // Per rotation: a Quat of four fixed32 floats (4 x 5 bytes) behind its tag
+  // and length (2); per frame: the root Vec3 (3 x 5 + 2), three varints of at
+  // most 11 bytes each, and the frame's own tag and length (at most 6).
+  constexpr int64_t kPerJoint = 22;
+  constexpr int64_t kPerFrame = 17 + 33 + 6;
+  // The frame's length prefix grows by a byte per 7 bits of its size.
+  const int64_t per_frame = kPerFrame + kPerJoint * target_joints + 5;
+  return static_cast<int64_t>(opened.ByteSizeLong()) + 6 + frames * per_frame;
 }
 
 }  // namespace retarget

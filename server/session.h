@@ -35,7 +35,16 @@ struct Session {
 // NotFound for an unknown model or version; InvalidArgument naming the field
 // for a bad or unmappable skeleton, a missing target for a conditioned model or
 // a bad fps. `field` prefixes field names ("open" or "session").
+// ResourceExhausted naming the limit for a skeleton of more than `max_joints`
+// joints (checked before it is decoded).
 absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
-                                            const v1::OpenSession& open, const std::string& field);
+                                            const v1::OpenSession& open, const std::string& field,
+                                            int max_joints);
+
+// An upper bound of the serialized size of a RetargetClipResponse holding
+// `opened` and `frames` frames of `target_joints` rotations: what a clip's
+// answer can reach, known before any work.
+int64_t ClipResponseBytesBound(const v1::SessionOpened& opened, int64_t frames,
+                               int64_t target_joints);
 
 }  // namespace retarget

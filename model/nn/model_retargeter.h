@@ -2,6 +2,7 @@
 // (model/core/apply_job.h) as its RetargetMethod::kModel.
 #pragma once
 
+#include <functional>
 #include <memory>
 
 #include "model/core/apply_job.h"
@@ -9,7 +10,10 @@
 
 namespace retarget {
 
-// RetargetClipWithModel (stream_retargeter.h) bound to `model`.
-ClipRetargeter MakeModelClipRetargeter(std::shared_ptr<const RetargetModel> model);
+// RetargetClipWithModel (stream_retargeter.h) bound to `model`; `on_trust`
+// (optional) hears each clip's PairTrust (how much of the model's correction
+// the pair gets) once its stream is open.
+ClipRetargeter MakeModelClipRetargeter(std::shared_ptr<const RetargetModel> model,
+                                       std::function<void(const PairTrust&)> on_trust = nullptr);
 
 }  // namespace retarget

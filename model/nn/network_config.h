@@ -3,6 +3,7 @@
 // read and write it as JSON.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -10,6 +11,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "model/core/body_ratios.h"
 
 namespace retarget {
 
@@ -60,6 +62,40 @@ struct NetworkConfig {
   // bent the legs to make up for it: local error up to copy's), and the served
   // height is the rule's.
   bool serve_root_height_head = true;
+  // Residual variant, instead of root_scale_from_skeletons: the root's travel
+  // is copy's times exp(b tanh(W d / b)) horizontally and vertically, with
+  // d = BodyRatios(target) - BodyRatios(source) (model/core/body_ratios.h), W a
+  // 2 x 7 matrix (no bias) and b = root_scale_bound: a bounded correction of
+  // copy's hip-height rule that is zero between bodies of the same proportions,
+  // composes (A -> B -> C = A -> C) and has 14 weights to fit instead of 264.
+  // The learned skeleton map ran away on new bodies (4x copy's global error on
+  // one pair, docs/RESULTS.md).
+  bool root_scale_from_body_ratios = false;
+  double root_scale_bound = 0.1;  // b: at most exp(+-b) (+-10 %)
+  // With root_scale_from_skeletons or root_scale_from_body_ratios: whether
+  // inference (eval mode) applies the factors. false: trained with them (the
+  // legs learn beside a fitted root), served with copy's root rule alone (what
+  // a body unlike the training ones gets safely).
+  bool serve_root_scale = true;
+  // Residual variant: every correction (rotations, root factors or velocity
+  // term, height term) is multiplied by |d|^2 / (|d|^2 + same_body_width^2),
+  // so a body retargeted onto one of the same proportions (itself, or a scaled
+  // copy) gets copy's pose and root exactly, and the correction grows with the
+  // difference. 0: no such factor.
+  double same_body_width = 0.0;
+  // Residual variant: the training bodies' span and the rule that shrinks
+  // every correction toward copy for a source or target outside it
+  // (TrustRegion; 0 = copy's pose and root exactly). The trainer fills `span` from the training
+  // characters; a config without it (a training config) has only the rule.
+  struct TrustRule {
+    double inside = 0.0;
+    double beyond = 0.1;
+    std::optional<BodySpan> span;
+  };
+  std::optional<TrustRule> trust_region;
+
+  // The trust region when it is complete (rule and span), else nullopt.
+  std::optional<TrustRegion> trust() const;
 
   // InvalidArgument naming the offending field.
   absl::Status Validate() const;
@@ -69,10 +105,27 @@ struct NetworkConfig {
 // {"variant": "nkn", "hidden_size": 512, "layers": 2, "dropout": 0.1, "head_init_std": 0.002}
 // plus "corrected_joints" when it is not empty, "root_scale_from_skeletons" when
 // true, "root_height_head" and "serve_root_height_head" when false (a model saved
-// without them has the defaults).
+// without them has the defaults), "root_scale_from_body_ratios" (with
+// "root_scale_bound"), "same_body_width" and "trust_region" ({"inside", "beyond",
+// "span": {"ratios": [names], "min": [...], "max": [...]}}) when set.
 nlohmann::json NetworkConfigToJson(const NetworkConfig& config);
 // A field that is absent keeps its default; an unknown field, a value of the
 // wrong type or one that fails Validate() is InvalidArgument naming the field.
 absl::StatusOr<NetworkConfig> NetworkConfigFromJson(const nlohmann::json& json);
+// What a model's trust region makes of one source/target pair: the factor its
+// correction is scaled by (the smaller of the two bodies' trust; 1 without a
+// trust region) and, when below 1, which ratios lie outside the training span
+// ("target: ankle 0.310 [0.100, 0.170]"). InvalidArgument when a skeleton
+// vector (66 values) has no body ratios.
+struct PairTrust {
+  double trust = 1.0;
+  std::string outside;
+};
+absl::StatusOr<PairTrust> TrustOfPair(const NetworkConfig& config, const float* s_source,
+                                      const float* s_target);
+
+// Whether `key` is a field of NetworkConfig's JSON (the training config hands
+// those keys to NetworkConfigFromJson).
+bool IsNetworkConfigKey(const std::string& key);
 
 }  // namespace retarget

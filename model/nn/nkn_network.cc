@@ -6,6 +6,7 @@
 
 #include <torch/torch.h>
 
+#include "model/core/body_ratios.h"
 #include "model/core/canonical_skeleton.h"
 #include "model/core/copy_prior.h"
 #include "model/nn/fk_layer.h"
@@ -87,6 +88,13 @@ NknNetwork::NknNetwork(const NetworkConfig& config, const Normalization& normali
     torch::NoGradGuard no_grad;
     root_scale_head_->weight.normal_(0.0, config.head_init_std);
     root_scale_head_->bias.zero_();
+  } else if (config.root_scale_from_body_ratios) {
+    // No bias: the factor is 1 between bodies of the same proportions.
+    root_scale_head_ = register_module(
+        "root_scale_head",
+        torch::nn::Linear(torch::nn::LinearOptions(kBodyRatioCount, 2).bias(false)));
+    torch::NoGradGuard no_grad;
+    root_scale_head_->weight.normal_(0.0, config.head_init_std);
   }
   pose_mean_ = register_buffer("pose_mean", ToTensor(normalization.pose_mean));
   pose_std_ = register_buffer("pose_std", ToTensor(normalization.pose_std));
@@ -155,15 +163,71 @@ NknNetwork::Conditioning NknNetwork::Condition(const torch::Tensor& s_source,
                  (source.hips_height - source.ground).clamp_min(1e-6);
     cond.source_hips = source.hips_height;
     cond.target_hips = target.hips_height;
-    if (root_scale_head_) {
+    if (config_.root_scale_from_skeletons) {
       // F::linear: Condition is const and Linear::forward is not.
       const torch::Tensor skeletons = torch::cat({cond.s_source_norm, cond.s_target_norm}, -1);
       cond.root_scale = 1.0 + kMaxVelocityScale *
                                   torch::tanh(torch::nn::functional::linear(
                                       skeletons, root_scale_head_->weight, root_scale_head_->bias));
     }
+    const bool trust_region = config_.trust().has_value();
+    if (config_.root_scale_from_body_ratios || config_.same_body_width > 0.0 || trust_region) {
+      ConditionOnBodies(s_source, s_target, &cond);
+      if (config_.root_scale_from_skeletons) {
+        cond.root_scale = 1.0 + (cond.root_scale - 1.0) * cond.correction_weight.unsqueeze(1);
+      }
+    }
+    if (cond.root_scale.defined() && !config_.serve_root_scale && !is_training()) {
+      cond.root_scale = torch::ones_like(cond.root_scale);  // copy's root rule when served
+    }
   }
   return cond;
+}
+
+void NknNetwork::ConditionOnBodies(const torch::Tensor& s_source, const torch::Tensor& s_target,
+                                   Conditioning* cond) const {
+  // A handful of numbers per stream, on the CPU (the skeletons are inputs: no
+  // gradient flows into them).
+  const torch::Tensor source = s_source.detach().to(torch::kCPU, torch::kFloat).contiguous();
+  const torch::Tensor target = s_target.detach().to(torch::kCPU, torch::kFloat).contiguous();
+  const int64_t batch = source.size(0);
+  std::vector<float> difference(batch * kBodyRatioCount), weight(batch);
+  const double width2 = config_.same_body_width * config_.same_body_width;
+  for (int64_t b = 0; b < batch; ++b) {
+    const float* s = source.data_ptr<float>() + b * kPoseFeatureSize;
+    const float* t = target.data_ptr<float>() + b * kPoseFeatureSize;
+    absl::StatusOr<BodyRatios> rs = BodyRatiosFromSkeletonVector(s);
+    absl::StatusOr<BodyRatios> rt = BodyRatiosFromSkeletonVector(t);
+    absl::StatusOr<PairTrust> trust = TrustOfPair(config_, s, t);
+    for (const absl::Status& status : {rs.status(), rt.status(), trust.status()}) {
+      TORCH_CHECK(status.ok(), "NknNetwork: ", std::string(status.message()));
+    }
+    double distance2 = 0.0;
+    for (int i = 0; i < kBodyRatioCount; ++i) {
+      const double d = (*rt)[i] - (*rs)[i];
+      difference[b * kBodyRatioCount + i] = static_cast<float>(d);
+      distance2 += d * d;
+    }
+    const double gate = width2 > 0.0 ? distance2 / (distance2 + width2) : 1.0;
+    weight[b] = static_cast<float>(gate * trust->trust);
+  }
+  const torch::TensorOptions options = s_target.options();
+  auto to_tensor = [&](std::vector<float>& values, std::vector<int64_t> shape) {
+    return torch::from_blob(values.data(), shape, torch::kFloat).to(options, /*non_blocking=*/false,
+                                                                    /*copy=*/true);
+  };
+  cond->correction_weight = to_tensor(weight, {batch});
+  if (config_.root_scale_from_body_ratios) {
+    // log k = b tanh(W d / b), times the weight: bounded, 0 for d = 0.
+    const double bound = config_.root_scale_bound;
+    const torch::Tensor log_scale =
+        bound * torch::tanh(torch::nn::functional::linear(
+                                to_tensor(difference, {batch, kBodyRatioCount}),
+                                root_scale_head_->weight) /
+                            bound) *
+        cond->correction_weight.unsqueeze(1);
+    cond->root_scale = torch::exp(log_scale);
+  }
 }
 
 torch::Tensor NknNetwork::EncoderInput(const torch::Tensor& x_norm,
@@ -192,6 +256,7 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
     // training data (lying down, an odd facing) cannot be turned into garbage.
     torch::Tensor axis = kMaxResidualHalfTangent * torch::tanh(raw_q.narrow(-1, 1, 3));
     if (correction_mask_.defined()) axis = axis * correction_mask_.to(axis.options());
+    if (cond.correction_weight.defined()) axis = axis * cond.correction_weight.view({batch, 1, 1});
     torch::Tensor correction = torch::cat({torch::ones_like(axis.narrow(-1, 0, 1)), axis}, -1);
     correction = correction / correction.norm(2, -1, /*keepdim=*/true);
     q = QuaternionMultiply(in.copy_rotations, correction);
@@ -222,12 +287,15 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
     } else {
       // A relative correction: a standing source stays put (an additive one
       // integrates into drift over a long clip).
-      f.velocity = v_copy * (1.0 + kMaxVelocityScale * torch::tanh(head_velocity));
+      torch::Tensor correction = kMaxVelocityScale * torch::tanh(head_velocity);
+      if (cond.correction_weight.defined()) correction = correction * cond.correction_weight.unsqueeze(1);
+      f.velocity = v_copy * (1.0 + correction);
     }
     f.height =
         cond.target_hips + vertical * (in.x_raw.select(1, kRootHeightIndex) - cond.source_hips);
     if (config_.root_height_head && (is_training() || config_.serve_root_height_head)) {
-      f.height = f.height + head_height;
+      f.height = f.height + (cond.correction_weight.defined() ? head_height * cond.correction_weight
+                                                              : head_height);
     }
     v_norm = (f.velocity - velocity_mean_) / velocity_std_;
   } else {

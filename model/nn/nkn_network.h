@@ -38,7 +38,12 @@
 // give copy's pose and root exactly. Options (NetworkConfig): corrected_joints
 // zeroes the correction of the other joints; root_scale_from_skeletons replaces
 // the (1 + 0.5 tanh r) velocity factor by per-pair factors (k_h, k_v, k_h, 1)
-// and multiplies the height's ratio by k_v.
+// and multiplies the height's ratio by k_v; root_scale_from_body_ratios makes
+// the factors exp(b tanh(W d / b)) of the body-ratio difference d (zero between
+// bodies of the same proportions); same_body_width and trust_region scale the
+// rotation correction (and the trust region the log factors) toward copy:
+// zero on a body of the source's own proportions, zero far outside the
+// training bodies (NetworkConfig).
 // Dropout (NetworkConfig::dropout) acts between stacked GRU layers in training
 // mode only; call eval() for inference.
 #pragma once
@@ -141,8 +146,13 @@ class NknNetwork : public torch::nn::Module {
     torch::Tensor s_target_raw, s_target_norm, s_source_norm;  // (B, 66)
     // (B), residual only: copy's hip-height ratio and the rest hip heights.
     torch::Tensor ratio, source_hips, target_hips;
-    // (B, 2) horizontal and vertical travel factors (root_scale_from_skeletons).
+    // (B, 2) horizontal and vertical travel factors (root_scale_from_skeletons
+    // or root_scale_from_body_ratios).
     torch::Tensor root_scale;
+    // (B): the factor of every correction (rotations, root scale or velocity
+    // term, height term) from same_body_width and the trust region; undefined
+    // when the config has neither. 0 = copy.
+    torch::Tensor correction_weight;
   };
   // One frame's inputs: raw and normalised x_t (B, 70), copy's rotations
   // (B, 22, 4; residual only).
@@ -150,6 +160,10 @@ class NknNetwork : public torch::nn::Module {
     torch::Tensor x_raw, x_norm, copy_rotations;
   };
   Conditioning Condition(const torch::Tensor& s_source, const torch::Tensor& s_target) const;
+  // The body-ratio terms of `cond`: root_scale (root_scale_from_body_ratios)
+  // and correction_weight.
+  void ConditionOnBodies(const torch::Tensor& s_source, const torch::Tensor& s_target,
+                         Conditioning* cond) const;
   // The encoder's input for x_norm (..., 70) and copy rotations (..., 22, 4).
   torch::Tensor EncoderInput(const torch::Tensor& x_norm, const torch::Tensor& copy_rotations) const;
   // One decoder frame; advances *decoder_hidden.
@@ -168,7 +182,8 @@ class NknNetwork : public torch::nn::Module {
   torch::nn::GRU decoder_{nullptr};
   torch::nn::Linear rotation_head_{nullptr};
   torch::nn::Linear root_head_{nullptr};
-  torch::nn::Linear root_scale_head_{nullptr};  // root_scale_from_skeletons only
+  // root_scale_from_skeletons: (132 -> 2); root_scale_from_body_ratios: (7 -> 2), no bias.
+  torch::nn::Linear root_scale_head_{nullptr};
   torch::Tensor pose_mean_, pose_std_, velocity_mean_, velocity_std_;
   Precision recurrent_precision_ = Precision::kFloat32;
   // (22, 1): 1 for NetworkConfig::corrected_joints; undefined = all corrected.

@@ -35,8 +35,16 @@ absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
   if (model->facing_time_constant_s() >= 0.0) {
     effective.facing_time_constant_s = model->facing_time_constant_s();
   }
+  // How much of the model's correction this pair gets (its trust region).
+  const std::vector<float> source_vector =
+      SkeletonVector(CanonicalRestTransforms(source, source_map));
+  const std::vector<float> target_vector =
+      SkeletonVector(CanonicalRestTransforms(target, target_map));
+  ASSIGN_OR_RETURN(const PairTrust trust,
+                   TrustOfPair(model->config(), source_vector.data(), target_vector.data()));
   std::unique_ptr<RetargetStream> stream(new RetargetStream(std::move(model), source, source_map,
                                                             target, target_map, effective, scale));
+  stream->trust_ = trust;
   ASSIGN_OR_RETURN(TargetPoseWriter writer,
                    TargetPoseWriter::Create(stream->target_, stream->target_map_));
   stream->writer_.emplace(std::move(writer));
@@ -242,13 +250,15 @@ absl::Status StepStreams(const RetargetModel& model, absl::Span<RetargetStream* 
 
 absl::StatusOr<Motion> RetargetClipWithModel(std::shared_ptr<const RetargetModel> model,
                                              const Animation& source, const JointMap& source_map,
-                                             const Skeleton& target, const JointMap& target_map) {
+                                             const Skeleton& target, const JointMap& target_map,
+                                             PairTrust* trust) {
   RETURN_IF_ERROR(source.motion.Validate(source.skeleton));
   RetargetStreamOptions options;
   options.fps = source.motion.fps;
   ASSIGN_OR_RETURN(std::unique_ptr<RetargetStream> stream,
                    RetargetStream::Create(std::move(model), source.skeleton, source_map, target,
                                           target_map, options));
+  if (trust != nullptr) *trust = stream->trust();
   const int frames = source.motion.frame_count();
   Motion out = RestMotion(target, frames, source.motion.fps);
   const size_t joints = static_cast<size_t>(target.size());

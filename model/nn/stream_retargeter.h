@@ -92,6 +92,10 @@ class RetargetStream {
   const std::shared_ptr<const RetargetModel>& shared_model() const { return model_; }
   const Skeleton& target() const { return target_; }
   const Skeleton& source() const { return source_; }
+  // The share of the model's learned correction this source/target pair gets
+  // (1 without a trust region; 0 = copy) and why it is below 1
+  // (NetworkConfig::trust_region).
+  const PairTrust& trust() const { return trust_; }
 
  private:
   friend absl::Status StepStreams(const RetargetModel& model,
@@ -137,6 +141,7 @@ class RetargetStream {
   std::optional<Pending> pending_;
   Motion output_;
   int frames_done_ = 0;
+  PairTrust trust_;
   // Scratch.
   std::vector<Transform> world_scratch_;
   std::vector<std::optional<glm::dquat>> other_deltas_;
@@ -155,8 +160,10 @@ absl::Status StepStreams(const RetargetModel& model, absl::Span<RetargetStream* 
 // A whole clip: one RetargetStream stepped frame by frame (exactly the stream
 // path), so clip output == stream output bit for bit. The result has the
 // target's full hierarchy and the source's frame count and fps.
+// `trust` (optional) receives the pair's RetargetStream::trust().
 absl::StatusOr<Motion> RetargetClipWithModel(std::shared_ptr<const RetargetModel> model,
                                              const Animation& source, const JointMap& source_map,
-                                             const Skeleton& target, const JointMap& target_map);
+                                             const Skeleton& target, const JointMap& target_map,
+                                             PairTrust* trust = nullptr);
 
 }  // namespace retarget

@@ -146,7 +146,15 @@ absl::Status RunApplyCommand(const std::vector<std::string>& args) {
     ASSIGN_OR_RETURN(const Precision precision, ParsePrecision(cl.Get("precision", "fp32"), device.is_cuda()));
     ASSIGN_OR_RETURN(std::shared_ptr<const RetargetModel> model,
                      RetargetModel::Load(model_path, device, precision));
-    job.model_retargeter = MakeModelClipRetargeter(std::move(model));
+    // One line on stderr when a body lies outside the model's training bodies.
+    job.model_retargeter =
+        MakeModelClipRetargeter(std::move(model), [](const PairTrust& trust) {
+          if (trust.trust >= 1.0) return;
+          std::fprintf(stderr,
+                       "retarget apply: outside the model's training bodies (%s): its correction "
+                       "is scaled by %.2f (0 = copy)\n",
+                       trust.outside.c_str(), trust.trust);
+        });
 #else
     return absl::FailedPreconditionError(
         "--model is not available in this build: retarget was built without LibTorch "

@@ -89,7 +89,7 @@ void PrintTable(const ScoreSummary& s, int pairs, int skipped) {
 
 absl::Status RunEvalCommand(const std::vector<std::string>& args) {
   FlagSpec spec;
-  spec.value_flags = {"pred", "truth", "fps"};
+  spec.value_flags = {"pred", "truth", "fps", "pred-animation", "truth-animation"};
   spec.switch_flags = {"json"};
   spec.required = {"pred", "truth"};
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
@@ -97,13 +97,18 @@ absl::Status RunEvalCommand(const std::vector<std::string>& args) {
   ASSIGN_OR_RETURN(options.gltf.fps, cl.GetDouble("fps", 30.0));
   if (!(options.gltf.fps > 0.0)) return absl::InvalidArgumentError("--fps must be positive");
   ASSIGN_OR_RETURN(const std::vector<FilePair> pairs, PairInputs(cl.Get("pred"), cl.Get("truth")));
+  // glTF files hold several animations: a result written onto a REF that has
+  // animations keeps them first, so the one to score is chosen by name or index.
+  MotionReadOptions pred_options = options, truth_options = options;
+  pred_options.gltf.animation = cl.Get("pred-animation");
+  truth_options.gltf.animation = cl.Get("truth-animation");
 
   std::vector<WindowScores> windows;
   int scored = 0;
   std::vector<std::string> skipped;
   for (const FilePair& pair : pairs) {
-    ASSIGN_OR_RETURN(const Animation pred, ReadMotionFile(pair.pred, options));
-    ASSIGN_OR_RETURN(const Animation truth, ReadMotionFile(pair.truth, options));
+    ASSIGN_OR_RETURN(const Animation pred, ReadMotionFile(pair.pred, pred_options));
+    ASSIGN_OR_RETURN(const Animation truth, ReadMotionFile(pair.truth, truth_options));
     if (pred.motion.frame_count() != truth.motion.frame_count()) {
       std::fprintf(stderr, "warning: %s has %d frames but %s has %d; pair skipped\n",
                    pair.pred.c_str(), pred.motion.frame_count(), pair.truth.c_str(),

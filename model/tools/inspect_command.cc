@@ -1,7 +1,10 @@
 #include <cstdio>
 #include <string>
+#include <vector>
 
 #include "absl/strings/str_join.h"
+#include "model/core/body_ratios.h"
+#include "model/core/features.h"
 #include "model/core/joint_map.h"
 #include "model/core/motion_io.h"
 #include "model/core/status_macros.h"
@@ -83,6 +86,18 @@ absl::Status RunInspectCommand(const std::vector<std::string>& args) {
                 b.synthesized ? " (synthesized)" : "");
   }
   for (const std::string& note : map->notes) std::printf("  note: %s\n", note.c_str());
+  // What a learned model's trust region compares (model/core/body_ratios.h).
+  const std::vector<float> s = SkeletonVector(CanonicalRestTransforms(animation.skeleton, *map));
+  absl::StatusOr<BodyRatios> ratios = BodyRatiosFromSkeletonVector(s.data());
+  if (!ratios.ok()) {
+    std::printf("body ratios: none (%s)\n", std::string(ratios.status().message()).c_str());
+    return absl::OkStatus();
+  }
+  std::printf("body ratios (over the hip height above the feet):");
+  for (int i = 0; i < kBodyRatioCount; ++i) {
+    std::printf(" %s %.3f", std::string(kBodyRatioNames[i]).c_str(), (*ratios)[i]);
+  }
+  std::printf("\n");
   return absl::OkStatus();
 }
 

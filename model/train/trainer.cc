@@ -21,6 +21,7 @@
 #include "model/nn/checkpoint_io.h"
 #include "model/nn/device.h"
 #include "model/nn/joint_weights.h"
+#include "model/core/body_ratios.h"
 #include "model/nn/network_config.h"
 
 namespace retarget {
@@ -179,6 +180,21 @@ absl::Status Trainer::LoadData() {
     character_clip_choice_.emplace_back(clip_weights[c].begin(), clip_weights[c].end());
   }
   ASSIGN_OR_RETURN(normalization_, ComputeNormalization(train_features));
+  if (config_.network.trust_region) {
+    // The trust region's span: the training characters' body ratios (one rest
+    // skeleton each), recorded in the manifest with the network config.
+    std::vector<BodyRatios> bodies;
+    for (int c = 0; c < characters; ++c) {
+      const torch::Tensor s = clip_s_[character_clips_[c].front()].to(torch::kCPU).contiguous();
+      absl::StatusOr<BodyRatios> ratios = BodyRatiosFromSkeletonVector(s.data_ptr<float>());
+      if (!ratios.ok()) {
+        return absl::InvalidArgumentError(absl::StrCat("character '", training_characters_[c],
+                                                       "': ", ratios.status().message()));
+      }
+      bodies.push_back(*ratios);
+    }
+    ASSIGN_OR_RETURN(config_.network.trust_region->span, SpanOf(bodies));
+  }
 
   // The fixed validation set: pairs (character i, character i + 1) on each
   // validation motion, windows taken round-robin over the pairs.
@@ -492,6 +508,11 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
                                                    : ab.rotations);
     terms.smoothing = SmoothingLoss(ab.velocity);
     terms = CombineLosses(std::move(terms), weights_);
+    if (config_.root_scale_prior_weight > 0.0) {
+      // The prior of the body-ratio root scale: its weights pulled to 0 (factor 1, copy's rule).
+      const torch::Tensor w = network_->named_parameters()["root_scale_head.weight"];
+      terms.total = terms.total + config_.root_scale_prior_weight * w.pow(2).sum();
+    }
     if (!std::isfinite(terms.total.item<double>())) {
       return absl::InternalError(absl::StrCat("the loss is not finite at step ", step_ + 1));
     }

@@ -84,13 +84,6 @@ Reader Double(const std::string& key, double* out) {
     return absl::OkStatus();
   };
 }
-Reader Bool(const std::string& key, bool* out) {
-  return [key, out](const nlohmann::json& v) -> absl::Status {
-    if (!v.is_boolean()) return KeyError(key, "expected true or false, got " + v.dump());
-    *out = v.get<bool>();
-    return absl::OkStatus();
-  };
-}
 Reader String(const std::string& key, std::string* out) {
   return [key, out](const nlohmann::json& v) -> absl::Status {
     if (!v.is_string()) return KeyError(key, "expected a string, got " + v.dump());
@@ -114,17 +107,6 @@ Reader Strings(const std::string& key, std::vector<std::string>* out) {
 std::map<std::string, Reader> Readers(TrainingConfig* c) {
   return {
       {"model_name", String("model_name", &c->model_name)},
-      {"variant", String("variant", &c->network.variant)},
-      {"hidden_size", Int("hidden_size", &c->network.hidden_size)},
-      {"layers", Int("layers", &c->network.layers)},
-      {"dropout", Double("dropout", &c->network.dropout)},
-      {"head_init_std", Double("head_init_std", &c->network.head_init_std)},
-      {"corrected_joints", Strings("corrected_joints", &c->network.corrected_joints)},
-      {"root_scale_from_skeletons",
-       Bool("root_scale_from_skeletons", &c->network.root_scale_from_skeletons)},
-      {"root_height_head", Bool("root_height_head", &c->network.root_height_head)},
-      {"serve_root_height_head",
-       Bool("serve_root_height_head", &c->network.serve_root_height_head)},
       {"learning_rate", Double("learning_rate", &c->learning_rate)},
       {"adam_beta1", Double("adam_beta1", &c->adam_beta1)},
       {"adam_beta2", Double("adam_beta2", &c->adam_beta2)},
@@ -139,6 +121,8 @@ std::map<std::string, Reader> Readers(TrainingConfig* c) {
       {"cycle_weight", Double("cycle_weight", &c->cycle_weight)},
       {"paired_weight", Double("paired_weight", &c->paired_weight)},
       {"trajectory_weight", Double("trajectory_weight", &c->trajectory_weight)},
+      {"root_scale_prior_weight",
+       Double("root_scale_prior_weight", &c->root_scale_prior_weight)},
       {"same_skeleton_probability",
        Double("same_skeleton_probability", &c->same_skeleton_probability)},
       {"n", Double("n", &c->n)},
@@ -198,6 +182,11 @@ absl::Status TrainingConfig::Validate() const {
   RETURN_IF_ERROR(CheckNonNegative("cycle_weight", cycle_weight));
   RETURN_IF_ERROR(CheckNonNegative("paired_weight", paired_weight));
   RETURN_IF_ERROR(CheckNonNegative("trajectory_weight", trajectory_weight));
+  RETURN_IF_ERROR(CheckNonNegative("root_scale_prior_weight", root_scale_prior_weight));
+  if (root_scale_prior_weight > 0.0 && !network.root_scale_from_body_ratios) {
+    return KeyError("root_scale_prior_weight",
+                    "needs root_scale_from_body_ratios: it pulls that root scale toward copy's");
+  }
   if (trajectory_weight > 0.0 && paired_weight == 0.0) {
     return KeyError("trajectory_weight",
                     "needs paired_weight > 0: the trajectory is compared with the paired clip's");
@@ -258,17 +247,8 @@ absl::Status TrainingConfig::Validate() const {
 }
 
 nlohmann::json TrainingConfigToJson(const TrainingConfig& c) {
-  return nlohmann::json{
+  nlohmann::json j = {
       {"model_name", c.model_name},
-      {"variant", c.network.variant},
-      {"hidden_size", c.network.hidden_size},
-      {"layers", c.network.layers},
-      {"dropout", c.network.dropout},
-      {"head_init_std", c.network.head_init_std},
-      {"corrected_joints", c.network.corrected_joints},
-      {"root_scale_from_skeletons", c.network.root_scale_from_skeletons},
-      {"root_height_head", c.network.root_height_head},
-      {"serve_root_height_head", c.network.serve_root_height_head},
       {"learning_rate", c.learning_rate},
       {"adam_beta1", c.adam_beta1},
       {"adam_beta2", c.adam_beta2},
@@ -283,6 +263,7 @@ nlohmann::json TrainingConfigToJson(const TrainingConfig& c) {
       {"cycle_weight", c.cycle_weight},
       {"paired_weight", c.paired_weight},
       {"trajectory_weight", c.trajectory_weight},
+      {"root_scale_prior_weight", c.root_scale_prior_weight},
       {"same_skeleton_probability", c.same_skeleton_probability},
       {"n", c.n},
       {"weighted_joints", c.weighted_joints},
@@ -299,6 +280,9 @@ nlohmann::json TrainingConfigToJson(const TrainingConfig& c) {
       {"validation_windows", c.validation_windows},
       {"validation_window", c.validation_window},
   };
+  // The network's keys as NetworkConfig writes them (one reader and writer).
+  j.update(NetworkConfigToJson(c.network));
+  return j;
 }
 
 absl::StatusOr<TrainingConfig> TrainingConfigFromJson(const nlohmann::json& json,
@@ -309,7 +293,12 @@ absl::StatusOr<TrainingConfig> TrainingConfigFromJson(const nlohmann::json& json
   }
   TrainingConfig config;
   const std::map<std::string, Reader> readers = Readers(&config);
+  nlohmann::json network = nlohmann::json::object();
   for (auto it = json.begin(); it != json.end(); ++it) {
+    if (IsNetworkConfigKey(it.key())) {
+      network[it.key()] = it.value();
+      continue;
+    }
     auto reader = readers.find(it.key());
     if (reader == readers.end()) {
       return absl::InvalidArgumentError(absl::StrCat(source, ": unknown key '", it.key(), "'"));
@@ -318,6 +307,12 @@ absl::StatusOr<TrainingConfig> TrainingConfigFromJson(const nlohmann::json& json
       return absl::InvalidArgumentError(absl::StrCat(source, ": ", s.message()));
     }
   }
+  // NetworkConfig's messages name its field, which is the key here.
+  absl::StatusOr<NetworkConfig> network_config = NetworkConfigFromJson(network);
+  if (!network_config.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(source, ": ", network_config.status().message()));
+  }
+  config.network = *std::move(network_config);
   if (absl::Status s = config.Validate(); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(source, ": ", s.message()));
   }

@@ -2,11 +2,12 @@
 // (method.md, "Network" and "Losses"), read from a JSON file:
 //   retarget-train --config CONFIG.json --data DATA --out MODELS_DIR
 // Plain data, no LibTorch. Keys (all optional, defaults = the paper's setup):
-//   model_name, variant, hidden_size, layers, dropout, head_init_std, corrected_joints,
-//   root_scale_from_skeletons, root_height_head, serve_root_height_head,
-//   learning_rate, adam_beta1, adam_beta2, grad_clip, batch_size, window, steps,
+//   model_name, the network's keys (NetworkConfigFromJson: variant, hidden_size,
+//   layers, dropout, head_init_std, corrected_joints, root_scale_from_skeletons,
+//   root_height_head, serve_root_height_head, root_scale_from_body_ratios,
+//   root_scale_bound, same_body_width, trust_region), learning_rate, adam_beta1, adam_beta2, grad_clip, batch_size, window, steps,
 //   lambda, omega, adversarial_weight, identity_weight, cycle_weight,
-//   paired_weight, trajectory_weight, same_skeleton_probability,
+//   paired_weight, trajectory_weight, root_scale_prior_weight, same_skeleton_probability,
 //   n, weighted_joints (J_E), characters, held_out_characters, motions,
 //   held_out_motions, fps, seed, device, checkpoint_interval, log_interval,
 //   threads, validation_windows, validation_window.
@@ -59,6 +60,12 @@ struct TrainingConfig {
   // the paired term hardly sees a small constant scale error, which the
   // scored global MSE sums over 120 frames.
   double trajectory_weight = 0.0;
+  // Weight of a prior that pulls the body-ratio root scale toward copy's rule
+  // (root_scale_from_body_ratios): this times the sum of the squared weights
+  // of its 2 x 7 matrix, added to the loss. With 5-6 training bodies the
+  // matrix is fitted on a handful of points; the prior keeps a new body's
+  // factor near 1 unless the data insists.
+  double root_scale_prior_weight = 0.0;
   double same_skeleton_probability = 0.2;
 
   // The joint-weight mask: J_E weighted n times (n = 1: no weighting).

@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include "tests/model/nn/stream_test_util.h"
+#include "server/session.h"
 #include "tests/server/server_test_util.h"
 
 namespace retarget {
@@ -111,6 +112,165 @@ TEST_F(RetargeterServiceTest, ServerRefusesAMessageOverMaxMessageBytesAndKeepsSe
   EXPECT_TRUE(stub_->RetargetClip(&context, small, &response).ok());
   EXPECT_EQ(response.frames_size(), 20);
   EXPECT_TRUE(WaitNoOpenStreams());
+}
+
+// Adds `count` leaf joints under the target's Head (a rig's face or cloth
+// bones: they do not change the mapping, only the answer's size).
+void AddTargetLeaves(v1::OpenSession* open, int count) {
+  v1::Skeleton* target = open->mutable_target();
+  int head = -1;
+  for (int j = 0; j < target->joints_size(); ++j) {
+    if (target->joints(j).name() == "Head") head = j;
+  }
+  ASSERT_GE(head, 0);
+  for (int j = 0; j < count; ++j) {
+    v1::Joint* joint = target->add_joints();
+    joint->set_name("leaf_" + std::to_string(j));
+    joint->set_parent(head);
+    joint->mutable_rest_translation()->set_y(1.0f);
+    joint->mutable_rest_rotation()->set_w(1.0f);
+  }
+}
+
+// The answer's size (frames x target joints) is bounded before any work: a
+// clip whose answer gRPC could not send is refused at once, without the
+// server's memory moving, and the server goes on serving.
+TEST_F(RetargeterServiceTest, ServerRefusesAClipWhoseAnswerWouldBeTooLargeBeforeStepping) {
+  ServerOptions options;  // 16 MiB messages, 512 joints
+  StartServer(options);
+  testing::WalkJob walk = testing::AverageWalkOntoTall(20000);
+  AddTargetLeaves(&walk.open, 480);
+  const v1::RetargetClipRequest request = ClipRequest(walk.open, walk.source.motion);
+  ASSERT_LT(request.ByteSizeLong(), static_cast<size_t>(options.max_message_bytes));
+  const long rss_before = testing::ResidentKb();
+  const Clock::time_point start = Clock::now();
+  v1::RetargetClipResponse response;
+  grpc::Status status;
+  {
+    grpc::ClientContext context;
+    status = stub_->RetargetClip(&context, request, &response);
+  }
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  const long rss_after = testing::ResidentKb();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(status.error_message(), HasSubstr("20000 frames x 502 target joints"));
+  EXPECT_THAT(status.error_message(), HasSubstr("--max-message-bytes"));
+  EXPECT_LT(seconds, 1.0);
+  EXPECT_LT(rss_after - rss_before, 50 * 1024) << "kB";
+  std::cout << "[ refused in " << seconds << " s, RSS " << rss_before << " -> " << rss_after
+            << " kB: " << status.error_message() << " ]\n";
+
+  // A clip within the bound is served, and its answer is within the bound.
+  testing::WalkJob small = testing::AverageWalkOntoTall(50);
+  AddTargetLeaves(&small.open, 480);
+  grpc::ClientContext context;
+  ASSERT_TRUE(stub_->RetargetClip(&context, ClipRequest(small.open, small.source.motion), &response)
+                  .ok());
+  ASSERT_EQ(response.frames_size(), 50);
+  const int64_t bound = ClipResponseBytesBound(response.session(), 50, 502);
+  EXPECT_LE(static_cast<int64_t>(response.ByteSizeLong()), bound);
+  // Not far above it either (leaf joints at rest send identity rotations,
+  // whose zero components proto3 leaves out, so a quarter is the floor here).
+  EXPECT_GT(static_cast<int64_t>(response.ByteSizeLong()), bound / 4);
+}
+
+// Skeletons have a size limit (--max-joints), for streams and clips alike;
+// the error names it, and the server goes on serving.
+TEST_F(RetargeterServiceTest, ServerRefusesSkeletonsOverMaxJoints) {
+  ServerOptions options;
+  options.max_joints = 100;
+  StartServer(options);
+  testing::WalkJob walk = testing::AverageWalkOntoTall(10);
+  v1::OpenSession big = walk.open;
+  AddTargetLeaves(&big, 90);  // 22 + 90 > 100
+  testing::ClientStream refused(stub_.get(), big);
+  EXPECT_FALSE(refused.is_open());
+  const grpc::Status stream_status = refused.Finish();
+  EXPECT_EQ(stream_status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(stream_status.error_message(),
+              HasSubstr("open.target: 112 joints, more than the limit of 100 (--max-joints)"));
+  v1::RetargetClipResponse response;
+  {
+    grpc::ClientContext context;
+    const grpc::Status clip_status =
+        stub_->RetargetClip(&context, ClipRequest(big, walk.source.motion), &response);
+    EXPECT_EQ(clip_status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+    EXPECT_THAT(clip_status.error_message(), HasSubstr("session.target: 112 joints"));
+  }
+  testing::StreamResult ok = testing::RunStream(stub_.get(), walk.open, walk.source.motion, 3);
+  EXPECT_TRUE(ok.status.ok()) << ok.status.error_message();
+  EXPECT_EQ(ok.frames.size(), 3u);
+}
+
+// A clip long enough to be in progress for a while (a few seconds here).
+testing::WalkJob LongClip() { return testing::AverageWalkOntoTall(20000); }
+
+// Clips are open work: a drain (Shutdown with a grace period) lets a clip in
+// progress finish instead of cancelling it.
+TEST_F(RetargeterServiceTest, ServerDrainLetsAClipInProgressFinish) {
+  ServerOptions options;
+  options.max_clip_frames = 1000000;
+  options.max_message_bytes = 64 << 20;
+  StartServer(options);
+  grpc::ChannelArguments arguments;
+  arguments.SetMaxReceiveMessageSize(-1);
+  auto stub = v1::Retargeter::NewStub(grpc::CreateCustomChannel(
+      "127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials(),
+      arguments));
+  const testing::WalkJob walk = LongClip();
+  const v1::RetargetClipRequest request = ClipRequest(walk.open, walk.source.motion);
+  grpc::Status status;
+  v1::RetargetClipResponse response;
+  std::thread clip([&] {
+    grpc::ClientContext context;
+    status = stub->RetargetClip(&context, request, &response);
+  });
+  for (int i = 0; i < 500 && server_->open_clips() == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(server_->open_clips(), 1);
+  server_->Shutdown(std::chrono::seconds(60));
+  clip.join();
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(response.frames_size(), 20000);
+}
+
+// At most --max-clips clips at once; the one over gets RESOURCE_EXHAUSTED
+// naming the limit and the one in progress finishes.
+TEST_F(RetargeterServiceTest, ServerLimitsClipsInProgress) {
+  ServerOptions options;
+  options.max_clips = 1;
+  options.max_clip_frames = 1000000;
+  options.max_message_bytes = 64 << 20;
+  StartServer(options);
+  grpc::ChannelArguments arguments;
+  arguments.SetMaxReceiveMessageSize(-1);
+  auto stub = v1::Retargeter::NewStub(grpc::CreateCustomChannel(
+      "127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials(),
+      arguments));
+  const testing::WalkJob walk = LongClip();
+  const v1::RetargetClipRequest request = ClipRequest(walk.open, walk.source.motion);
+  grpc::Status first_status;
+  v1::RetargetClipResponse first;
+  std::thread clip([&] {
+    grpc::ClientContext context;
+    first_status = stub->RetargetClip(&context, request, &first);
+  });
+  for (int i = 0; i < 500 && server_->open_clips() == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(server_->open_clips(), 1);
+  const testing::WalkJob small = testing::AverageWalkOntoTall(10);
+  v1::RetargetClipResponse second;
+  grpc::ClientContext context;
+  const grpc::Status refused =
+      stub->RetargetClip(&context, ClipRequest(small.open, small.source.motion), &second);
+  clip.join();
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(refused.error_message(), HasSubstr("too many clips in progress (limit 1"));
+  EXPECT_TRUE(first_status.ok()) << first_status.error_message();
+  EXPECT_EQ(first.frames_size(), 20000);
+  EXPECT_EQ(server_->open_clips(), 0);
 }
 
 // While a clip of thousands of frames is stepped, an open stream's frames keep

@@ -585,15 +585,6 @@ TEST_F(ServerTest, ServerServesOverTls) {
   fs::remove_all(dir);
 }
 
-long ResidentKb() {
-  std::ifstream status("/proc/self/status");
-  std::string line;
-  while (std::getline(status, line)) {
-    if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
-  }
-  return 0;
-}
-
 TEST_F(ServerTest, ServerOpensAndCloses200StreamsWithoutLeaking) {
   ServerOptions options;
   options.max_streams = 16;
@@ -615,9 +606,9 @@ TEST_F(ServerTest, ServerOpensAndCloses200StreamsWithoutLeaking) {
     return failures.load();
   };
   EXPECT_EQ(run(40), 0);  // warm up allocator and channel
-  const long before = ResidentKb();
+  const long before = testing::ResidentKb();
   EXPECT_EQ(run(200), 0);
-  const long after = ResidentKb();
+  const long after = testing::ResidentKb();
   EXPECT_TRUE(WaitNoOpenStreams());
   std::cout << "[ 200 streams: RSS " << before << " kB -> " << after << " kB ]\n";
 #ifndef __SANITIZE_ADDRESS__

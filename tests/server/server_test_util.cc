@@ -22,6 +22,16 @@
 
 namespace retarget::testing {
 
+long ResidentKb() {
+  std::ifstream status("/proc/self/status");
+  std::string line;
+  while (std::getline(status, line)) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
+  }
+  return 0;
+}
+
+
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 

@@ -34,6 +34,9 @@ struct WalkJob {
 WalkJob AverageWalkOntoTall(int frames);
 v1::StreamRequest FrameRequest(const v1::Frame& frame);
 
+// This process's resident set (VmRSS, kB): the in-process server's memory.
+long ResidentKb();
+
 // One synchronous client stream, opened on construction: the open message is
 // sent and the SessionOpened answer read (is_open() says whether both went
 // through). Then frames, one at a time or many. The destructor cancels a

@@ -1,6 +1,7 @@
 #include "model/nn/nkn_network.h"
 
 #include <algorithm>
+#include <cmath>
 #include <memory>
 #include <sstream>
 #include <vector>
@@ -10,6 +11,9 @@
 #include <torch/torch.h>
 #include <nlohmann/json.hpp>
 
+#include "model/core/features.h"
+#include "model/core/joint_map.h"
+#include "model/core/procedural.h"
 #include "model/nn/device.h"
 #include "model/nn/fk_layer.h"
 #include "model/nn/network_config.h"
@@ -237,6 +241,19 @@ TEST_F(NknNetworkTest, StackedStreamsAtDifferentTimesMatchEachAlone) {
   }
   std::vector<RecurrentState> state;
   for (int i = 0; i < streams; ++i) state.push_back(net->InitialState(1));
+  // Batched and single-row float32 GEMMs sum in different orders (blocking,
+  // vector width: the CPU's kernels decide), so the two differ by rounding.
+  // A dot product of K terms of similar size rounds to about sqrt(K) eps of
+  // its magnitude; the recurrence carries such differences over the <= 30
+  // steps of a stream (the GRU is contractive, so they add up rather than
+  // grow), and the FK layer adds a few eps per joint of its depth-7 chains.
+  // Bound: steps x sqrt(K) x eps, relative to each output's own magnitude
+  // (positions reach ~100 in these raw units, where one ulp is already 7.6e-6).
+  const double reduction = kFrameFeatureSize + config_.hidden_size + kPoseFeatureSize;  // decoder input
+  const double relative = 30.0 * std::sqrt(reduction) * 1.1920929e-7 + 7 * 4 * 1.1920929e-7;
+  auto scaled = [&](const torch::Tensor& got, const torch::Tensor& want) {
+    return MaxAbsDiff(got, want) / std::max(1.0, want.abs().max().item<double>());
+  };
   double worst = 0.0;
   int stacked_steps = 0;
   for (int64_t tick = 0; tick < 30; ++tick) {
@@ -258,14 +275,14 @@ TEST_F(NknNetworkTest, StackedStreamsAtDifferentTimesMatchEachAlone) {
       const int i = active[k];
       const int64_t t = tick - start[i];
       state[i] = SliceState(r.state, k);
-      worst = std::max({worst, MaxAbsDiff(r.positions[k], alone[i].positions[0][t]),
-                        MaxAbsDiff(r.velocity[k], alone[i].velocity[0][t]),
-                        MaxAbsDiff(r.rotations[k], alone[i].rotations[0][t]),
-                        MaxAbsDiff(r.height[k], alone[i].height[0][t])});
+      worst = std::max({worst, scaled(r.positions[k], alone[i].positions[0][t]),
+                        scaled(r.velocity[k], alone[i].velocity[0][t]),
+                        scaled(r.rotations[k], alone[i].rotations[0][t]),
+                        scaled(r.height[k], alone[i].height[0][t])});
     }
   }
   EXPECT_GT(stacked_steps, 10);
-  EXPECT_LT(worst, 1e-5);
+  EXPECT_LT(worst, relative) << "relative to each output's magnitude";
 }
 
 TEST_F(NknNetworkTest, WholeSequenceEncoderMatchesPerFrameToRounding) {
@@ -653,6 +670,222 @@ TEST(NetworkConfigVariantTest, UnknownVariantIsRejectedByName) {
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_TRUE(back->residual());
   EXPECT_FALSE(NetworkConfigFromJson(nlohmann::json{{"variant", 3}}).ok());
+}
+
+
+// ---------------------------------------------------------------- body terms
+
+// Skeleton vectors (1, 66) of procedural bodies: real proportions (random
+// vectors have no hips above their feet).
+torch::Tensor BodyVector(const HumanoidProportions& p) {
+  const Skeleton skeleton = MakeHumanoid(p);
+  const absl::StatusOr<JointMap> map = MapToCanonical(skeleton);
+  EXPECT_TRUE(map.ok()) << map.status();
+  std::vector<float> s = SkeletonVector(CanonicalRestTransforms(skeleton, *map));
+  return torch::from_blob(s.data(), {1, kPoseFeatureSize}, torch::kFloat32).clone();
+}
+torch::Tensor PresetVector(const char* name) {
+  const absl::StatusOr<HumanoidProportions> p = HumanoidPreset(name);
+  EXPECT_TRUE(p.ok()) << p.status();
+  return BodyVector(*p);
+}
+BodyRatios RatiosOf(const torch::Tensor& s) {
+  const torch::Tensor c = s.contiguous();
+  absl::StatusOr<BodyRatios> r = BodyRatiosFromSkeletonVector(c.data_ptr<float>());
+  EXPECT_TRUE(r.ok()) << r.status();
+  return r.ok() ? *r : BodyRatios{};
+}
+
+class BodyTermsTest : public ResidualNetworkTest {
+ protected:
+  // A network with random (non-zero) heads; the same seed gives the same weights.
+  std::shared_ptr<NknNetwork> RandomHeadNetwork(unsigned seed = 5) {
+    torch::manual_seed(seed);
+    auto net = MakeNetwork();
+    torch::NoGradGuard no_grad;
+    for (auto& p : net->parameters()) p.add_(torch::randn_like(p) * 0.5);
+    return net;
+  }
+  // Inputs for a source and target body: random frames and copy rotations.
+  Inputs BodyInputs(const torch::Tensor& s_source, const torch::Tensor& s_target,
+                    int64_t frames = 8) {
+    torch::manual_seed(11);
+    return {RandomFrames(1, frames), RandomRotations(1, frames), s_source, s_target};
+  }
+  static double RotationsOffCopy(const NknOutput& out, const Inputs& in) {
+    return MaxAbsDiff((out.rotations * in.q).sum(-1).abs(), torch::ones_like(in.q.select(-1, 0)));
+  }
+};
+
+// root_scale_from_body_ratios: a factor pair per stream within exp(+-bound)
+// however large the weights, constant over time, and exactly 1 between bodies
+// of the same proportions (a scaled copy).
+TEST_F(BodyTermsTest, BodyRatioRootScaleIsBoundedAndOneForTheSameProportions) {
+  config_.root_scale_from_body_ratios = true;
+  config_.root_scale_bound = 0.1;
+  config_.root_height_head = true;
+  config_.serve_root_height_head = false;
+  auto net = RandomHeadNetwork();
+  {
+    torch::NoGradGuard no_grad;
+    net->named_parameters()["root_scale_head.weight"].mul_(1000.0);  // saturate the tanh
+  }
+  torch::NoGradGuard no_grad;
+  HumanoidProportions scaled;
+  scaled.scale = 1.4;
+  const torch::Tensor average = PresetVector("average");
+  for (const torch::Tensor& target : {PresetVector("short_legs"), BodyVector(scaled)}) {
+    const Inputs in = BodyInputs(average, target);
+    const CopyRoot copy = CopyRootOf(in);
+    const NknOutput out = net->Forward(in.x, in.s_source, in.s_target, EncoderPass::kPerFrame, in.q);
+    const torch::Tensor factor = out.velocity.narrow(2, 0, 3) / copy.velocity;  // (1, T, 3)
+    const double h = factor[0][0][0].item<double>(), v = factor[0][0][1].item<double>();
+    EXPECT_LT((factor.select(2, 0) - h).abs().max().item<double>(), 1e-4);
+    EXPECT_LT((factor.select(2, 2) - h).abs().max().item<double>(), 1e-4);
+    EXPECT_LT((factor.select(2, 1) - v).abs().max().item<double>(), 1e-4);
+    for (double k : {h, v}) {
+      EXPECT_GE(k, std::exp(-0.1) - 1e-5);
+      EXPECT_LE(k, std::exp(0.1) + 1e-5);
+    }
+    if (target.equal(average) || BodyRatioDistance(RatiosOf(average), RatiosOf(target)) < 1e-6) {
+      EXPECT_NEAR(h, 1.0, 1e-5);
+      EXPECT_NEAR(v, 1.0, 1e-5);
+    } else {
+      EXPECT_GT(std::abs(h - 1.0), 0.05);  // saturated: near the bound
+    }
+  }
+}
+
+// same_body_width: onto a body of the source's own proportions the model is
+// copy (pose and root), whatever its weights; onto another body it corrects.
+TEST_F(BodyTermsTest, SameBodyWidthLeavesBodiesOfTheSameProportionsToCopy) {
+  config_.same_body_width = 0.03;
+  auto net = RandomHeadNetwork();
+  torch::NoGradGuard no_grad;
+  HumanoidProportions scaled;
+  scaled.scale = 0.8;
+  const torch::Tensor average = PresetVector("average");
+  const Inputs same = BodyInputs(average, BodyVector(scaled));
+  const NknOutput out = net->Forward(same.x, same.s_source, same.s_target, EncoderPass::kPerFrame, same.q);
+  EXPECT_LT(RotationsOffCopy(out, same), 1e-6);
+  const CopyRoot copy = CopyRootOf(same);
+  EXPECT_LT(MaxAbsDiff(out.velocity.narrow(2, 0, 3), copy.velocity), 1e-4);
+  EXPECT_LT(MaxAbsDiff(out.height, copy.height), 1e-3);
+  const Inputs other = BodyInputs(average, PresetVector("short_legs"));
+  const NknOutput moved =
+      net->Forward(other.x, other.s_source, other.s_target, EncoderPass::kPerFrame, other.q);
+  EXPECT_GT(RotationsOffCopy(moved, other), 1e-3);
+}
+
+// The trust region: bodies inside the span get the model unchanged (the same
+// weights without a trust region); far outside, copy within 1e-4; between, a
+// correction between the two.
+TEST_F(BodyTermsTest, TrustRegionInsideIsTheModelAndFarOutsideIsCopy) {
+  const torch::Tensor source = PresetVector("average");
+  const torch::Tensor target = PresetVector("short_legs");
+  const BodyRatios rs = RatiosOf(source), rt = RatiosOf(target);
+  auto plain = RandomHeadNetwork();
+  const Inputs in = BodyInputs(source, target);
+  torch::NoGradGuard no_grad;
+  const NknOutput reference = plain->Forward(in.x, in.s_source, in.s_target, EncoderPass::kPerFrame, in.q);
+  ASSERT_GT(RotationsOffCopy(reference, in), 1e-3);
+
+  auto with_span = [&](const BodySpan& span) {
+    config_.trust_region = NetworkConfig::TrustRule{0.05, 0.3, span};
+    auto net = RandomHeadNetwork();
+    return net->Forward(in.x, in.s_source, in.s_target, EncoderPass::kPerFrame, in.q);
+  };
+  // Inside: the span of the two bodies themselves.
+  const NknOutput inside = with_span(*SpanOf({rs, rt}));
+  EXPECT_EQ(MaxAbsDiff(inside.rotations, reference.rotations), 0.0);
+  EXPECT_EQ(MaxAbsDiff(inside.positions, reference.positions), 0.0);
+  // Far outside: every ratio of the span 1 to 2 above the target's, so the
+  // target lies more than 30 % of the span's mid value outside it.
+  BodySpan far;
+  for (int i = 0; i < kBodyRatioCount; ++i) {
+    far.min[i] = rt[i] + 1.0;
+    far.max[i] = rt[i] + 2.0;
+  }
+  const NknOutput outside = with_span(far);
+  EXPECT_LT(RotationsOffCopy(outside, in), 1e-4);
+  const CopyRoot copy = CopyRootOf(in);
+  EXPECT_LT(MaxAbsDiff(outside.velocity.narrow(2, 0, 3), copy.velocity), 1e-4);
+  EXPECT_LT(MaxAbsDiff(outside.height, copy.height), 1e-3);
+  // The stream path reports the same trust.
+  NetworkConfig c = config_;
+  c.trust_region = NetworkConfig::TrustRule{0.05, 0.3, far};
+  const absl::StatusOr<PairTrust> trust =
+      TrustOfPair(c, source.contiguous().data_ptr<float>(), target.contiguous().data_ptr<float>());
+  ASSERT_TRUE(trust.ok()) << trust.status();
+  EXPECT_EQ(trust->trust, 0.0);
+  EXPECT_THAT(trust->outside, HasSubstr("target: leg"));
+}
+
+// serve_root_scale = false: trained with the factors, served with copy's root.
+TEST_F(BodyTermsTest, ServeRootScaleFalseServesCopysRootRule) {
+  config_.root_scale_from_body_ratios = true;
+  config_.serve_root_scale = false;
+  config_.root_height_head = false;
+  config_.dropout = 0.0;
+  auto net = RandomHeadNetwork();
+  {
+    torch::NoGradGuard no_grad;
+    net->named_parameters()["root_scale_head.weight"].mul_(1000.0);
+  }
+  const Inputs in = BodyInputs(PresetVector("average"), PresetVector("short_legs"));
+  const CopyRoot copy = CopyRootOf(in);
+  torch::NoGradGuard no_grad;
+  net->train();
+  const NknOutput trained = net->Forward(in.x, in.s_source, in.s_target, EncoderPass::kPerFrame, in.q);
+  EXPECT_GT(MaxAbsDiff(trained.velocity.narrow(2, 0, 3), copy.velocity), 1e-3);
+  net->eval();
+  const NknOutput served = net->Forward(in.x, in.s_source, in.s_target, EncoderPass::kPerFrame, in.q);
+  EXPECT_LT(MaxAbsDiff(served.velocity.narrow(2, 0, 3), copy.velocity), 1e-4);
+  EXPECT_LT(MaxAbsDiff(served.height, copy.height), 1e-3);
+  NetworkConfig bad;
+  bad.variant = kResidualVariant;
+  bad.serve_root_scale = false;
+  EXPECT_THAT(std::string(bad.Validate().message()), HasSubstr("serve_root_scale"));
+}
+
+TEST(NetworkConfigVariantTest, BodyTermsAreCheckedAndRoundTrip) {
+  NetworkConfig c;
+  c.variant = kResidualVariant;
+  c.root_scale_from_body_ratios = true;
+  c.root_scale_bound = 0.2;
+  c.same_body_width = 0.03;
+  BodySpan span;
+  span.min.fill(0.1);
+  span.max.fill(0.9);
+  c.trust_region = NetworkConfig::TrustRule{0.05, 0.3, span};
+  ASSERT_TRUE(c.Validate().ok()) << c.Validate();
+  const nlohmann::json j = NetworkConfigToJson(c);
+  absl::StatusOr<NetworkConfig> back = NetworkConfigFromJson(j);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(NetworkConfigToJson(*back), j);
+  ASSERT_TRUE(back->trust().has_value());
+  EXPECT_EQ(back->trust()->span.max[3], 0.9);
+  // Models saved before these keys existed omit them and load unchanged.
+  for (const char* key : {"root_scale_from_body_ratios", "root_scale_bound", "same_body_width",
+                          "trust_region"}) {
+    EXPECT_FALSE(NetworkConfigToJson(NetworkConfig{}).contains(key)) << key;
+  }
+  // Errors name the key.
+  auto error = [](nlohmann::json j) {
+    j["variant"] = "residual";
+    return std::string(NetworkConfigFromJson(j).status().message());
+  };
+  EXPECT_THAT(error({{"root_scale_bound", 2.0}}), HasSubstr("root_scale_bound"));
+  EXPECT_THAT(error({{"same_body_width", -1.0}}), HasSubstr("same_body_width"));
+  EXPECT_THAT(error({{"trust_region", {{"inside", 0.3}, {"beyond", 0.1}}}}),
+              HasSubstr("trust_region"));
+  EXPECT_THAT(error({{"trust_region", {{"inside", 0.0}, {"beyond", 0.1}, {"span", {{"min", {1}}}}}}}),
+              HasSubstr("trust_region"));
+  EXPECT_THAT(error({{"trust_region", {{"width", 1}}}}), HasSubstr("unknown key 'width'"));
+  EXPECT_THAT(error({{"root_scale_from_body_ratios", true}, {"root_scale_from_skeletons", true}}),
+              HasSubstr("choose one root scale"));
+  c.variant = kNknVariant;
+  EXPECT_THAT(std::string(c.Validate().message()), HasSubstr("root_scale_from_body_ratios"));
 }
 
 }  // namespace

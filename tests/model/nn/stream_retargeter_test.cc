@@ -14,7 +14,10 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "model/core/body_ratios.h"
 #include "model/core/copy_retarget.h"
+#include "model/core/features.h"
+#include "model/core/joint_map.h"
 #include "model/core/forward_kinematics.h"
 #include "model/core/motion_io.h"
 #include "model/core/procedural.h"
@@ -356,6 +359,76 @@ TEST(ResidualVariantTest, ZeroHeadModelRetargetsExactlyLikeCopy) {
     }
   }
   fs::remove_all(models_dir);
+}
+
+// The trust region through the whole stream path: a body far outside the
+// training span gets copy (positions within 1e-4 cm) and the stream says why;
+// inside the span the model's correction is there; `retarget apply` prints the
+// one line a user sees.
+TEST(TrustRegionStreamTest, FarOutsideTheTrainingBodiesTheModelIsCopyAndSaysSo) {
+  torch::set_num_threads(1);
+  const Animation source = testing::ProceduralClip("average", "walk", 60);
+  const Skeleton target = testing::ProceduralClip("short_legs", "walk", 1).skeleton;
+  const JointMap source_map = testing::MapOrDie(source.skeleton);
+  const JointMap target_map = testing::MapOrDie(target);
+  auto ratios = [](const Skeleton& skeleton, const JointMap& map) {
+    const std::vector<float> s = SkeletonVector(CanonicalRestTransforms(skeleton, map));
+    return *BodyRatiosFromSkeletonVector(s.data());
+  };
+  const BodyRatios rs = ratios(source.skeleton, source_map), rt = ratios(target, target_map);
+  BodySpan far;  // every ratio 1 to 2 above the target's
+  for (int i = 0; i < kBodyRatioCount; ++i) {
+    far.min[i] = rt[i] + 1.0;
+    far.max[i] = rt[i] + 2.0;
+  }
+  const std::string models_dir = testing::MakeTempDir();
+  absl::StatusOr<Motion> copy = CopyRetarget(source, source_map, target, target_map);
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  for (const bool outside : {true, false}) {
+    NetworkConfig config;
+    config.trust_region =
+        NetworkConfig::TrustRule{0.05, 0.3, outside ? far : *SpanOf({rs, rt})};
+    const std::string name = outside ? "outside" : "inside";
+    absl::StatusOr<std::string> dir = testing::SaveResidualModel(models_dir, name, config);
+    ASSERT_TRUE(dir.ok()) << dir.status();
+    absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
+        RetargetModel::Load(*dir, torch::kCPU);
+    ASSERT_TRUE(model.ok()) << model.status();
+    PairTrust trust;
+    absl::StatusOr<Motion> learned =
+        RetargetClipWithModel(*model, source, source_map, target, target_map, &trust);
+    ASSERT_TRUE(learned.ok()) << learned.status();
+    if (outside) {
+      EXPECT_EQ(trust.trust, 0.0);
+      EXPECT_THAT(trust.outside, HasSubstr("target: leg"));
+      EXPECT_LT(MaxPositionError(target, *learned, *copy), 1e-4);
+    } else {
+      EXPECT_EQ(trust.trust, 1.0);
+      EXPECT_EQ(trust.outside, "");
+      EXPECT_GT(MaxPositionError(target, *learned, *copy), 1e-2);
+    }
+  }
+  // What `retarget apply` says on stderr (and only when the trust is below 1).
+  const std::string data = testing::MakeTempDir();
+  ASSERT_TRUE(WriteMotionFile(source, data + "/source.bvh").ok());
+  ASSERT_TRUE(WriteMotionFile(Animation{target, RestMotion(target, 1, 30.0), "target"},
+                              data + "/target.bvh")
+                  .ok());
+  for (const bool outside : {true, false}) {
+    const testing::RunResult apply = testing::RunBinary(
+        "retarget", {"apply", "--model", models_dir + (outside ? "/outside" : "/inside"),
+                     "--source", data + "/source.bvh", "--target", data + "/target.bvh", "--out",
+                     data + "/out.bvh", "--device", "cpu"});
+    ASSERT_EQ(apply.exit_code, 0) << apply.output;
+    if (outside) {
+      EXPECT_THAT(apply.output, HasSubstr("outside the model's training bodies (source: "));
+      EXPECT_THAT(apply.output, HasSubstr("its correction is scaled by 0.00 (0 = copy)"));
+    } else {
+      EXPECT_THAT(apply.output, ::testing::Not(HasSubstr("training bodies")));
+    }
+  }
+  fs::remove_all(models_dir);
+  fs::remove_all(data);
 }
 
 }  // namespace

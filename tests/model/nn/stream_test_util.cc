@@ -82,19 +82,26 @@ absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const s
 
 absl::StatusOr<std::string> SaveZeroHeadResidualModel(const std::string& models_dir,
                                                       const std::string& name) {
-  ASSIGN_OR_RETURN(const Normalization normalization, ProceduralNormalization());
   NetworkConfig config;
+  config.head_init_std = 0.0;
+  return SaveResidualModel(models_dir, name, config, /*zero_heads=*/true);
+}
+
+absl::StatusOr<std::string> SaveResidualModel(const std::string& models_dir,
+                                              const std::string& name, NetworkConfig config,
+                                              bool zero_heads) {
+  ASSIGN_OR_RETURN(const Normalization normalization, ProceduralNormalization());
   config.variant = kResidualVariant;
   config.hidden_size = 16;
   config.layers = 2;
-  config.head_init_std = 0.0;
+  if (zero_heads) config.head_init_std = 0.0;
   torch::manual_seed(11);
   NknNetwork network(config, normalization);
   {
     torch::NoGradGuard no_grad;
-    // head_init_std 0: zero head weights, identity/zero biases; only the GRUs move.
+    // head_init_std 0: zero head weights, identity/zero biases; then only the GRUs move.
     for (auto& item : network.named_parameters()) {
-      if (item.key().find("head") == std::string::npos) {
+      if (!zero_heads || item.key().find("head") == std::string::npos) {
         item.value().add_(torch::randn_like(item.value()) * 0.3);
       }
     }

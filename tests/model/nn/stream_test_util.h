@@ -10,6 +10,7 @@
 #include "absl/status/statusor.h"
 #include "model/core/animation.h"
 #include "model/core/joint_map.h"
+#include "model/nn/network_config.h"
 
 namespace retarget::testing {
 
@@ -35,5 +36,12 @@ absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const s
 // manifest data fps 30.
 absl::StatusOr<std::string> SaveZeroHeadResidualModel(const std::string& models_dir,
                                                       const std::string& name);
+
+// A tiny "residual" network with `config`'s options (variant and size set
+// here), every weight perturbed (with zero_heads, the heads stay zero), saved
+// like SaveZeroHeadResidualModel.
+absl::StatusOr<std::string> SaveResidualModel(const std::string& models_dir,
+                                              const std::string& name, NetworkConfig config,
+                                              bool zero_heads = false);
 
 }  // namespace retarget::testing
