@@ -202,74 +202,79 @@ TEST_F(RetargeterServiceTest, ServerRefusesSkeletonsOverMaxJoints) {
   EXPECT_EQ(ok.frames.size(), 3u);
 }
 
-// A clip long enough to be in progress for a while (a few seconds here).
-testing::WalkJob LongClip() { return testing::AverageWalkOntoTall(20000); }
-
-// Clips are open work: a drain (Shutdown with a grace period) lets a clip in
-// progress finish instead of cancelling it.
-TEST_F(RetargeterServiceTest, ServerDrainLetsAClipInProgressFinish) {
+// Server options that let a clip of 20,000 frames through.
+ServerOptions LongClipOptions() {
   ServerOptions options;
   options.max_clip_frames = 1000000;
   options.max_message_bytes = 64 << 20;
-  StartServer(options);
-  grpc::ChannelArguments arguments;
-  arguments.SetMaxReceiveMessageSize(-1);
-  auto stub = v1::Retargeter::NewStub(grpc::CreateCustomChannel(
-      "127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials(),
-      arguments));
-  const testing::WalkJob walk = LongClip();
-  const v1::RetargetClipRequest request = ClipRequest(walk.open, walk.source.motion);
+  return options;
+}
+
+// A clip long enough to be in progress for a while (20,000 frames: a few
+// seconds here), sent from its own thread on a channel without a receive limit.
+struct LongClipCall {
+  std::unique_ptr<v1::Retargeter::Stub> stub;
+  v1::RetargetClipRequest request;
   grpc::Status status;
   v1::RetargetClipResponse response;
-  std::thread clip([&] {
-    grpc::ClientContext context;
-    status = stub->RetargetClip(&context, request, &response);
-  });
-  for (int i = 0; i < 500 && server_->open_clips() == 0; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  std::thread thread;
+  ~LongClipCall() {
+    if (thread.joinable()) thread.join();
   }
-  ASSERT_EQ(server_->open_clips(), 1);
+};
+
+class ClipWorkTest : public RetargeterServiceTest {
+ protected:
+  // Starts `call` and waits until the server counts it in progress.
+  void StartLongClip(LongClipCall* call) {
+    grpc::ChannelArguments arguments;
+    arguments.SetMaxReceiveMessageSize(-1);
+    call->stub = v1::Retargeter::NewStub(grpc::CreateCustomChannel(
+        "127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials(),
+        arguments));
+    const testing::WalkJob walk = testing::AverageWalkOntoTall(20000);
+    call->request = ClipRequest(walk.open, walk.source.motion);
+    call->thread = std::thread([call] {
+      grpc::ClientContext context;
+      call->status = call->stub->RetargetClip(&context, call->request, &call->response);
+    });
+    for (int i = 0; i < 500 && server_->open_clips() == 0; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    ASSERT_EQ(server_->open_clips(), 1);
+  }
+};
+
+// Clips are open work: a drain (Shutdown with a grace period) lets a clip in
+// progress finish instead of cancelling it.
+TEST_F(ClipWorkTest, ServerDrainLetsAClipInProgressFinish) {
+  StartServer(LongClipOptions());
+  LongClipCall clip;
+  StartLongClip(&clip);
   server_->Shutdown(std::chrono::seconds(60));
-  clip.join();
-  EXPECT_TRUE(status.ok()) << status.error_message();
-  EXPECT_EQ(response.frames_size(), 20000);
+  clip.thread.join();
+  EXPECT_TRUE(clip.status.ok()) << clip.status.error_message();
+  EXPECT_EQ(clip.response.frames_size(), 20000);
 }
 
 // At most --max-clips clips at once; the one over gets RESOURCE_EXHAUSTED
 // naming the limit and the one in progress finishes.
-TEST_F(RetargeterServiceTest, ServerLimitsClipsInProgress) {
-  ServerOptions options;
+TEST_F(ClipWorkTest, ServerLimitsClipsInProgress) {
+  ServerOptions options = LongClipOptions();
   options.max_clips = 1;
-  options.max_clip_frames = 1000000;
-  options.max_message_bytes = 64 << 20;
   StartServer(options);
-  grpc::ChannelArguments arguments;
-  arguments.SetMaxReceiveMessageSize(-1);
-  auto stub = v1::Retargeter::NewStub(grpc::CreateCustomChannel(
-      "127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials(),
-      arguments));
-  const testing::WalkJob walk = LongClip();
-  const v1::RetargetClipRequest request = ClipRequest(walk.open, walk.source.motion);
-  grpc::Status first_status;
-  v1::RetargetClipResponse first;
-  std::thread clip([&] {
-    grpc::ClientContext context;
-    first_status = stub->RetargetClip(&context, request, &first);
-  });
-  for (int i = 0; i < 500 && server_->open_clips() == 0; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  ASSERT_EQ(server_->open_clips(), 1);
+  LongClipCall first;
+  StartLongClip(&first);
   const testing::WalkJob small = testing::AverageWalkOntoTall(10);
   v1::RetargetClipResponse second;
   grpc::ClientContext context;
   const grpc::Status refused =
-      stub->RetargetClip(&context, ClipRequest(small.open, small.source.motion), &second);
-  clip.join();
+      first.stub->RetargetClip(&context, ClipRequest(small.open, small.source.motion), &second);
+  first.thread.join();
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
   EXPECT_THAT(refused.error_message(), HasSubstr("too many clips in progress (limit 1"));
-  EXPECT_TRUE(first_status.ok()) << first_status.error_message();
-  EXPECT_EQ(first.frames_size(), 20000);
+  EXPECT_TRUE(first.status.ok()) << first.status.error_message();
+  EXPECT_EQ(first.response.frames_size(), 20000);
   EXPECT_EQ(server_->open_clips(), 0);
 }
 
