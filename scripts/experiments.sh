@@ -15,6 +15,10 @@
 #                                           characters held out in turn (two at a time),
 #                                           each fold scored on the pairs onto its held-out
 #                                           character, then the summary below
+#   scripts/experiments.sh --serve STEPS RUN AS ARGS...  each fold's trained RUN served another
+#                                           way (scripts/retrust.py ARGS: --no-trust, --inside X
+#                                           --beyond Y, --serve-root-scale false), scored on the
+#                                           fold's new pairs as exp-RUN-AS-sSTEPS[-noX]
 #   scripts/experiments.sh --summary NAME [MODEL]  the six-fold table of results exp-NAME[-noX]
 #                                           (ratios to copy, targets), and with MODEL (a model
 #                                           trained on all six) X Bot <-> Y Bot beside copy
@@ -69,7 +73,7 @@ if [ "${1:-}" = --table ]; then
 fi
 hold_out "${HELD_OUT:-BigVegas}"
 if [ "${1:-}" = --folds ]; then
-  [ $# -eq 3 ] || { sed -n '2,27p' "$0" >&2; exit 2; }
+  [ $# -eq 3 ] || { sed -n '2,31p' "$0" >&2; exit 2; }
   mkdir -p "$root"
   pids=()
   for c in "${characters[@]}"; do
@@ -80,8 +84,24 @@ if [ "${1:-}" = --folds ]; then
   for pid in "${pids[@]}"; do wait "$pid"; done
   exec "$0" --summary "$3-s$2"
 fi
+if [ "${1:-}" = --serve ]; then
+  [ $# -ge 5 ] || { sed -n '2,31p' "$0" >&2; exit 2; }
+  steps=$2 run=$3 as=$4
+  shift 4
+  for c in "${characters[@]}"; do
+    hold_out "$c"
+    trained=$models/$run-s$steps$suffix
+    [ -d "$trained" ] || { echo "experiments: $trained not trained yet; fold $c skipped" >&2; continue; }
+    version=$(ls "$trained" | sort -n | tail -1)
+    served=$run-$as-s$steps$suffix
+    python3 scripts/retrust.py "$trained/$version" "$root/served" "$served" "$@" > /dev/null
+    scripts/score.sh "$root/served/$served" "exp-$served" "${new_pairs[@]}" > /dev/null
+    echo "scored $served"
+  done
+  exit 0
+fi
 if [ "${1:-}" = --summary ]; then
-  [ $# -ge 2 ] || { sed -n '2,27p' "$0" >&2; exit 2; }
+  [ $# -ge 2 ] || { sed -n '2,31p' "$0" >&2; exit 2; }
   name=$2 model=${3:-}
   if [ -n "$model" ]; then
     [ -s build/results/exp-copy-xy/scores.jsonl ] ||
@@ -91,7 +111,7 @@ if [ "${1:-}" = --summary ]; then
   exec python3 scripts/folds_table.py --name "$name" --characters "${characters[@]}" \
     ${model:+--xy}
 fi
-[ $# -ge 1 ] || { sed -n '2,27p' "$0" >&2; exit 2; }
+[ $# -ge 1 ] || { sed -n '2,31p' "$0" >&2; exit 2; }
 steps=$1
 shift
 runs=("$@")

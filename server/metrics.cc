@@ -55,6 +55,9 @@ std::string Metrics::Render() const {
   gauge("retarget_frames_in_total", "counter", "Frames received.", frames_in.load());
   gauge("retarget_frames_out_total", "counter", "Retargeted frames sent.", frames_out.load());
   gauge("retarget_versions_loaded", "gauge", "Model versions ready.", versions_loaded.load());
+  gauge("retarget_models_dir_readable", "gauge",
+        "1 when the last scan could list MODELS_DIR, 0 when not (loaded versions go on serving).",
+        models_dir_readable.load());
   batch_size.Render("retarget_batch_size", "Streams stepped per batch.", &out);
   queue_latency_us.Render("retarget_queue_latency_us", "Frame wait before its batch, us.", &out);
   compute_latency_us.Render("retarget_compute_latency_us", "Batch step time, us.", &out);

@@ -39,6 +39,7 @@ class Metrics {
   std::atomic<int64_t> frames_in{0};
   std::atomic<int64_t> frames_out{0};
   std::atomic<int64_t> versions_loaded{0};
+  std::atomic<int64_t> models_dir_readable{1};  // 0 while MODELS_DIR cannot be listed
   Histogram batch_size;
   Histogram queue_latency_us;
   Histogram compute_latency_us;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <iostream>
 #include <set>
 
@@ -49,6 +50,23 @@ absl::Status CheckModel(const RetargetModel& model) {
   return absl::OkStatus();
 }
 
+// A version folder's files as "name size mtime;" each, in name order: what
+// tells a folder fixed in place from the one that failed.
+std::string FolderStamp(const std::string& path) {
+  std::error_code ec;
+  std::set<std::string> rows;
+  for (const auto& entry : std::filesystem::directory_iterator(path, ec)) {
+    std::error_code size_ec, time_ec;
+    const auto size = entry.file_size(size_ec);
+    const auto time = entry.last_write_time(time_ec);
+    rows.insert(absl::StrCat(entry.path().filename().string(), " ", size_ec ? 0 : size, " ",
+                             time_ec ? 0 : time.time_since_epoch().count(), ";"));
+  }
+  std::string stamp = ec ? "unreadable" : "";
+  for (const std::string& row : rows) stamp += row;
+  return stamp;
+}
+
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<ModelRepository>> ModelRepository::Create(
@@ -74,12 +92,30 @@ ModelRepository::~ModelRepository() { Stop(); }
 
 void ModelRepository::ScanOnce() {
   std::lock_guard<std::mutex> scan_lock(scan_mu_);
+  ScanLocked();
+  if (scan_listener_) scan_listener_();
+}
+
+void ModelRepository::ScanLocked() {
   std::map<std::string, std::vector<int64_t>> on_disk;
-  if (absl::StatusOr<std::vector<std::string>> names = ListModels(options_.models_dir);
-      names.ok()) {
-    for (const std::string& name : *names) {
-      absl::StatusOr<std::vector<int64_t>> versions = ListVersions(options_.models_dir, name);
-      if (versions.ok()) on_disk[name] = *versions;
+  std::set<std::string> unreadable;  // models whose folder could not be listed: left as they are
+  absl::StatusOr<std::vector<std::string>> names = ListModels(options_.models_dir);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    const std::string error = names.ok() ? "" : std::string(names.status().ToString());
+    if (error != scan_error_ && !error.empty()) {
+      std::cerr << "retarget-server: cannot list the models folder (" << error
+                << "); the loaded versions go on serving\n";
+    }
+    scan_error_ = error;
+  }
+  if (!names.ok()) return;  // a failed listing is not a removal
+  for (const std::string& name : *names) {
+    absl::StatusOr<std::vector<int64_t>> versions = ListVersions(options_.models_dir, name);
+    if (versions.ok()) {
+      on_disk[name] = *versions;
+    } else {
+      unreadable.insert(name);
     }
   }
   // Drop versions that left the disk; note the new ones as loading.
@@ -87,6 +123,10 @@ void ModelRepository::ScanOnce() {
   {
     std::lock_guard<std::mutex> lock(mu_);
     for (auto model = models_.begin(); model != models_.end();) {
+      if (unreadable.count(model->first) != 0) {
+        ++model;
+        continue;
+      }
       auto disk = on_disk.find(model->first);
       for (auto version = model->second.begin(); version != model->second.end();) {
         const bool present = disk != on_disk.end() &&
@@ -105,7 +145,18 @@ void ModelRepository::ScanOnce() {
     for (const auto& [name, versions] : on_disk) {
       for (const int64_t version : versions) {
         auto& entries = models_[name];
-        if (entries.count(version) != 0) continue;
+        if (auto known = entries.find(version); known != entries.end()) {
+          // A failed version is tried again once its folder has changed.
+          Entry& entry = known->second;
+          if (entry.info.state == VersionState::kFailed &&
+              FolderStamp(absl::StrCat(options_.models_dir, "/", name, "/", version)) !=
+                  entry.failed_stamp) {
+            entry.info.state = VersionState::kLoading;
+            entry.info.failure_reason.clear();
+            to_load.emplace_back(name, version);
+          }
+          continue;
+        }
         Entry entry;
         entry.info.version = version;
         entries.emplace(version, std::move(entry));
@@ -114,7 +165,9 @@ void ModelRepository::ScanOnce() {
     }
   }
   for (const auto& [name, version] : to_load) {
+    if (stopping()) break;  // a shutdown does not wait for the loads still to come
     const std::string path = absl::StrCat(options_.models_dir, "/", name, "/", version);
+    const std::string stamp = FolderStamp(path);
     absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
         RetargetModel::Load(path, device_->device, precision_);
     absl::Status status = model.status();
@@ -136,6 +189,7 @@ void ModelRepository::ScanOnce() {
       } else {
         info.state = VersionState::kFailed;
         info.failure_reason = std::string(status.ToString());
+        entry->second.failed_stamp = stamp;
       }
     }
     if (status.ok()) {
@@ -147,6 +201,16 @@ void ModelRepository::ScanOnce() {
     }
     if (listener_) listener_(name, version, status.ok());
   }
+}
+
+bool ModelRepository::stopping() {
+  std::lock_guard<std::mutex> lock(watcher_mu_);
+  return stop_;
+}
+
+std::string ModelRepository::scan_error() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return scan_error_;
 }
 
 void ModelRepository::Start() {

@@ -60,8 +60,14 @@ class ModelRepository {
   ~ModelRepository();
 
   void set_load_listener(LoadListener listener) { listener_ = std::move(listener); }
+  // Called at the end of every scan (on the scanning thread), changed or not:
+  // removals and unreadable folders show in health and metrics at once.
+  using ScanListener = std::function<void()>;
+  void set_scan_listener(ScanListener listener) { scan_listener_ = std::move(listener); }
 
-  // One synchronous scan: loads every new version, drops removed ones.
+  // One synchronous scan: loads every new version (and a FAILED one whose
+  // folder changed since), drops removed ones. A models folder that cannot be
+  // listed changes nothing (scan_error says why).
   void ScanOnce();
   // Starts / stops the background watcher (ScanOnce every poll_interval).
   void Start();
@@ -81,11 +87,17 @@ class ModelRepository {
   // The GRUs' arithmetic every version is loaded with.
   Precision precision() const { return precision_; }
   int64_t versions_loaded() const;
+  // Why the last scan could not read MODELS_DIR (empty when it could): the
+  // loaded versions go on serving meanwhile, none is taken for removed.
+  std::string scan_error() const;
 
  private:
   struct Entry {
     VersionInfo info;
     std::shared_ptr<const RetargetModel> model;  // set when ready
+    // FAILED: the folder's files (names, sizes, times) when the load failed; a
+    // folder fixed in place differs and is loaded again.
+    std::string failed_stamp;
   };
   struct DeviceHolder;
 
@@ -97,15 +109,19 @@ class ModelRepository {
   std::string device_name_;
   Precision precision_ = Precision::kFloat32;
   LoadListener listener_;
+  ScanListener scan_listener_;
 
   mutable std::mutex mu_;
   std::map<std::string, std::map<int64_t, Entry>> models_;  // guarded by mu_
+  std::string scan_error_;                                  // guarded by mu_
   std::mutex scan_mu_;                                      // one scan at a time
 
   std::mutex watcher_mu_;
   std::condition_variable watcher_cv_;
   bool stop_ = false;
   std::thread watcher_;
+  bool stopping();  // stop_, read under watcher_mu_
+  void ScanLocked();  // ScanOnce's work, under scan_mu_
 };
 
 }  // namespace retarget

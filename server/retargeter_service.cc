@@ -442,6 +442,7 @@ grpc::ServerUnaryReactor* RetargeterService::ListModels(grpc::CallbackServerCont
     reactor->Finish(admitted);
     return reactor;
   }
+  response->set_models_dir_error(repository_->scan_error());
   for (const ModelInfo& model : repository_->List()) {
     v1::ModelInfo* info = response->add_models();
     info->set_name(model.name);

@@ -90,6 +90,11 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
     raw->metrics.versions_loaded = raw->repository->versions_loaded();
     raw->UpdateHealth();
   });
+  impl->repository->set_scan_listener([raw] {
+    raw->metrics.versions_loaded = raw->repository->versions_loaded();
+    raw->metrics.models_dir_readable = raw->repository->scan_error().empty() ? 1 : 0;
+    raw->UpdateHealth();
+  });
   impl->batcher = std::make_unique<StepBatcher>(
       StepBatcherOptions{options.max_batch, options.max_wait_us, options.threads}, &impl->metrics);
   ServiceOptions service_options;

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
@@ -544,6 +545,118 @@ TEST_F(ServerTest, ServerRemovedVersionStaysWithItsOpenStream) {
   EXPECT_TRUE(stream.Finish().ok());
   EXPECT_EQ(testing::RunStream(stub_.get(), open, source.motion, 1).status.error_code(),
             grpc::StatusCode::NOT_FOUND);
+}
+
+// Lists the models until `done(list)` holds or about 5 s pass.
+bool PollList(v1::Retargeter::Stub* stub,
+              const std::function<bool(const v1::ListModelsResponse&)>& done) {
+  for (int i = 0; i < 250; ++i) {
+    v1::ListModelsResponse list;
+    grpc::ClientContext context;
+    if (stub->ListModels(&context, v1::ListModelsRequest(), &list).ok() && done(list)) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return false;
+}
+
+v1::ModelVersion::State StateOf(const v1::ListModelsResponse& list, int64_t version) {
+  for (const v1::ModelInfo& model : list.models()) {
+    for (const v1::ModelVersion& v : model.versions()) {
+      if (v.version() == version) return v.state();
+    }
+  }
+  return v1::ModelVersion::STATE_UNSPECIFIED;
+}
+
+// A version that failed to load is loaded again once its folder is fixed in
+// place (no restart); until then it stays FAILED and never serves.
+TEST_F(ServerTest, ServerRetriesAFailedVersionWhenItsFolderChanges) {
+  StartServer();
+  const std::string staging = testing::MakeTempDir();
+  ASSERT_TRUE(testing::SaveTinyModel(staging, "tiny", 11, 2).ok());
+  testing::CopyVersionInto(staging + "/tiny/2", models_dir_, "tiny", 2);
+  const std::string weights = models_dir_ + "/tiny/2/weights.pt";
+  ASSERT_TRUE(PollList(stub_.get(), [](const auto& list) {
+    return StateOf(list, 2) == v1::ModelVersion::READY;
+  }));
+  // Break it in place: version 3 = 2's files with corrupt weights.
+  testing::CopyVersionInto(staging + "/tiny/2", staging, "tiny", 3);
+  {
+    std::ifstream in(staging + "/tiny/3/manifest.json");
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const size_t at = text.find("\"version\": 2");
+    ASSERT_NE(at, std::string::npos);
+    text.replace(at, 12, "\"version\": 3");
+    std::ofstream(staging + "/tiny/3/manifest.json") << text;
+  }
+  const std::string good = staging + "/good-weights.pt";
+  fs::copy_file(staging + "/tiny/3/weights.pt", good);
+  {
+    std::fstream w(staging + "/tiny/3/weights.pt", std::ios::in | std::ios::out | std::ios::binary);
+    w.seekp(100);
+    w.write("garbage!", 8);
+  }
+  testing::CopyVersionInto(staging + "/tiny/3", models_dir_, "tiny", 3);
+  ASSERT_TRUE(PollList(stub_.get(), [](const auto& list) {
+    return StateOf(list, 3) == v1::ModelVersion::FAILED;
+  }));
+  // Fixed in place: the same folder, the good weights copied over the bad.
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));  // a new mtime
+  fs::copy_file(good, models_dir_ + "/tiny/3/weights.pt", fs::copy_options::overwrite_existing);
+  EXPECT_TRUE(PollList(stub_.get(), [](const auto& list) {
+    return StateOf(list, 3) == v1::ModelVersion::READY;
+  }));
+  const Animation source = testing::ProceduralClip("average", "walk", 3);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  EXPECT_EQ(testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target),
+                               source.motion, 1)
+                .opened.version(),
+            3);
+  fs::remove_all(staging);
+}
+
+// The models folder vanishing (or unreadable) is not a removal: the loaded
+// versions go on serving and ListModels and /metrics say what is wrong; when
+// the last version is really removed, health goes NOT_SERVING and the
+// metrics follow.
+TEST_F(ServerTest, ServerKeepsServingWhenTheModelsFolderVanishesAndReportsIt) {
+  StartServer();
+  const std::string moved = models_dir_ + ".moved";
+  fs::rename(models_dir_, moved);
+  EXPECT_TRUE(PollList(stub_.get(), [](const auto& list) {
+    return !list.models_dir_error().empty();
+  }));
+  {
+    v1::ListModelsResponse list;
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->ListModels(&context, v1::ListModelsRequest(), &list).ok());
+    EXPECT_EQ(StateOf(list, 1), v1::ModelVersion::READY);
+  }
+  EXPECT_TRUE(WaitServing(std::chrono::milliseconds(100)));
+  const Animation source = testing::ProceduralClip("average", "walk", 3);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  const v1::OpenSession open = testing::MakeOpen("tiny", source, target);
+  EXPECT_TRUE(testing::RunStream(stub_.get(), open, source.motion, 2).status.ok());
+  httplib::Client http("127.0.0.1", server_->metrics_port());
+  auto metrics = http.Get("/metrics");
+  ASSERT_TRUE(metrics);
+  EXPECT_THAT(metrics->body, HasSubstr("retarget_models_dir_readable 0"));
+  fs::rename(moved, models_dir_);
+  EXPECT_TRUE(PollList(stub_.get(), [](const auto& list) {
+    return list.models_dir_error().empty();
+  }));
+  // Now the last version goes for real.
+  fs::remove_all(models_dir_ + "/tiny/1");
+  bool not_serving = false;
+  for (int i = 0; i < 250 && !not_serving; ++i) {
+    not_serving = !WaitServing(std::chrono::milliseconds(1));
+    if (!not_serving) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_TRUE(not_serving);
+  metrics = http.Get("/metrics");
+  ASSERT_TRUE(metrics);
+  EXPECT_THAT(metrics->body, HasSubstr("retarget_versions_loaded 0"));
+  EXPECT_THAT(metrics->body, HasSubstr("retarget_models_dir_readable 1"));
 }
 
 TEST_F(ServerTest, ServerServesOverTls) {
