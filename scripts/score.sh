@@ -73,7 +73,7 @@ for pair in "$@"; do
         "$bin" apply "${how[@]}" --source "$gltf/$src.glb" --source-animation "$clip" \
           --target "$gltf/$tgt.glb" --out "$result" > /dev/null
         record "$src -> $tgt $clip" "$("$bin" eval --pred "$result" --pred-animation retargeted \
-          --truth "$gltf/$tgt.glb" --truth-animation "$clip" --json 2>/dev/null)"
+          --truth "$gltf/$tgt.glb" --truth-animation "$clip" --trim --json 2>/dev/null)"
       done
     done
     continue

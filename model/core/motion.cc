@@ -56,4 +56,12 @@ Motion RestMotion(const Skeleton& skeleton, int frame_count, double fps) {
   return motion;
 }
 
+void TruncateFrames(Motion* motion, int frame_count) {
+  if (frame_count < 0 || frame_count >= motion->frame_count()) return;
+  const size_t values = static_cast<size_t>(frame_count) * motion->joint_count;
+  motion->translations.resize(values);
+  motion->rotations.resize(values);
+  if (!motion->scales.empty()) motion->scales.resize(values);
+}
+
 }  // namespace retarget

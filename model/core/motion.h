@@ -44,6 +44,9 @@ struct Motion {
   absl::Status Validate(const Skeleton& skeleton) const;
 };
 
+// Keeps the first `frame_count` frames (no-op when it has no more).
+void TruncateFrames(Motion* motion, int frame_count);
+
 // A motion of `frame_count` frames holding the skeleton's rest pose.
 Motion RestMotion(const Skeleton& skeleton, int frame_count, double fps);
 

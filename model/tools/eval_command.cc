@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <map>
@@ -90,7 +91,7 @@ void PrintTable(const ScoreSummary& s, int pairs, int skipped) {
 absl::Status RunEvalCommand(const std::vector<std::string>& args) {
   FlagSpec spec;
   spec.value_flags = {"pred", "truth", "fps", "pred-animation", "truth-animation"};
-  spec.switch_flags = {"json"};
+  spec.switch_flags = {"json", "trim"};
   spec.required = {"pred", "truth"};
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
   MotionReadOptions options;
@@ -107,8 +108,18 @@ absl::Status RunEvalCommand(const std::vector<std::string>& args) {
   int scored = 0;
   std::vector<std::string> skipped;
   for (const FilePair& pair : pairs) {
-    ASSIGN_OR_RETURN(const Animation pred, ReadMotionFile(pair.pred, pred_options));
-    ASSIGN_OR_RETURN(const Animation truth, ReadMotionFile(pair.truth, truth_options));
+    ASSIGN_OR_RETURN(Animation pred, ReadMotionFile(pair.pred, pred_options));
+    ASSIGN_OR_RETURN(Animation truth, ReadMotionFile(pair.truth, truth_options));
+    // --trim: glTF clips resampled from slightly different key times can end a
+    // frame apart; score the frames both have.
+    if (cl.Switch("trim") && pred.motion.frame_count() != truth.motion.frame_count()) {
+      const int common = std::min(pred.motion.frame_count(), truth.motion.frame_count());
+      std::fprintf(stderr, "note: %s has %d frames and %s %d; the first %d are scored (--trim)\n",
+                   pair.pred.c_str(), pred.motion.frame_count(), pair.truth.c_str(),
+                   truth.motion.frame_count(), common);
+      TruncateFrames(&pred.motion, common);
+      TruncateFrames(&truth.motion, common);
+    }
     if (pred.motion.frame_count() != truth.motion.frame_count()) {
       std::fprintf(stderr, "warning: %s has %d frames but %s has %d; pair skipped\n",
                    pair.pred.c_str(), pred.motion.frame_count(), pair.truth.c_str(),

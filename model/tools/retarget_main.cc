@@ -22,6 +22,7 @@ constexpr char kUsage[] =
     "           retarget IN's motion onto REF's skeleton (REF's motion is ignored);\n"
     "           IN/REF/OUT are .bvh, .glb or .gltf\n"
     "  eval     --pred P --truth T [--json] [--fps N] [--pred-animation A] [--truth-animation A]\n"
+    "           [--trim]\n"
     "           score predictions against ground truth (files, or folders matched\n"
     "           by file name): local/global MSE, normalised error, foot skate\n"
     "  inspect  FILE [--fps N] [--skin S] [--animation A] [--joint-map F.json]\n"
