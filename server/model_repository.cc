@@ -11,6 +11,8 @@
 #include "absl/strings/str_cat.h"
 #include "model/checkpoint/checkpoint_store.h"
 #include "model/core/features.h"
+#include "model/core/joint_map.h"
+#include "model/core/procedural.h"
 #include "model/nn/device.h"
 #include "model/nn/retarget_model.h"
 
@@ -27,14 +29,25 @@ std::string SpecLabel(const SkeletonSpec& spec) {
   return spec.name.empty() ? "fixed" : spec.name;
 }
 
-// One step on zeros (identity rotations) must give finite outputs of the
-// expected shapes.
+// The skeleton vector of the procedural average humanoid: a real body (the
+// residual variant's body ratios need hips above the feet; zeros have none).
+std::vector<float> CheckSkeleton() {
+  const Skeleton skeleton = MakeHumanoid(HumanoidProportions{});
+  absl::StatusOr<JointMap> map = MapToCanonical(skeleton);
+  if (!map.ok()) return std::vector<float>(kCanonicalJointCount * 3, 0.0f);
+  return SkeletonVector(CanonicalRestTransforms(skeleton, *map));
+}
+
+// One step on zero features (identity rotations) for a real body must give
+// finite outputs of the expected shapes.
 absl::Status CheckModel(const RetargetModel& model) {
   try {
     torch::NoGradGuard no_grad;
     const auto options = torch::TensorOptions().dtype(torch::kFloat32).device(model.device());
     const torch::Tensor x = torch::zeros({1, kFrameFeatureSize}, options);
-    const torch::Tensor s = torch::zeros({1, kCanonicalJointCount * 3}, options);
+    std::vector<float> body = CheckSkeleton();
+    const torch::Tensor s =
+        torch::from_blob(body.data(), {1, kCanonicalJointCount * 3}, torch::kFloat32).to(options);
     // Identity copy rotations: what the residual variant also needs (nkn ignores them).
     torch::Tensor copy_rotations = torch::zeros({1, kCanonicalJointCount, 4}, options);
     copy_rotations.select(2, 0).fill_(1.0);

@@ -3,6 +3,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -146,10 +147,11 @@ absl::Status RunApplyCommand(const std::vector<std::string>& args) {
     ASSIGN_OR_RETURN(const Precision precision, ParsePrecision(cl.Get("precision", "fp32"), device.is_cuda()));
     ASSIGN_OR_RETURN(std::shared_ptr<const RetargetModel> model,
                      RetargetModel::Load(model_path, device, precision));
-    // One line on stderr when a body lies outside the model's training bodies.
-    job.model_retargeter =
-        MakeModelClipRetargeter(std::move(model), [](const PairTrust& trust) {
-          if (trust.trust >= 1.0) return;
+    // One line on stderr when a body lies outside the model's training bodies
+    // (once per different message: a folder of clips of one rig says it once).
+    job.model_retargeter = MakeModelClipRetargeter(
+        std::move(model), [said = std::set<std::string>()](const PairTrust& trust) mutable {
+          if (trust.trust >= 1.0 || !said.insert(trust.outside).second) return;
           std::fprintf(stderr,
                        "retarget apply: outside the model's training bodies (%s): its correction "
                        "is scaled by %.2f (0 = copy)\n",

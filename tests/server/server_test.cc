@@ -16,7 +16,10 @@
 #include <gtest/gtest.h>
 #include <httplib.h>
 
+#include "model/core/body_ratios.h"
 #include "model/core/copy_retarget.h"
+#include "model/core/features.h"
+#include "model/core/joint_map.h"
 #include "model/core/motion_io.h"
 #include "reflection.pb.h"
 #include "tests/model/nn/stream_test_util.h"
@@ -124,6 +127,64 @@ TEST_F(ServerTest, ServerServesTheResidualVariant) {
     }
   }
   EXPECT_LT(worst, 1e-4);
+}
+
+// A model with a trust region: SessionOpened says how much of its correction
+// a pair gets and why; ListModels carries the training span. A body far
+// outside it is served copy's pose; the old model (no trust region) has no
+// correction_trust at all.
+TEST_F(ServerTest, ServerReportsTheTrustRegionAndServesCopyFarOutsideIt) {
+  const Animation source = testing::ProceduralClip("average", "walk", 20);
+  const Skeleton target = testing::ProceduralClip("short_legs", "walk", 1).skeleton;
+  const JointMap target_map = testing::MapOrDie(target);
+  const std::vector<float> s = SkeletonVector(CanonicalRestTransforms(target, target_map));
+  const BodyRatios rt = *BodyRatiosFromSkeletonVector(s.data());
+  BodySpan far;  // every ratio 1 to 2 above the target's
+  for (int i = 0; i < kBodyRatioCount; ++i) {
+    far.min[i] = rt[i] + 1.0;
+    far.max[i] = rt[i] + 2.0;
+  }
+  NetworkConfig config;
+  config.trust_region = NetworkConfig::TrustRule{0.05, 0.3, far};
+  ASSERT_TRUE(testing::SaveResidualModel(models_dir_, "trusty", config).ok());
+  StartServer();
+  testing::StreamResult streamed =
+      testing::RunStream(stub_.get(), testing::MakeOpen("trusty", source, target), source.motion, 20);
+  ASSERT_TRUE(streamed.status.ok()) << streamed.status.error_message();
+  ASSERT_TRUE(streamed.opened.has_correction_trust());
+  EXPECT_EQ(streamed.opened.correction_trust(), 0.0f);
+  EXPECT_THAT(streamed.opened.correction_note(), HasSubstr("target: leg"));
+  absl::StatusOr<Motion> copy =
+      CopyRetarget(source, testing::MapOrDie(source.skeleton), target, target_map);
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  double worst = 0.0;
+  for (int f = 0; f < 20; ++f) {
+    for (int j = 0; j < target.size(); ++j) {
+      worst = std::max(worst, QuatDistance(streamed.frames[f].rotations(j), copy->rotation(f, j)));
+    }
+  }
+  EXPECT_LT(worst, 1e-4);
+  v1::ListModelsResponse list;
+  grpc::ClientContext context;
+  ASSERT_TRUE(stub_->ListModels(&context, v1::ListModelsRequest(), &list).ok());
+  bool found = false;
+  for (const v1::ModelInfo& model : list.models()) {
+    if (model.name() == "trusty") {
+      found = true;
+      const v1::TrainingBodies& bodies = model.versions(0).training_bodies();
+      ASSERT_EQ(bodies.ratios_size(), kBodyRatioCount);
+      EXPECT_EQ(bodies.ratios(0), "leg");
+      EXPECT_FLOAT_EQ(bodies.min(0), far.min[0]);
+      EXPECT_EQ(bodies.beyond(), 0.3);
+    } else {
+      EXPECT_FALSE(model.versions(0).has_training_bodies()) << model.name();
+    }
+  }
+  EXPECT_TRUE(found);
+  testing::StreamResult plain =
+      testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target), source.motion, 1);
+  ASSERT_TRUE(plain.status.ok());
+  EXPECT_FALSE(plain.opened.has_correction_trust());
 }
 
 // --precision bf16 serves end to end (the zero-head residual model is copy in

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <string>
 #include <vector>
@@ -13,6 +14,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <torch/torch.h>
+#include <nlohmann/json.hpp>
 
 #include "model/core/body_ratios.h"
 #include "model/core/copy_retarget.h"
@@ -91,16 +93,39 @@ double MaxDifference(const Motion& a, const Motion& b) {
 
 // The committed default model (a trained one, unlike the random fixtures) with
 // bf16 GRUs follows its float32 self within bf16 rounding over a 90-frame walk.
+// Every procedural body lies outside the six Mixamo bodies it was trained on
+// (flat feet: ankle ratio 0.08, the six 0.12-0.28), where its trust region
+// leaves the pose to copy, so the test serves a copy of it without one.
 TEST_F(StreamTest, Bf16DefaultModelStaysWithinRoundingOfFloat32) {
-  const std::string path = std::string(RETARGET_SOURCE_DIR) + "/models/default";
+  const std::string models = std::string(RETARGET_SOURCE_DIR) + "/models/default";
+  std::string newest;
+  for (const auto& entry : fs::directory_iterator(models)) {
+    if (entry.is_directory() && (newest.empty() || std::stol(entry.path().filename().string()) >
+                                                       std::stol(fs::path(newest).filename()))) {
+      newest = entry.path().string();
+    }
+  }
+  ASSERT_FALSE(newest.empty());
+  const std::string copy = testing::MakeTempDir() + "/default/1";
+  fs::create_directories(copy);
+  fs::copy(newest, copy, fs::copy_options::recursive);
+  {
+    std::ifstream in(copy + "/manifest.json");
+    nlohmann::json manifest = nlohmann::json::parse(in);
+    manifest["network_config"].erase("trust_region");
+    manifest["version"] = 1;
+    std::ofstream(copy + "/manifest.json") << manifest.dump(2);
+  }
   absl::StatusOr<std::shared_ptr<const RetargetModel>> fp32 =
-      RetargetModel::Load(path, torch::kCPU);
+      RetargetModel::Load(copy, torch::kCPU);
   absl::StatusOr<std::shared_ptr<const RetargetModel>> bf16 =
-      RetargetModel::Load(path, torch::kCPU, Precision::kBFloat16);
+      RetargetModel::Load(copy, torch::kCPU, Precision::kBFloat16);
+  fs::remove_all(fs::path(copy).parent_path().parent_path());
   ASSERT_TRUE(fp32.ok()) << fp32.status();
   ASSERT_TRUE(bf16.ok()) << bf16.status();
   const Animation source = testing::ProceduralClip("average", "walk", 90);
-  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  // Not "tall": the average body scaled, whose proportions are the source's.
+  const Skeleton target = testing::ProceduralClip("short_legs", "walk", 1).skeleton;
   model_ = *fp32;
   const std::vector<Motion> a = RunAlone(source, target, 90);
   model_ = *bf16;

@@ -153,6 +153,21 @@ TEST_F(RetargetCliTest, EvalSkipsPairsWithDifferentFrameCounts) {
       {"eval", "--pred", short_dir + "/average/squat.bvh", "--truth", Clip("average", "squat")});
   EXPECT_NE(none.exit_code, 0);
   EXPECT_THAT(none.output, HasSubstr("no pair could be scored"));
+
+  // --trim scores the frames both have, and says so.
+  const RunResult trimmed = Retarget({"eval", "--pred", Clip("average", "walk"), "--truth",
+                                      short_dir + "/average/walk.bvh", "--trim", "--json"});
+  ASSERT_EQ(trimmed.exit_code, 0) << trimmed.output;
+  EXPECT_THAT(trimmed.output, HasSubstr("the first 12 are scored (--trim)"));
+  EXPECT_EQ(EvalJson(trimmed)["pairs"].get<int>(), 1);
+}
+
+// Inspect prints the body ratios a model's trust region compares.
+TEST_F(RetargetCliTest, InspectPrintsTheBodyRatios) {
+  const RunResult inspect = Retarget({"inspect", Clip("short_legs", "jump")});
+  ASSERT_EQ(inspect.exit_code, 0) << inspect.output;
+  EXPECT_THAT(inspect.output, AllOf(HasSubstr("body ratios (over the hip height above the feet): leg "),
+                                    HasSubstr(" hip_width ")));
 }
 
 TEST_F(RetargetCliTest, EvalMixingFileAndFolderIsAnError) {
