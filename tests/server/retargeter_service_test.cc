@@ -156,7 +156,11 @@ TEST_F(RetargeterServiceTest, ServerRefusesAClipWhoseAnswerWouldBeTooLargeBefore
   EXPECT_THAT(status.error_message(), HasSubstr("20000 frames x 502 target joints"));
   EXPECT_THAT(status.error_message(), HasSubstr("--max-message-bytes"));
   EXPECT_LT(seconds, 1.0);
+#ifndef __SANITIZE_ADDRESS__
+  // The server's and the client's copies of the request are in this process's
+  // RSS; under ASan its redzones and quarantine inflate them (71 MB measured).
   EXPECT_LT(rss_after - rss_before, 50 * 1024) << "kB";
+#endif
   std::cout << "[ refused in " << seconds << " s, RSS " << rss_before << " -> " << rss_after
             << " kB: " << status.error_message() << " ]\n";
 

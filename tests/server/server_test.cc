@@ -147,9 +147,14 @@ TEST_F(ServerTest, ServerReportsTheTrustRegionAndServesCopyFarOutsideIt) {
   NetworkConfig config;
   config.trust_region = NetworkConfig::TrustRule{0.05, 0.3, far};
   ASSERT_TRUE(testing::SaveResidualModel(models_dir_, "trusty", config).ok());
-  StartServer();
-  testing::StreamResult streamed =
-      testing::RunStream(stub_.get(), testing::MakeOpen("trusty", source, target), source.motion, 20);
+  StartServer();  // SERVING once any model ("tiny") is ready: wait for "trusty" too
+  testing::StreamResult streamed;
+  for (int i = 0; i < 250; ++i) {
+    streamed = testing::RunStream(stub_.get(), testing::MakeOpen("trusty", source, target),
+                                  source.motion, 20);
+    if (streamed.status.error_code() != grpc::StatusCode::NOT_FOUND) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
   ASSERT_TRUE(streamed.status.ok()) << streamed.status.error_message();
   ASSERT_TRUE(streamed.opened.has_correction_trust());
   EXPECT_EQ(streamed.opened.correction_trust(), 0.0f);
