@@ -107,6 +107,24 @@ TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
 
 // The residual variant (the default model's) loads, passes the load check and
 // streams; with zero heads it is copy, so the stream must equal copy.
+// The largest QuatDistance between a stream's answers and copy's pose of the
+// same frames (copy computed here).
+double MaxRotationOffCopy(const testing::StreamResult& streamed, const Animation& source,
+                          const Skeleton& target) {
+  absl::StatusOr<Motion> copy = CopyRetarget(source, testing::MapOrDie(source.skeleton), target,
+                                             testing::MapOrDie(target));
+  EXPECT_TRUE(copy.ok()) << copy.status();
+  if (!copy.ok()) return 1e9;
+  double worst = 0.0;
+  for (size_t f = 0; f < streamed.frames.size(); ++f) {
+    for (int j = 0; j < target.size(); ++j) {
+      worst = std::max(worst, QuatDistance(streamed.frames[f].rotations(j),
+                                           copy->rotation(static_cast<int>(f), j)));
+    }
+  }
+  return worst;
+}
+
 TEST_F(ServerTest, ServerServesTheResidualVariant) {
   ASSERT_TRUE(testing::SaveZeroHeadResidualModel(models_dir_, "residual").ok());
   StartServer();
@@ -117,16 +135,7 @@ TEST_F(ServerTest, ServerServesTheResidualVariant) {
   ASSERT_TRUE(streamed.status.ok()) << streamed.status.error_message();
   EXPECT_EQ(streamed.opened.model(), "residual");
   ASSERT_EQ(static_cast<int>(streamed.frames.size()), 30);
-  absl::StatusOr<Motion> copy = CopyRetarget(source, testing::MapOrDie(source.skeleton), target,
-                                             testing::MapOrDie(target));
-  ASSERT_TRUE(copy.ok()) << copy.status();
-  double worst = 0.0;
-  for (int f = 0; f < 30; ++f) {
-    for (int j = 0; j < target.size(); ++j) {
-      worst = std::max(worst, QuatDistance(streamed.frames[f].rotations(j), copy->rotation(f, j)));
-    }
-  }
-  EXPECT_LT(worst, 1e-4);
+  EXPECT_LT(MaxRotationOffCopy(streamed, source, target), 1e-4);
 }
 
 // A model with a trust region: SessionOpened says how much of its correction
@@ -159,16 +168,7 @@ TEST_F(ServerTest, ServerReportsTheTrustRegionAndServesCopyFarOutsideIt) {
   ASSERT_TRUE(streamed.opened.has_correction_trust());
   EXPECT_EQ(streamed.opened.correction_trust(), 0.0f);
   EXPECT_THAT(streamed.opened.correction_note(), HasSubstr("target: leg"));
-  absl::StatusOr<Motion> copy =
-      CopyRetarget(source, testing::MapOrDie(source.skeleton), target, target_map);
-  ASSERT_TRUE(copy.ok()) << copy.status();
-  double worst = 0.0;
-  for (int f = 0; f < 20; ++f) {
-    for (int j = 0; j < target.size(); ++j) {
-      worst = std::max(worst, QuatDistance(streamed.frames[f].rotations(j), copy->rotation(f, j)));
-    }
-  }
-  EXPECT_LT(worst, 1e-4);
+  EXPECT_LT(MaxRotationOffCopy(streamed, source, target), 1e-4);
   v1::ListModelsResponse list;
   grpc::ClientContext context;
   ASSERT_TRUE(stub_->ListModels(&context, v1::ListModelsRequest(), &list).ok());
