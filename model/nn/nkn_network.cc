@@ -1,5 +1,7 @@
 #include "model/nn/nkn_network.h"
 
+#include <algorithm>
+#include <optional>
 #include <string>
 #include <tuple>
 #include <utility>
@@ -193,15 +195,17 @@ void NknNetwork::ConditionOnBodies(const torch::Tensor& s_source, const torch::T
   const int64_t batch = source.size(0);
   std::vector<float> difference(batch * kBodyRatioCount), weight(batch);
   const double width2 = config_.same_body_width * config_.same_body_width;
+  const std::optional<TrustRegion> region = config_.trust();
   for (int64_t b = 0; b < batch; ++b) {
-    const float* s = source.data_ptr<float>() + b * kPoseFeatureSize;
-    const float* t = target.data_ptr<float>() + b * kPoseFeatureSize;
-    absl::StatusOr<BodyRatios> rs = BodyRatiosFromSkeletonVector(s);
-    absl::StatusOr<BodyRatios> rt = BodyRatiosFromSkeletonVector(t);
-    absl::StatusOr<PairTrust> trust = TrustOfPair(config_, s, t);
-    for (const absl::Status& status : {rs.status(), rt.status(), trust.status()}) {
+    absl::StatusOr<BodyRatios> rs =
+        BodyRatiosFromSkeletonVector(source.data_ptr<float>() + b * kPoseFeatureSize);
+    absl::StatusOr<BodyRatios> rt =
+        BodyRatiosFromSkeletonVector(target.data_ptr<float>() + b * kPoseFeatureSize);
+    for (const absl::Status& status : {rs.status(), rt.status()}) {
       TORCH_CHECK(status.ok(), "NknNetwork: ", std::string(status.message()));
     }
+    // TrustOfPair's rule on the ratios just computed (it would compute them again).
+    const double trust = region ? std::min(region->Trust(*rs), region->Trust(*rt)) : 1.0;
     double distance2 = 0.0;
     for (int i = 0; i < kBodyRatioCount; ++i) {
       const double d = (*rt)[i] - (*rs)[i];
@@ -209,7 +213,7 @@ void NknNetwork::ConditionOnBodies(const torch::Tensor& s_source, const torch::T
       distance2 += d * d;
     }
     const double gate = width2 > 0.0 ? distance2 / (distance2 + width2) : 1.0;
-    weight[b] = static_cast<float>(gate * trust->trust);
+    weight[b] = static_cast<float>(gate * trust);
   }
   const torch::TensorOptions options = s_target.options();
   auto to_tensor = [&](std::vector<float>& values, std::vector<int64_t> shape) {
