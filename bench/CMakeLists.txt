@@ -17,3 +17,10 @@ if(TARGET retarget_nn AND TARGET retarget-server)
   # The server binary it starts.
   add_dependencies(stream_bench retarget-server)
 endif()
+
+# Foot planting's cost per frame (LibTorch-free: model/core only).
+find_package(benchmark QUIET)
+if(benchmark_FOUND)
+  add_executable(foot_planting_bench foot_planting_bench.cc)
+  target_link_libraries(foot_planting_bench PRIVATE retarget_core benchmark::benchmark)
+endif()

@@ -19,9 +19,11 @@ const char kClientUsage[] =
     "  models   list the server's models and their versions\n"
     "  health   check the server (grpc.health.v1, else ListModels); exit 0 when serving\n"
     "  clip     --model M --source IN --target REF --out OUT [--version V] [--fps N]\n"
-    "           retarget a whole clip in one call; OUT has REF's full hierarchy\n"
+    "           [--contacts on|off (default: the server's, off)]\n"
+    "           retarget a whole clip in one call; OUT has REF's full hierarchy;\n"
+    "           --contacts on plants the feet while IN's are on the ground\n"
     "  stream   --model M --source IN --target REF [--out OUT] [--version V] [--fps N]\n"
-    "           [--streams N] [--late-periods K]\n"
+    "           [--streams N] [--late-periods K] [--contacts on|off]\n"
     "           send IN's frames paced at --fps (default: IN's rate) like a live capture\n"
     "           and report frames, late/missing/dropped and latency p50/p95/p99;\n"
     "           --streams N runs N streams at once, each on its own connection\n"
@@ -65,7 +67,7 @@ absl::StatusOr<Parsed> Parse(const std::vector<std::string>& args) {
   spec.value_flags = kGlobalFlags;
   spec.required = {"server"};
   if (parsed.command == "clip" || parsed.command == "stream") {
-    spec.value_flags.insert({"model", "source", "target", "out", "version", "fps"});
+    spec.value_flags.insert({"model", "source", "target", "out", "version", "fps", "contacts"});
     spec.required.insert({"model", "source", "target"});
     if (parsed.command == "clip") spec.required.insert("out");
     if (parsed.command == "stream") spec.value_flags.insert({"streams", "late-periods"});
@@ -160,6 +162,10 @@ absl::StatusOr<Inputs> ReadInputs(const CommandLine& flags, double fps) {
   ASSIGN_OR_RETURN(const int version, flags.GetInt("version", 0));
   if (version < 0) return absl::InvalidArgumentError("--version must be >= 0 (0 = newest)");
   inputs.spec.version = version;
+  if (flags.Has("contacts")) {
+    ASSIGN_OR_RETURN(const bool plant, flags.GetOnOff("contacts", false));
+    inputs.spec.plant_feet = plant;
+  }
   inputs.spec.source = inputs.source.skeleton;
   inputs.spec.target = inputs.target.skeleton;
   return inputs;

@@ -215,6 +215,9 @@ absl::StatusOr<v1::OpenSession> MakeOpenSession(const SessionSpec& spec, double 
   if (spec.target) {
     ASSIGN_OR_RETURN(*open.mutable_target(), SkeletonToProto(*spec.target));
   }
+  if (spec.plant_feet.has_value()) {
+    open.set_contacts(*spec.plant_feet ? v1::FOOT_CONTACTS_ON : v1::FOOT_CONTACTS_OFF);
+  }
   return open;
 }
 

@@ -49,6 +49,8 @@ struct SessionSpec {
   // The target character; when absent the server's SessionOpened.target is
   // used for the result.
   std::optional<Skeleton> target;
+  // Foot planting (OpenSession.contacts); unset = the server's default.
+  std::optional<bool> plant_feet;
 };
 
 struct RetargetResult {

@@ -10,12 +10,14 @@
 #     PAIR    SRC:TGT (e.g. Aj:Kaya), peer-san, or xbot-ybot (two bodies outside the six:
 #             Mixamo's 'dance' and 'dance1' on X Bot and Y Bot, ../shared/data/gltf, both
 #             directions; each row is one clip's windows, MSEs in m2)
+#   APPLY_ARGS  extra flags for every `retarget apply` (e.g. "--contacts off")
 #
 # Prints one markdown row per pair (local/global MSE, normalised error, foot
-# skate: mean +- SE over 120-frame windows, as `retarget eval`).
+# skate, contact slide, foot penetration: mean +- SE over 120-frame windows, as
+# `retarget eval`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-[ $# -ge 3 ] || { sed -n '2,13p' "$0" >&2; exit 2; }
+[ $# -ge 3 ] || { sed -n '2,14p' "$0" >&2; exit 2; }
 method=$1 name=$2
 shift 2
 bin=build/bin/retarget
@@ -28,6 +30,8 @@ else
   [ -d "$method" ] || { echo "score: model '$method' does not exist" >&2; exit 1; }
   how=(--model "$method")
 fi
+# shellcheck disable=SC2206  # word splitting is the point
+how+=(${APPLY_ARGS:-})
 mkdir -p "$out"
 : > "$out/scores.jsonl"
 
@@ -44,7 +48,7 @@ label, s, method, path = sys.argv[1], json.loads(sys.argv[2]), sys.argv[3], sys.
 with open(path, "a") as f:
     f.write(json.dumps({"pair": label, "method": method, "scores": s}) + "\n")
 g = lambda k: "%.3f +- %.3f" % tuple(s[k])
-print(f"| {label} | {s['pairs']} | {s['windows']} | {g('local_mse')} | {g('global_mse')} | {g('norm')} | {g('skate')} |")
+print(f"| {label} | {s['pairs']} | {s['windows']} | {g('local_mse')} | {g('global_mse')} | {g('norm')} | {g('skate')} | {g('slide')} | {g('penetration')} |")
 PY
 }
 

@@ -122,6 +122,21 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
   if (!target_map.ok()) return target_map.status();
   RetargetStreamOptions options;
   options.fps = fps;
+  switch (open.contacts()) {
+    case v1::FOOT_CONTACTS_DEFAULT:
+      options.plant_feet = kPlantFeetByDefault;
+      break;
+    case v1::FOOT_CONTACTS_ON:
+      options.plant_feet = true;
+      break;
+    case v1::FOOT_CONTACTS_OFF:
+      options.plant_feet = false;
+      break;
+    default:
+      return absl::InvalidArgumentError(absl::StrCat(
+          field, ".contacts: unknown value ", static_cast<int>(open.contacts()),
+          " (FOOT_CONTACTS_DEFAULT, FOOT_CONTACTS_ON or FOOT_CONTACTS_OFF)"));
+  }
   absl::StatusOr<std::unique_ptr<RetargetStream>> stream = RetargetStream::Create(
       session.model, session.source, *source_map, session.target, *target_map, options);
   if (!stream.ok()) {
@@ -137,6 +152,7 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
   }
   *session.opened.mutable_target() = *std::move(target_proto);
   session.opened.set_device(session.model->device().str());
+  session.opened.set_feet_planted(options.plant_feet);
   if (session.model->config().trust()) {
     session.opened.set_correction_trust(static_cast<float>(session.stream->trust().trust));
     session.opened.set_correction_note(session.stream->trust().outside);

@@ -80,6 +80,10 @@ absl::StatusOr<Animation> ApplyJob::Run() const {
       break;
     }
   }
+  if (plant_feet) {
+    RETURN_IF_ERROR(
+        PlantFeet(source, source_map, target.skeleton, target_map, planting, &result.motion));
+  }
   const std::filesystem::path out_dir = std::filesystem::path(out_path).parent_path();
   std::error_code ec;
   if (!out_dir.empty()) std::filesystem::create_directories(out_dir, ec);

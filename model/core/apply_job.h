@@ -9,6 +9,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "model/core/animation.h"
+#include "model/core/foot_planting.h"
 #include "model/core/joint_map.h"
 #include "model/core/motion.h"
 #include "model/core/motion_io.h"
@@ -40,6 +41,10 @@ struct ApplyJob {
   MotionReadOptions target_options;
   // Used for RetargetMethod::kModel (required then).
   ClipRetargeter model_retargeter;
+  // Foot planting on the result (foot_planting.h), for every method; off
+  // leaves the method's output exactly as it was.
+  bool plant_feet = kPlantFeetByDefault;
+  FootPlantingOptions planting;
 
   // Checks the fields before any file is touched.
   absl::Status Validate() const;

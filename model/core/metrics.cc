@@ -128,6 +128,20 @@ absl::StatusOr<ClipScores> ScoreClip(const CanonicalClip& pred, const CanonicalC
     glm::dvec3 heading_pred(0.0, 0.0, 1.0);
     glm::dvec3 heading_truth(0.0, 0.0, 1.0);
     double skate_sum = 0.0;
+    double penetration_sum = 0.0;
+    double slide_sum = 0.0;
+    int slide_runs = 0;
+    // Per skate joint: the prediction's position where its current contact run began.
+    std::array<std::optional<glm::dvec3>, kSkateJoints.size()> run_start;
+    std::array<glm::dvec3, kSkateJoints.size()> run_last{};
+    auto end_run = [&](size_t k) {
+      if (!run_start[k]) return;
+      glm::dvec3 d = run_last[k] - *run_start[k];
+      d.y = 0.0;
+      slide_sum += glm::length(d);
+      ++slide_runs;
+      run_start[k].reset();
+    };
     for (int f = begin; f < end; ++f) {
       if (auto hp = RootHeading(pred, f)) heading_pred = *hp;
       if (auto ht = RootHeading(truth, f)) heading_truth = *ht;
@@ -140,8 +154,10 @@ absl::StatusOr<ClipScores> ScoreClip(const CanonicalClip& pred, const CanonicalC
         sum_local[j] += Sq(IntoHeadingFrame(p - root_pred, heading_pred) -
                            IntoHeadingFrame(t - root_truth, heading_truth));
       }
+      for (int j : kSkateJoints) penetration_sum += std::max(0.0, floor_y - Pos(pred, f, j).y);
       if (f == begin) continue;
-      for (int j : kSkateJoints) {
+      for (size_t k = 0; k < kSkateJoints.size(); ++k) {
+        const int j = kSkateJoints[k];
         const glm::dvec3& t = Pos(truth, f, j);
         const double truth_speed = glm::length(t - Pos(truth, f - 1, j));
         if (t.y - floor_y < contact_height && truth_speed < contact_speed) {
@@ -149,9 +165,15 @@ absl::StatusOr<ClipScores> ScoreClip(const CanonicalClip& pred, const CanonicalC
           v.y = 0.0;
           skate_sum += glm::length(v);
           ++w.contact_count;
+          // A run's first contact frame f holds since f - 1 (the velocity's start).
+          if (!run_start[k]) run_start[k] = Pos(pred, f - 1, j);
+          run_last[k] = Pos(pred, f, j);
+        } else {
+          end_run(k);
         }
       }
     }
+    for (size_t k = 0; k < kSkateJoints.size(); ++k) end_run(k);
     const double frames = end - begin;
     double total_global = 0.0;
     double total_local = 0.0;
@@ -165,6 +187,8 @@ absl::StatusOr<ClipScores> ScoreClip(const CanonicalClip& pred, const CanonicalC
     w.local_mse = total_local / (frames * kJ);
     w.norm = w.global_mse / (h * h) * 1000.0;
     if (w.contact_count > 0) w.skate = skate_sum / w.contact_count;
+    if (slide_runs > 0) w.slide = slide_sum / slide_runs;
+    w.penetration = penetration_sum / (frames * kSkateJoints.size());
     out.windows.push_back(w);
   }
   return out;
@@ -177,12 +201,16 @@ ScoreSummary Summarize(const std::vector<WindowScores>& windows) {
   std::vector<double> local;
   std::vector<double> norm;
   std::vector<double> skate;
+  std::vector<double> slide;
+  std::vector<double> penetration;
   std::array<std::vector<double>, kJ> joint_global;
   std::array<std::vector<double>, kJ> joint_local;
   for (const WindowScores& w : windows) {
     global.push_back(w.global_mse);
     local.push_back(w.local_mse);
     norm.push_back(w.norm);
+    penetration.push_back(w.penetration);
+    if (w.slide.has_value()) slide.push_back(*w.slide);
     if (w.skate.has_value()) {
       skate.push_back(*w.skate);
     } else {
@@ -197,6 +225,8 @@ ScoreSummary Summarize(const std::vector<WindowScores>& windows) {
   out.local_mse = ComputeMeanSe(local);
   out.norm = ComputeMeanSe(norm);
   out.skate = ComputeMeanSe(skate);
+  out.slide = ComputeMeanSe(slide);
+  out.penetration = ComputeMeanSe(penetration);
   for (int j = 0; j < kJ; ++j) {
     out.per_joint_global[j] = ComputeMeanSe(joint_global[j]);
     out.per_joint_local[j] = ComputeMeanSe(joint_local[j]);

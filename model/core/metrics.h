@@ -35,6 +35,14 @@
 //   prediction's horizontal speed |(p_t - p_{t-1}).xz| in units per frame.
 //   A window without contact pairs has no skate value: it is left out of the
 //   skate mean and counted in ScoreSummary::windows_without_contact.
+// - contact slide (same contacts): per run of consecutive contact frames of one
+//   joint inside the window (a run of 2+ frames), the prediction's horizontal
+//   distance between the run's first and last frame; the window's slide = the
+//   mean over its runs (none without runs, like skate). Skate is the speed;
+//   slide is how far a planted foot ends up from where it touched down.
+// - foot penetration: mean over the window's frames and the 4 joints of
+//   max(0, floor - y) of the prediction (unaligned: the floor is the truth's
+//   world floor, and both clips stand in the same world), in file units.
 // - Aggregation: mean +- standard error over all windows of all clips,
 //   SE = sample standard deviation (n - 1) / sqrt(n); SE is 0 for n < 2.
 #pragma once
@@ -80,6 +88,8 @@ struct WindowScores {
   // contact frames; empty when the window has no contact frame.
   std::optional<double> skate;
   int contact_count = 0;  // contact (frame, joint) pairs behind `skate`
+  std::optional<double> slide;  // mean horizontal drift over contact runs
+  double penetration = 0.0;     // mean depth of the feet below the truth's floor
   std::array<double, kCanonicalJointCount> per_joint_global{};
   std::array<double, kCanonicalJointCount> per_joint_local{};
 };
@@ -101,6 +111,8 @@ struct ScoreSummary {
   MeanSe local_mse;
   MeanSe norm;
   MeanSe skate;  // over the windows that have contact frames (skate.count)
+  MeanSe slide;  // over the windows that have contact runs
+  MeanSe penetration;
   int windows = 0;
   int windows_without_contact = 0;
   std::array<MeanSe, kCanonicalJointCount> per_joint_global;

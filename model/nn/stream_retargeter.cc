@@ -48,6 +48,12 @@ absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
   ASSIGN_OR_RETURN(TargetPoseWriter writer,
                    TargetPoseWriter::Create(stream->target_, stream->target_map_));
   stream->writer_.emplace(std::move(writer));
+  if (effective.plant_feet) {
+    ASSIGN_OR_RETURN(FootPlanter planter,
+                     FootPlanter::Create(stream->source_rest_, stream->target_, stream->target_map_,
+                                         effective.fps, effective.planting));
+    stream->planter_.emplace(std::move(planter));
+  }
   return stream;
 }
 
@@ -82,6 +88,7 @@ void RetargetStream::Reset() {
   features_.Reset();
   state_ = model_->InitialState(1);
   root_.Reset(RootPose());
+  if (planter_.has_value()) planter_->Reset();
   pending_.reset();
   output_ = RestMotion(target_, 1, options_.fps);
   frames_done_ = 0;
@@ -119,6 +126,7 @@ absl::Status RetargetStream::Prepare(const Motion& source, int frame) {
   pending.facing = features.facing;
   pending.root = features.root;
   if (same_name_.any()) pending.source_world = world_scratch_;
+  if (planter_.has_value()) pending.source_canonical = canonical;
   pending_ = std::move(pending);
   return absl::OkStatus();
 }
@@ -159,6 +167,7 @@ void RetargetStream::Finish(const StepRow& row) {
     others = &other_deltas_;
   }
   writer_->Write(pose, others, 0, &output_);
+  if (planter_.has_value()) planter_->Step(pending.source_canonical.data(), 0, &output_);
   pending_.reset();
   ++frames_done_;
 }

@@ -33,6 +33,7 @@
 #include "model/core/copy_prior.h"
 #include "model/core/copy_retarget.h"
 #include "model/core/features.h"
+#include "model/core/foot_planting.h"
 #include "model/core/joint_map.h"
 #include "model/core/motion.h"
 #include "model/core/skeleton.h"
@@ -51,6 +52,11 @@ struct RetargetStreamOptions {
   // (RetargetModel::facing_time_constant_s) overrides this when its manifest
   // records one, since it must match training.
   double facing_time_constant_s = FeatureOptions().facing_time_constant_s;
+  // Foot planting on every output frame (foot_planting.h): the same planter,
+  // step by step, as PlantFeet on the whole clip, so a planted stream equals
+  // the planted clip bit for bit. Off: the output is untouched.
+  bool plant_feet = false;
+  FootPlantingOptions planting;
 };
 
 class RetargetStream {
@@ -107,6 +113,7 @@ class RetargetStream {
     double facing = 0.0;
     glm::dvec3 root{0.0};
     std::vector<Transform> source_world;  // full hierarchy, for same-name joints
+    std::array<Transform, kCanonicalJointCount> source_canonical;  // for foot planting
   };
   // One row of the step outputs, on the CPU: q (22 x 4, w x y z), v_hat (4), height.
   struct StepRow {
@@ -142,6 +149,7 @@ class RetargetStream {
   Motion output_;
   int frames_done_ = 0;
   PairTrust trust_;
+  std::optional<FootPlanter> planter_;  // when options_.plant_feet; points at target_
   // Scratch.
   std::vector<Transform> world_scratch_;
   std::vector<std::optional<glm::dquat>> other_deltas_;

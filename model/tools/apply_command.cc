@@ -97,7 +97,7 @@ absl::Status RunApplyCommand(const std::vector<std::string>& args) {
   spec.value_flags = {"method",           "source",           "target", "out",
                       "source-joint-map", "target-joint-map", "fps",    "source-skin",
                       "source-animation", "target-skin",      "model",  "device",
-                      "precision"};
+                      "precision",        "contacts"};
   spec.required = {"source", "target", "out"};
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
   ApplyJob job;
@@ -132,6 +132,7 @@ absl::Status RunApplyCommand(const std::vector<std::string>& args) {
   job.source_path = cl.Get("source");
   job.target_path = cl.Get("target");
   job.out_path = cl.Get("out");
+  ASSIGN_OR_RETURN(job.plant_feet, cl.GetOnOff("contacts", kPlantFeetByDefault));
   job.source_joint_map_path = cl.Get("source-joint-map");
   job.target_joint_map_path = cl.Get("target-joint-map");
   ASSIGN_OR_RETURN(const double fps, cl.GetDouble("fps", 30.0));

@@ -25,6 +25,15 @@ absl::StatusOr<double> CommandLine::GetDouble(const std::string& flag, double fa
   return value;
 }
 
+absl::StatusOr<bool> CommandLine::GetOnOff(const std::string& flag, bool fallback) const {
+  auto it = values.find(flag);
+  if (it == values.end()) return fallback;
+  if (it->second == "on") return true;
+  if (it->second == "off") return false;
+  return absl::InvalidArgumentError(
+      absl::StrFormat("--%s expects on or off, got '%s'", flag, it->second));
+}
+
 absl::StatusOr<int> CommandLine::GetInt(const std::string& flag, int fallback) const {
   auto it = values.find(flag);
   if (it == values.end()) return fallback;

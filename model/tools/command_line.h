@@ -27,6 +27,8 @@ struct CommandLine {
   // The flag as a number; InvalidArgument naming the flag when it is not one.
   absl::StatusOr<double> GetDouble(const std::string& flag, double fallback) const;
   absl::StatusOr<int> GetInt(const std::string& flag, int fallback) const;
+  // "on" / "off"; InvalidArgument naming the flag for anything else.
+  absl::StatusOr<bool> GetOnOff(const std::string& flag, bool fallback) const;
 };
 
 // Parses args (without the program and command words). Unknown flags, missing

@@ -73,11 +73,17 @@ void PrintTable(const ScoreSummary& s, int pairs, int skipped) {
   const std::pair<const char*, const MeanSe*> rows[] = {{"local MSE", &s.local_mse},
                                                         {"global MSE", &s.global_mse},
                                                         {"normalised error", &s.norm},
-                                                        {"foot skate", &s.skate}};
+                                                        {"foot skate", &s.skate},
+                                                        {"contact slide", &s.slide},
+                                                        {"foot penetration", &s.penetration}};
   for (const auto& [name, value] : rows) {
     std::printf("%-22s %14.6f %12.6f\n", name, value->mean, value->se);
   }
-  std::printf("(foot skate over %d windows with ground-truth contact)\n\n", s.skate.count);
+  std::printf(
+      "(foot skate: mean speed per frame, contact slide: mean drift per contact run, over %d\n"
+      "windows with ground-truth contact; penetration: mean depth of the feet below the\n"
+      "truth's floor; all in the files' units)\n\n",
+      s.skate.count);
   std::printf("%-16s %14s %10s %14s %10s\n", "joint", "global MSE", "+- SE", "local MSE", "+- SE");
   for (int c = 0; c < kCanonicalJointCount; ++c) {
     std::printf("%-16s %14.6f %10.6f %14.6f %10.6f\n", std::string(kCanonicalNames[c]).c_str(),
@@ -138,6 +144,8 @@ absl::Status RunEvalCommand(const std::vector<std::string>& args) {
                           {"local_mse", MeanSeJson(summary.local_mse)},
                           {"norm", MeanSeJson(summary.norm)},
                           {"skate", MeanSeJson(summary.skate)},
+                          {"slide", MeanSeJson(summary.slide)},
+                          {"penetration", MeanSeJson(summary.penetration)},
                           {"windows", summary.windows},
                           {"pairs", scored},
                           {"skipped", skipped}};

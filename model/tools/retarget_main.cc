@@ -19,6 +19,8 @@ constexpr char kUsage[] =
     "           IN may be a folder: every .bvh/.glb/.gltf in it goes to OUT/<name>\n"
     "           [--source-joint-map F.json] [--target-joint-map F.json]\n"
     "           [--fps N] [--source-skin S] [--source-animation A] [--target-skin S]\n"
+    "           [--contacts on|off (default on)]: plant the feet while the source's are\n"
+    "           on the ground (any method)\n"
     "           retarget IN's motion onto REF's skeleton (REF's motion is ignored);\n"
     "           IN/REF/OUT are .bvh, .glb or .gltf\n"
     "  eval     --pred P --truth T [--json] [--fps N] [--pred-animation A] [--truth-animation A]\n"

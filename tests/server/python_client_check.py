@@ -5,7 +5,8 @@ client module (client/python/retarget_client) against a real retarget-server.
 
 IN.json: {"model", "fps", "source", "target", "frames"} in the module's plain
 data conventions. OUT.json: {"models": list_models(), "clip": retarget_clip(),
-"stream_opened": the stream's first item, "stream": its answers}.
+"stream_opened": the stream's first item, "stream": its answers, and the same
+with contacts=True as "planted_clip", "planted_stream_opened", "planted_stream"}.
 """
 
 import argparse
@@ -29,9 +30,17 @@ def main():
             client, job["model"], job["source"], job["target"], job["frames"], fps=job["fps"])
         items = list(retarget_client.stream(client, job["model"], job["source"], job["target"],
                                             job["frames"], fps=job["fps"], pace=False))
+        planted = retarget_client.retarget_clip(
+            client, job["model"], job["source"], job["target"], job["frames"], fps=job["fps"],
+            contacts=True)
+        planted_stream = list(retarget_client.stream(
+            client, job["model"], job["source"], job["target"], job["frames"], fps=job["fps"],
+            pace=False, contacts=True))
     with open(args.output, "w") as f:
         json.dump({"models": models, "clip": clip, "stream_opened": items[0].get("opened"),
-                   "stream": items[1:]}, f)
+                   "stream": items[1:], "planted_clip": planted,
+                   "planted_stream_opened": planted_stream[0].get("opened"),
+                   "planted_stream": planted_stream[1:]}, f)
     return 0
 
 

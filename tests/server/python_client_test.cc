@@ -123,6 +123,26 @@ TEST_F(ServerPythonClientTest, ServerPythonClientClipAndStream) {
   }
   std::cout << "[ Python clip and stream vs the C++ client: max difference " << worst << " ]\n";
   EXPECT_LT(worst, 1e-6);
+
+  // contacts=True plants the feet (the server's default is off), clip and stream alike.
+  EXPECT_EQ(clip["feet_planted"], false);
+  EXPECT_EQ(result["stream_opened"]["feet_planted"], false);
+  const json& planted = result.at("planted_clip");
+  EXPECT_EQ(planted["feet_planted"], true);
+  EXPECT_EQ(result["planted_stream_opened"]["feet_planted"], true);
+  ASSERT_EQ(planted["frames"].size(), static_cast<size_t>(frames));
+  ASSERT_EQ(result["planted_stream"].size(), static_cast<size_t>(frames));
+  double planted_vs_stream = 0.0;
+  for (int f = 0; f < frames; ++f) {
+    for (size_t j = 0; j < planted["frames"][f]["rotations"].size(); ++j) {
+      for (int k = 0; k < 4; ++k) {
+        planted_vs_stream = std::max(
+            planted_vs_stream, std::abs(planted["frames"][f]["rotations"][j][k].get<double>() -
+                                        result["planted_stream"][f]["rotations"][j][k].get<double>()));
+      }
+    }
+  }
+  EXPECT_EQ(planted_vs_stream, 0.0);
   fs::remove_all(dir);
 }
 

@@ -19,6 +19,7 @@
 #include "model/core/body_ratios.h"
 #include "model/core/copy_retarget.h"
 #include "model/core/features.h"
+#include "model/core/foot_planting.h"
 #include "model/core/joint_map.h"
 #include "model/core/motion_io.h"
 #include "reflection.pb.h"
@@ -136,6 +137,64 @@ TEST_F(ServerTest, ServerServesTheResidualVariant) {
   EXPECT_EQ(streamed.opened.model(), "residual");
   ASSERT_EQ(static_cast<int>(streamed.frames.size()), 30);
   EXPECT_LT(MaxRotationOffCopy(streamed, source, target), 1e-4);
+}
+
+// OpenSession.contacts plants the feet of a stream and of a clip alike (the
+// zero-head residual model is copy, so the answers are copy planted); the
+// default is off and SessionOpened says which; an unknown value is refused.
+TEST_F(ServerTest, ServerPlantsTheFeetWhenAskedStreamAndClipAlike) {
+  ASSERT_TRUE(testing::SaveZeroHeadResidualModel(models_dir_, "residual").ok());
+  StartServer();
+  const Animation source = testing::ProceduralClip("average", "walk", 60);
+  const Skeleton target = testing::ProceduralClip("short_legs", "walk", 1).skeleton;
+  const JointMap source_map = testing::MapOrDie(source.skeleton);
+  const JointMap target_map = testing::MapOrDie(target);
+  absl::StatusOr<Motion> planted = CopyRetarget(source, source_map, target, target_map);
+  ASSERT_TRUE(planted.ok());
+  ASSERT_TRUE(
+      PlantFeet(source, source_map, target, target_map, FootPlantingOptions(), &*planted).ok());
+
+  v1::OpenSession open = testing::MakeOpen("residual", source, target);
+  testing::StreamResult plain = testing::RunStream(stub_.get(), open, source.motion, 60);
+  ASSERT_TRUE(plain.status.ok()) << plain.status.error_message();
+  EXPECT_FALSE(plain.opened.feet_planted());
+  open.set_contacts(v1::FOOT_CONTACTS_ON);
+  testing::StreamResult streamed = testing::RunStream(stub_.get(), open, source.motion, 60);
+  ASSERT_TRUE(streamed.status.ok()) << streamed.status.error_message();
+  EXPECT_TRUE(streamed.opened.feet_planted());
+  ASSERT_EQ(streamed.frames.size(), 60u);
+  double worst = 0.0, moved = 0.0;
+  for (int f = 0; f < 60; ++f) {
+    for (int j = 0; j < target.size(); ++j) {
+      worst = std::max(worst, QuatDistance(streamed.frames[f].rotations(j), planted->rotation(f, j)));
+      moved = std::max(moved, QuatDistance(plain.frames[f].rotations(j), planted->rotation(f, j)));
+    }
+  }
+  EXPECT_LT(worst, 1e-4);  // float32 on the wire
+  EXPECT_GT(moved, 1e-3);  // planting did change the legs
+
+  v1::RetargetClipRequest clip_request;
+  *clip_request.mutable_session() = open;
+  for (int f = 0; f < 60; ++f) *clip_request.add_frames() = testing::MakeFrame(source.motion, f);
+  v1::RetargetClipResponse clip;
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->RetargetClip(&context, clip_request, &clip).ok());
+  }
+  EXPECT_TRUE(clip.session().feet_planted());
+  ASSERT_EQ(clip.frames_size(), 60);
+  for (int f = 0; f < 60; ++f) {
+    for (int j = 0; j < target.size(); ++j) {
+      ASSERT_EQ(clip.frames(f).rotations(j).SerializeAsString(),
+                streamed.frames[f].rotations(j).SerializeAsString())
+          << f;
+    }
+  }
+
+  open.set_contacts(static_cast<v1::FootContacts>(7));
+  testing::StreamResult bad = testing::RunStream(stub_.get(), open, source.motion, 1);
+  EXPECT_EQ(bad.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(bad.status.error_message(), HasSubstr("contacts: unknown value 7"));
 }
 
 // A model with a trust region: SessionOpened says how much of its correction

@@ -106,8 +106,10 @@ def answer_to_dict(answer):
     }
 
 
-def _open_session(model, source, target, fps, version):
+def _open_session(model, source, target, fps, version, contacts=None):
     session = pb.OpenSession(model=model, version=version, fps=fps)
+    if contacts is not None:
+        session.contacts = pb.FOOT_CONTACTS_ON if contacts else pb.FOOT_CONTACTS_OFF
     session.source.CopyFrom(skeleton_to_proto(source))
     if target is not None:
         session.target.CopyFrom(skeleton_to_proto(target))
@@ -133,11 +135,15 @@ def list_models(client, timeout=30.0):
     } for m in response.models]
 
 
-def retarget_clip(client, model, source, target, frames, fps=30.0, version=0, timeout=300.0):
+def retarget_clip(client, model, source, target, frames, fps=30.0, version=0, timeout=300.0,
+                  contacts=None):
     """Retargets a whole clip in one RetargetClip call. Returns
-    {"model", "version", "device", "target_joints": [names], "frames": [answer dicts]}
-    with one answer per input frame, rotations in the target skeleton's order."""
-    request = pb.RetargetClipRequest(session=_open_session(model, source, target, fps, version))
+    {"model", "version", "device", "feet_planted", "target_joints": [names],
+    "frames": [answer dicts]} with one answer per input frame, rotations in the
+    target skeleton's order. contacts: True/False plants the feet or not (None:
+    the server's default; "feet_planted" says what was done)."""
+    request = pb.RetargetClipRequest(
+        session=_open_session(model, source, target, fps, version, contacts))
     for i, frame in enumerate(frames):
         request.frames.append(frame_to_proto(frame, i))
     response = client.stub.RetargetClip(request, timeout=timeout, metadata=client.metadata)
@@ -145,25 +151,27 @@ def retarget_clip(client, model, source, target, frames, fps=30.0, version=0, ti
         "model": response.session.model,
         "version": response.session.version,
         "device": response.session.device,
+        "feet_planted": response.session.feet_planted,
         "target_joints": [j.name for j in response.session.target.joints],
         "frames": [answer_to_dict(f) for f in response.frames],
     }
 
 
 def stream(client, model, source, target, frames, fps=30.0, version=0, pace=True,
-           timeout=None):
+           timeout=None, contacts=None):
     """Streams `frames` (any iterable of frame dicts, e.g. a live capture) and
     yields one answer dict per frame, in order, as they arrive. With pace=True
     frame i is sent no earlier than start + i / fps (like a capture at fps);
     pass pace=False when the iterator itself blocks on a live source. Each
     answer's "latency_ms" is the time from sending the frame to its answer
     (from the capture_time_us the server echoes).
+    contacts: as retarget_clip's.
     The first item yielded is {"opened": {"model", "version", "device",
-    "target_joints"}}."""
+    "feet_planted", "target_joints"}}."""
     start = [None]
 
     def requests():
-        yield pb.StreamRequest(open=_open_session(model, source, target, fps, version))
+        yield pb.StreamRequest(open=_open_session(model, source, target, fps, version, contacts))
         start[0] = time.monotonic()
         for i, frame in enumerate(frames):
             if pace:
@@ -177,6 +185,7 @@ def stream(client, model, source, target, frames, fps=30.0, version=0, pace=True
         if response.HasField("opened"):
             o = response.opened
             yield {"opened": {"model": o.model, "version": o.version, "device": o.device,
+                              "feet_planted": o.feet_planted,
                               "target_joints": [j.name for j in o.target.joints]}}
         else:
             answer = answer_to_dict(response.frame)

@@ -68,5 +68,42 @@ TEST_F(ApplyJobModelTest, ModelMethodRunsThePluggedInRetargeter) {
   EXPECT_TRUE(fs::is_regular_file(job.out_path));
 }
 
+// --contacts off (the default) is the method's output bit for bit; on, it is
+// that output planted (PlantFeet), for any method.
+TEST_F(ApplyJobModelTest, PlantingIsOffByDefaultAndOnPlantsTheMethodsOutput) {
+  const std::string target = dir_ + "/short_legs.bvh";
+  Animation short_legs;
+  short_legs.skeleton = MakeHumanoid(*HumanoidPreset("short_legs"));
+  short_legs.motion = RestMotion(short_legs.skeleton, 1, 30.0);
+  ASSERT_TRUE(WriteMotionFile(short_legs, target).ok());
+  ApplyJob job;
+  job.method = RetargetMethod::kCopy;
+  job.source_path = source_;
+  job.target_path = target;
+  job.out_path = dir_ + "/off.bvh";
+  EXPECT_FALSE(job.plant_feet);
+  absl::StatusOr<Animation> off = job.Run();
+  ASSERT_TRUE(off.ok()) << off.status();
+  absl::StatusOr<Animation> source = ReadMotionFile(source_);
+  ASSERT_TRUE(source.ok());
+  const JointMap source_map = *MapToCanonical(source->skeleton);
+  const JointMap target_map = *MapToCanonical(off->skeleton);
+  absl::StatusOr<Motion> copy = CopyRetarget(*source, source_map, off->skeleton, target_map);
+  ASSERT_TRUE(copy.ok());
+  EXPECT_EQ(off->motion.rotations, copy->rotations);
+  EXPECT_EQ(off->motion.translations, copy->translations);
+
+  job.plant_feet = true;
+  job.out_path = dir_ + "/on.bvh";
+  absl::StatusOr<Animation> on = job.Run();
+  ASSERT_TRUE(on.ok()) << on.status();
+  Motion planted = *copy;
+  ASSERT_TRUE(PlantFeet(*source, source_map, off->skeleton, target_map, FootPlantingOptions(),
+                        &planted)
+                  .ok());
+  EXPECT_EQ(on->motion.rotations, planted.rotations);
+  EXPECT_NE(on->motion.rotations, copy->rotations);
+}
+
 }  // namespace
 }  // namespace retarget

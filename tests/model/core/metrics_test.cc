@@ -334,3 +334,50 @@ TEST(MetricsTest, WalkWithSlidingFeetSkates) {
 
 }  // namespace
 }  // namespace retarget
+
+namespace retarget {
+namespace {
+
+TEST(MetricsTest, ContactSlideIsTheDriftOverEachContactRun) {
+  // Truth: flat feet on the floor, the right foot and toe lifted on frames
+  // 10..14, so they have two contact runs (1..9 and 15..29) and the left joints
+  // one (1..29). Prediction: every foot joint slides 1 cm/frame along X.
+  const int n = 30;
+  CanonicalClip truth = FlatFootedClip(n);
+  for (int f = 10; f < 15; ++f) {
+    P(truth, f, kRightFoot).y += 20.0;
+    P(truth, f, kRightToeBase).y += 20.0;
+  }
+  CanonicalClip pred = truth;
+  for (int f = 0; f < n; ++f) {
+    for (int j : kSkateJoints) P(pred, f, j).x += 1.0 * f;
+  }
+  absl::StatusOr<ClipScores> scores = ScoreClip(pred, truth);
+  ASSERT_TRUE(scores.ok()) << scores.status();
+  const WindowScores& w = scores->windows[0];
+  ASSERT_TRUE(w.slide.has_value());
+  // Runs: left 2 x (frames 0..29: 29 cm); right 2 x (0..9: 9 cm) and 2 x
+  // (frame 15 is a contact again, but its velocity starts at the lifted frame 14,
+  // which is 20 cm up: not slow, so the run is 16..29, from 15: 14 cm).
+  EXPECT_NEAR(*w.slide, (2 * 29.0 + 2 * 9.0 + 2 * 14.0) / 6.0, 1e-9);
+  EXPECT_EQ(w.penetration, 0.0);
+}
+
+TEST(MetricsTest, PenetrationIsTheMeanDepthBelowTheTruthsFloor) {
+  const int n = 10;
+  const CanonicalClip truth = FlatFootedClip(n);
+  CanonicalClip pred = truth;
+  const double floor = P(truth, 0, kLeftToeBase).y;
+  // One joint of four 2 cm below the floor on every frame; one other 1 cm above it.
+  for (int f = 0; f < n; ++f) {
+    P(pred, f, kLeftToeBase).y = floor - 2.0;
+    P(pred, f, kRightToeBase).y = floor + 1.0;
+  }
+  absl::StatusOr<ClipScores> scores = ScoreClip(pred, truth);
+  ASSERT_TRUE(scores.ok()) << scores.status();
+  EXPECT_NEAR(scores->windows[0].penetration, 2.0 / 4.0, 1e-12);
+  EXPECT_NEAR(Summarize(std::vector<ClipScores>{*scores}).penetration.mean, 0.5, 1e-12);
+}
+
+}  // namespace
+}  // namespace retarget

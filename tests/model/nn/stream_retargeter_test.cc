@@ -47,9 +47,11 @@ class StreamTest : public ::testing::Test {
   }
   void TearDown() override { fs::remove_all(models_dir_); }
 
-  std::unique_ptr<RetargetStream> MakeStream(const Animation& source, const Skeleton& target) {
+  std::unique_ptr<RetargetStream> MakeStream(const Animation& source, const Skeleton& target,
+                                             bool plant_feet = false) {
     RetargetStreamOptions options;
     options.fps = source.motion.fps;
+    options.plant_feet = plant_feet;
     absl::StatusOr<std::unique_ptr<RetargetStream>> stream =
         RetargetStream::Create(model_, source.skeleton, testing::MapOrDie(source.skeleton), target,
                                testing::MapOrDie(target), options);
@@ -166,6 +168,40 @@ TEST_F(StreamTest, ClipEqualsSteppingAStreamByHandBitForBit) {
     }
   }
   EXPECT_EQ(stream->frames_done(), source.motion.frame_count());
+}
+
+// Foot planting inside a live stream (frame by frame, as it steps) equals
+// planting the whole clip afterwards (what `retarget apply --contacts on`
+// does), bit for bit; planting changes the output (the walk's feet slide
+// under the random model), and a Reset plants afresh.
+TEST_F(StreamTest, PlantedStreamEqualsThePlantedClipBitForBit) {
+  const Animation source = testing::ProceduralClip("average", "walk", 90);
+  const Animation target = testing::ProceduralClip("short_legs", "walk", 1);
+  const JointMap source_map = testing::MapOrDie(source.skeleton);
+  const JointMap target_map = testing::MapOrDie(target.skeleton);
+  absl::StatusOr<Motion> clip =
+      RetargetClipWithModel(model_, source, source_map, target.skeleton, target_map);
+  ASSERT_TRUE(clip.ok()) << clip.status();
+  Motion planted = *clip;
+  ASSERT_TRUE(PlantFeet(source, source_map, target.skeleton, target_map, FootPlantingOptions(),
+                        &planted)
+                  .ok());
+  EXPECT_NE(planted.rotations, clip->rotations);
+
+  std::unique_ptr<RetargetStream> stream = MakeStream(source, target.skeleton, true);
+  ASSERT_NE(stream, nullptr);
+  const int joints = target.skeleton.size();
+  for (int pass = 0; pass < 2; ++pass) {
+    for (int f = 0; f < source.motion.frame_count(); ++f) {
+      absl::StatusOr<const Motion*> frame = stream->Push(source.motion, f);
+      ASSERT_TRUE(frame.ok()) << frame.status();
+      for (int j = 0; j < joints; ++j) {
+        ASSERT_EQ((*frame)->rotation(0, j), planted.rotation(f, j)) << "pass " << pass << " frame " << f;
+        ASSERT_EQ((*frame)->translation(0, j), planted.translation(f, j)) << "frame " << f;
+      }
+    }
+    stream->Reset();
+  }
 }
 
 TEST_F(StreamTest, StreamsStartedAtDifferentFramesSteppedTogetherEqualEachAlone) {

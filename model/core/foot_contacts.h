@@ -1,0 +1,67 @@
+// Which feet are on the ground, decided causally on the source motion (frames
+// up to t only, so a live stream and a whole clip agree), for foot planting.
+//
+// Per foot joint (LeftFoot, LeftToeBase, RightFoot, RightToeBase: kSkateJoints):
+//   height(t) = y(t) - floor(t) - standing height of the joint (its rest height
+//               above the rest pose's lowest foot joint: an ankle standing flat
+//               is at height 0, not at its ankle height);
+//   speed(t)  = |p(t) - p(t-1)| * fps (3-D; none on the first frame).
+// A joint enters contact when height < enter_height * L and speed <
+// enter_speed * L, and leaves it when height > exit_height * L or speed >
+// exit_speed * L (hysteresis: a foot resting near the thresholds does not
+// flicker). L = the source's leg length (rest hips height above its lowest
+// foot joint), so thresholds scale with the body and hold at any frame rate.
+// floor(t) = the lowest foot joint Y over frames 0..t: it comes from the clip
+// (a clip standing at Y = -50 plants at -50), never assumed at 0. Only feet are
+// ever candidates: a clip lying down or sitting plants no hands or hips.
+#pragma once
+
+#include <array>
+#include <optional>
+
+#include <glm/vec3.hpp>
+
+#include "model/core/canonical_skeleton.h"
+#include "model/core/metrics.h"
+#include "model/core/transform.h"
+
+namespace retarget {
+
+inline constexpr int kFootJointCount = static_cast<int>(kSkateJoints.size());
+
+struct FootContactOptions {
+  // Multiples of the leg length L (heights) and of L per second (speeds).
+  double enter_height = 0.05;
+  double exit_height = 0.08;
+  double enter_speed = 0.35;
+  double exit_speed = 0.6;
+};
+
+class FootContactDetector {
+ public:
+  // `source_rest`: the source's canonical rest transforms (joint_map.h).
+  FootContactDetector(const std::array<Transform, kCanonicalJointCount>& source_rest, double fps,
+                      const FootContactOptions& options = FootContactOptions());
+
+  // Takes the next frame's canonical world transforms of the source (22).
+  void Push(const Transform* source_canonical);
+  // Forgets every frame (the next one is a first frame).
+  void Reset();
+
+  // Whether foot joint i (kSkateJoints order) is in contact after the last Push.
+  bool contact(int i) const { return contact_[i]; }
+  // The floor height so far; 0 before the first frame.
+  double floor() const { return floor_.value_or(0.0); }
+  double leg_length() const { return leg_length_; }
+
+ private:
+  FootContactOptions options_;
+  double fps_ = 30.0;
+  double leg_length_ = 0.0;
+  std::array<double, kFootJointCount> standing_height_{};
+  std::optional<double> floor_;
+  std::optional<std::array<glm::dvec3, kFootJointCount>> previous_;
+  std::array<bool, kFootJointCount> contact_{};
+};
+
+}  // namespace retarget
