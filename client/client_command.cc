@@ -20,6 +20,7 @@ const char kClientUsage[] =
     "  health   check the server (grpc.health.v1, else ListModels); exit 0 when serving\n"
     "  clip     --model M --source IN --target REF --out OUT [--version V] [--fps N]\n"
     "           [--contacts on|off (default: the server's, off)]\n"
+    "           [--source-joint-map F.json] [--target-joint-map F.json]\n"
     "           retarget a whole clip in one call; OUT has REF's full hierarchy;\n"
     "           --contacts on plants the feet while IN's are on the ground\n"
     "  stream   --model M --source IN --target REF [--out OUT] [--version V] [--fps N]\n"
@@ -67,7 +68,8 @@ absl::StatusOr<Parsed> Parse(const std::vector<std::string>& args) {
   spec.value_flags = kGlobalFlags;
   spec.required = {"server"};
   if (parsed.command == "clip" || parsed.command == "stream") {
-    spec.value_flags.insert({"model", "source", "target", "out", "version", "fps", "contacts"});
+    spec.value_flags.insert({"model", "source", "target", "out", "version", "fps", "contacts",
+                             "source-joint-map", "target-joint-map"});
     spec.required.insert({"model", "source", "target"});
     if (parsed.command == "clip") spec.required.insert("out");
     if (parsed.command == "stream") spec.value_flags.insert({"streams", "late-periods"});
@@ -162,6 +164,12 @@ absl::StatusOr<Inputs> ReadInputs(const CommandLine& flags, double fps) {
   ASSIGN_OR_RETURN(const int version, flags.GetInt("version", 0));
   if (version < 0) return absl::InvalidArgumentError("--version must be >= 0 (0 = newest)");
   inputs.spec.version = version;
+  if (flags.Has("source-joint-map")) {
+    ASSIGN_OR_RETURN(inputs.spec.source_joint_map, ReadUserJointMap(flags.Get("source-joint-map")));
+  }
+  if (flags.Has("target-joint-map")) {
+    ASSIGN_OR_RETURN(inputs.spec.target_joint_map, ReadUserJointMap(flags.Get("target-joint-map")));
+  }
   if (flags.Has("contacts")) {
     ASSIGN_OR_RETURN(const bool plant, flags.GetOnOff("contacts", false));
     inputs.spec.plant_feet = plant;

@@ -215,6 +215,10 @@ absl::StatusOr<v1::OpenSession> MakeOpenSession(const SessionSpec& spec, double 
   if (spec.target) {
     ASSIGN_OR_RETURN(*open.mutable_target(), SkeletonToProto(*spec.target));
   }
+  open.mutable_source_joint_map()->insert(spec.source_joint_map.begin(),
+                                         spec.source_joint_map.end());
+  open.mutable_target_joint_map()->insert(spec.target_joint_map.begin(),
+                                         spec.target_joint_map.end());
   if (spec.plant_feet.has_value()) {
     open.set_contacts(*spec.plant_feet ? v1::FOOT_CONTACTS_ON : v1::FOOT_CONTACTS_OFF);
   }

@@ -14,6 +14,7 @@
 #include "absl/status/statusor.h"
 #include "client/latency_stats.h"
 #include "client/pacing.h"
+#include "model/core/joint_map.h"
 #include "model/core/motion.h"
 #include "model/core/skeleton.h"
 #include "retarget/v1/retarget.grpc.pb.h"
@@ -51,6 +52,10 @@ struct SessionSpec {
   std::optional<Skeleton> target;
   // Foot planting (OpenSession.contacts); unset = the server's default.
   std::optional<bool> plant_feet;
+  // Canonical joint -> joint name, for skeletons whose names the server does
+  // not recognise (OpenSession.source_joint_map / target_joint_map).
+  UserJointMap source_joint_map;
+  UserJointMap target_joint_map;
 };
 
 struct RetargetResult {

@@ -84,6 +84,25 @@ if [ "$mode" = full ]; then
     sed 's/^### /#### /' "$tmp/stream-fp32.md"; } >> "$tmp/stream.md"
 fi
 
+# Foot planting's cost per frame of a stream (in-process, one core).
+if [ -x "$bin/foot_planting_bench" ]; then
+  min_time=1
+  [ "$mode" = short ] && min_time=0.05
+  if ! "$bin/foot_planting_bench" --benchmark_min_time="$min_time" --benchmark_format=json \
+      > "$tmp/planting.json"; then
+    echo "bench: foot_planting_bench FAILED" >&2
+    exit 1
+  fi
+  {
+    echo
+    echo "### Foot planting per frame (FootPlanter::Step on a walk; target: under 50 us)"
+    echo
+    echo "| target joints | us per frame |"
+    echo "|---:|---:|"
+    jq -r '.benchmarks[] | "| \(.joints) | \((.real_time / 10 | round) / 100) |"' "$tmp/planting.json"
+  } >> "$tmp/stream.md"
+fi
+
 # Training speed: a few dozen steps of each config, from the trainer's own log
 # (steps/s over each log interval, TrainStep only), skipping the first interval.
 train_row() {  # config steps

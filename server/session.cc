@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_replace.h"
 #include "model/core/joint_map.h"
 #include "model/nn/retarget_model.h"
 #include "model/nn/stream_retargeter.h"
@@ -26,13 +27,27 @@ bool SourceFits(const SkeletonSpec& spec, const Skeleton& source) {
   return spec.any || SameJointNames(spec.skeleton, source);
 }
 
+// `sent`: the caller's map from OpenSession (wins when given); else the
+// model's own map for a fixed skeleton; else automatic. Mapping errors name
+// the field a gRPC caller can send (`map_field`), not the CLI's flag.
 absl::StatusOr<JointMap> MapSpec(const Skeleton& skeleton, const SkeletonSpec& spec,
-                                 const std::string& field) {
-  absl::StatusOr<JointMap> map = spec.any || spec.joint_map.empty()
-                                     ? MapToCanonical(skeleton)
-                                     : MapToCanonical(skeleton, spec.joint_map);
+                                 const google::protobuf::Map<std::string, std::string>& sent,
+                                 const std::string& field, const std::string& map_field) {
+  absl::StatusOr<JointMap> map;
+  if (!sent.empty()) {
+    map = MapToCanonical(skeleton, UserJointMap(sent.begin(), sent.end()));
+  } else if (spec.any || spec.joint_map.empty()) {
+    map = MapToCanonical(skeleton);
+  } else {
+    map = MapToCanonical(skeleton, spec.joint_map);
+  }
   if (!map.ok()) {
-    return absl::InvalidArgumentError(absl::StrCat(field, ": ", map.status().message()));
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, ": ",
+        absl::StrReplaceAll(map.status().message(),
+                            {{"--joint-map FILE.json, a JSON object", map_field + ", a map"},
+                             {"the --joint-map file", map_field},
+                             {"--joint-map file", map_field}})));
   }
   return map;
 }
@@ -116,9 +131,13 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
                                                    session.model_name,
                                                    "' is conditioned on the target skeleton"));
   }
-  absl::StatusOr<JointMap> source_map = MapSpec(session.source, manifest.source, field + ".source");
+  absl::StatusOr<JointMap> source_map =
+      MapSpec(session.source, manifest.source, open.source_joint_map(), field + ".source",
+              field + ".source_joint_map");
   if (!source_map.ok()) return source_map.status();
-  absl::StatusOr<JointMap> target_map = MapSpec(session.target, manifest.target, field + ".target");
+  absl::StatusOr<JointMap> target_map =
+      MapSpec(session.target, manifest.target, open.target_joint_map(), field + ".target",
+              field + ".target_joint_map");
   if (!target_map.ok()) return target_map.status();
   RetargetStreamOptions options;
   options.fps = fps;

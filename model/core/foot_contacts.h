@@ -31,10 +31,14 @@ inline constexpr int kFootJointCount = static_cast<int>(kSkateJoints.size());
 
 struct FootContactOptions {
   // Multiples of the leg length L (heights) and of L per second (speeds).
+  // The speeds were chosen by measurement (docs/RESULTS.md "Feet that stay
+  // planted"): 0.35 / 0.6 L/s held turning and shuffling feet that Mixamo's
+  // own retargets let slide (local MSE 1.14x copy's vs 1.11x at 0.2 / 0.35,
+  // at the same skate); 0.12 / 0.25 misses plants (skate 0.55x vs 0.52x).
   double enter_height = 0.05;
   double exit_height = 0.08;
-  double enter_speed = 0.35;
-  double exit_speed = 0.6;
+  double enter_speed = 0.2;
+  double exit_speed = 0.35;
 };
 
 class FootContactDetector {

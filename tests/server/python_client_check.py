@@ -6,7 +6,9 @@ client module (client/python/retarget_client) against a real retarget-server.
 IN.json: {"model", "fps", "source", "target", "frames"} in the module's plain
 data conventions. OUT.json: {"models": list_models(), "clip": retarget_clip(),
 "stream_opened": the stream's first item, "stream": its answers, and the same
-with contacts=True as "planted_clip", "planted_stream_opened", "planted_stream"}.
+with contacts=True as "planted_clip", "planted_stream_opened", "planted_stream", and
+"mapped_clip": the clip of a renamed source with source_joint_map}.
+IN.json also names the source's canonical joints in order ("canonical_names").
 """
 
 import argparse
@@ -33,12 +35,18 @@ def main():
         planted = retarget_client.retarget_clip(
             client, job["model"], job["source"], job["target"], job["frames"], fps=job["fps"],
             contacts=True)
+        # The source with its joints renamed j0, j1, ... and a map back.
+        renamed = {"joints": [dict(j, name="j%d" % i) for i, j in enumerate(job["source"]["joints"])]}
+        joint_map = {c: "j%d" % i for i, c in enumerate(job["canonical_names"])}
+        mapped = retarget_client.retarget_clip(
+            client, job["model"], renamed, job["target"], job["frames"], fps=job["fps"],
+            source_joint_map=joint_map)
         planted_stream = list(retarget_client.stream(
             client, job["model"], job["source"], job["target"], job["frames"], fps=job["fps"],
             pace=False, contacts=True))
     with open(args.output, "w") as f:
         json.dump({"models": models, "clip": clip, "stream_opened": items[0].get("opened"),
-                   "stream": items[1:], "planted_clip": planted,
+                   "stream": items[1:], "planted_clip": planted, "mapped_clip": mapped,
                    "planted_stream_opened": planted_stream[0].get("opened"),
                    "planted_stream": planted_stream[1:]}, f)
     return 0

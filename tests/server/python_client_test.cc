@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "model/core/canonical_skeleton.h"
 #include "tests/model/nn/stream_test_util.h"
 #include "tests/server/server_test_util.h"
 #include "tests/test_data.h"
@@ -76,7 +77,9 @@ TEST_F(ServerPythonClientTest, ServerPythonClientClipAndStream) {
               {"fps", open.fps()},
               {"source", SkeletonJson(open.source())},
               {"target", SkeletonJson(open.target())},
-              {"frames", json::array()}};
+              {"frames", json::array()},
+              {"canonical_names", json::array()}};
+  for (std::string_view name : kCanonicalNames) job["canonical_names"].push_back(std::string(name));
   v1::RetargetClipRequest reference_request;
   *reference_request.mutable_session() = open;
   for (int f = 0; f < frames; ++f) {
@@ -143,7 +146,38 @@ TEST_F(ServerPythonClientTest, ServerPythonClientClipAndStream) {
     }
   }
   EXPECT_EQ(planted_vs_stream, 0.0);
+  // A renamed rig with source_joint_map is served as the named one.
+  const json& mapped = result.at("mapped_clip")["frames"];
+  ASSERT_EQ(mapped.size(), clip["frames"].size());
+  for (size_t f = 0; f < mapped.size(); ++f) {
+    EXPECT_EQ(mapped[f]["rotations"], clip["frames"][f]["rotations"]) << f;
+    EXPECT_EQ(mapped[f]["root_translation"], clip["frames"][f]["root_translation"]) << f;
+  }
   fs::remove_all(dir);
+}
+
+// The README's Python examples, run as it says, against the server holding the
+// project's own models (models/, the shipped default): a pipeline user's first
+// call works on a humanoid rig.
+TEST_F(ServerPythonClientTest, ServerPythonExamplesRunAgainstTheShippedModel) {
+  const std::string python = RETARGET_PYTHON;
+  if (python.empty()) GTEST_SKIP() << "no python3 with grpc and protobuf (python3-grpcio)";
+  testing::ServerProcess process(RETARGET_SOURCE_DIR "/models", {});
+  channel_ = grpc::CreateChannel(process.address(), grpc::InsecureChannelCredentials());
+  stub_ = v1::Retargeter::NewStub(channel_);
+  ASSERT_TRUE(WaitServing(std::chrono::seconds(60))) << process.Log();
+  const std::string prefix = "PYTHONPATH=" RETARGET_PYTHON_MODULE_DIR " " + python + " " +
+                             RETARGET_SOURCE_DIR "/client/python/examples/";
+  std::string output;
+  const std::string clip = prefix + "send_clip.py --server " + process.address();
+  ASSERT_EQ(testing::RunShell(clip, &output), 0) << clip << "\n" << output;
+  EXPECT_THAT(output, ::testing::HasSubstr("model default version"));
+  EXPECT_THAT(output, ::testing::HasSubstr("60 frames"));
+  const std::string streamed =
+      prefix + "stream_frames.py --server " + process.address() + " --frames 60 --contacts";
+  ASSERT_EQ(testing::RunShell(streamed, &output), 0) << streamed << "\n" << output;
+  EXPECT_THAT(output, ::testing::HasSubstr("'feet_planted': True"));
+  EXPECT_THAT(output, ::testing::HasSubstr("frames 60"));
 }
 
 }  // namespace

@@ -197,6 +197,45 @@ TEST_F(ServerTest, ServerPlantsTheFeetWhenAskedStreamAndClipAlike) {
   EXPECT_THAT(bad.status.error_message(), HasSubstr("contacts: unknown value 7"));
 }
 
+// A rig whose joint names nobody recognises: refused with an error naming the
+// OpenSession field to send; with source_joint_map (canonical -> name) it is
+// served exactly like the same rig with Mixamo names.
+TEST_F(ServerTest, ServerTakesJointMapsFromOpenSession) {
+  StartServer();
+  const Animation source = testing::ProceduralClip("average", "walk", 20);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  Animation renamed = source;
+  v1::OpenSession open = testing::MakeOpen("tiny", source, target);
+  testing::StreamResult named = testing::RunStream(stub_.get(), open, source.motion, 20);
+  ASSERT_TRUE(named.status.ok()) << named.status.error_message();
+  for (int j = 0; j < renamed.skeleton.size(); ++j) {
+    renamed.skeleton.joints[j].name = "j" + std::to_string(j);
+  }
+  open = testing::MakeOpen("tiny", renamed, target);
+  testing::StreamResult refused = testing::RunStream(stub_.get(), open, source.motion, 1);
+  EXPECT_EQ(refused.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(refused.status.error_message(), HasSubstr("source_joint_map, a map"));
+  EXPECT_THAT(refused.status.error_message(), ::testing::Not(HasSubstr("--joint-map")));
+  // The procedural rig's joints are the canonical ones in canonical order.
+  for (int c = 0; c < kCanonicalJointCount; ++c) {
+    (*open.mutable_source_joint_map())[std::string(kCanonicalNames[c])] = "j" + std::to_string(c);
+  }
+  testing::StreamResult mapped = testing::RunStream(stub_.get(), open, source.motion, 20);
+  ASSERT_TRUE(mapped.status.ok()) << mapped.status.error_message();
+  ASSERT_EQ(mapped.frames.size(), named.frames.size());
+  for (size_t f = 0; f < mapped.frames.size(); ++f) {
+    EXPECT_EQ(mapped.frames[f].SerializeAsString().size(), named.frames[f].SerializeAsString().size());
+    for (int j = 0; j < mapped.frames[f].rotations_size(); ++j) {
+      EXPECT_EQ(mapped.frames[f].rotations(j).SerializeAsString(),
+                named.frames[f].rotations(j).SerializeAsString());
+    }
+  }
+  (*open.mutable_source_joint_map())["Hips"] = "no_such_joint";
+  testing::StreamResult bad = testing::RunStream(stub_.get(), open, source.motion, 1);
+  EXPECT_EQ(bad.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(bad.status.error_message(), HasSubstr("no_such_joint"));
+}
+
 // A model with a trust region: SessionOpened says how much of its correction
 // a pair gets and why; ListModels carries the training span. A body far
 // outside it is served copy's pose; the old model (no trust region) has no

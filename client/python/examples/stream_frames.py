@@ -2,9 +2,9 @@
 """Streams frames paced at --fps like a live capture and prints latencies.
 
   PYTHONPATH=build/python python3 client/python/examples/stream_frames.py \
-      --server localhost:50051 --model any --fps 120 [--token-file F] [--tls-ca ca.pem]
+      --server localhost:50051 [--model default] --fps 120 [--token-file F] [--tls-ca ca.pem]
 
-In a DCC, replace tiny_rig.swing_frames() by a generator that reads the
+In a DCC, replace humanoid_rig.walk_frames() by a generator that reads the
 capture device and pass pace=False (the device paces itself).
 """
 
@@ -15,24 +15,27 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import retarget_client  # noqa: E402
-import tiny_rig  # noqa: E402
+import humanoid_rig  # noqa: E402
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--server", required=True)
-    parser.add_argument("--model", required=True)
+    parser.add_argument("--model", default="default",
+                        help="a model on the server (default: the project's, models/default)")
     parser.add_argument("--fps", type=float, default=120.0)
     parser.add_argument("--frames", type=int, default=240)
+    parser.add_argument("--contacts", action="store_true", help="plant the feet")
     parser.add_argument("--token-file")
     parser.add_argument("--tls-ca")
     args = parser.parse_args()
     token = open(args.token_file).read().strip() if args.token_file else None
     latencies = []
     with retarget_client.connect(args.server, token=token, tls_ca=args.tls_ca) as client:
-        for answer in retarget_client.stream(client, args.model, tiny_rig.SOURCE, tiny_rig.TARGET,
-                                             tiny_rig.swing_frames(args.frames, args.fps),
-                                             fps=args.fps):
+        for answer in retarget_client.stream(client, args.model, humanoid_rig.SOURCE,
+                                             humanoid_rig.TARGET,
+                                             humanoid_rig.walk_frames(args.frames, args.fps),
+                                             fps=args.fps, contacts=args.contacts):
             if "opened" in answer:
                 print("session:", answer["opened"])
                 continue

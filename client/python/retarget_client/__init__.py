@@ -106,8 +106,11 @@ def answer_to_dict(answer):
     }
 
 
-def _open_session(model, source, target, fps, version, contacts=None):
+def _open_session(model, source, target, fps, version, contacts=None, source_joint_map=None,
+                  target_joint_map=None):
     session = pb.OpenSession(model=model, version=version, fps=fps)
+    session.source_joint_map.update(source_joint_map or {})
+    session.target_joint_map.update(target_joint_map or {})
     if contacts is not None:
         session.contacts = pb.FOOT_CONTACTS_ON if contacts else pb.FOOT_CONTACTS_OFF
     session.source.CopyFrom(skeleton_to_proto(source))
@@ -136,14 +139,16 @@ def list_models(client, timeout=30.0):
 
 
 def retarget_clip(client, model, source, target, frames, fps=30.0, version=0, timeout=300.0,
-                  contacts=None):
+                  contacts=None, source_joint_map=None, target_joint_map=None):
     """Retargets a whole clip in one RetargetClip call. Returns
     {"model", "version", "device", "feet_planted", "target_joints": [names],
     "frames": [answer dicts]} with one answer per input frame, rotations in the
     target skeleton's order. contacts: True/False plants the feet or not (None:
-    the server's default; "feet_planted" says what was done)."""
-    request = pb.RetargetClipRequest(
-        session=_open_session(model, source, target, fps, version, contacts))
+    the server's default; "feet_planted" says what was done). source_joint_map /
+    target_joint_map: {canonical joint: joint name} for rigs whose joint names
+    the server does not recognise (e.g. {"Hips": "pelvis", "LeftHand": "hand_l"})."""
+    request = pb.RetargetClipRequest(session=_open_session(
+        model, source, target, fps, version, contacts, source_joint_map, target_joint_map))
     for i, frame in enumerate(frames):
         request.frames.append(frame_to_proto(frame, i))
     response = client.stub.RetargetClip(request, timeout=timeout, metadata=client.metadata)
@@ -158,20 +163,21 @@ def retarget_clip(client, model, source, target, frames, fps=30.0, version=0, ti
 
 
 def stream(client, model, source, target, frames, fps=30.0, version=0, pace=True,
-           timeout=None, contacts=None):
+           timeout=None, contacts=None, source_joint_map=None, target_joint_map=None):
     """Streams `frames` (any iterable of frame dicts, e.g. a live capture) and
     yields one answer dict per frame, in order, as they arrive. With pace=True
     frame i is sent no earlier than start + i / fps (like a capture at fps);
     pass pace=False when the iterator itself blocks on a live source. Each
     answer's "latency_ms" is the time from sending the frame to its answer
     (from the capture_time_us the server echoes).
-    contacts: as retarget_clip's.
+    contacts, source_joint_map, target_joint_map: as retarget_clip's.
     The first item yielded is {"opened": {"model", "version", "device",
     "feet_planted", "target_joints"}}."""
     start = [None]
 
     def requests():
-        yield pb.StreamRequest(open=_open_session(model, source, target, fps, version, contacts))
+        yield pb.StreamRequest(open=_open_session(model, source, target, fps, version, contacts,
+                                                  source_joint_map, target_joint_map))
         start[0] = time.monotonic()
         for i, frame in enumerate(frames):
             if pace:

@@ -62,16 +62,30 @@ TEST(FootContactsTest, HoldsAtAnyFrameRate) {
 }
 
 TEST(FootContactsTest, HysteresisKeepsAFootNearTheThresholdsFromFlickering) {
-  // A still body whose whole root bobs by +-0.5 cm at 4 Hz after its first
-  // second: the feet move at up to ~12 cm/s and rise 0.5 cm, under the exit
-  // thresholds (0.6 L/s, 0.08 L) though above entering's speed at the peaks.
+  // A still body whose whole root bobs by 2 cm at 4 Hz after its first second:
+  // the feet move at up to 25 cm/s and rise 2 cm, above the entering speed
+  // (0.2 L/s, L = 94 cm: 19 cm/s) at the peaks but under the exit thresholds
+  // (0.35 L/s = 33 cm/s, 0.08 L = 7.5 cm), so planted feet stay planted.
   Animation a;
   a.skeleton = MakeHumanoid(*HumanoidPreset("average"));
   a.motion = RestMotion(a.skeleton, 180, 60.0);
   for (int f = 60; f < 180; ++f) {
-    a.motion.translation(f, 0).y += 0.5 * (1.0 - std::cos(2.0 * M_PI * 4.0 * (f - 60) / 60.0));
+    a.motion.translation(f, 0).y += 1.0 * (1.0 - std::cos(2.0 * M_PI * 4.0 * (f - 60) / 60.0));
   }
   const std::vector<bool> contacts = Contacts(a);
+  // Without hysteresis the peaks would let go: the entering thresholds alone.
+  FootContactOptions no_hysteresis;
+  no_hysteresis.exit_speed = no_hysteresis.enter_speed;
+  no_hysteresis.exit_height = no_hysteresis.enter_height;
+  const JointMap map = *MapToCanonical(a.skeleton);
+  FootContactDetector flicker(CanonicalRestTransforms(a.skeleton, map), 60.0, no_hysteresis);
+  const std::vector<Transform> world = CanonicalWorldTransforms(a.skeleton, map, a.motion);
+  int let_go = 0;
+  for (int f = 0; f < 180; ++f) {
+    flicker.Push(&world[static_cast<size_t>(f) * kCanonicalJointCount]);
+    if (f > 0 && !flicker.contact(1)) ++let_go;
+  }
+  EXPECT_GT(let_go, 10);
   // Toe joints (slots 1, 3) stand on the floor: in contact from frame 1 on, throughout.
   for (int f = 1; f < 180; ++f) {
     EXPECT_TRUE(contacts[f * kFootJointCount + 1]) << f;
