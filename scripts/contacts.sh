@@ -25,7 +25,7 @@ both models/default ft-default $six
 both copy ft-xy-copy xbot-ybot
 args=(--label copy --off ft-copy-off --on ft-copy-on --copy ft-copy-off
       --label "default model" --off ft-default-off --on ft-default-on --copy ft-copy-off
-      --label copy --off ft-xy-copy-off --on ft-xy-copy-on --copy ft-xy-copy-off)
+      --label "copy, X Bot <-> Y Bot" --off ft-xy-copy-off --on ft-xy-copy-on --copy ft-xy-copy-off)
 chars=(Aj BigVegas Goblin_m Kaya Mremireh_m Vampire_m)
 for held in "${chars[@]}"; do
   pairs=()

@@ -1,5 +1,5 @@
 # Offline command-line tools built on the model library.
-add_library(retarget_cli STATIC command_line.cc)
+add_library(retarget_cli STATIC command_line.cc progress.cc)
 target_link_libraries(retarget_cli PUBLIC retarget_core)
 
 add_executable(retarget retarget_main.cc apply_command.cc eval_command.cc inspect_command.cc

@@ -13,6 +13,7 @@
 #include "model/core/apply_job.h"
 #include "model/core/status_macros.h"
 #include "model/tools/command_line.h"
+#include "model/tools/progress.h"
 #include "model/tools/commands.h"
 
 #ifdef RETARGET_HAVE_TORCH
@@ -70,10 +71,13 @@ absl::Status RunFolder(ApplyJob job) {
   fs::create_directories(out_dir, ec);
   if (ec) return absl::PermissionDeniedError(absl::StrCat(out_dir, ": ", ec.message()));
   std::vector<std::string> failed;
+  Progress progress("retarget apply", static_cast<int>(sources.size()));
   for (const fs::path& source : sources) {
+    progress.Start(source.filename().string());
     job.source_path = source.string();
     job.out_path = (fs::path(out_dir) / source.filename()).string();
     absl::StatusOr<Animation> result = job.Run();
+    progress.Clear();
     if (result.ok()) {
       std::printf("wrote %s: %d frames at %g fps, %d joints\n", job.out_path.c_str(),
                   result->motion.frame_count(), result->motion.fps, result->skeleton.size());

@@ -12,6 +12,7 @@
 #include "model/core/motion_io.h"
 #include "model/core/status_macros.h"
 #include "model/tools/command_line.h"
+#include "model/tools/progress.h"
 #include "model/tools/commands.h"
 
 namespace retarget {
@@ -113,9 +114,12 @@ absl::Status RunEvalCommand(const std::vector<std::string>& args) {
   std::vector<WindowScores> windows;
   int scored = 0;
   std::vector<std::string> skipped;
+  Progress progress("retarget eval", static_cast<int>(pairs.size()));
   for (const FilePair& pair : pairs) {
+    progress.Start(fs::path(pair.pred).filename().string());
     ASSIGN_OR_RETURN(Animation pred, ReadMotionFile(pair.pred, pred_options));
     ASSIGN_OR_RETURN(Animation truth, ReadMotionFile(pair.truth, truth_options));
+    progress.Clear();  // the notes below, and the table, start on a clean line
     // --trim: glTF clips resampled from slightly different key times can end a
     // frame apart; score the frames both have.
     if (cl.Switch("trim") && pred.motion.frame_count() != truth.motion.frame_count()) {

@@ -2,7 +2,11 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "model/core/forward_kinematics.h"
 #include "model/core/body_ratios.h"
 #include "model/core/features.h"
 #include "model/core/joint_map.h"
@@ -37,9 +41,51 @@ void PrintGltfContents(const std::string& path) {
 
 }  // namespace
 
+// World position of every joint at every frame (forward kinematics, the
+// file's units), so scripts need no reader of their own: CSV rows
+// "frame,joint,x,y,z" after a header, or one JSON object {"fps", "joints":
+// [names], "frames": [[[x, y, z] per joint] per frame]}.
+namespace {
+
+absl::Status PrintPositions(const Animation& animation, const std::string& format) {
+  if (format != "csv" && format != "json") {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("--positions expects csv or json, got '%s'", format));
+  }
+  const std::vector<glm::dvec3> positions = WorldPositions(animation.skeleton, animation.motion);
+  const int joints = animation.skeleton.size();
+  const int frames = animation.motion.frame_count();
+  if (format == "csv") {
+    std::printf("frame,joint,x,y,z\n");
+    for (int f = 0; f < frames; ++f) {
+      for (int j = 0; j < joints; ++j) {
+        const glm::dvec3& p = positions[static_cast<size_t>(f) * joints + j];
+        std::printf("%d,%s,%.9g,%.9g,%.9g\n", f, animation.skeleton.joints[j].name.c_str(), p.x,
+                    p.y, p.z);
+      }
+    }
+    return absl::OkStatus();
+  }
+  nlohmann::json out = {{"fps", animation.motion.fps}, {"joints", nlohmann::json::array()},
+                        {"frames", nlohmann::json::array()}};
+  for (const Joint& joint : animation.skeleton.joints) out["joints"].push_back(joint.name);
+  for (int f = 0; f < frames; ++f) {
+    nlohmann::json frame = nlohmann::json::array();
+    for (int j = 0; j < joints; ++j) {
+      const glm::dvec3& p = positions[static_cast<size_t>(f) * joints + j];
+      frame.push_back({p.x, p.y, p.z});
+    }
+    out["frames"].push_back(std::move(frame));
+  }
+  std::printf("%s\n", out.dump().c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::Status RunInspectCommand(const std::vector<std::string>& args) {
   FlagSpec spec;
-  spec.value_flags = {"fps", "skin", "animation", "joint-map"};
+  spec.value_flags = {"fps", "skin", "animation", "joint-map", "positions"};
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
   if (cl.positional.size() != 1) {
     return absl::InvalidArgumentError("inspect takes exactly one FILE");
@@ -52,6 +98,7 @@ absl::Status RunInspectCommand(const std::vector<std::string>& args) {
   options.gltf.animation = cl.Get("animation");
   ASSIGN_OR_RETURN(const MotionFormat format, FormatOfPath(path));
   ASSIGN_OR_RETURN(const Animation animation, ReadMotionFile(path, options));
+  if (cl.Has("positions")) return PrintPositions(animation, cl.Get("positions"));
 
   std::printf("file: %s\n", path.c_str());
   if (format == MotionFormat::kGltf) PrintGltfContents(path);

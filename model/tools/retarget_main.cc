@@ -28,7 +28,9 @@ constexpr char kUsage[] =
     "           score predictions against ground truth (files, or folders matched\n"
     "           by file name): local/global MSE, normalised error, foot skate\n"
     "  inspect  FILE [--fps N] [--skin S] [--animation A] [--joint-map F.json]\n"
-    "           joints, mapping to the 22 canonical joints, fps, frames, clips\n"
+    "           [--positions csv|json]\n"
+    "           joints, mapping to the 22 canonical joints, fps, frames, clips;\n"
+    "           --positions: every joint's world position per frame instead\n"
     "  generate --out DIR [--frames N] [--fps N]\n"
     "           write procedural humanoids and motions as BVH (DIR/<character>/<motion>.bvh)\n";
 

@@ -6,7 +6,7 @@ import sys
 import unittest
 
 import retarget_client
-import tiny_rig
+import humanoid_rig
 
 
 class PythonClientTest(unittest.TestCase):
@@ -15,16 +15,22 @@ class PythonClientTest(unittest.TestCase):
         self.assertEqual(retarget_client.pb.DESCRIPTOR.package, "retarget.v1")
 
     def test_skeleton_and_frames(self):
-        skeleton = retarget_client.skeleton_to_proto(tiny_rig.SOURCE)
-        self.assertEqual([j.name for j in skeleton.joints], ["Hips", "Spine", "Head"])
+        skeleton = retarget_client.skeleton_to_proto(humanoid_rig.SOURCE)
+        self.assertEqual(len(skeleton.joints), 22)
+        self.assertEqual([j.name for j in skeleton.joints[:3]], ["Hips", "Spine", "Spine1"])
         self.assertEqual(skeleton.joints[1].parent, 0)
-        self.assertAlmostEqual(skeleton.joints[0].rest_translation.y, 95)
+        self.assertAlmostEqual(skeleton.joints[0].rest_translation.y, 94)
         self.assertAlmostEqual(skeleton.joints[0].rest_rotation.w, 1)
-        frames = tiny_rig.swing_frames(4)
+        # The target stands on shorter legs: its hips are lower.
+        target = retarget_client.skeleton_to_proto(humanoid_rig.TARGET)
+        self.assertLess(target.joints[0].rest_translation.y, 94)
+        frames = humanoid_rig.walk_frames(4)
         frame = retarget_client.frame_to_proto(frames[2], 2, 123)
         self.assertEqual(frame.index, 2)
         self.assertEqual(frame.capture_time_us, 123)
-        self.assertEqual(len(frame.rotations), 3)
+        self.assertEqual(len(frame.rotations), 22)
+        for q in frame.rotations:  # unit quaternions
+            self.assertAlmostEqual(q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z, 1, places=5)
         wire = retarget_client.pb.StreamRequest(frame=frame).SerializeToString()
         back = retarget_client.pb.StreamRequest.FromString(wire)
         self.assertEqual(back.frame.index, 2)

@@ -2,6 +2,7 @@
 // it as a user would and checks exit codes, messages and written files.
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -168,6 +169,58 @@ TEST_F(RetargetCliTest, InspectPrintsTheBodyRatios) {
   ASSERT_EQ(inspect.exit_code, 0) << inspect.output;
   EXPECT_THAT(inspect.output, AllOf(HasSubstr("body ratios (over the hip height above the feet): leg "),
                                     HasSubstr(" hip_width ")));
+}
+
+// --positions prints world joint positions per frame, for scripts: CSV rows
+// and the same numbers as JSON; the head stands above the feet; a bad format
+// is an error naming the flag.
+TEST_F(RetargetCliTest, InspectPrintsWorldPositions) {
+  const RunResult csv = Retarget({"inspect", Clip("short_legs", "jump"), "--positions", "csv"});
+  ASSERT_EQ(csv.exit_code, 0) << csv.output;
+  EXPECT_EQ(csv.output.rfind("frame,joint,x,y,z\n", 0), 0u);
+  EXPECT_EQ(std::count(csv.output.begin(), csv.output.end(), '\n'), 1 + 40 * 22);
+  const RunResult json = Retarget({"inspect", Clip("short_legs", "jump"), "--positions", "json"});
+  ASSERT_EQ(json.exit_code, 0) << json.output;
+  const nlohmann::json parsed = nlohmann::json::parse(json.output);
+  ASSERT_EQ(parsed["frames"].size(), 40u);
+  ASSERT_EQ(parsed["joints"].size(), 22u);
+  const auto& names = parsed["joints"];
+  const size_t head = std::find(names.begin(), names.end(), "Head") - names.begin();
+  const size_t foot = std::find(names.begin(), names.end(), "LeftFoot") - names.begin();
+  ASSERT_LT(head, names.size());
+  ASSERT_LT(foot, names.size());
+  for (const nlohmann::json& frame : parsed["frames"]) {
+    EXPECT_GT(frame[head][1].get<double>(), frame[foot][1].get<double>() + 50.0);
+  }
+  const RunResult bad = Retarget({"inspect", Clip("short_legs", "jump"), "--positions", "xml"});
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_THAT(bad.output, HasSubstr("--positions expects csv or json"));
+}
+
+// Folder apply and eval show "k / n done, ETA" on a terminal (here a pseudo-
+// terminal from script(1)) and nothing extra when piped.
+TEST_F(RetargetCliTest, FolderModesShowProgressOnlyOnATerminal) {
+  const std::string out = dir_ + "/out";
+  const RunResult piped = Retarget({"apply", "--method", "copy", "--source", *generated_ + "/average",
+                                    "--target", Clip("tall", "walk"), "--out", out});
+  ASSERT_EQ(piped.exit_code, 0) << piped.output;
+  EXPECT_THAT(piped.output, ::testing::Not(HasSubstr(" done")));
+  if (std::system("command -v script > /dev/null 2>&1") != 0) GTEST_SKIP() << "no script(1)";
+  const std::string bin = testing::BinDir() + "/retarget";
+  for (const std::string& command :
+       {bin + " apply --method copy --source " + *generated_ + "/average --target " +
+            Clip("tall", "walk") + " --out " + out,
+        bin + " eval --pred " + out + " --truth " + *generated_ + "/tall"}) {
+    // script(1) gives the command a terminal and copies what it draws to our pipe.
+    FILE* pipe = popen(("script -qec '" + command + "' /dev/null 2>&1").c_str(), "r");
+    ASSERT_NE(pipe, nullptr);
+    std::string log;
+    char buffer[4096];
+    for (size_t n; (n = fread(buffer, 1, sizeof(buffer), pipe)) > 0;) log.append(buffer, n);
+    const int status = pclose(pipe);
+    ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << log;
+    EXPECT_THAT(log, AllOf(HasSubstr(" / 5 done"), HasSubstr("ETA"))) << command;
+  }
 }
 
 TEST_F(RetargetCliTest, EvalMixingFileAndFolderIsAnError) {
