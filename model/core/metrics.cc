@@ -194,6 +194,17 @@ absl::StatusOr<ClipScores> ScoreClip(const CanonicalClip& pred, const CanonicalC
   return out;
 }
 
+void ScaleLengths(double factor, WindowScores* w) {
+  const double area = factor * factor;
+  w->global_mse *= area;
+  w->local_mse *= area;
+  for (double& v : w->per_joint_global) v *= area;
+  for (double& v : w->per_joint_local) v *= area;
+  if (w->skate) *w->skate *= factor;
+  if (w->slide) *w->slide *= factor;
+  w->penetration *= factor;
+}
+
 ScoreSummary Summarize(const std::vector<WindowScores>& windows) {
   ScoreSummary out;
   out.windows = static_cast<int>(windows.size());

@@ -136,6 +136,11 @@ std::optional<glm::dvec3> RootHeading(const CanonicalClip& clip, int frame);
 // positive.
 absl::StatusOr<ClipScores> ScoreClip(const CanonicalClip& pred, const CanonicalClip& truth);
 
+// The same scores with lengths multiplied by `factor` (a unit change, e.g.
+// 100 for metres to centimetres): MSEs x factor^2, skate, slide and
+// penetration x factor; the normalised error is unit-free and stays.
+void ScaleLengths(double factor, WindowScores* scores);
+
 // Mean +- SE over every window given.
 ScoreSummary Summarize(const std::vector<WindowScores>& windows);
 ScoreSummary Summarize(const std::vector<ClipScores>& clips);

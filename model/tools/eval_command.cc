@@ -68,8 +68,9 @@ absl::StatusOr<std::vector<FilePair>> PairInputs(const std::string& pred,
 
 nlohmann::json MeanSeJson(const MeanSe& v) { return nlohmann::json::array({v.mean, v.se}); }
 
-void PrintTable(const ScoreSummary& s, int pairs, int skipped) {
+void PrintTable(const ScoreSummary& s, int pairs, int skipped, const std::string& unit_note) {
   std::printf("pairs scored: %d (skipped %d), windows: %d\n", pairs, skipped, s.windows);
+  std::printf("lengths in %s: MSEs in their squares\n", unit_note.c_str());
   std::printf("%-22s %14s %12s\n", "metric", "mean", "+- SE");
   const std::pair<const char*, const MeanSe*> rows[] = {{"local MSE", &s.local_mse},
                                                         {"global MSE", &s.global_mse},
@@ -83,7 +84,7 @@ void PrintTable(const ScoreSummary& s, int pairs, int skipped) {
   std::printf(
       "(foot skate: mean speed per frame, contact slide: mean drift per contact run, over %d\n"
       "windows with ground-truth contact; penetration: mean depth of the feet below the\n"
-      "truth's floor; all in the files' units)\n\n",
+      "truth's floor)\n\n",
       s.skate.count);
   std::printf("%-16s %14s %10s %14s %10s\n", "joint", "global MSE", "+- SE", "local MSE", "+- SE");
   for (int c = 0; c < kCanonicalJointCount; ++c) {
@@ -97,7 +98,7 @@ void PrintTable(const ScoreSummary& s, int pairs, int skipped) {
 
 absl::Status RunEvalCommand(const std::vector<std::string>& args) {
   FlagSpec spec;
-  spec.value_flags = {"pred", "truth", "fps", "pred-animation", "truth-animation"};
+  spec.value_flags = {"pred", "truth", "fps", "pred-animation", "truth-animation", "unit"};
   spec.switch_flags = {"json", "trim"};
   spec.required = {"pred", "truth"};
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
@@ -110,6 +111,15 @@ absl::Status RunEvalCommand(const std::vector<std::string>& args) {
   MotionReadOptions pred_options = options, truth_options = options;
   pred_options.gltf.animation = cl.Get("pred-animation");
   truth_options.gltf.animation = cl.Get("truth-animation");
+
+  // Lengths: glTF is in metres (its specification); BVH declares no unit (the
+  // shared Mixamo data is in centimetres), so --unit takes BVH as centimetres.
+  const std::string unit = cl.Get("unit", "file");
+  if (unit != "file" && unit != "cm" && unit != "m") {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("--unit expects file, cm or m, got '%s'", unit));
+  }
+  bool any_gltf = false, any_bvh = false;
 
   std::vector<WindowScores> windows;
   int scored = 0;
@@ -138,11 +148,31 @@ absl::Status RunEvalCommand(const std::vector<std::string>& args) {
       continue;
     }
     ASSIGN_OR_RETURN(std::vector<WindowScores> clip_windows, ScoreAnimations(pred, truth));
+    ASSIGN_OR_RETURN(const MotionFormat format, FormatOfPath(pair.truth));
+    const bool gltf = format == MotionFormat::kGltf;
+    (gltf ? any_gltf : any_bvh) = true;
+    const double factor = unit == "cm" ? (gltf ? 100.0 : 1.0) : unit == "m" ? (gltf ? 1.0 : 0.01) : 1.0;
+    if (factor != 1.0) {
+      for (WindowScores& w : clip_windows) ScaleLengths(factor, &w);
+    }
     windows.insert(windows.end(), clip_windows.begin(), clip_windows.end());
     ++scored;
   }
   if (windows.empty()) return absl::InvalidArgumentError("no pair could be scored");
   const ScoreSummary summary = Summarize(windows);
+  // What the lengths are in, said with every result.
+  std::string unit_label = unit;
+  std::string unit_note;
+  if (unit == "file") {
+    unit_label = any_gltf && any_bvh ? "mixed" : any_gltf ? "m" : "bvh";
+    unit_note = any_gltf && any_bvh
+                    ? "the files' own: m for glTF, BVH as written; --unit cm converts both"
+                : any_gltf ? "m (glTF); --unit cm converts"
+                           : "the BVH files' own (cm for Mixamo data; BVH declares none)";
+  } else {
+    unit_note = unit + (unit == "cm" ? " (glTF metres x 100; BVH taken as cm)"
+                                     : " (BVH taken as cm, x 0.01; glTF as is)");
+  }
   if (cl.Switch("json")) {
     nlohmann::json out = {{"global_mse", MeanSeJson(summary.global_mse)},
                           {"local_mse", MeanSeJson(summary.local_mse)},
@@ -150,12 +180,13 @@ absl::Status RunEvalCommand(const std::vector<std::string>& args) {
                           {"skate", MeanSeJson(summary.skate)},
                           {"slide", MeanSeJson(summary.slide)},
                           {"penetration", MeanSeJson(summary.penetration)},
+                          {"unit", unit_label},
                           {"windows", summary.windows},
                           {"pairs", scored},
                           {"skipped", skipped}};
     std::printf("%s\n", out.dump().c_str());
   } else {
-    PrintTable(summary, scored, static_cast<int>(skipped.size()));
+    PrintTable(summary, scored, static_cast<int>(skipped.size()), unit_note);
   }
   return absl::OkStatus();
 }

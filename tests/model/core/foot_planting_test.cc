@@ -89,15 +89,17 @@ TEST(FootPlantingTest, APlantedFootStaysWithinAMillimetreWhileTheSourceIsInConta
         CanonicalWorldTransforms(r.target, r.target_map, r.planted);
     int planted_frames = 0;
     for (int i = 0; i < kFootJointCount; ++i) {
-      std::optional<glm::dvec3> touchdown;
+      bool in_contact = false;
+      glm::dvec3 touchdown(0.0);
       for (int f = 0; f < r.planted.frame_count(); ++f) {
         if (!contacts[f * kFootJointCount + i]) {
-          touchdown.reset();
+          in_contact = false;
           continue;
         }
         const glm::dvec3 p = Position(world, f, kSkateJoints[i]);
-        if (!touchdown) touchdown = p;
-        EXPECT_LT(glm::length(p - *touchdown), 0.1) << target << " joint " << i << " frame " << f;
+        if (!in_contact) touchdown = p;
+        in_contact = true;
+        EXPECT_LT(glm::length(p - touchdown), 0.1) << target << " joint " << i << " frame " << f;
         ++planted_frames;
       }
     }

@@ -223,6 +223,34 @@ TEST_F(RetargetCliTest, FolderModesShowProgressOnlyOnATerminal) {
   }
 }
 
+// eval says what its lengths are in; --unit m scales BVH (taken as cm) by
+// 0.01: MSEs by 1e-4, skate by 0.01, the normalised error not at all.
+TEST_F(RetargetCliTest, EvalSaysItsUnitsAndConverts) {
+  const RunResult table =
+      Retarget({"eval", "--pred", Clip("average", "walk"), "--truth", Clip("average", "walk")});
+  ASSERT_EQ(table.exit_code, 0) << table.output;
+  EXPECT_THAT(table.output, HasSubstr("lengths in the BVH files' own (cm for Mixamo data"));
+  const std::string out = dir_ + "/walk_on_tall.bvh";
+  ASSERT_EQ(Retarget({"apply", "--method", "copy", "--source", Clip("average", "walk"), "--target",
+                      Clip("tall", "walk"), "--out", out})
+                .exit_code,
+            0);
+  const nlohmann::json file = EvalJson(Retarget({"eval", "--pred", out, "--truth", Clip("tall", "walk"), "--json"}));
+  const nlohmann::json metres =
+      EvalJson(Retarget({"eval", "--pred", out, "--truth", Clip("tall", "walk"), "--json", "--unit", "m"}));
+  EXPECT_EQ(file["unit"], "bvh");
+  EXPECT_EQ(metres["unit"], "m");
+  ASSERT_GT(file["global_mse"][0].get<double>(), 0.0);
+  EXPECT_NEAR(metres["global_mse"][0].get<double>(), 1e-4 * file["global_mse"][0].get<double>(),
+              1e-12 * file["global_mse"][0].get<double>());
+  EXPECT_NEAR(metres["skate"][0].get<double>(), 0.01 * file["skate"][0].get<double>(), 1e-12);
+  EXPECT_EQ(metres["norm"][0].get<double>(), file["norm"][0].get<double>());
+  const RunResult bad =
+      Retarget({"eval", "--pred", out, "--truth", Clip("tall", "walk"), "--unit", "inch"});
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_THAT(bad.output, HasSubstr("--unit expects file, cm or m"));
+}
+
 TEST_F(RetargetCliTest, EvalMixingFileAndFolderIsAnError) {
   const RunResult eval =
       Retarget({"eval", "--pred", Clip("average", "walk"), "--truth", *generated_ + "/average"});
