@@ -42,7 +42,7 @@ echo "== 2. retarget 'average' walk onto the 'short_legs' character (copy baseli
 echo "== 3. sanity: the same character retargeted onto itself scores 0 (the default model leaves a body of the source's own proportions to copy)"
 "$bin" apply --source "$demo/procedural/child/jump.bvh" --target "$demo/procedural/child/squat.bvh" \
   --out "$demo/out/jump_on_child.bvh" > /dev/null
-"$bin" eval --pred "$demo/out/jump_on_child.bvh" --truth "$demo/procedural/child/jump.bvh" | sed -n 1,6p
+"$bin" eval --pred "$demo/out/jump_on_child.bvh" --truth "$demo/procedural/child/jump.bvh" | sed -n 1,7p
 
 echo "== 4. the server: retarget-server on models/, the walk streamed through retarget-client"
 server_log="$demo/server.log"
@@ -85,7 +85,7 @@ if [ -d build/data/mixamo ]; then
   echo "== 5. real data: Mixamo 'Running' from Aj onto BigVegas, scored against Mixamo's own retarget"
   "$bin" apply --source "build/data/mixamo/Aj/Running.bvh" --target build/data/mixamo/rest/BigVegas.bvh \
     --out "$demo/out/running_aj_on_bigvegas.bvh"
-  "$bin" eval --pred "$demo/out/running_aj_on_bigvegas.bvh" --truth build/data/mixamo/BigVegas/Running.bvh | sed -n 1,6p
+  "$bin" eval --pred "$demo/out/running_aj_on_bigvegas.bvh" --truth build/data/mixamo/BigVegas/Running.bvh | sed -n 1,7p
   echo "== 6. real data: onto a glTF character (X Bot), meshes kept, new animation 'retargeted'"
   "$bin" apply --source "build/data/mixamo/Aj/Running.bvh" --target ../shared/data/gltf/Xbot-threejs.glb \
     --out "$demo/out/running_on_xbot.glb"
