@@ -460,6 +460,16 @@ void AppendNumber(double value, std::string* out) {
 
 bool IsUnit(const glm::dvec3& s) { return s.x == 1.0 && s.y == 1.0 && s.z == 1.0; }
 
+// The scale's one factor when it is uniform: equal components within float32
+// rounding of a file (glTF exporters write 1.0000002 beside 0.9999998), else
+// none. Baking the mean then moves nothing by more than that rounding.
+std::optional<double> UniformScale(const glm::dvec3& s) {
+  const double low = std::min({s.x, s.y, s.z});
+  const double high = std::max({s.x, s.y, s.z});
+  if (!(low > 0.0) || high > low * (1.0 + 1e-5)) return std::nullopt;
+  return (s.x + s.y + s.z) / 3.0;
+}
+
 // The layout a joint is written with: its own when complete, completed to three
 // rotations (and three positions when it has any or needs them) otherwise.
 std::vector<Channel> WrittenLayout(const Joint& joint, bool is_root, bool needs_positions) {
@@ -519,10 +529,11 @@ absl::StatusOr<std::string> FormatBvh(const Animation& animation) {
                        " cannot be written to BVH (line breaks, a trailing brace or "
                        "surrounding spaces)"));
     }
-    if (!IsUnit(joint.rest.scale)) {
-      return absl::InvalidArgumentError(absl::StrCat("joint '", joint.name,
-                                                     "' has a non-unit rest scale; BVH has no "
-                                                     "scale"));
+    if (!UniformScale(joint.rest.scale)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "joint '", joint.name,
+          "' has a non-uniform or non-positive rest scale; BVH has no scale, and only a "
+          "uniform one can be baked into the offsets"));
     }
   }
   for (size_t i = 0; i < motion.scales.size(); ++i) {
@@ -541,24 +552,30 @@ absl::StatusOr<std::string> FormatBvh(const Animation& animation) {
   const int n = skeleton.size();
   const int frames = motion.frame_count();
 
-  // BVH rest poses have identity rotations, so each joint's frame is turned to
-  // the world axes of its rest pose: with G the rest world rotation,
-  //   offset' = G_parent * scale * offset,  q' = G_parent * q * G_joint^-1.
+  // BVH rest poses have identity rotations and no scales, so each joint's frame
+  // is turned to the world axes of its rest pose and scaled to world units:
+  // with G the rest world rotation and S the world (uniform) scale,
+  //   offset' = G_parent * S_parent * offset,  q' = G_parent * q * G_joint^-1.
   // The rest pose then looks the same in world space, and so does every frame.
-  // The root_parent transform (uniform scale included) folds into the roots.
+  // The root_parent transform (uniform scale included) folds into the roots;
+  // joints' uniform rest scales (glTF rigs such as Mixamo's X Bot) into the
+  // offsets below them.
   const std::vector<Transform> rest_world = RestWorld(skeleton);
   std::vector<glm::dquat> g(n), g_parent(n);
+  std::vector<double> world_scale(n), parent_scale(n);
   bool baked = scale != 1.0 || skeleton.root_parent.translation != glm::dvec3(0.0);
   for (int j = 0; j < n; ++j) {
     g[j] = glm::normalize(rest_world[j].rotation);
     const int p = skeleton.joints[j].parent;
     g_parent[j] = p < 0 ? glm::normalize(skeleton.root_parent.rotation) : g[p];
-    if (g[j] != glm::dquat(1.0, 0.0, 0.0, 0.0)) baked = true;
+    parent_scale[j] = p < 0 ? scale : world_scale[p];
+    world_scale[j] = parent_scale[j] * *UniformScale(skeleton.joints[j].rest.scale);
+    if (g[j] != glm::dquat(1.0, 0.0, 0.0, 0.0) || world_scale[j] != 1.0) baked = true;
   }
   if (skeleton.root_parent.rotation != glm::dquat(1.0, 0.0, 0.0, 0.0)) baked = true;
   auto bake_translation = [&](int j, const glm::dvec3& t) {
     if (!baked) return t;
-    const glm::dvec3 v = g_parent[j] * (scale * t);
+    const glm::dvec3 v = g_parent[j] * (parent_scale[j] * t);
     return skeleton.joints[j].parent < 0 ? skeleton.root_parent.translation + v : v;
   };
   auto bake_rotation = [&](int j, const glm::dquat& q) {
@@ -638,7 +655,7 @@ absl::StatusOr<std::string> FormatBvh(const Animation& animation) {
         indent(depth + 1);
         out += "{\n";
         indent(depth + 2);
-        write_offset(baked ? g[j] * (scale * *joint.end_site) : *joint.end_site);
+        write_offset(baked ? g[j] * (world_scale[j] * *joint.end_site) : *joint.end_site);
         indent(depth + 1);
         out += "}\n";
       }

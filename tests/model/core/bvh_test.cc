@@ -324,10 +324,29 @@ TEST(BvhWriteTest, BakesRestRotationsAndRootParent) {
   EXPECT_LT(glm::length(end_a - end_b), 1e-12);
 }
 
+// Uniform rest scales (glTF rigs: Mixamo's X Bot has 0.01 on its Hips) are
+// baked into the offsets below them: the same world motion, end sites too.
+TEST(BvhWriteTest, BakesUniformRestScales) {
+  Animation a = HandBuilt();
+  a.skeleton.joints[0].rest.scale = glm::dvec3(0.01);
+  a.skeleton.joints[1].rest.scale = glm::dvec3(2.0);
+  absl::StatusOr<std::string> text = FormatBvh(a);
+  ASSERT_TRUE(text.ok()) << text.status();
+  absl::StatusOr<Animation> b = ParseBvh(*text, "scaled.bvh");
+  ASSERT_TRUE(b.ok()) << b.status();
+  EXPECT_LT(MaxWorldError(a, b.value()), 1e-9);
+  const std::vector<Transform> rest_a = RestWorld(a.skeleton);
+  const std::vector<Transform> rest_b = RestWorld(b->skeleton);
+  const glm::dvec3 end_a = rest_a[1].Apply(*a.skeleton.joints[1].end_site);
+  const glm::dvec3 end_b = rest_b[1].Apply(*b->skeleton.joints[1].end_site);
+  EXPECT_LT(glm::length(end_a - end_b), 1e-12);
+}
+
 TEST(BvhWriteTest, RejectsWhatBvhCannotHold) {
   Animation a = HandBuilt();
-  a.skeleton.joints[1].rest.scale = glm::dvec3(2.0);
+  a.skeleton.joints[1].rest.scale = glm::dvec3(1.0, 2.0, 1.0);
   EXPECT_EQ(FormatBvh(a).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(FormatBvh(a).status().message()), HasSubstr("non-uniform"));
   a = HandBuilt();
   a.skeleton.root_parent.scale = glm::dvec3(1, 2, 1);
   EXPECT_EQ(FormatBvh(a).status().code(), absl::StatusCode::kInvalidArgument);

@@ -451,5 +451,28 @@ TEST_F(RetargetCliTest, RealDataFoxTargetIsRefused) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+// X Bot onto Y Bot written as BVH: Y Bot's rest scales (1 within float
+// rounding) are baked into the offsets, and the BVH scores as the glTF result.
+TEST_F(RetargetCliTest, RealDataGltfRigWithRestScalesExportsToBvh) {
+  REQUIRE_SHARED_DATA();
+  const std::string dir = testing::SharedDataDir() + "/gltf/xbot-ybot-dance";
+  double global[2] = {0.0, 0.0};
+  int i = 0;
+  for (const std::string& out : {dir_ + "/dance.bvh", dir_ + "/dance.glb"}) {
+    const RunResult run = Retarget({"apply", "--method", "copy", "--source", dir + "/Xbot.glb",
+                                    "--source-animation", "dance", "--target", dir + "/Ybot.glb",
+                                    "--out", out});
+    ASSERT_EQ(run.exit_code, 0) << run.output;
+    std::vector<std::string> eval = {"eval", "--pred", out, "--truth", dir + "/Ybot.glb",
+                                     "--truth-animation", "dance", "--trim", "--json"};
+    if (out.back() == 'b') eval.insert(eval.end(), {"--pred-animation", "retargeted"});
+    const RunResult scored = testing::RunBinary("retarget", eval);
+    ASSERT_EQ(scored.exit_code, 0) << scored.output;
+    global[i++] = EvalJson(scored)["global_mse"][0].get<double>();
+  }
+  EXPECT_GT(global[1], 0.0);
+  EXPECT_NEAR(global[0], global[1], 1e-3 * global[1]);
+}
+
 }  // namespace
 }  // namespace retarget
