@@ -19,6 +19,7 @@ test=(
   libgtest-dev libgmock-dev libbenchmark-dev
   python3-grpcio python3-protobuf python3-yaml
   jq  # scripts/bench.sh
+  libcairo2-dev  # retarget preview (built only when found)
 )
 # The fuzz preset.
 fuzz=(clang-14 libclang-rt-14-dev)

@@ -35,8 +35,14 @@ endfunction()
 retarget_test_suite(retarget_core_tests model/core
   LIBS retarget_core tinygltf nlohmann_json::nlohmann_json)
 # Some run the real `retarget` binary.
+set(tools_test_libs retarget_cli nlohmann_json::nlohmann_json)
+set(tools_test_definitions)
+if(TARGET retarget_preview)  # Cairo found: `retarget preview` is built and tested
+  list(APPEND tools_test_libs retarget_preview)
+  list(APPEND tools_test_definitions RETARGET_HAVE_PREVIEW=1)
+endif()
 retarget_test_suite(retarget_tools_tests model/tools
-  LIBS retarget_cli nlohmann_json::nlohmann_json DEPENDS retarget)
+  LIBS ${tools_test_libs} DEPENDS retarget DEFINITIONS ${tools_test_definitions})
 retarget_test_suite(retarget_checkpoint_tests model/checkpoint
   LIBS retarget_checkpoint nlohmann_json::nlohmann_json)
 

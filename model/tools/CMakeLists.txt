@@ -6,6 +6,21 @@ add_executable(retarget retarget_main.cc apply_command.cc eval_command.cc inspec
   generate_command.cc)
 target_link_libraries(retarget PRIVATE retarget_cli nlohmann_json::nlohmann_json)
 
+# `retarget preview` draws with Cairo (libcairo2-dev); without it the command
+# says how to get it.
+find_package(PkgConfig QUIET)
+if(PkgConfig_FOUND)
+  pkg_check_modules(CAIRO QUIET IMPORTED_TARGET cairo)
+endif()
+if(CAIRO_FOUND)
+  add_library(retarget_preview STATIC preview.cc preview_command.cc)
+  target_link_libraries(retarget_preview PUBLIC retarget_cli PkgConfig::CAIRO)
+  target_link_libraries(retarget PRIVATE retarget_preview)
+  target_compile_definitions(retarget PRIVATE RETARGET_HAVE_PREVIEW=1)
+else()
+  message(STATUS "Cairo not found: retarget preview is not built (apt install libcairo2-dev)")
+endif()
+
 # The learned model (--model) when LibTorch is found; without it apply says so.
 if(TARGET retarget_nn)
   target_link_libraries(retarget PRIVATE retarget_nn)

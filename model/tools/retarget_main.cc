@@ -34,7 +34,12 @@ constexpr char kUsage[] =
     "           joints, mapping to the 22 canonical joints, fps, frames, clips;\n"
     "           --positions: every joint's world position per frame instead\n"
     "  generate --out DIR [--frames N] [--fps N]\n"
-    "           write procedural humanoids and motions as BVH (DIR/<character>/<motion>.bvh)\n";
+    "           write procedural humanoids and motions as BVH (DIR/<character>/<motion>.bvh)\n"
+    "  preview  --out OUT.png [--source IN] [--result R] [--truth T] [--frames N|a,b,c]\n"
+    "           [--fps N] [--source-animation A] [--result-animation A] [--truth-animation A]\n"
+    "           stick figures of each clip (front and side views, floor, feet in contact\n"
+    "           in red) at N evenly spaced frames (default 6); with --result and --truth,\n"
+    "           per-joint error bars and the error over time\n";
 
 }  // namespace
 
@@ -55,6 +60,13 @@ int main(int argc, char** argv) {
     status = retarget::RunInspectCommand(args);
   } else if (command == "generate") {
     status = retarget::RunGenerateCommand(args);
+  } else if (command == "preview") {
+#ifdef RETARGET_HAVE_PREVIEW
+    status = retarget::RunPreviewCommand(args);
+#else
+    status = absl::FailedPreconditionError(
+        "preview is not in this build: Cairo was not found (apt install libcairo2-dev, rebuild)");
+#endif
   } else {
     std::fprintf(stderr, "retarget: unknown command '%s'\n\n%s", command.c_str(), kUsage);
     return 2;

@@ -1,0 +1,64 @@
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "model/core/status_macros.h"
+#include "model/tools/command_line.h"
+#include "model/tools/commands.h"
+#include "model/tools/preview.h"
+
+namespace retarget {
+
+absl::Status RunPreviewCommand(const std::vector<std::string>& args) {
+  FlagSpec spec;
+  spec.value_flags = {"out",    "source", "result", "truth", "frames", "fps", "source-animation",
+                      "result-animation", "truth-animation"};
+  spec.required = {"out"};
+  ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
+  PreviewJob job;
+  job.out_path = cl.Get("out");
+  ASSIGN_OR_RETURN(const double fps, cl.GetDouble("fps", 30.0));
+  if (!(fps > 0.0)) return absl::InvalidArgumentError("--fps must be positive");
+  for (const char* label : {"source", "result", "truth"}) {
+    if (!cl.Has(label)) continue;
+    PreviewClip clip;
+    clip.label = label;
+    clip.path = cl.Get(label);
+    clip.options.gltf.fps = fps;
+    clip.options.gltf.animation = cl.Get(absl::StrCat(label, "-animation"));
+    if (std::string(label) == "truth") job.truth = static_cast<int>(job.clips.size());
+    if (std::string(label) == "result") job.result = static_cast<int>(job.clips.size());
+    job.clips.push_back(clip);
+  }
+  if (job.clips.empty()) {
+    return absl::InvalidArgumentError("preview needs at least one of --source, --result, --truth");
+  }
+  if (job.truth >= 0 && job.result < 0) job.truth = -1;  // nothing to score: just draw it
+  const std::string frames = cl.Get("frames", "6");
+  if (frames.find(',') == std::string::npos) {
+    if (!absl::SimpleAtoi(frames, &job.frame_count)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--frames expects a count or a list a,b,c, got '", frames, "'"));
+    }
+  } else {
+    for (const absl::string_view part : absl::StrSplit(frames, ',')) {
+      int f = 0;
+      if (!absl::SimpleAtoi(part, &f)) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("--frames expects a count or a list a,b,c, got '", frames, "'"));
+      }
+      job.frames.push_back(f);
+    }
+  }
+  ASSIGN_OR_RETURN(const PreviewReport report, RenderPreview(job));
+  std::printf("wrote %s: %d x %d, %zu clips at frames", job.out_path.c_str(), report.width,
+              report.height, job.clips.size());
+  for (const int f : report.frames) std::printf(" %d", f);
+  std::printf("\n");
+  return absl::OkStatus();
+}
+
+}  // namespace retarget

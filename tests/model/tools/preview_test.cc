@@ -1,0 +1,104 @@
+#include "model/tools/preview.h"
+
+#include <filesystem>
+#include <string>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "model/core/copy_retarget.h"
+#include "model/core/motion_io.h"
+#include "model/core/procedural.h"
+#include "tests/test_data.h"
+
+#ifdef RETARGET_HAVE_PREVIEW
+#include <cairo.h>
+#endif
+
+namespace retarget {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+#ifdef RETARGET_HAVE_PREVIEW
+
+class PreviewTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = testing::MakeTempDir();
+    const Animation source = *MakeProceduralAnimation("average", "walk", 60, 30.0);
+    const Animation truth = *MakeProceduralAnimation("short_legs", "walk", 60, 30.0);
+    Animation result;
+    result.skeleton = truth.skeleton;
+    result.motion = *CopyRetarget(source, *MapToCanonical(source.skeleton), truth.skeleton,
+                                  *MapToCanonical(truth.skeleton));
+    ASSERT_TRUE(WriteMotionFile(source, dir_ + "/source.bvh").ok());
+    ASSERT_TRUE(WriteMotionFile(truth, dir_ + "/truth.bvh").ok());
+    ASSERT_TRUE(WriteMotionFile(result, dir_ + "/result.bvh").ok());
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  PreviewJob Job() const {
+    PreviewJob job;
+    for (const char* label : {"source", "result", "truth"}) {
+      job.clips.push_back({label, dir_ + "/" + label + ".bvh", {}});
+    }
+    job.result = 1;
+    job.truth = 2;
+    job.frame_count = 4;
+    job.out_path = dir_ + "/preview.png";
+    return job;
+  }
+
+  std::string dir_;
+};
+
+TEST_F(PreviewTest, WritesAPngWithEveryFigureInsideAndHeadsAboveFeet) {
+  absl::StatusOr<PreviewReport> report = RenderPreview(Job());
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_EQ(report->frames, (std::vector<int>{0, 20, 39, 59}));
+  cairo_surface_t* png = cairo_image_surface_create_from_png((dir_ + "/preview.png").c_str());
+  ASSERT_EQ(cairo_surface_status(png), CAIRO_STATUS_SUCCESS);
+  EXPECT_EQ(cairo_image_surface_get_width(png), report->width);
+  EXPECT_EQ(cairo_image_surface_get_height(png), report->height);
+  cairo_surface_destroy(png);
+  // 3 clips x 4 frames x (front, side).
+  ASSERT_EQ(report->figures.size(), 24u);
+  for (const PreviewFigure& figure : report->figures) {
+    EXPECT_GE(figure.min_x, 0.0);
+    EXPECT_LE(figure.max_x, report->width);
+    EXPECT_GE(figure.min_y, 0.0);
+    EXPECT_LE(figure.max_y, report->height);
+    // y grows downwards: a standing walker's head is well above its feet.
+    if (!figure.side) {
+      EXPECT_LT(figure.head_y, figure.lowest_foot_y - 100.0) << figure.row;
+    }
+  }
+}
+
+TEST_F(PreviewTest, ChosenFramesAndClearErrors) {
+  PreviewJob job = Job();
+  job.frames = {0, 59};
+  absl::StatusOr<PreviewReport> report = RenderPreview(job);
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_EQ(report->frames, (std::vector<int>{0, 59}));
+  job.frames = {0, 60};
+  EXPECT_THAT(std::string(RenderPreview(job).status().message()),
+              HasSubstr("frame 60 is beyond source"));
+  job = Job();
+  job.out_path = dir_ + "/preview.jpg";
+  EXPECT_EQ(RenderPreview(job).status().code(), absl::StatusCode::kInvalidArgument);
+  job = Job();
+  job.clips[0].path = dir_ + "/missing.bvh";
+  EXPECT_EQ(RenderPreview(job).status().code(), absl::StatusCode::kNotFound);
+}
+
+#else
+
+TEST(PreviewTest, NotBuiltWithoutCairo) { GTEST_SKIP() << "Cairo not found: no retarget preview"; }
+
+#endif
+
+}  // namespace
+}  // namespace retarget
