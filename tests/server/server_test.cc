@@ -224,7 +224,9 @@ TEST_F(ServerTest, ServerTakesJointMapsFromOpenSession) {
   ASSERT_TRUE(mapped.status.ok()) << mapped.status.error_message();
   ASSERT_EQ(mapped.frames.size(), named.frames.size());
   for (size_t f = 0; f < mapped.frames.size(); ++f) {
-    EXPECT_EQ(mapped.frames[f].SerializeAsString().size(), named.frames[f].SerializeAsString().size());
+    // (Whole frames differ in server_latency_us; the pose must not.)
+    EXPECT_EQ(mapped.frames[f].root_translation().SerializeAsString(),
+              named.frames[f].root_translation().SerializeAsString());
     for (int j = 0; j < mapped.frames[f].rotations_size(); ++j) {
       EXPECT_EQ(mapped.frames[f].rotations(j).SerializeAsString(),
                 named.frames[f].rotations(j).SerializeAsString());
