@@ -13,6 +13,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 score=1
 [ "${1:-}" = --table ] && score=0
+tmp_chart=$(mktemp --suffix=.json)
+trap 'rm -f "$tmp_chart"' EXIT
 six="Aj:Kaya Aj:BigVegas Kaya:Goblin_m BigVegas:Mremireh_m Goblin_m:Vampire_m Vampire_m:Aj peer-san"
 both() {  # METHOD NAME PAIR...: NAME-off and NAME-on
   local method=$1 name=$2
@@ -40,4 +42,10 @@ for held in "${chars[@]}"; do
            --on "ft-fold-model-no$held-on" --copy "ft-fold-copy-no$held-off")
   fi
 done
-exec python3 scripts/contacts_table.py "${args[@]}"
+# The picture in docs/RESULTS.md: copy and the default model on the six pairs and peer-san.
+python3 scripts/contacts_table.py "${args[@]}" --chart "$tmp_chart" --chart-label copy \
+  --chart-label "default model"
+if build/bin/retarget chart --spec "$tmp_chart" --out docs/images/contacts-on-off.png > /dev/null; then
+  echo
+  echo "(wrote docs/images/contacts-on-off.png)"
+fi

@@ -29,7 +29,11 @@ def main():
     parser.add_argument("--off", action="append", required=True)
     parser.add_argument("--on", action="append", required=True)
     parser.add_argument("--copy", action="append", required=True)
+    parser.add_argument("--chart", help="also write a `retarget chart` spec here: per pair, "
+                        "skate and local MSE on/off of each --chart-label group")
+    parser.add_argument("--chart-label", action="append", default=[])
     args = parser.parse_args()
+    chart_rows = {}  # pair -> {label: (skate, local)}
     if not (len(args.label) == len(args.off) == len(args.on) == len(args.copy)):
         sys.exit("contacts_table: give --label, --off, --on and --copy the same number of times")
     print("| method | pair | skate on/off | slide on/off | local on/off | global on/off "
@@ -51,11 +55,23 @@ def main():
                   s_on["penetration"][0] <= pen_copy + 1e-12)
             for k in ("skate", "slide", "local_mse", "global_mse"):
                 group[k].append(r[k])
+            if label in args.chart_label:
+                chart_rows.setdefault(pair, {})[label] = (r["skate"], r["local_mse"])
             group["met"] += ok
             group["pairs"] += 1
             print(f"| {label} | {pair} | {r['skate']:.2f} | {r['slide']:.2f} | "
                   f"{r['local_mse']:.3f} | {r['global_mse']:.3f} | {s_on['penetration'][0]:.3f} / "
                   f"{s_off['penetration'][0]:.3f} / {pen_copy:.3f} | {'yes' if ok else 'no'} |")
+    if args.chart:
+        series = [f"{label}: {what} on/off" for label in args.chart_label
+                  for what in ("skate", "local MSE")]
+        chart_groups = [{"label": pair, "values": [v for label in args.chart_label
+                                             for v in values[label]]}
+                        for pair, values in chart_rows.items()
+                        if all(label in values for label in args.chart_label)]
+        with open(args.chart, "w") as f:
+            json.dump({"title": "Foot planting: with / without, per pair (1 = no change)",
+                       "series": series, "groups": chart_groups, "reference": 1.0}, f)
     print()
     print("| method | pairs | mean skate on/off | mean slide | mean local | mean global | pairs meeting every target |")
     print("|---|---|---|---|---|---|---|")

@@ -1,4 +1,6 @@
 #include <cstdio>
+#include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -8,6 +10,7 @@
 #include "model/core/status_macros.h"
 #include "model/tools/command_line.h"
 #include "model/tools/commands.h"
+#include "model/tools/chart.h"
 #include "model/tools/preview.h"
 
 namespace retarget {
@@ -58,6 +61,26 @@ absl::Status RunPreviewCommand(const std::vector<std::string>& args) {
               report.height, job.clips.size());
   for (const int f : report.frames) std::printf(" %d", f);
   std::printf("\n");
+  return absl::OkStatus();
+}
+
+absl::Status RunChartCommand(const std::vector<std::string>& args) {
+  FlagSpec spec;
+  spec.value_flags = {"spec", "out"};
+  spec.required = {"spec", "out"};
+  ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
+  std::ifstream in(cl.Get("spec"));
+  if (!in) return absl::NotFoundError(absl::StrCat("chart spec '", cl.Get("spec"), "' cannot be read"));
+  std::ostringstream text;
+  text << in.rdbuf();
+  absl::StatusOr<ChartSpec> chart = ParseChartSpec(text.str());
+  if (!chart.ok()) {
+    return absl::Status(chart.status().code(),
+                        absl::StrCat(cl.Get("spec"), ": ", chart.status().message()));
+  }
+  ASSIGN_OR_RETURN(const ChartReport report, RenderChart(*chart, cl.Get("out")));
+  std::printf("wrote %s: %d x %d, %zu groups of %zu bars\n", cl.Get("out").c_str(), report.width,
+              report.height, chart->groups.size(), chart->series.size());
   return absl::OkStatus();
 }
 

@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
 #include "model/tools/commands.h"
 
 namespace {
@@ -39,7 +40,10 @@ constexpr char kUsage[] =
     "           [--fps N] [--source-animation A] [--result-animation A] [--truth-animation A]\n"
     "           stick figures of each clip (front and side views, floor, feet in contact\n"
     "           in red) at N evenly spaced frames (default 6); with --result and --truth,\n"
-    "           per-joint error bars and the error over time\n";
+    "           per-joint error bars and the error over time\n"
+    "  chart    --spec S.json --out OUT.png\n"
+    "           grouped bars from {\"title\", \"series\": [...], \"groups\": [{\"label\",\n"
+    "           \"values\": [...]}], \"reference\"} (the docs' pictures)\n";
 
 }  // namespace
 
@@ -60,12 +64,13 @@ int main(int argc, char** argv) {
     status = retarget::RunInspectCommand(args);
   } else if (command == "generate") {
     status = retarget::RunGenerateCommand(args);
-  } else if (command == "preview") {
+  } else if (command == "preview" || command == "chart") {
 #ifdef RETARGET_HAVE_PREVIEW
-    status = retarget::RunPreviewCommand(args);
+    status = command == "preview" ? retarget::RunPreviewCommand(args)
+                                  : retarget::RunChartCommand(args);
 #else
-    status = absl::FailedPreconditionError(
-        "preview is not in this build: Cairo was not found (apt install libcairo2-dev, rebuild)");
+    status = absl::FailedPreconditionError(absl::StrCat(
+        command, " is not in this build: Cairo was not found (apt install libcairo2-dev, rebuild)"));
 #endif
   } else {
     std::fprintf(stderr, "retarget: unknown command '%s'\n\n%s", command.c_str(), kUsage);

@@ -1,0 +1,169 @@
+#include "model/tools/chart.h"
+
+#include <cairo.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <memory>
+
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+
+namespace retarget {
+namespace {
+
+constexpr double kColors[][3] = {{0.15, 0.35, 0.75}, {0.90, 0.45, 0.10}, {0.15, 0.60, 0.25},
+                                 {0.55, 0.25, 0.65}, {0.60, 0.60, 0.60}};
+constexpr int kColorCount = 5;
+
+}  // namespace
+
+absl::StatusOr<ChartSpec> ParseChartSpec(const std::string& json_text) {
+  const nlohmann::json j = nlohmann::json::parse(json_text, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.is_object()) {
+    return absl::InvalidArgumentError("chart spec is not a JSON object");
+  }
+  ChartSpec spec;
+  if (j.contains("title")) {
+    if (!j["title"].is_string()) return absl::InvalidArgumentError("chart spec: 'title' is not a string");
+    spec.title = j["title"].get<std::string>();
+  }
+  if (!j.contains("series") || !j["series"].is_array() || j["series"].empty()) {
+    return absl::InvalidArgumentError("chart spec: 'series' must be a non-empty array of names");
+  }
+  for (const auto& s : j["series"]) {
+    if (!s.is_string()) return absl::InvalidArgumentError("chart spec: a 'series' name is not a string");
+    spec.series.push_back(s.get<std::string>());
+  }
+  if (!j.contains("groups") || !j["groups"].is_array() || j["groups"].empty()) {
+    return absl::InvalidArgumentError("chart spec: 'groups' must be a non-empty array");
+  }
+  for (size_t g = 0; g < j["groups"].size(); ++g) {
+    const auto& group = j["groups"][g];
+    if (!group.is_object() || !group.contains("label") || !group["label"].is_string() ||
+        !group.contains("values") || !group["values"].is_array() ||
+        group["values"].size() != spec.series.size()) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "chart spec: groups[%d] needs a 'label' and %d 'values' (one per series)", g,
+          spec.series.size()));
+    }
+    ChartSpec::Group out;
+    out.label = group["label"].get<std::string>();
+    for (const auto& v : group["values"]) {
+      if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < 0.0) {
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "chart spec: groups[%d] ('%s') has a value that is not a finite number >= 0", g,
+            out.label));
+      }
+      out.values.push_back(v.get<double>());
+    }
+    spec.groups.push_back(std::move(out));
+  }
+  if (j.contains("reference")) {
+    if (!j["reference"].is_number()) {
+      return absl::InvalidArgumentError("chart spec: 'reference' is not a number");
+    }
+    spec.reference = j["reference"].get<double>();
+    spec.has_reference = true;
+  }
+  return spec;
+}
+
+absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string& out_path) {
+  std::string ext = std::filesystem::path(out_path).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+  if (ext != ".png") return absl::InvalidArgumentError(absl::StrCat("chart writes PNG: '", out_path, "' is not .png"));
+  const double bar = 14.0, gap = 18.0, left = 60.0, top = 50.0, plot_height = 220.0, bottom = 110.0;
+  const double group_width = bar * spec.series.size() + gap;
+  ChartReport report;
+  // Wide enough for the bars and for the legend (about 6 px a character at 10 pt).
+  double legend = left;
+  for (const std::string& name : spec.series) legend += 30.0 + 6.0 * name.size();
+  report.width = static_cast<int>(
+      std::max({480.0, left + group_width * spec.groups.size() + 20.0, legend + 10.0}));
+  report.height = static_cast<int>(top + plot_height + bottom);
+  double most = spec.has_reference ? spec.reference : 0.0;
+  for (const ChartSpec::Group& g : spec.groups) {
+    for (double v : g.values) most = std::max(most, v);
+  }
+  if (!(most > 0.0)) most = 1.0;
+  most *= 1.08;
+  std::unique_ptr<cairo_surface_t, void (*)(cairo_surface_t*)> surface(
+      cairo_image_surface_create(CAIRO_FORMAT_RGB24, report.width, report.height),
+      cairo_surface_destroy);
+  std::unique_ptr<cairo_t, void (*)(cairo_t*)> context(cairo_create(surface.get()), cairo_destroy);
+  cairo_t* cr = context.get();
+  cairo_set_source_rgb(cr, 1, 1, 1);
+  cairo_paint(cr);
+  cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
+  cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
+  cairo_set_font_size(cr, 13.0);
+  cairo_move_to(cr, left, 20.0);
+  cairo_show_text(cr, spec.title.c_str());
+  // Legend.
+  double lx = left;
+  cairo_set_font_size(cr, 10.0);
+  for (size_t s = 0; s < spec.series.size(); ++s) {
+    const double* c = kColors[s % kColorCount];
+    cairo_set_source_rgb(cr, c[0], c[1], c[2]);
+    cairo_rectangle(cr, lx, 30.0, 10.0, 10.0);
+    cairo_fill(cr);
+    cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
+    cairo_move_to(cr, lx + 14.0, 39.0);
+    cairo_show_text(cr, spec.series[s].c_str());
+    cairo_text_extents_t extents;
+    cairo_text_extents(cr, spec.series[s].c_str(), &extents);
+    lx += 30.0 + extents.x_advance;
+  }
+  const double base = top + plot_height;
+  auto y_of = [&](double v) { return base - v / most * plot_height; };
+  // Axis with a few ticks.
+  cairo_set_source_rgb(cr, 0.3, 0.3, 0.3);
+  cairo_set_line_width(cr, 1.0);
+  cairo_move_to(cr, left - 4.0, base);
+  cairo_line_to(cr, report.width - 10.0, base);
+  cairo_stroke(cr);
+  for (int t = 0; t <= 4; ++t) {
+    const double v = most / 1.08 * t / 4.0;
+    cairo_move_to(cr, 8.0, y_of(v) + 4.0);
+    cairo_show_text(cr, absl::StrFormat("%.3g", v).c_str());
+    cairo_move_to(cr, left - 4.0, y_of(v));
+    cairo_line_to(cr, left, y_of(v));
+    cairo_stroke(cr);
+  }
+  for (size_t g = 0; g < spec.groups.size(); ++g) {
+    const double x0 = left + g * group_width + gap / 2.0;
+    for (size_t s = 0; s < spec.series.size(); ++s) {
+      const double* c = kColors[s % kColorCount];
+      cairo_set_source_rgb(cr, c[0], c[1], c[2]);
+      const double v = spec.groups[g].values[s];
+      cairo_rectangle(cr, x0 + s * bar, y_of(v), bar - 2.0, base - y_of(v));
+      cairo_fill(cr);
+    }
+    cairo_save(cr);
+    cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
+    cairo_move_to(cr, x0 + 2.0, base + 10.0);
+    cairo_rotate(cr, M_PI / 4.0);
+    cairo_set_font_size(cr, 9.0);
+    cairo_show_text(cr, spec.groups[g].label.c_str());
+    cairo_restore(cr);
+  }
+  if (spec.has_reference) {
+    const double dashes[] = {5.0, 4.0};
+    cairo_set_dash(cr, dashes, 2, 0.0);
+    cairo_set_source_rgb(cr, 0.2, 0.2, 0.2);
+    cairo_move_to(cr, left, y_of(spec.reference));
+    cairo_line_to(cr, report.width - 10.0, y_of(spec.reference));
+    cairo_stroke(cr);
+  }
+  cairo_surface_flush(surface.get());
+  if (cairo_surface_write_to_png(surface.get(), out_path.c_str()) != CAIRO_STATUS_SUCCESS) {
+    return absl::PermissionDeniedError(absl::StrCat("chart: cannot write '", out_path, "'"));
+  }
+  return report;
+}
+
+}  // namespace retarget
