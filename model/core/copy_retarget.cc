@@ -12,10 +12,7 @@
 #include "model/core/status_macros.h"
 
 namespace retarget {
-namespace {
-
-// Lowest rest height of the feet and toes.
-double Ground(const std::array<Transform, kCanonicalJointCount>& rest) {
+double RestGround(const std::array<Transform, kCanonicalJointCount>& rest) {
   double ground = rest[kLeftFoot].translation.y;
   for (int c : {kLeftFoot, kLeftToeBase, kRightFoot, kRightToeBase}) {
     ground = std::min(ground, rest[c].translation.y);
@@ -23,14 +20,12 @@ double Ground(const std::array<Transform, kCanonicalJointCount>& rest) {
   return ground;
 }
 
-}  // namespace
-
 absl::StatusOr<RootScale> ComputeRootScale(
     const std::array<Transform, kCanonicalJointCount>& source_rest,
     const std::array<Transform, kCanonicalJointCount>& target_rest) {
   RootScale scale;
-  scale.source_ground = Ground(source_rest);
-  scale.target_ground = Ground(target_rest);
+  scale.source_ground = RestGround(source_rest);
+  scale.target_ground = RestGround(target_rest);
   const double src_height = source_rest[kHips].translation.y - scale.source_ground;
   const double tgt_height = target_rest[kHips].translation.y - scale.target_ground;
   if (!(src_height > 0.0) || !(tgt_height > 0.0)) {

@@ -22,6 +22,9 @@ namespace retarget {
 // used by the learned model to place the target's root): ground = the lowest
 // rest height (Y) of the feet and toes; ratio = (rest hips height above ground,
 // target) / (the same, source).
+// The lowest rest height (Y) of the feet and toes: the rest pose's ground.
+double RestGround(const std::array<Transform, kCanonicalJointCount>& rest);
+
 struct RootScale {
   double ratio = 1.0;
   double source_ground = 0.0;

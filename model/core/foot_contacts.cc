@@ -4,14 +4,15 @@
 
 #include <glm/geometric.hpp>
 
+#include "model/core/copy_retarget.h"
+
 namespace retarget {
 
 FootContactDetector::FootContactDetector(
     const std::array<Transform, kCanonicalJointCount>& source_rest, double fps,
     const FootContactOptions& options)
     : options_(options), fps_(fps) {
-  double ground = source_rest[kSkateJoints[0]].translation.y;
-  for (int c : kSkateJoints) ground = std::min(ground, source_rest[c].translation.y);
+  const double ground = RestGround(source_rest);
   leg_length_ = source_rest[kHips].translation.y - ground;
   for (int i = 0; i < kFootJointCount; ++i) {
     standing_height_[i] = source_rest[kSkateJoints[i]].translation.y - ground;
@@ -30,7 +31,6 @@ void FootContactDetector::Push(const Transform* source_canonical) {
     feet[i] = source_canonical[kSkateJoints[i]].translation;
     floor_ = std::min(floor_.value_or(feet[i].y), feet[i].y);
   }
-  const double scale = leg_length_;
   for (int i = 0; i < kFootJointCount; ++i) {
     if (!previous_.has_value()) {
       contact_[i] = false;  // no speed on a first frame
@@ -39,12 +39,27 @@ void FootContactDetector::Push(const Transform* source_canonical) {
     const double height = feet[i].y - *floor_ - standing_height_[i];
     const double speed = glm::length(feet[i] - (*previous_)[i]) * fps_;
     if (contact_[i]) {
-      contact_[i] = height <= options_.exit_height * scale && speed <= options_.exit_speed * scale;
+      contact_[i] = height <= options_.exit_height * leg_length_ &&
+                    speed <= options_.exit_speed * leg_length_;
     } else {
-      contact_[i] = height < options_.enter_height * scale && speed < options_.enter_speed * scale;
+      contact_[i] = height < options_.enter_height * leg_length_ &&
+                    speed < options_.enter_speed * leg_length_;
     }
   }
   previous_ = feet;
+}
+
+std::vector<bool> DetectFootContacts(const std::vector<Transform>& world,
+                                     const std::array<Transform, kCanonicalJointCount>& rest,
+                                     double fps, const FootContactOptions& options) {
+  FootContactDetector detector(rest, fps, options);
+  std::vector<bool> contacts;
+  contacts.reserve(world.size() / kCanonicalJointCount * kFootJointCount);
+  for (size_t f = 0; f + kCanonicalJointCount <= world.size(); f += kCanonicalJointCount) {
+    detector.Push(&world[f]);
+    for (int i = 0; i < kFootJointCount; ++i) contacts.push_back(detector.contact(i));
+  }
+  return contacts;
 }
 
 }  // namespace retarget

@@ -18,6 +18,7 @@
 
 #include <array>
 #include <optional>
+#include <vector>
 
 #include <glm/vec3.hpp>
 
@@ -67,5 +68,13 @@ class FootContactDetector {
   std::optional<std::array<glm::dvec3, kFootJointCount>> previous_;
   std::array<bool, kFootJointCount> contact_{};
 };
+
+// The detector over a whole clip: `world` holds its canonical world transforms
+// frame-major (CanonicalWorldTransforms); the result is frame-major too,
+// kFootJointCount flags per frame (kSkateJoints order).
+std::vector<bool> DetectFootContacts(const std::vector<Transform>& world,
+                                     const std::array<Transform, kCanonicalJointCount>& rest,
+                                     double fps,
+                                     const FootContactOptions& options = FootContactOptions());
 
 }  // namespace retarget

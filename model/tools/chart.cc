@@ -4,23 +4,15 @@
 
 #include <algorithm>
 #include <cmath>
-#include <filesystem>
 #include <memory>
 
 #include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "model/tools/drawing.h"
 
 namespace retarget {
-namespace {
-
-constexpr double kColors[][3] = {{0.15, 0.35, 0.75}, {0.90, 0.45, 0.10}, {0.15, 0.60, 0.25},
-                                 {0.55, 0.25, 0.65}, {0.60, 0.60, 0.60}};
-constexpr int kColorCount = 5;
-
-}  // namespace
-
 absl::StatusOr<ChartSpec> ParseChartSpec(const std::string& json_text) {
   const nlohmann::json j = nlohmann::json::parse(json_text, nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded() || !j.is_object()) {
@@ -73,9 +65,7 @@ absl::StatusOr<ChartSpec> ParseChartSpec(const std::string& json_text) {
 }
 
 absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string& out_path) {
-  std::string ext = std::filesystem::path(out_path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
-  if (ext != ".png") return absl::InvalidArgumentError(absl::StrCat("chart writes PNG: '", out_path, "' is not .png"));
+  if (absl::Status s = CheckPngPath(out_path, "chart"); !s.ok()) return s;
   const double bar = 14.0, gap = 18.0, left = 60.0, top = 50.0, plot_height = 220.0, bottom = 110.0;
   const double group_width = bar * spec.series.size() + gap;
   ChartReport report;
@@ -107,7 +97,7 @@ absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string
   double lx = left;
   cairo_set_font_size(cr, 10.0);
   for (size_t s = 0; s < spec.series.size(); ++s) {
-    const double* c = kColors[s % kColorCount];
+    const double* c = kPalette[s % kPaletteSize];
     cairo_set_source_rgb(cr, c[0], c[1], c[2]);
     cairo_rectangle(cr, lx, 30.0, 10.0, 10.0);
     cairo_fill(cr);
@@ -137,7 +127,7 @@ absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string
   for (size_t g = 0; g < spec.groups.size(); ++g) {
     const double x0 = left + g * group_width + gap / 2.0;
     for (size_t s = 0; s < spec.series.size(); ++s) {
-      const double* c = kColors[s % kColorCount];
+      const double* c = kPalette[s % kPaletteSize];
       cairo_set_source_rgb(cr, c[0], c[1], c[2]);
       const double v = spec.groups[g].values[s];
       cairo_rectangle(cr, x0 + s * bar, y_of(v), bar - 2.0, base - y_of(v));
@@ -159,10 +149,7 @@ absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string
     cairo_line_to(cr, report.width - 10.0, y_of(spec.reference));
     cairo_stroke(cr);
   }
-  cairo_surface_flush(surface.get());
-  if (cairo_surface_write_to_png(surface.get(), out_path.c_str()) != CAIRO_STATUS_SUCCESS) {
-    return absl::PermissionDeniedError(absl::StrCat("chart: cannot write '", out_path, "'"));
-  }
+  if (absl::Status s = WritePng(surface.get(), out_path, "chart"); !s.ok()) return s;
   return report;
 }
 

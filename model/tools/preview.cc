@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <filesystem>
 #include <memory>
 
 #include <glm/geometric.hpp>
@@ -17,6 +16,7 @@
 #include "model/core/joint_map.h"
 #include "model/core/metrics.h"
 #include "model/core/status_macros.h"
+#include "model/tools/drawing.h"
 
 namespace retarget {
 namespace {
@@ -26,8 +26,6 @@ constexpr double kRowHeight = 230.0;
 constexpr double kLabelWidth = 80.0;
 constexpr double kTitleHeight = 24.0;
 constexpr double kPanelHeight = 220.0;
-constexpr double kColors[][3] = {{0.15, 0.35, 0.75}, {0.90, 0.45, 0.10}, {0.15, 0.60, 0.25},
-                                 {0.55, 0.25, 0.65}};
 
 struct LoadedClip {
   CanonicalClip canonical;
@@ -59,12 +57,10 @@ absl::StatusOr<LoadedClip> Load(const PreviewClip& spec) {
   }
   clip.height = high > low ? high - low : 1.0;
   clip.floor = At(clip, 0, kSkateJoints[0]).y;
-  FootContactDetector detector(clip.canonical.rest, animation.motion.fps);
   for (int f = 0; f < clip.frames; ++f) {
     for (int c : kSkateJoints) clip.floor = std::min(clip.floor, At(clip, f, c).y);
-    detector.Push(&clip.canonical.world[static_cast<size_t>(f) * kCanonicalJointCount]);
-    for (int i = 0; i < kFootJointCount; ++i) clip.contact.push_back(detector.contact(i));
   }
+  clip.contact = DetectFootContacts(clip.canonical.world, clip.canonical.rest, animation.motion.fps);
   return clip;
 }
 
@@ -161,7 +157,7 @@ absl::Status DrawErrors(cairo_t* cr, const LoadedClip& result, const LoadedClip&
   const double step = bars_width / kCanonicalJointCount;
   for (int c = 0; c < kCanonicalJointCount; ++c) {
     const double h = worst > 0.0 ? summary.per_joint_global[c].mean / worst * bar_space : 0.0;
-    cairo_set_source_rgb(cr, kColors[1][0], kColors[1][1], kColors[1][2]);
+    cairo_set_source_rgb(cr, kPalette[1][0], kPalette[1][1], kPalette[1][2]);
     cairo_rectangle(cr, bars_left + c * step + 1.0, base - h, step - 2.0, h);
     cairo_fill(cr);
     cairo_save(cr);
@@ -195,7 +191,7 @@ absl::Status DrawErrors(cairo_t* cr, const LoadedClip& result, const LoadedClip&
     cairo_line_to(cr, x, strip_top + strip_height);
   }
   cairo_stroke(cr);
-  cairo_set_source_rgb(cr, kColors[1][0], kColors[1][1], kColors[1][2]);
+  cairo_set_source_rgb(cr, kPalette[1][0], kPalette[1][1], kPalette[1][2]);
   cairo_set_line_width(cr, 1.5);
   for (int f = 0; f < n; ++f) {
     const double x = strip_left + (n > 1 ? f * strip_width / (n - 1) : 0.0);
@@ -218,11 +214,7 @@ absl::Status DrawErrors(cairo_t* cr, const LoadedClip& result, const LoadedClip&
 absl::Status PreviewJob::Validate() const {
   if (clips.empty()) return absl::InvalidArgumentError("preview: no clip to draw");
   if (out_path.empty()) return absl::InvalidArgumentError("preview: no output file (--out)");
-  std::string ext = std::filesystem::path(out_path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
-  if (ext != ".png") {
-    return absl::InvalidArgumentError(absl::StrCat("preview writes PNG: '", out_path, "' is not .png"));
-  }
+  RETURN_IF_ERROR(CheckPngPath(out_path, "preview"));
   if (frames.empty() && !(frame_count >= 1 && frame_count <= 32)) {
     return absl::InvalidArgumentError("preview: --frames N must be 1 to 32");
   }
@@ -281,7 +273,7 @@ absl::StatusOr<PreviewReport> RenderPreview(const PreviewJob& job) {
   }
   for (size_t r = 0; r < clips.size(); ++r) {
     const double floor_y = kTitleHeight + (r + 1) * kRowHeight - 20.0;
-    const double* color = kColors[std::min<size_t>(r, 3)];
+    const double* color = kPalette[std::min<size_t>(r, 3)];
     cairo_set_source_rgb(cr, color[0], color[1], color[2]);
     Text(cr, 8.0, floor_y - kRowHeight / 2.0, job.clips[r].label, 13.0);
     for (size_t k = 0; k < report.frames.size(); ++k) {
@@ -298,13 +290,7 @@ absl::StatusOr<PreviewReport> RenderPreview(const PreviewJob& job) {
     RETURN_IF_ERROR(DrawErrors(cr, clips[job.result], clips[job.truth], report.frames,
                                kTitleHeight + clips.size() * kRowHeight, report.width));
   }
-  cairo_surface_flush(surface.get());
-  const std::filesystem::path dir = std::filesystem::path(job.out_path).parent_path();
-  std::error_code ec;
-  if (!dir.empty()) std::filesystem::create_directories(dir, ec);
-  if (cairo_surface_write_to_png(surface.get(), job.out_path.c_str()) != CAIRO_STATUS_SUCCESS) {
-    return absl::PermissionDeniedError(absl::StrCat("preview: cannot write '", job.out_path, "'"));
-  }
+  RETURN_IF_ERROR(WritePng(surface.get(), job.out_path, "preview"));
   return report;
 }
 

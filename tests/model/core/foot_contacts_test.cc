@@ -10,16 +10,11 @@
 namespace retarget {
 namespace {
 
-std::vector<bool> Contacts(const Animation& a) {
+std::vector<bool> Contacts(const Animation& a,
+                           const FootContactOptions& options = FootContactOptions()) {
   const JointMap map = *MapToCanonical(a.skeleton);
-  FootContactDetector detector(CanonicalRestTransforms(a.skeleton, map), a.motion.fps);
-  const std::vector<Transform> world = CanonicalWorldTransforms(a.skeleton, map, a.motion);
-  std::vector<bool> out;
-  for (int f = 0; f < a.motion.frame_count(); ++f) {
-    detector.Push(&world[static_cast<size_t>(f) * kCanonicalJointCount]);
-    for (int i = 0; i < kFootJointCount; ++i) out.push_back(detector.contact(i));
-  }
-  return out;
+  return DetectFootContacts(CanonicalWorldTransforms(a.skeleton, map, a.motion),
+                            CanonicalRestTransforms(a.skeleton, map), a.motion.fps, options);
 }
 
 double ContactShare(const std::vector<bool>& contacts) {
@@ -77,13 +72,10 @@ TEST(FootContactsTest, HysteresisKeepsAFootNearTheThresholdsFromFlickering) {
   FootContactOptions no_hysteresis;
   no_hysteresis.exit_speed = no_hysteresis.enter_speed;
   no_hysteresis.exit_height = no_hysteresis.enter_height;
-  const JointMap map = *MapToCanonical(a.skeleton);
-  FootContactDetector flicker(CanonicalRestTransforms(a.skeleton, map), 60.0, no_hysteresis);
-  const std::vector<Transform> world = CanonicalWorldTransforms(a.skeleton, map, a.motion);
+  const std::vector<bool> flicker = Contacts(a, no_hysteresis);
   int let_go = 0;
-  for (int f = 0; f < 180; ++f) {
-    flicker.Push(&world[static_cast<size_t>(f) * kCanonicalJointCount]);
-    if (f > 0 && !flicker.contact(1)) ++let_go;
+  for (int f = 1; f < 180; ++f) {
+    if (!flicker[f * kFootJointCount + 1]) ++let_go;
   }
   EXPECT_GT(let_go, 10);
   // Toe joints (slots 1, 3) stand on the floor: in contact from frame 1 on, throughout.

@@ -48,14 +48,8 @@ Retargeted CopyAndPlant(Animation source, const std::string& target_preset,
 
 // Contacts of the source's foot joints, frame-major (f * 4 + i).
 std::vector<bool> SourceContacts(const Animation& source, const JointMap& map) {
-  FootContactDetector detector(CanonicalRestTransforms(source.skeleton, map), source.motion.fps);
-  const std::vector<Transform> world = CanonicalWorldTransforms(source.skeleton, map, source.motion);
-  std::vector<bool> out;
-  for (int f = 0; f < source.motion.frame_count(); ++f) {
-    detector.Push(&world[static_cast<size_t>(f) * kCanonicalJointCount]);
-    for (int i = 0; i < kFootJointCount; ++i) out.push_back(detector.contact(i));
-  }
-  return out;
+  return DetectFootContacts(CanonicalWorldTransforms(source.skeleton, map, source.motion),
+                            CanonicalRestTransforms(source.skeleton, map), source.motion.fps);
 }
 
 glm::dvec3 Position(const std::vector<Transform>& world, int frame, int canonical) {

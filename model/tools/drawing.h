@@ -1,0 +1,27 @@
+// What the Cairo tools (`retarget preview`, `retarget chart`) share: one
+// palette, and how a PNG path is checked and written.
+#pragma once
+
+#include <cairo.h>
+
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/strings/string_view.h"
+
+namespace retarget {
+
+// Blue, orange, green, purple, grey (RGB, 0-1).
+inline constexpr double kPalette[][3] = {{0.15, 0.35, 0.75}, {0.90, 0.45, 0.10},
+                                         {0.15, 0.60, 0.25}, {0.55, 0.25, 0.65},
+                                         {0.60, 0.60, 0.60}};
+inline constexpr int kPaletteSize = 5;
+
+// InvalidArgument unless `path` ends in .png (any case); `tool` names the caller.
+absl::Status CheckPngPath(const std::string& path, absl::string_view tool);
+
+// Writes `surface` to `path` (creating its folder); PermissionDenied naming the
+// path when it cannot.
+absl::Status WritePng(cairo_surface_t* surface, const std::string& path, absl::string_view tool);
+
+}  // namespace retarget
