@@ -251,6 +251,25 @@ TEST_F(RetargetCliTest, EvalSaysItsUnitsAndConverts) {
   EXPECT_THAT(bad.output, HasSubstr("--unit expects file, cm or m"));
 }
 
+// Bad values of the flags this change added get errors naming the flag.
+TEST_F(RetargetCliTest, ContactsAndPreviewFlagsRefuseBadValues) {
+  const RunResult contacts = Retarget({"apply", "--method", "copy", "--source", Clip("average", "walk"),
+                                       "--target", Clip("tall", "walk"), "--out", dir_ + "/o.bvh",
+                                       "--contacts", "maybe"});
+  EXPECT_EQ(contacts.exit_code, 2);
+  EXPECT_THAT(contacts.output, HasSubstr("--contacts expects on or off, got 'maybe'"));
+  EXPECT_FALSE(fs::exists(dir_ + "/o.bvh"));
+#ifdef RETARGET_HAVE_PREVIEW
+  const RunResult frames = Retarget({"preview", "--out", dir_ + "/p.png", "--source",
+                                     Clip("average", "walk"), "--frames", "1,x"});
+  EXPECT_EQ(frames.exit_code, 2);
+  EXPECT_THAT(frames.output, HasSubstr("--frames expects a count or a list a,b,c, got '1,x'"));
+  const RunResult none = Retarget({"preview", "--out", dir_ + "/p.png"});
+  EXPECT_EQ(none.exit_code, 2);
+  EXPECT_THAT(none.output, HasSubstr("at least one of --source, --result, --truth"));
+#endif
+}
+
 TEST_F(RetargetCliTest, EvalMixingFileAndFolderIsAnError) {
   const RunResult eval =
       Retarget({"eval", "--pred", Clip("average", "walk"), "--truth", *generated_ + "/average"});
