@@ -22,7 +22,10 @@
 #   scripts/experiments.sh --summary NAME [MODEL]  the six-fold table of results exp-NAME[-noX]
 #                                           (ratios to copy, targets), and with MODEL (a model
 #                                           trained on all six) X Bot <-> Y Bot beside copy
-#   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 residual-unpaired residual-paired residual-legs
+#   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 (each may take modifiers: nkn-n2-seed2, -h256,
+#        -lr0.001, -warm100, -noadv, -batchdraw, -element, -nomargin, -paperlr;
+#        e.g. nkn-n2-noadv-seed3)
+#        residual-unpaired residual-paired residual-legs
 #        residual-legs-notraj residual-legs-rootscale residual-legs-rootscale-notraj
 #        residual-legs-rootscale-noheight residual-legs-ratios residual-legs-ratios-noprior
 # A run's model is build/experiments/models/RUN-sSTEPS (RUN-sSTEPS-noCHARACTER
@@ -73,7 +76,7 @@ if [ "${1:-}" = --table ]; then
 fi
 hold_out "${HELD_OUT:-BigVegas}"
 if [ "${1:-}" = --folds ]; then
-  [ $# -eq 3 ] || { sed -n '2,31p' "$0" >&2; exit 2; }
+  [ $# -eq 3 ] || { sed -n '2,33p' "$0" >&2; exit 2; }
   mkdir -p "$root"
   pids=()
   for c in "${characters[@]}"; do
@@ -85,7 +88,7 @@ if [ "${1:-}" = --folds ]; then
   exec "$0" --summary "$3-s$2"
 fi
 if [ "${1:-}" = --serve ]; then
-  [ $# -ge 5 ] || { sed -n '2,31p' "$0" >&2; exit 2; }
+  [ $# -ge 5 ] || { sed -n '2,33p' "$0" >&2; exit 2; }
   steps=$2 run=$3 as=$4
   shift 4
   for c in "${characters[@]}"; do
@@ -101,7 +104,7 @@ if [ "${1:-}" = --serve ]; then
   exit 0
 fi
 if [ "${1:-}" = --summary ]; then
-  [ $# -ge 2 ] || { sed -n '2,31p' "$0" >&2; exit 2; }
+  [ $# -ge 2 ] || { sed -n '2,33p' "$0" >&2; exit 2; }
   name=$2 model=${3:-}
   if [ -n "$model" ]; then
     [ -s build/results/exp-copy-xy/scores.jsonl ] ||
@@ -111,7 +114,7 @@ if [ "${1:-}" = --summary ]; then
   exec python3 scripts/folds_table.py --name "$name" --characters "${characters[@]}" \
     ${model:+--xy}
 fi
-[ $# -ge 1 ] || { sed -n '2,31p' "$0" >&2; exit 2; }
+[ $# -ge 1 ] || { sed -n '2,33p' "$0" >&2; exit 2; }
 steps=$1
 shift
 runs=("$@")
@@ -129,7 +132,30 @@ c = json.load(open(base))
 c.update(model_name="%s-s%d%s" % (run, steps, suffix), steps=steps, held_out_characters=[held],
          checkpoint_interval=steps, log_interval=max(1, steps // 20))
 if run.startswith("nkn-n"):
-    c["n"] = float(run[5:])
+    # nkn-nN[-MODIFIER...]: the plain network with mask n = N and these changes.
+    parts = run[5:].split("-")
+    c["n"] = float(parts[0])
+    modifiers = {
+        "noadv": dict(adversarial_weight=0),           # the adversarial term off
+        "batchdraw": dict(same_skeleton_draw="batch"),  # one A = B draw per batch
+        "element": dict(loss_reduction="element"),      # means over every element
+        "nomargin": dict(discriminator_margin=0),       # D updated every step
+        "paperlr": dict(learning_rate=1e-4),            # the paper's rate (50,000 steps)
+    }
+    for m in parts[1:]:
+        if m.startswith("seed"):
+            c["seed"] = int(m[4:])
+        elif m.startswith("lr"):                    # e.g. lr0.001
+            c["learning_rate"] = float(m[2:])
+        elif m.startswith("warm") and m[4:].isdigit():  # e.g. warm100
+            c["warmup_steps"] = int(m[4:])
+        elif m.startswith("h") and m[1:].isdigit():
+            c["hidden_size"] = int(m[1:])
+        elif m in modifiers:
+            c.update(modifiers[m])
+        else:
+            sys.exit("experiments: unknown modifier '%s' in run '%s' (seedS, hN, lrX, warmN, %s)"
+                     % (m, run, ", ".join(modifiers)))
 if run == "residual-unpaired":  # the paper's losses on the residual network
     ref = json.load(open("configs/cpu.json"))
     for k in ("learning_rate", "adam_beta1", "adversarial_weight", "same_skeleton_probability"):

@@ -1,5 +1,6 @@
 #include "model/core/normalization.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -14,6 +15,11 @@ namespace {
 constexpr int kFormatVersion = 1;
 constexpr char kFormatName[] = "retarget.normalization";
 constexpr double kMinStd = 1e-8;
+// Floors of a std that is not degenerate but tiny (see the header: why, and
+// what they change on real data): a fraction of the root-mean-square std of its group (pose; root velocity x, y, z), and
+// an absolute one for the yaw rate (rad/frame: 0.01 is 17-35 deg/s at 30-60 fps).
+constexpr double kRelativeStdFloor = 0.1;
+constexpr double kYawRateStdFloor = 0.01;
 constexpr const char* kVelocityNames[kVelocityFeatureSize] = {"vx", "vy", "vz", "yaw_rate"};
 
 absl::Status CheckField(const std::vector<double>& values, size_t size, const char* field,
@@ -147,7 +153,7 @@ void NormalizationAccumulator::AddSkeleton(const float* s, double weight) {
 void NormalizationAccumulator::AddClip(const ClipFeatures& clip) {
   AddFrames(clip.x.data(), clip.x.size() / kFrameFeatureSize);
   if (clip.s.size() == static_cast<size_t>(kPoseFeatureSize)) {
-    AddSkeleton(clip.s.data(), static_cast<double>(clip.x.size() / kFrameFeatureSize));
+    AddSkeleton(clip.s.data(), 1.0);
   }
 }
 
@@ -156,17 +162,36 @@ absl::StatusOr<Normalization> NormalizationAccumulator::Finish() const {
     return absl::FailedPreconditionError("normalisation statistics: no frames were added");
   }
   Normalization n;
+  // Means and raw stds; then, per group [begin, end), a constant component
+  // (std < kMinStd) gets 1 and the others at least kRelativeStdFloor times the
+  // RMS of the group's non-constant stds.
   auto finish = [](const std::vector<Moments>& moments, std::vector<double>* mean,
                    std::vector<double>* std_dev) {
     for (size_t i = 0; i < moments.size(); ++i) {
       (*mean)[i] = moments[i].mean;
       const double variance = moments[i].m2 / moments[i].weight;
-      const double sd = variance > 0.0 ? std::sqrt(variance) : 0.0;
-      (*std_dev)[i] = sd < kMinStd ? 1.0 : sd;
+      (*std_dev)[i] = variance > 0.0 ? std::sqrt(variance) : 0.0;
+    }
+  };
+  auto floor_group = [](std::vector<double>* std_dev, size_t begin, size_t end,
+                        double absolute_floor) {
+    double sum = 0.0;
+    int count = 0;
+    for (size_t i = begin; i < end; ++i) {
+      if ((*std_dev)[i] >= kMinStd) sum += (*std_dev)[i] * (*std_dev)[i], ++count;
+    }
+    const double floor =
+        std::max(absolute_floor, count > 0 ? kRelativeStdFloor * std::sqrt(sum / count) : 0.0);
+    for (size_t i = begin; i < end; ++i) {
+      double& sd = (*std_dev)[i];
+      sd = sd < kMinStd ? 1.0 : std::max(sd, floor);
     }
   };
   finish(pose_, &n.pose_mean, &n.pose_std);
   finish(velocity_, &n.velocity_mean, &n.velocity_std);
+  floor_group(&n.pose_std, 0, n.pose_std.size(), 0.0);
+  floor_group(&n.velocity_std, 0, 3, 0.0);
+  floor_group(&n.velocity_std, 3, 4, kYawRateStdFloor);
   if (absl::Status status = n.Validate(); !status.ok()) return status;
   return n;
 }

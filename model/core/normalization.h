@@ -1,7 +1,18 @@
 // Feature normalisation (method.md): one mean/std per joint-axis shared by p_t
 // and s (3J values), a separate mean/std for the 4 components of v_t. A std
-// below 1e-8 (e.g. the root's x and z in p, always 0) is replaced by 1. The
-// statistics travel with a checkpoint as versioned JSON.
+// below 1e-8 (e.g. the root's x and z in p, always 0) is replaced by 1. A tiny
+// but non-zero std is floored: at 10 % of the RMS std of its group (the pose's
+// 66; the root velocity's x, y, z) and at 0.01 rad/frame for the yaw rate. The
+// losses divide errors by these stds and the decoder reads its own normalised
+// output back, so a component that barely varies in the training data (the
+// spine's sideways sway of a procedural walk: 0.02 cm against ~10 cm elsewhere;
+// the yaw rate of a straight walk) would weigh its millimetres thousands of
+// times more than other joints' centimetres: on one procedural walk the A = B
+// loss went from 80 to ~20,000 and stayed there (2 % floor: the same; 10 %:
+// down to 2.7 in 300 steps). On the six Mixamo characters the floor moves two
+// of the 66 pose stds (Spine x 1.17 and Spine1 x 2.28 cm, to 2.42; RMS 24 cm)
+// and no velocity std (yaw rate 0.044). The statistics travel with
+// a checkpoint as versioned JSON.
 #pragma once
 
 #include <string>
@@ -38,15 +49,16 @@ struct Normalization {
 };
 
 // Accumulates the statistics. Each frame of x contributes its p_t to the pose
-// statistics and its v_t to the velocity ones; a clip's s counts once per frame
-// of that clip (as NKN tiles s over frames), so p and s have equal weight per
-// frame. Weighted Welford updates in double.
+// statistics and its v_t to the velocity ones; a clip's s counts once (NKN's
+// preprocessing adds one rest-pose frame per clip): counted once per frame,
+// the T-pose would make up half the samples and inflate the stds the losses
+// divide by. Weighted Welford updates in double.
 class NormalizationAccumulator {
  public:
   NormalizationAccumulator();
   void AddFrames(const float* x, size_t frames);
   void AddSkeleton(const float* s, double weight);
-  // AddFrames(x) + AddSkeleton(s, frame_count).
+  // AddFrames(x) + AddSkeleton(s, 1).
   void AddClip(const ClipFeatures& clip);
   // FailedPrecondition when nothing (or no frame) was added.
   absl::StatusOr<Normalization> Finish() const;

@@ -85,55 +85,168 @@ torch::Tensor QuaternionToMatrix(const torch::Tensor& q) {
 
 namespace {
 
-// Inference (no autograd) on CPU float32: the same arithmetic as the tensor
-// path below in a plain loop. The tensor path is ~90 small LibTorch ops per
-// call, which cost more than the serving step's GRUs in bf16.
-torch::Tensor ForwardKinematicsCpu(const torch::Tensor& q_in, const torch::Tensor& offsets_in,
-                                   const torch::Tensor& height_in) {
-  const torch::Tensor q = q_in.contiguous(), offsets = offsets_in.contiguous(),
-                      height = height_in.contiguous();
-  const int64_t batch = q.size(0), frames = q.size(1);
-  torch::Tensor out = torch::empty({batch, frames, kJ, 3}, q.options());
-  const float* qd = q.data_ptr<float>();
-  const float* od = offsets.data_ptr<float>();
-  const float* hd = height.data_ptr<float>();
-  float* pd = out.data_ptr<float>();
-  std::array<std::array<float, 9>, kJ> world;
-  for (int64_t b = 0; b < batch; ++b) {
-    const float* offset = od + b * kJ * 3;
-    for (int64_t t = 0; t < frames; ++t) {
-      const int64_t frame = b * frames + t;
-      const float* qf = qd + frame * kJ * 4;
-      float* p = pd + frame * kJ * 3;
-      for (int c = 0; c < kJ; ++c) {
-        const float w = qf[4 * c], x = qf[4 * c + 1], y = qf[4 * c + 2], z = qf[4 * c + 3];
-        const float local[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                                2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                                2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)};
-        if (c == 0) {
-          std::copy(local, local + 9, world[0].begin());
-          p[0] = 0.f;
-          p[1] = hd[frame];
-          p[2] = 0.f;
-          continue;
-        }
-        const int parent = kCanonicalParents[c];
-        const float* r = world[parent].data();
-        const float* s = offset + 3 * c;
-        for (int i = 0; i < 3; ++i) {
-          p[3 * c + i] = p[3 * parent + i] + r[3 * i] * s[0] + r[3 * i + 1] * s[1] + r[3 * i + 2] * s[2];
-        }
-        for (int i = 0; i < 3; ++i) {
-          for (int k = 0; k < 3; ++k) {
-            world[c][3 * i + k] = r[3 * i] * local[k] + r[3 * i + 1] * local[3 + k] +
-                                  r[3 * i + 2] * local[6 + k];
-          }
-        }
+// Plain loops over (batch, frame) on the CPU, the tensor path's arithmetic: the
+// tensor path is ~90 small LibTorch ops per call (and as many autograd nodes
+// in training), which cost more than the serving step's GRUs in bf16 and
+// dominated a training step; these are one op, and one autograd node.
+template <typename T>
+void LocalMatrix(const T* q, T* m) {
+  const T w = q[0], x = q[1], y = q[2], z = q[3];
+  m[0] = 1 - 2 * (y * y + z * z), m[1] = 2 * (x * y - w * z), m[2] = 2 * (x * z + w * y);
+  m[3] = 2 * (x * y + w * z), m[4] = 1 - 2 * (x * x + z * z), m[5] = 2 * (y * z - w * x);
+  m[6] = 2 * (x * z - w * y), m[7] = 2 * (y * z + w * x), m[8] = 1 - 2 * (x * x + y * y);
+}
+
+// One frame: local matrices, world rotations and positions of every joint.
+template <typename T>
+void FrameForward(const T* q, const T* offset, T height, std::array<std::array<T, 9>, kJ>* local,
+                  std::array<std::array<T, 9>, kJ>* world, T* p) {
+  for (int c = 0; c < kJ; ++c) {
+    LocalMatrix(q + 4 * c, (*local)[c].data());
+    if (c == 0) {
+      (*world)[0] = (*local)[0];
+      p[0] = 0, p[1] = height, p[2] = 0;
+      continue;
+    }
+    const int parent = kCanonicalParents[c];
+    const T* r = (*world)[parent].data();
+    const T* s = offset + 3 * c;
+    const T* l = (*local)[c].data();
+    for (int i = 0; i < 3; ++i) {
+      p[3 * c + i] = p[3 * parent + i] + r[3 * i] * s[0] + r[3 * i + 1] * s[1] + r[3 * i + 2] * s[2];
+      for (int k = 0; k < 3; ++k) {
+        (*world)[c][3 * i + k] = r[3 * i] * l[k] + r[3 * i + 1] * l[3 + k] + r[3 * i + 2] * l[6 + k];
       }
     }
   }
+}
+
+template <typename T>
+void ForwardLoop(const T* qd, const T* od, const T* hd, int64_t batch, int64_t frames, T* pd) {
+  std::array<std::array<T, 9>, kJ> local, world;
+  for (int64_t b = 0; b < batch; ++b) {
+    for (int64_t t = 0; t < frames; ++t) {
+      const int64_t frame = b * frames + t;
+      FrameForward(qd + frame * kJ * 4, od + b * kJ * 3, hd[frame], &local, &world,
+                   pd + frame * kJ * 3);
+    }
+  }
+}
+
+// Reverse mode of FrameForward. Children have higher indices than their
+// parents, so walking the joints downwards finishes each joint's gradients
+// (position gp, world rotation gw) before they are passed to its parent:
+//   p_c = p_par + W_par s_c:  gp_par += gp_c, gW_par += gp_c s_c^T, gs_c += W_par^T gp_c
+//   W_c = W_par L_c:          gW_par += gW_c L_c^T, gL_c = W_par^T gW_c (gL_0 = gW_0)
+//   L_c = R(q_c):             gq_c = (dR/dq)^T gL_c.
+template <typename T>
+void BackwardLoop(const T* qd, const T* od, const T* hd, const T* gpd, int64_t batch,
+                  int64_t frames, T* gqd, T* god, T* ghd) {
+  std::array<std::array<T, 9>, kJ> local, world, gw;
+  std::array<T, 3 * kJ> p, gp;
+  for (int64_t b = 0; b < batch; ++b) {
+    const T* offset = od + b * kJ * 3;
+    T* goffset = god + b * kJ * 3;
+    for (int64_t t = 0; t < frames; ++t) {
+      const int64_t frame = b * frames + t;
+      const T* q = qd + frame * kJ * 4;
+      FrameForward(q, offset, hd[frame], &local, &world, p.data());
+      std::copy(gpd + frame * kJ * 3, gpd + (frame + 1) * kJ * 3, gp.begin());
+      for (auto& g : gw) g.fill(0);
+      T* gq = gqd + frame * kJ * 4;
+      for (int c = kJ - 1; c >= 0; --c) {
+        T gl[9];
+        if (c == 0) {
+          std::copy(gw[0].begin(), gw[0].end(), gl);
+          ghd[frame] = gp[1];
+        } else {
+          const int parent = kCanonicalParents[c];
+          const T* r = world[parent].data();
+          const T* s = offset + 3 * c;
+          const T* l = local[c].data();
+          const T* g = gw[c].data();
+          for (int i = 0; i < 3; ++i) {
+            gp[3 * parent + i] += gp[3 * c + i];
+            for (int k = 0; k < 3; ++k) {
+              gw[parent][3 * i + k] += gp[3 * c + i] * s[k];
+              // gW_par += gW_c L_c^T
+              gw[parent][3 * i + k] += g[3 * i] * l[3 * k] + g[3 * i + 1] * l[3 * k + 1] +
+                                       g[3 * i + 2] * l[3 * k + 2];
+            }
+          }
+          for (int k = 0; k < 3; ++k) {
+            goffset[3 * c + k] +=
+                r[k] * gp[3 * c] + r[3 + k] * gp[3 * c + 1] + r[6 + k] * gp[3 * c + 2];
+          }
+          // gL_c = W_par^T gW_c
+          for (int i = 0; i < 3; ++i) {
+            for (int k = 0; k < 3; ++k) {
+              gl[3 * i + k] = r[i] * g[k] + r[3 + i] * g[3 + k] + r[6 + i] * g[6 + k];
+            }
+          }
+        }
+        const T w = q[4 * c], x = q[4 * c + 1], y = q[4 * c + 2], z = q[4 * c + 3];
+        // d(LocalMatrix)/d(w, x, y, z), entry by entry.
+        gq[4 * c] = 2 * (-z * gl[1] + y * gl[2] + z * gl[3] - x * gl[5] - y * gl[6] + x * gl[7]);
+        gq[4 * c + 1] = 2 * (y * gl[1] + z * gl[2] + y * gl[3] - 2 * x * gl[4] - w * gl[5] +
+                             z * gl[6] + w * gl[7] - 2 * x * gl[8]);
+        gq[4 * c + 2] = 2 * (-2 * y * gl[0] + x * gl[1] + w * gl[2] + x * gl[3] + z * gl[5] -
+                             w * gl[6] + z * gl[7] - 2 * y * gl[8]);
+        gq[4 * c + 3] = 2 * (-2 * z * gl[0] - w * gl[1] + x * gl[2] + w * gl[3] - 2 * z * gl[4] +
+                             y * gl[5] + x * gl[6] + y * gl[7]);
+      }
+    }
+  }
+}
+
+template <typename F>
+void DispatchFloating(torch::ScalarType type, F&& f) {
+  if (type == torch::kFloat64) {
+    f(double{});
+  } else {
+    f(float{});
+  }
+}
+
+torch::Tensor RunForwardLoop(const torch::Tensor& q, const torch::Tensor& offsets,
+                             const torch::Tensor& height) {
+  const int64_t batch = q.size(0), frames = q.size(1);
+  torch::Tensor out = torch::empty({batch, frames, kJ, 3}, q.options());
+  DispatchFloating(q.scalar_type(), [&](auto zero) {
+    using T = decltype(zero);
+    ForwardLoop(q.data_ptr<T>(), offsets.data_ptr<T>(), height.data_ptr<T>(), batch, frames,
+                out.data_ptr<T>());
+  });
   return out;
 }
+
+// The loops as one autograd node.
+class ForwardKinematicsFunction : public torch::autograd::Function<ForwardKinematicsFunction> {
+ public:
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& q,
+                               const torch::Tensor& offsets, const torch::Tensor& height) {
+    ctx->save_for_backward({q, offsets, height});
+    return RunForwardLoop(q, offsets, height);
+  }
+  static torch::autograd::tensor_list backward(torch::autograd::AutogradContext* ctx,
+                                               torch::autograd::tensor_list grad_outputs) {
+    const auto saved = ctx->get_saved_variables();
+    const torch::Tensor& q = saved[0];
+    const torch::Tensor& offsets = saved[1];
+    const torch::Tensor& height = saved[2];
+    const torch::Tensor grad_p = grad_outputs[0].contiguous();
+    torch::Tensor grad_q = torch::empty_like(q);
+    torch::Tensor grad_offsets = torch::zeros_like(offsets);
+    torch::Tensor grad_height = torch::empty_like(height);
+    DispatchFloating(q.scalar_type(), [&](auto zero) {
+      using T = decltype(zero);
+      BackwardLoop(q.data_ptr<T>(), offsets.data_ptr<T>(), height.data_ptr<T>(),
+                   grad_p.data_ptr<T>(), q.size(0), q.size(1), grad_q.data_ptr<T>(),
+                   grad_offsets.data_ptr<T>(), grad_height.data_ptr<T>());
+    });
+    return {grad_q, grad_offsets, grad_height};
+  }
+};
 
 }  // namespace
 
@@ -149,11 +262,21 @@ torch::Tensor ForwardKinematicsLayer(const torch::Tensor& q, const torch::Tensor
   TORCH_CHECK(height.dim() == 2 && height.size(0) == batch && height.size(1) == frames,
               "ForwardKinematicsLayer: height must be (B, T) = (", batch, ", ", frames, "), got ",
               height.sizes());
-  if (!torch::GradMode::is_enabled() && q.device().is_cpu() &&
-      q.scalar_type() == torch::kFloat32 && offsets.scalar_type() == torch::kFloat32 &&
-      height.scalar_type() == torch::kFloat32) {
-    return ForwardKinematicsCpu(q, offsets, height);
+  const torch::ScalarType type = q.scalar_type();
+  if (q.device().is_cpu() && offsets.device().is_cpu() && height.device().is_cpu() &&
+      (type == torch::kFloat32 || type == torch::kFloat64) && offsets.scalar_type() == type &&
+      height.scalar_type() == type) {
+    if (!torch::GradMode::is_enabled()) {
+      return RunForwardLoop(q.contiguous(), offsets.contiguous(), height.contiguous());
+    }
+    return ForwardKinematicsFunction::apply(q.contiguous(), offsets.contiguous(),
+                                            height.contiguous());
   }
+  return ForwardKinematicsTensorOps(q, offsets, height);
+}
+
+torch::Tensor ForwardKinematicsTensorOps(const torch::Tensor& q, const torch::Tensor& offsets,
+                                         const torch::Tensor& height) {
   static constexpr std::array<bool, kJ> kHasChild = HasChild();
 
   const torch::Tensor local = QuaternionToMatrix(q);                // (B, T, J, 3, 3)

@@ -39,9 +39,16 @@ struct RootPlacementTensors {
 RootPlacementTensors RestRootPlacement(const torch::Tensor& s);
 
 // q (B, T, 22, 4), offsets (B, 22, 3), height (B, T) -> positions (B, T, 22, 3).
-// Shape mismatches throw c10::Error. Without autograd (inference) on CPU
-// float32 it runs as a plain loop, the same arithmetic (the serving step).
+// Shape mismatches throw c10::Error. On the CPU in float32 or float64 it runs
+// as plain loops, the same arithmetic, with a hand-written backward (one
+// autograd node instead of ~90 ops per call: the serving step and training on
+// the CPU); elsewhere as ForwardKinematicsTensorOps.
 torch::Tensor ForwardKinematicsLayer(const torch::Tensor& q, const torch::Tensor& offsets,
                                      const torch::Tensor& height);
+
+// The same from LibTorch ops (any device and dtype, autograd by LibTorch): the
+// GPU path, and the reference the loops are tested against. No shape checks.
+torch::Tensor ForwardKinematicsTensorOps(const torch::Tensor& q, const torch::Tensor& offsets,
+                                         const torch::Tensor& height);
 
 }  // namespace retarget

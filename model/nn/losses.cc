@@ -25,10 +25,21 @@ void CheckVelocity(const torch::Tensor& v, const char* what) {
               v.sizes());
 }
 
+// The squared differences `sq` reduced: the mean over every element, or the
+// sum over the trailing `frame_dims` dimensions (one frame's features) averaged
+// over the rest.
+torch::Tensor Reduce(const torch::Tensor& sq, int frame_dims, Reduction reduction) {
+  if (reduction == Reduction::kElementMean) return sq.mean();
+  int64_t per_frame = 1;
+  for (int d = 1; d <= frame_dims; ++d) per_frame *= sq.size(-d);
+  return sq.mean() * static_cast<double>(per_frame);
+}
+
 }  // namespace
 
 torch::Tensor MaskedPositionError(const torch::Tensor& p, const torch::Tensor& p_ref,
-                                  const torch::Tensor& mask, const torch::Tensor& scale) {
+                                  const torch::Tensor& mask, const torch::Tensor& scale,
+                                  Reduction reduction) {
   CheckSameShape(p, p_ref, "MaskedPositionError");
   CheckPositions(p, "MaskedPositionError");
   torch::Tensor diff = p - p_ref;
@@ -46,30 +57,32 @@ torch::Tensor MaskedPositionError(const torch::Tensor& p, const torch::Tensor& p
     }
     diff = diff * m;  // M∘p - M∘p_ref = M∘(p - p_ref)
   }
-  return diff.square().mean();
+  return Reduce(diff.square(), 2, reduction);
 }
 
 torch::Tensor VelocityError(const torch::Tensor& v, const torch::Tensor& v_ref,
-                            const torch::Tensor& scale) {
+                            const torch::Tensor& scale, Reduction reduction) {
   CheckSameShape(v, v_ref, "VelocityError");
   CheckVelocity(v, "VelocityError");
   torch::Tensor diff = v - v_ref;
   if (scale.defined()) diff = diff / scale.to(diff.options()).reshape({4});
-  return diff.square().mean();
+  return Reduce(diff.square(), 1, reduction);
 }
 
 torch::Tensor CycleLoss(const torch::Tensor& p_cycle, const torch::Tensor& v_cycle,
                         const torch::Tensor& p_input, const torch::Tensor& v_input,
-                        const torch::Tensor& mask, const ErrorScale& scale) {
-  return MaskedPositionError(p_cycle, p_input, mask, scale.positions) +
-         VelocityError(v_cycle, v_input, scale.velocity);
+                        const torch::Tensor& mask, const ErrorScale& scale,
+                        Reduction reduction) {
+  return MaskedPositionError(p_cycle, p_input, mask, scale.positions, reduction) +
+         VelocityError(v_cycle, v_input, scale.velocity, reduction);
 }
 
 torch::Tensor SelfReconstructionLoss(const torch::Tensor& p_out, const torch::Tensor& v_out,
                                      const torch::Tensor& p_in, const torch::Tensor& v_in,
-                                     const torch::Tensor& mask, const ErrorScale& scale) {
-  return MaskedPositionError(p_out, p_in, mask, scale.positions) +
-         VelocityError(v_out, v_in, scale.velocity);
+                                     const torch::Tensor& mask, const ErrorScale& scale,
+                                     Reduction reduction) {
+  return MaskedPositionError(p_out, p_in, mask, scale.positions, reduction) +
+         VelocityError(v_out, v_in, scale.velocity, reduction);
 }
 
 torch::Tensor IntegrateRootPath(const torch::Tensor& v) {
@@ -81,10 +94,12 @@ torch::Tensor IntegrateRootPath(const torch::Tensor& v) {
   return torch::stack({c * vx + s * vz, vy, -s * vx + c * vz}, 2).cumsum(1);
 }
 
-torch::Tensor TrajectoryLoss(const torch::Tensor& v, const torch::Tensor& v_ref, double scale) {
+torch::Tensor TrajectoryLoss(const torch::Tensor& v, const torch::Tensor& v_ref, double scale,
+                             Reduction reduction) {
   CheckSameShape(v, v_ref, "TrajectoryLoss");
   TORCH_CHECK(scale > 0.0, "TrajectoryLoss: scale must be > 0, got ", scale);
-  return ((IntegrateRootPath(v) - IntegrateRootPath(v_ref)) / scale).square().mean();
+  return Reduce(((IntegrateRootPath(v) - IntegrateRootPath(v_ref)) / scale).square(), 1,
+                reduction);
 }
 
 torch::Tensor TwistAngles(const torch::Tensor& q) {
@@ -108,15 +123,16 @@ torch::Tensor TwistLoss(const torch::Tensor& q, double limit_degrees) {
   TORCH_CHECK(q.defined() && q.dim() >= 2 && q.size(-2) == kCanonicalJointCount,
               "TwistLoss: quaternions must be (..., 22, 4), got ", q.sizes());
   const double limit = limit_degrees * kPi / 180.0;
-  return torch::relu(TwistAngles(q).abs() - limit).square().mean();
+  const torch::Tensor below_root = q.narrow(-2, 1, kCanonicalJointCount - 1);
+  return torch::relu(TwistAngles(below_root).abs() - limit).square().mean();
 }
 
-torch::Tensor SmoothingLoss(const torch::Tensor& v_hat) {
+torch::Tensor SmoothingLoss(const torch::Tensor& v_hat, Reduction reduction) {
   TORCH_CHECK(v_hat.defined() && v_hat.dim() == 3 && v_hat.size(2) == 4,
               "SmoothingLoss: root outputs must be (B, T, 4), got ", v_hat.sizes());
   if (v_hat.size(1) < 2) return (v_hat * 0).sum();  // keeps the graph and the device
   const int64_t t = v_hat.size(1);
-  return (v_hat.slice(1, 1, t) - v_hat.slice(1, 0, t - 1)).square().mean();
+  return Reduce((v_hat.slice(1, 1, t) - v_hat.slice(1, 0, t - 1)).square(), 1, reduction);
 }
 
 absl::Status LossWeights::Validate() const {

@@ -9,9 +9,13 @@
 //   v (B, T, 4)      root velocity (x, y, z per frame, facing frame), yaw rate (rad/frame)
 //   q (B, T, 22, 4)  unit quaternions (w, x, y, z), canonical local rotations
 //
-// Reductions: every term is a mean over all its elements (batch, time, joints,
-// components), as NKN's code does (not the sum the paper's ||.||^2 writes), so
-// its size does not depend on B or T. Shape mismatches throw c10::Error.
+// Reductions (Reduction below): the squared-error terms either sum over one
+// frame's features and average over frames and samples (kFrameSum, NKN's code:
+// tf.reduce_sum over the features divided by the frame count) or average over
+// every element (kElementMean). Either way a term's size does not depend on B
+// or T; kFrameSum weights positions (66 values a frame) against v (4) and
+// against the mean-reduced terms (twist, adversarial) as NKN does. Shape
+// mismatches throw c10::Error.
 #pragma once
 
 #include <string>
@@ -29,6 +33,11 @@ namespace retarget {
 // of each component is divided by its scale before squaring. Normalisation means
 // cancel in a difference, so this equals the error of normalised values. An
 // undefined tensor means raw units.
+enum class Reduction {
+  kFrameSum,    // sum over a frame's features, mean over frames and samples (NKN)
+  kElementMean  // mean over every element
+};
+
 struct ErrorScale {
   torch::Tensor positions;  // 66 values (joint-major, x y z) or any shape broadcastable to (22, 3)
   torch::Tensor velocity;   // 4 values
@@ -39,19 +48,23 @@ struct ErrorScale {
 // mask M (22) multiplies all 3 coordinates of its joint in every frame; a mask
 // broadcastable to p (e.g. (22, 3) or (B, T, 22, 1)) is also accepted, and an
 // undefined mask means no weighting.
+// With Reduction::kFrameSum: the sum over (22, 3), mean over (B, T).
 torch::Tensor MaskedPositionError(const torch::Tensor& p, const torch::Tensor& p_ref,
                                   const torch::Tensor& mask,
-                                  const torch::Tensor& scale = torch::Tensor());
+                                  const torch::Tensor& scale = torch::Tensor(),
+                                  Reduction reduction = Reduction::kElementMean);
 
 // Mean over (B, T, 4) of (v - v_ref)^2 / scale^2.
 torch::Tensor VelocityError(const torch::Tensor& v, const torch::Tensor& v_ref,
-                            const torch::Tensor& scale = torch::Tensor());
+                            const torch::Tensor& scale = torch::Tensor(),
+                            Reduction reduction = Reduction::kElementMean);
 
 // L_C, cycle consistency of A -> B -> A against the input A:
 //   MaskedPositionError(p_cycle, p_input, mask) + VelocityError(v_cycle, v_input).
 torch::Tensor CycleLoss(const torch::Tensor& p_cycle, const torch::Tensor& v_cycle,
                         const torch::Tensor& p_input, const torch::Tensor& v_input,
-                        const torch::Tensor& mask, const ErrorScale& scale = {});
+                        const torch::Tensor& mask, const ErrorScale& scale = {},
+                        Reduction reduction = Reduction::kElementMean);
 
 // The A = B branch of L_A (target skeleton = source, probability 0.2 in
 // training): the same masked squared error, of the retargeted output against the
@@ -59,7 +72,8 @@ torch::Tensor CycleLoss(const torch::Tensor& p_cycle, const torch::Tensor& v_cyc
 // weighted 1 (LossWeights::identity), not by the adversarial weight.
 torch::Tensor SelfReconstructionLoss(const torch::Tensor& p_out, const torch::Tensor& v_out,
                                      const torch::Tensor& p_in, const torch::Tensor& v_in,
-                                     const torch::Tensor& mask, const ErrorScale& scale = {});
+                                     const torch::Tensor& mask, const ErrorScale& scale = {},
+                        Reduction reduction = Reduction::kElementMean);
 
 // The twist of each joint's local rotation, radians in (-pi, pi], shape q's
 // without the last dimension: the Y angle of the yzx Euler decomposition
@@ -77,17 +91,22 @@ torch::Tensor IntegrateRootPath(const torch::Tensor& v);
 // Mean over (B, T, 3) of ((path(v) - path(v_ref)) / scale)^2: how far the
 // integrated root drifts from the reference's over the window. `scale` > 0 is one
 // length (e.g. the root height's std).
-torch::Tensor TrajectoryLoss(const torch::Tensor& v, const torch::Tensor& v_ref, double scale);
+torch::Tensor TrajectoryLoss(const torch::Tensor& v, const torch::Tensor& v_ref, double scale,
+                             Reduction reduction = Reduction::kElementMean);
 
 torch::Tensor TwistAngles(const torch::Tensor& q);
 
-// L_T: mean over batch, time and all 22 joints (the root included, as in NKN) of
-// max(0, |twist| - limit)^2, in radians; limit = 100 deg by default.
+// L_T: mean over batch, time and the 21 joints below the root (NKN's code leaves
+// the root out: its rotation is the body's heading, which may take any angle) of
+// max(0, |twist| - limit)^2, in radians; limit = 100 deg by default. Always a
+// mean over elements, as in NKN.
 torch::Tensor TwistLoss(const torch::Tensor& q, double limit_degrees = 100.0);
 
 // L_S: mean over (B, T - 1, 4) of (v_hat[t] - v_hat[t - 1])^2, the squared
-// difference of consecutive frames' root outputs; 0 when T < 2.
-torch::Tensor SmoothingLoss(const torch::Tensor& v_hat);
+// difference of consecutive frames' root outputs (kFrameSum: summed over the 4);
+// 0 when T < 2.
+torch::Tensor SmoothingLoss(const torch::Tensor& v_hat,
+                            Reduction reduction = Reduction::kElementMean);
 
 struct LossWeights {
   double lambda = 10.0;        // twist (L_T)

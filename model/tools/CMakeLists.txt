@@ -13,7 +13,7 @@ if(PkgConfig_FOUND)
   pkg_check_modules(CAIRO QUIET IMPORTED_TARGET cairo)
 endif()
 if(CAIRO_FOUND)
-  add_library(retarget_preview STATIC drawing.cc preview.cc chart.cc preview_command.cc)
+  add_library(retarget_preview STATIC drawing.cc preview.cc chart.cc curves.cc preview_command.cc)
   target_link_libraries(retarget_preview PUBLIC retarget_cli PkgConfig::CAIRO
     nlohmann_json::nlohmann_json)
   target_link_libraries(retarget PRIVATE retarget_preview)

@@ -15,5 +15,6 @@ absl::Status RunGenerateCommand(const std::vector<std::string>& args);
 // Only when Cairo was found at build time (RETARGET_HAVE_PREVIEW).
 absl::Status RunPreviewCommand(const std::vector<std::string>& args);
 absl::Status RunChartCommand(const std::vector<std::string>& args);
+absl::Status RunCurvesCommand(const std::vector<std::string>& args);
 
 }  // namespace retarget

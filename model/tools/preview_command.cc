@@ -1,4 +1,5 @@
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -11,6 +12,7 @@
 #include "model/tools/command_line.h"
 #include "model/tools/commands.h"
 #include "model/tools/chart.h"
+#include "model/tools/curves.h"
 #include "model/tools/preview.h"
 
 namespace retarget {
@@ -81,6 +83,39 @@ absl::Status RunChartCommand(const std::vector<std::string>& args) {
   ASSIGN_OR_RETURN(const ChartReport report, RenderChart(*chart, cl.Get("out")));
   std::printf("wrote %s: %d x %d, %zu groups of %zu bars\n", cl.Get("out").c_str(), report.width,
               report.height, chart->groups.size(), chart->series.size());
+  return absl::OkStatus();
+}
+
+absl::Status RunCurvesCommand(const std::vector<std::string>& args) {
+  FlagSpec spec;
+  spec.value_flags = {"log", "labels", "title", "out"};
+  spec.required = {"log", "out"};
+  ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
+  const std::vector<std::string> paths = absl::StrSplit(cl.Get("log"), ',', absl::SkipEmpty());
+  std::vector<std::string> labels;
+  if (cl.Has("labels")) {
+    labels = absl::StrSplit(cl.Get("labels"), ',');
+    if (labels.size() != paths.size()) {
+      return absl::InvalidArgumentError(absl::StrCat("--labels names ", labels.size(),
+                                                     " runs but --log has ", paths.size()));
+    }
+  }
+  std::vector<TrainLog> logs;
+  for (size_t i = 0; i < paths.size(); ++i) {
+    ASSIGN_OR_RETURN(TrainLog log, ReadTrainLog(paths[i]));
+    logs.push_back(std::move(log));
+    // Unlabelled: the model folder's name (MODELS_DIR/<name>/train_log.jsonl).
+    if (!cl.Has("labels")) {
+      const std::string folder = std::filesystem::path(paths[i]).parent_path().filename().string();
+      labels.push_back(folder.empty() ? paths[i] : folder);
+    }
+  }
+  if (logs.empty()) return absl::InvalidArgumentError("--log names no file");
+  const std::string title = cl.Get("title", "learning curves");
+  ASSIGN_OR_RETURN(const CurvesReport report,
+                   RenderCurves(LearningCurvePanels(logs, labels), title, cl.Get("out")));
+  std::printf("wrote %s: %d x %d, %d lines from %zu logs\n", cl.Get("out").c_str(), report.width,
+              report.height, report.lines, logs.size());
   return absl::OkStatus();
 }
 

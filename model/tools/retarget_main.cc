@@ -43,7 +43,11 @@ constexpr char kUsage[] =
     "           per-joint error bars and the error over time\n"
     "  chart    --spec S.json --out OUT.png\n"
     "           grouped bars from {\"title\", \"series\": [...], \"groups\": [{\"label\",\n"
-    "           \"values\": [...]}], \"reference\"} (the docs' pictures)\n";
+    "           \"values\": [...]}], \"reference\"} (the docs' pictures)\n"
+    "  curves   --log A/train_log.jsonl[,B/train_log.jsonl...] [--labels a,b] [--title T]\n"
+    "           --out OUT.png\n"
+    "           learning curves: loss terms and validation position MSE against the step\n"
+    "           (several logs: their totals and validation errors side by side)\n";
 
 }  // namespace
 
@@ -64,10 +68,11 @@ int main(int argc, char** argv) {
     status = retarget::RunInspectCommand(args);
   } else if (command == "generate") {
     status = retarget::RunGenerateCommand(args);
-  } else if (command == "preview" || command == "chart") {
+  } else if (command == "preview" || command == "chart" || command == "curves") {
 #ifdef RETARGET_HAVE_PREVIEW
     status = command == "preview" ? retarget::RunPreviewCommand(args)
-                                  : retarget::RunChartCommand(args);
+             : command == "chart" ? retarget::RunChartCommand(args)
+                                  : retarget::RunCurvesCommand(args);
 #else
     status = absl::FailedPreconditionError(absl::StrCat(
         command, " is not in this build: Cairo was not found (apt install libcairo2-dev, rebuild)"));

@@ -19,6 +19,7 @@
 #include "model/core/copy_prior.h"
 #include "model/core/status_macros.h"
 #include "model/nn/checkpoint_io.h"
+#include "model/nn/cpu_threads.h"
 #include "model/nn/device.h"
 #include "model/nn/joint_weights.h"
 #include "model/core/body_ratios.h"
@@ -51,6 +52,10 @@ std::string ShortName(const std::string& name) {
   if (name == "identity") return "ident";
   if (name == "smoothing") return "smooth";
   if (name == "discriminator") return "disc";
+  if (name == "fake_score") return "D(fake)";
+  if (name == "discriminator_updated") return "D-upd";
+  if (name == "same_fraction") return "A=B";
+  if (name == "learning_rate") return "lr";
   return name;
 }
 
@@ -92,7 +97,10 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainingConfig& c
   trainer->out_ = out;
   trainer->err_ = err;
   ASSIGN_OR_RETURN(trainer->device_, ParseDevice(config.device));
-  torch::set_num_threads(config.threads);
+  // OpenBLAS's own pool too: left at one thread per core it busy-waits beside
+  // LibTorch's (40 % of a step's CPU in sched_yield, measured with perf), and
+  // two trainings side by side would run four spinning pools on two cores.
+  ApplyCpuThreads({config.threads, config.threads});
   RETURN_IF_ERROR(trainer->LoadData());
   RETURN_IF_ERROR(trainer->BuildOrResume());
   return trainer;
@@ -332,6 +340,7 @@ absl::Status Trainer::SaveTrainingState(const std::string& path) {
     archive.write("discriminator_optimizer", discriminator_optimizer);
     archive.write("discriminator", discriminator);
     archive.write("step", c10::IValue(step_));
+    archive.write("discriminator_fake_score", c10::IValue(fake_score_));
     archive.write("seed", c10::IValue(static_cast<int64_t>(config_.seed)));
     std::ostringstream rng;
     rng << rng_;
@@ -365,6 +374,11 @@ absl::Status Trainer::LoadTrainingState(const std::string& path) {
     archive.read("step", step);
     archive.read("sampler_rng", rng);
     step_ = step.toInt();
+    // States written before the margin gating have no running score: its start.
+    c10::IValue fake_score;
+    if (archive.try_read("discriminator_fake_score", fake_score)) {
+      fake_score_ = fake_score.toDouble();
+    }
     std::istringstream in(rng.toStringRef());
     in >> rng_;
     if (!in) return absl::DataLossError(absl::StrCat(path, ": bad sampler_rng state"));
@@ -420,15 +434,21 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
   const int batch = config_.batch_size;
   const int window = config_.window;
   std::uniform_real_distribution<double> unit(0.0, 1.0);
-  const bool same = unit(rng_) < config_.same_skeleton_probability;
   const bool residual = config_.network.residual();
   const bool paired = config_.paired_weight > 0.0;
+  const Reduction reduction =
+      config_.loss_reduction == "element" ? Reduction::kElementMean : Reduction::kFrameSum;
   std::vector<torch::Tensor> xa, qa, sa, sb, xreal, xpair;
-  std::vector<int64_t> paired_rows;
+  std::vector<int64_t> paired_rows, same_rows, other_rows;
   const int characters = static_cast<int>(training_characters_.size());
+  const bool per_sample = config_.same_skeleton_draw == "sample";
+  const bool batch_same = !per_sample && unit(rng_) < config_.same_skeleton_probability;
   for (int i = 0; i < batch; ++i) {
     const int a = SampleCharacter();
     const auto [clip_a, start_a] = SampleWindow(a);
+    // A = B drawn per sample (NKN's code), so every batch mixes both branches.
+    const bool same = characters < 2 ||
+                      (per_sample ? unit(rng_) < config_.same_skeleton_probability : batch_same);
     int b = a;
     int pair_clip = -1;
     if (!same) {
@@ -445,6 +465,7 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
     } else if (paired) {
       pair_clip = clip_a;  // A = B: its own clip is the answer
     }
+    (same ? same_rows : other_rows).push_back(i);
     const auto [clip_b, start_b] = SampleWindow(b);
     xa.push_back(Window(clip_a, start_a, window));
     if (residual) qa.push_back(CopyWindow(clip_a, start_a, window));
@@ -460,6 +481,18 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
   try {
     network_->train();
     discriminator_->train();
+    const double learning_rate =
+        config_.warmup_steps > 0
+            ? config_.learning_rate *
+                  std::min(1.0, double(step_ + 1) / double(config_.warmup_steps))
+            : config_.learning_rate;
+    for (torch::optim::Optimizer* optimizer :
+         {static_cast<torch::optim::Optimizer*>(generator_optimizer_.get()),
+          static_cast<torch::optim::Optimizer*>(discriminator_optimizer_.get())}) {
+      for (torch::optim::OptimizerParamGroup& group : optimizer->param_groups()) {
+        static_cast<torch::optim::AdamOptions&>(group.options()).lr(learning_rate);
+      }
+    }
     const torch::Tensor x_a = torch::stack(xa);
     const torch::Tensor q_a = residual ? torch::stack(qa) : torch::Tensor();
     const torch::Tensor s_a = torch::stack(sa);
@@ -468,6 +501,9 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
     const torch::Tensor p_a = x_a.narrow(-1, 0, kPoseFeatureSize).reshape({batch, window, 22, 3});
     const torch::Tensor v_a = x_a.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize);
     const torch::Tensor s_b_norm = NormalizeSkeleton(s_b);
+    auto rows_of = [this](const std::vector<int64_t>& rows) {
+      return torch::tensor(rows, torch::kLong).to(device_);
+    };
 
     // Generator: A -> B, then (cycle) B -> A on its own outputs.
     NknOutput ab = network_->Forward(x_a, s_a, s_b, EncoderPass::kWholeSequence, q_a);
@@ -480,10 +516,10 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
 
     LossTerms terms;
     if (ba.positions.defined()) {
-      terms.cycle = CycleLoss(ba.positions, ba.velocity, p_a, v_a, mask_, scale_);
+      terms.cycle = CycleLoss(ba.positions, ba.velocity, p_a, v_a, mask_, scale_, reduction);
     }
     if (!paired_rows.empty()) {
-      const torch::Tensor rows = torch::tensor(paired_rows, torch::kLong).to(device_);
+      const torch::Tensor rows = rows_of(paired_rows);
       const torch::Tensor x_pair = torch::stack(xpair);
       const int64_t n = x_pair.size(0);
       const torch::Tensor v_pair_out = ab.velocity.index_select(0, rows);
@@ -491,22 +527,35 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
       terms.paired = SelfReconstructionLoss(
           ab.positions.index_select(0, rows), v_pair_out,
           x_pair.narrow(-1, 0, kPoseFeatureSize).reshape({n, window, 22, 3}), v_pair, mask_,
-          scale_);
+          scale_, reduction);
       if (config_.trajectory_weight > 0.0) {
         // In root-height std units (pose_std's entry 1: the root's y).
-        terms.trajectory = TrajectoryLoss(v_pair_out, v_pair, normalization_.pose_std[1]);
+        terms.trajectory =
+            TrajectoryLoss(v_pair_out, v_pair, normalization_.pose_std[1], reduction);
       }
     }
-    if (same) {
-      terms.identity = SelfReconstructionLoss(ab.positions, ab.velocity, p_a, v_a, mask_, scale_);
-    } else {
-      torch::Tensor fake_logits = discriminator_->Score(NormalizePose(ab.positions),
-                                                        NormalizeVelocity(ab.velocity), s_b_norm);
-      terms.adversarial = GeneratorAdversarialLoss(fake_logits);
+    if (!same_rows.empty()) {
+      const torch::Tensor rows = rows_of(same_rows);
+      terms.identity = SelfReconstructionLoss(
+          ab.positions.index_select(0, rows), ab.velocity.index_select(0, rows),
+          p_a.index_select(0, rows), v_a.index_select(0, rows), mask_, scale_, reduction);
+    }
+    const bool adversarial = config_.adversarial_weight > 0.0;
+    torch::Tensor fake_logits;  // D on every A -> B output (A = B ones too, as NKN)
+    if (adversarial) {
+      fake_logits = discriminator_->Score(NormalizePose(ab.positions),
+                                          NormalizeVelocity(ab.velocity), s_b_norm);
+      if (!other_rows.empty()) {
+        terms.adversarial = GeneratorAdversarialLoss(fake_logits.index_select(0, rows_of(other_rows)));
+      }
     }
     terms.twist = TwistLoss(ba.rotations.defined() ? torch::cat({ab.rotations, ba.rotations}, 0)
                                                    : ab.rotations);
-    terms.smoothing = SmoothingLoss(ab.velocity);
+    // Both passes' root outputs, as NKN's code (the mean of the two).
+    terms.smoothing = ba.velocity.defined()
+                          ? 0.5 * (SmoothingLoss(ab.velocity, reduction) +
+                                   SmoothingLoss(ba.velocity, reduction))
+                          : SmoothingLoss(ab.velocity, reduction);
     terms = CombineLosses(std::move(terms), weights_);
     if (config_.root_scale_prior_weight > 0.0) {
       // The prior of the body-ratio root scale: its weights pulled to 0 (factor 1, copy's rule).
@@ -523,28 +572,38 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
     }
     generator_optimizer_->step();
 
-    // Discriminator: real windows of B's clips vs the detached A -> B outputs
-    // (skipped when its verdict has no weight).
+    // Discriminator: real windows of B's clips vs the detached A -> B outputs,
+    // skipped when its verdict has no weight, and (NKN's balancing) while the
+    // running score of the fakes is at or below the margin: D is then winning.
     torch::Tensor d_loss = torch::zeros({});
-    if (config_.adversarial_weight > 0.0) {
+    bool d_updated = false;
+    if (adversarial) {
+      fake_score_ = 0.99 * fake_score_ + 0.01 * torch::sigmoid(fake_logits.detach()).mean().item<double>();
+    }
+    if (adversarial && (config_.discriminator_margin == 0.0 || fake_score_ > config_.discriminator_margin)) {
       const torch::Tensor p_real =
           x_real.narrow(-1, 0, kPoseFeatureSize).reshape({batch, window, 22, 3});
       const torch::Tensor v_real = x_real.narrow(-1, kPoseFeatureSize, kVelocityFeatureSize);
       discriminator_optimizer_->zero_grad();
       torch::Tensor real_logits =
           discriminator_->Score(NormalizePose(p_real), NormalizeVelocity(v_real), s_b_norm);
-      torch::Tensor fake_logits = discriminator_->Score(
+      torch::Tensor fake_logits_d = discriminator_->Score(
           NormalizePose(ab.positions.detach()), NormalizeVelocity(ab.velocity.detach()), s_b_norm);
-      d_loss = DiscriminatorLoss(real_logits, fake_logits);
+      d_loss = DiscriminatorLoss(real_logits, fake_logits_d);
       d_loss.backward();
       if (config_.grad_clip > 0) {
         torch::nn::utils::clip_grad_norm_(discriminator_->parameters(), config_.grad_clip);
       }
       discriminator_optimizer_->step();
+      d_updated = true;
     }
 
     scalars = terms.Scalars();
     scalars.emplace_back("discriminator", d_loss.item<double>());
+    scalars.emplace_back("fake_score", fake_score_);
+    scalars.emplace_back("discriminator_updated", d_updated ? 1.0 : 0.0);
+    scalars.emplace_back("same_fraction", double(same_rows.size()) / double(batch));
+    scalars.emplace_back("learning_rate", learning_rate);
   } catch (const c10::Error& e) {
     return absl::InternalError(
         absl::StrCat("training step ", step_ + 1, " failed: ", e.what_without_backtrace()));
@@ -554,16 +613,21 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
 }
 
 ValidationScores Trainer::Validate() {
-  ValidationScores scores;
+  ValidationScores scores = ScoreWindows(validation_items_);
   scores.pairs = validation_pairs_;
-  if (validation_items_.empty()) return scores;
+  return scores;
+}
+
+ValidationScores Trainer::ScoreWindows(const std::vector<ScoredWindow>& windows) {
+  ValidationScores scores;
+  if (windows.empty()) return scores;
   torch::NoGradGuard no_grad;
+  const bool was_training = network_->is_training();
   network_->eval();
   // Batches of equal window length.
-  std::map<int, std::vector<const ValidationItem*>> by_length;
-  for (const ValidationItem& item : validation_items_) {
-    by_length[item.range.length].push_back(&item);
-  }
+  std::map<int, std::vector<const ScoredWindow*>> by_length;
+  for (const ScoredWindow& w : windows) by_length[w.range.length].push_back(&w);
+  std::set<std::pair<int, int>> pairs;
   double position_sum = 0.0, velocity_sum = 0.0;
   double position_count = 0.0, velocity_count = 0.0;
   constexpr size_t kMaxBatch = 32;
@@ -572,12 +636,13 @@ ValidationScores Trainer::Validate() {
       const size_t end = std::min(items.size(), begin + kMaxBatch);
       std::vector<torch::Tensor> xa, qa, sa, sb, xb;
       for (size_t k = begin; k < end; ++k) {
-        const ValidationItem& item = *items[k];
+        const ScoredWindow& item = *items[k];
         xa.push_back(Window(item.a, item.range.start, length));
         if (config_.network.residual()) qa.push_back(CopyWindow(item.a, item.range.start, length));
         xb.push_back(Window(item.b, item.range.start, length));
         sa.push_back(clip_s_[item.a]);
         sb.push_back(clip_s_[item.b]);
+        pairs.insert({item.a, item.b});
       }
       const torch::Tensor x_b = torch::stack(xb);
       const int64_t n = x_b.size(0);
@@ -593,10 +658,26 @@ ValidationScores Trainer::Validate() {
       scores.windows += static_cast<int>(n);
     }
   }
-  network_->train();
+  if (was_training) network_->train();
+  scores.pairs = static_cast<int>(pairs.size());
   scores.position_mse = position_sum / position_count;
   scores.velocity_mse = velocity_sum / velocity_count;
   return scores;
+}
+
+std::vector<Trainer::ScoredWindow> Trainer::TrainingWindowsOf(int a_character,
+                                                               int b_character) const {
+  std::vector<ScoredWindow> windows;
+  for (int a : character_clips_[a_character]) {
+    const int b = a_character == b_character ? a : PairedClip(a, b_character);
+    if (b < 0) continue;
+    for (const WindowRange& range :
+         TrainingWindowRanges(dataset_.clips[a].frame_count, config_.window,
+                              std::max(1, config_.window / 2))) {
+      windows.push_back({a, b, range});
+    }
+  }
+  return windows;
 }
 
 absl::StatusOr<std::string> Trainer::SaveCheckpoint(const ValidationScores& scores) {

@@ -3,14 +3,16 @@
 // the A = B branch and the paper's joint-weight mask, checkpointed through
 // model/checkpoint (MODELS_DIR/<model_name>/<version>/) and resumable.
 //
-// Per step: `batch_size` random windows of (character A, training motion). With
-// probability same_skeleton_probability the whole step is the A = B branch
-// (target skeleton = source); otherwise each sample gets a random other
-// training character B. Unpaired: B's own clip of the motion is never used by
+// Per step: `batch_size` random windows of (character A, training motion). Each
+// sample is, with probability same_skeleton_probability, an A = B sample
+// (target skeleton = source), otherwise it gets a random other training
+// character B (NKN's code draws per sample; a single training character makes
+// every sample A = B). Unpaired: B's own clip of the motion is never used by
 // the generator; the discriminator's real clips are random windows of B's
 // training clips. Generator: A -> B (x_hat_B = [p_B, v_B]), then B -> A;
-//   L = cycle L_C + (A = B ? identity * SelfReconstruction : adversarial * L_A)
-//     + lambda L_T (rotations of both passes) + omega L_S (v_B)
+//   L = cycle L_C + identity * SelfReconstruction (mean over the A = B samples)
+//     + adversarial * L_A (mean over the others)
+//     + lambda L_T (rotations of both passes) + omega L_S (mean of both passes)
 //     + paired L_P,
 // L_P (paired_weight > 0, not in the paper): the A -> B output against B's own
 // clip of the motion, for the samples whose B has it with the same length; B
@@ -19,8 +21,10 @@
 // rotations as its copy prior (they are B's rest-aligned local rotations).
 // errors measured in normalised units (ErrorScale = normalisation std) with the
 // mask M on p. Adam for generator and discriminator, global gradient-norm clip.
-// The discriminator sees normalised [p differences, v] and skeleton; it trains
-// on real B windows vs the detached A -> B outputs every step.
+// Squared errors are reduced as loss_reduction says (NKN: summed over a
+// frame's features). The discriminator sees normalised [p differences, v] and
+// skeleton; it trains on real B windows vs the detached A -> B outputs while
+// the running score of the fakes is above discriminator_margin (NKN's gating).
 //
 // Files: MODELS_DIR/<name>/train_log.jsonl (one JSON object per log interval
 // and per validation), each version folder holds the weights, manifest.json
@@ -91,6 +95,22 @@ class Trainer {
   // One training step; returns its unweighted terms and total.
   absl::StatusOr<std::vector<std::pair<std::string, double>>> TrainStep();
   ValidationScores Validate();
+
+  // A -> B over a window of clip `a` against the same window of clip `b` (B's
+  // own clip of the motion, or `a` itself for A = B), dataset() clip indices.
+  struct ScoredWindow {
+    int a = -1;
+    int b = -1;
+    WindowRange range;
+  };
+  // The network (in eval mode, no dropout) on these windows, in raw units as
+  // Validate(); its pairs count the distinct (a, b).
+  ValidationScores ScoreWindows(const std::vector<ScoredWindow>& windows);
+  // The training windows (window, stride window / 2) of every training clip of
+  // training character `a_character` paired with `b_character`'s clip of the
+  // same motion (the same clip when they are equal); indices into the
+  // training characters. Clips without such a pair are left out.
+  std::vector<ScoredWindow> TrainingWindowsOf(int a_character, int b_character) const;
   // Writes the next version; returns its folder.
   absl::StatusOr<std::string> SaveCheckpoint(const ValidationScores& scores);
 
@@ -101,6 +121,8 @@ class Trainer {
   bool resumed() const { return resumed_; }
   int64_t resumed_from_step() const { return resumed_from_step_; }
   const Normalization& normalization() const { return normalization_; }
+  // The generator being trained.
+  const std::shared_ptr<NknNetwork>& network() const { return network_; }
   const Dataset& dataset() const { return dataset_; }
   int training_clip_count() const { return static_cast<int>(train_clips_.size()); }
   int validation_clip_count() const { return static_cast<int>(validation_clips_.size()); }
@@ -137,11 +159,7 @@ class Trainer {
   std::vector<int> train_clips_;       // dataset_ clip indices
   std::vector<int> validation_clips_;  // dataset_ clip indices
   // The fixed validation set: A -> B over a window of both clips of one motion.
-  struct ValidationItem {
-    int a = -1;
-    int b = -1;
-    WindowRange range;
-  };
+  using ValidationItem = ScoredWindow;
   std::vector<ValidationItem> validation_items_;
   int validation_pairs_ = 0;
   // Per training character: its training clips and their window-start weights.
@@ -163,6 +181,8 @@ class Trainer {
   LossWeights weights_;
 
   std::mt19937_64 rng_;
+  // NKN's running mean of D's score on the A -> B outputs (margin gating).
+  double fake_score_ = 0.5;
   int64_t step_ = 0;
   bool resumed_ = false;
   int64_t resumed_from_step_ = 0;

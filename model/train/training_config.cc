@@ -111,6 +111,7 @@ std::map<std::string, Reader> Readers(TrainingConfig* c) {
       {"adam_beta1", Double("adam_beta1", &c->adam_beta1)},
       {"adam_beta2", Double("adam_beta2", &c->adam_beta2)},
       {"grad_clip", Double("grad_clip", &c->grad_clip)},
+      {"warmup_steps", Int64("warmup_steps", &c->warmup_steps)},
       {"batch_size", Int("batch_size", &c->batch_size)},
       {"window", Int("window", &c->window)},
       {"steps", Int64("steps", &c->steps)},
@@ -125,6 +126,9 @@ std::map<std::string, Reader> Readers(TrainingConfig* c) {
        Double("root_scale_prior_weight", &c->root_scale_prior_weight)},
       {"same_skeleton_probability",
        Double("same_skeleton_probability", &c->same_skeleton_probability)},
+      {"same_skeleton_draw", String("same_skeleton_draw", &c->same_skeleton_draw)},
+      {"loss_reduction", String("loss_reduction", &c->loss_reduction)},
+      {"discriminator_margin", Double("discriminator_margin", &c->discriminator_margin)},
       {"n", Double("n", &c->n)},
       {"weighted_joints", Strings("weighted_joints", &c->weighted_joints)},
       {"characters", Strings("characters", &c->characters)},
@@ -171,6 +175,9 @@ absl::Status TrainingConfig::Validate() const {
     return KeyError("adam_beta2", absl::StrFormat("is %g, must be in [0, 1)", adam_beta2));
   }
   RETURN_IF_ERROR(CheckNonNegative("grad_clip", grad_clip));
+  if (warmup_steps < 0) {
+    return KeyError("warmup_steps", absl::StrCat("is ", warmup_steps, ", must be >= 0"));
+  }
   if (batch_size < 1)
     return KeyError("batch_size", absl::StrCat("is ", batch_size, ", must be >= 1"));
   if (window < 2) return KeyError("window", absl::StrCat("is ", window, ", must be >= 2"));
@@ -191,13 +198,25 @@ absl::Status TrainingConfig::Validate() const {
     return KeyError("trajectory_weight",
                     "needs paired_weight > 0: the trajectory is compared with the paired clip's");
   }
-  if (cycle_weight == 0.0 && paired_weight == 0.0) {
+  if (cycle_weight == 0.0 && paired_weight == 0.0 && same_skeleton_probability < 1.0) {
     return KeyError("paired_weight",
                     "is 0 and so is cycle_weight: nothing ties the output to the input motion");
   }
   if (!(same_skeleton_probability >= 0.0 && same_skeleton_probability <= 1.0)) {
     return KeyError("same_skeleton_probability",
                     absl::StrFormat("is %g, must be in [0, 1]", same_skeleton_probability));
+  }
+  if (same_skeleton_draw != "sample" && same_skeleton_draw != "batch") {
+    return KeyError("same_skeleton_draw", absl::StrCat("is \"", same_skeleton_draw,
+                                                       "\", must be \"sample\" or \"batch\""));
+  }
+  if (loss_reduction != "frame" && loss_reduction != "element") {
+    return KeyError("loss_reduction",
+                    absl::StrCat("is \"", loss_reduction, "\", must be \"frame\" or \"element\""));
+  }
+  if (!(discriminator_margin >= 0.0 && discriminator_margin < 1.0)) {
+    return KeyError("discriminator_margin",
+                    absl::StrFormat("is %g, must be in [0, 1)", discriminator_margin));
   }
   if (!std::isfinite(n) || n < 1.0) {
     return KeyError("n", absl::StrFormat("is %g, must be >= 1 (1 = no weighting)", n));
@@ -218,7 +237,7 @@ absl::Status TrainingConfig::Validate() const {
     }
   }
   const size_t training = TrainingCharacters().size();
-  if (training < 2) {
+  if (training < (same_skeleton_probability == 1.0 ? 1u : 2u)) {
     return KeyError("characters", absl::StrCat(training,
                                                " training character(s) after held_out_characters; "
                                                "unpaired retargeting needs at least 2"));
@@ -253,6 +272,7 @@ nlohmann::json TrainingConfigToJson(const TrainingConfig& c) {
       {"adam_beta1", c.adam_beta1},
       {"adam_beta2", c.adam_beta2},
       {"grad_clip", c.grad_clip},
+      {"warmup_steps", c.warmup_steps},
       {"batch_size", c.batch_size},
       {"window", c.window},
       {"steps", c.steps},
@@ -265,6 +285,9 @@ nlohmann::json TrainingConfigToJson(const TrainingConfig& c) {
       {"trajectory_weight", c.trajectory_weight},
       {"root_scale_prior_weight", c.root_scale_prior_weight},
       {"same_skeleton_probability", c.same_skeleton_probability},
+      {"same_skeleton_draw", c.same_skeleton_draw},
+      {"loss_reduction", c.loss_reduction},
+      {"discriminator_margin", c.discriminator_margin},
       {"n", c.n},
       {"weighted_joints", c.weighted_joints},
       {"characters", c.characters},

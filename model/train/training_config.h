@@ -5,10 +5,10 @@
 //   model_name, the network's keys (NetworkConfigFromJson: variant, hidden_size,
 //   layers, dropout, head_init_std, corrected_joints, root_scale_from_skeletons,
 //   root_height_head, serve_root_height_head, root_scale_from_body_ratios,
-//   root_scale_bound, same_body_width, trust_region), learning_rate, adam_beta1, adam_beta2, grad_clip, batch_size, window, steps,
+//   root_scale_bound, same_body_width, trust_region), learning_rate, adam_beta1, adam_beta2, grad_clip, warmup_steps, batch_size, window, steps,
 //   lambda, omega, adversarial_weight, identity_weight, cycle_weight,
 //   paired_weight, trajectory_weight, root_scale_prior_weight, same_skeleton_probability,
-//   n, weighted_joints (J_E), characters, held_out_characters, motions,
+//   same_skeleton_draw, loss_reduction, discriminator_margin, n, weighted_joints (J_E), characters, held_out_characters, motions,
 //   held_out_motions, fps, seed, device, checkpoint_interval, log_interval,
 //   threads, validation_windows, validation_window.
 #pragma once
@@ -37,6 +37,12 @@ struct TrainingConfig {
   double adam_beta1 = 0.5;
   double adam_beta2 = 0.999;
   double grad_clip = 25.0;  // global gradient norm; 0 = no clipping
+  // Linear warm-up of the learning rate over the first warmup_steps steps (both
+  // optimisers; 0 = none, the paper). Adam's first steps move every weight by
+  // about the rate whatever its gradient, and a fresh rotation head then turns
+  // every joint at once: at 1e-3 without warm-up the A = B loss of a small
+  // procedural set went from 80 to ~20,000 in 25 steps before recovering.
+  int64_t warmup_steps = 0;
 
   int batch_size = 16;
   int window = 60;  // frames per training window
@@ -67,6 +73,19 @@ struct TrainingConfig {
   // factor near 1 unless the data insists.
   double root_scale_prior_weight = 0.0;
   double same_skeleton_probability = 0.2;
+  // "sample" (NKN's code): each sample is A = B with that probability; the A = B
+  // loss is averaged over the A = B samples of a batch, the adversarial term
+  // over the others. "batch" (this project's earlier draw, kept to measure the
+  // difference): one draw makes the whole batch A = B or not.
+  std::string same_skeleton_draw = "sample";
+  // "frame": the squared-error terms sum one frame's features and average over
+  // frames and samples (NKN's code); "element": they average over every element
+  // (what this project did before; the residual configs were tuned with it).
+  std::string loss_reduction = "frame";
+  // NKN's balancing: the discriminator is updated only while the running mean
+  // of D's score on retargeted windows (sigmoid, decay 0.99, starting at 0.5)
+  // is above this margin; 0 updates it every step.
+  double discriminator_margin = 0.3;
 
   // The joint-weight mask: J_E weighted n times (n = 1: no weighting).
   double n = 2.0;
@@ -88,7 +107,7 @@ struct TrainingConfig {
   std::string device = "auto";  // model/nn/device.h spelling
   int64_t checkpoint_interval = 5000;
   int64_t log_interval = 100;
-  int threads = 1;  // torch::set_num_threads; OpenBLAS threads on its own
+  int threads = 1;  // LibTorch's and OpenBLAS's threads (cpu_threads.h)
 
   // Validation at each checkpoint: at most this many windows of this length.
   int validation_windows = 64;
@@ -101,7 +120,8 @@ struct TrainingConfig {
   // network field, non-positive sizes or steps, lr <= 0, betas outside [0, 1),
   // negative weights, a probability outside [0, 1], n < 1, a J_E name that is
   // not a canonical joint, duplicate or unknown held-out characters, fewer
-  // than two training characters, a bad device spelling.
+  // than two training characters (one is enough when every sample is A = B),
+  // an unknown same_skeleton_draw or loss_reduction, a margin outside [0, 1), a bad device spelling.
   absl::Status Validate() const;
 };
 

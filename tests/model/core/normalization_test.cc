@@ -35,14 +35,12 @@ TEST(NormalizationTest, PoseStatsPoolPAndSkeletonVelocitySeparate) {
   EXPECT_DOUBLE_EQ(n->pose_std[0], 1.0);
 
   // Reference for component i > 0: the p values of all frames plus each clip's
-  // s repeated once per frame of that clip.
+  // s once (as NKN's preprocessing: the rest pose is one sample per clip).
   for (int i : {1, 5, kPoseFeatureSize - 1}) {
     std::vector<double> values;
     for (const auto& c : clips) {
-      for (int f = 0; f < c.frame_count; ++f) {
-        values.push_back(c.x[f * kFrameFeatureSize + i]);
-        values.push_back(c.s[i]);
-      }
+      for (int f = 0; f < c.frame_count; ++f) values.push_back(c.x[f * kFrameFeatureSize + i]);
+      values.push_back(c.s[i]);
     }
     double mean = 0.0, var = 0.0;
     for (double v : values) mean += v;
@@ -162,6 +160,35 @@ TEST(NormalizationTest, LoadErrorsNameFileAndField) {
   auto missing = LoadNormalization("/nonexistent/dir/norm.json");
   EXPECT_EQ(missing.status().code(), absl::StatusCode::kNotFound);
   EXPECT_NE(missing.status().message().find("/nonexistent/dir/norm.json"), std::string::npos);
+}
+
+// A std that is tiny next to its group's is floored at 10 % of the group's RMS
+// (pose; velocity x, y, z), the yaw rate's at 0.01 rad/frame; a constant
+// component still gets 1.
+TEST(NormalizationTest, TinyStdsAreFloored) {
+  std::vector<ClipFeatures> clips = {MakeClip(4, 10.0f, 2.0f), MakeClip(2, 20.0f, 6.0f)};
+  for (auto& c : clips) {
+    for (int f = 0; f < c.frame_count; ++f) {
+      c.x[f * kFrameFeatureSize] = 0.0f;                            // constant: std 1
+      c.x[f * kFrameFeatureSize + 4] = 5.0f + 1e-4f * f;            // tiny sway
+      c.x[f * kFrameFeatureSize + kPoseFeatureSize + 3] = 1e-5f * f;  // a near-straight walk
+    }
+    c.s[4] = 5.0f;
+  }
+  auto n = ComputeNormalization(clips);
+  ASSERT_TRUE(n.ok()) << n.status();
+  EXPECT_DOUBLE_EQ(n->pose_std[0], 1.0);
+  double sum = 0.0;
+  int count = 0;
+  for (double sd : n->pose_std) {
+    if (sd != 1.0) sum += sd * sd, ++count;
+  }
+  // The floor comes from the stds before flooring, where entry 4's (~6e-5) adds
+  // nothing measurable to the RMS.
+  const double others = sum - n->pose_std[4] * n->pose_std[4];
+  const double floor = 0.1 * std::sqrt(others / count);
+  EXPECT_NEAR(n->pose_std[4], floor, 0.02 * floor);
+  EXPECT_DOUBLE_EQ(n->velocity_std[3], 0.01);
 }
 
 }  // namespace

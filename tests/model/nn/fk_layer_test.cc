@@ -161,6 +161,34 @@ TEST_F(FkLayerTest, GradientsFlowAndMatchFiniteDifferences) {
   EXPECT_EQ(grads[1][0][0].abs().sum().item<double>(), 0.0);
 }
 
+// The CPU loops and their hand-written backward against LibTorch's own ops
+// and autograd, every entry, in float64 (agreement to rounding: 1e-9 on values
+// of up to ~1e3) and float32 (relative 1e-4: a chain of 8 rotations of float32
+// matrices, each rounding 2^-24 relative, far inside).
+TEST_F(FkLayerTest, LoopsAndTheirBackwardMatchTheTensorOps) {
+  const int64_t batch = 3, frames = 5;
+  for (const torch::Dtype dtype : {torch::kFloat64, torch::kFloat32}) {
+    const double tolerance = dtype == torch::kFloat64 ? 1e-9 : 1e-4;
+    torch::Tensor q = RandomUnitQuaternions({batch, frames, kJ}).to(dtype).requires_grad_(true);
+    torch::Tensor offsets =
+        (torch::randn({batch, kJ, 3}, torch::kFloat64) * 10).to(dtype).requires_grad_(true);
+    torch::Tensor height =
+        (torch::rand({batch, frames}, torch::kFloat64) * 100).to(dtype).requires_grad_(true);
+    const torch::Tensor weights = torch::randn({batch, frames, kJ, 3}, torch::kFloat64).to(dtype);
+    const torch::Tensor p_loop = ForwardKinematicsLayer(q, offsets, height);
+    const torch::Tensor p_ops = ForwardKinematicsTensorOps(q, offsets, height);
+    const double scale = 1.0 + p_ops.abs().max().item<double>();
+    EXPECT_LT((p_loop - p_ops).abs().max().item<double>(), tolerance * scale);
+    const auto g_loop = torch::autograd::grad({(p_loop * weights).sum()}, {q, offsets, height});
+    const auto g_ops = torch::autograd::grad({(p_ops * weights).sum()}, {q, offsets, height});
+    for (int i = 0; i < 3; ++i) {
+      const double g_scale = 1.0 + g_ops[i].abs().max().item<double>();
+      EXPECT_LT((g_loop[i] - g_ops[i]).abs().max().item<double>(), tolerance * g_scale)
+          << "input " << i << " dtype " << dtype;
+    }
+  }
+}
+
 TEST_F(FkLayerTest, RejectsBadShapes) {
   const torch::Tensor q = RandomUnitQuaternions({2, 3, kJ});
   const torch::Tensor offsets = torch::zeros({2, kJ, 3}, torch::kFloat64);

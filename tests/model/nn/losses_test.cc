@@ -137,11 +137,17 @@ TEST_F(LossTest, TwistAngleIsYOfYzxEuler) {
 TEST_F(LossTest, TwistLossPenalisesBeyondHundredDegrees) {
   torch::Tensor q = IdentityQuats(1, 1);
   EXPECT_NEAR(TwistLoss(q).item<double>(), 0.0, 1e-12);
-  // 120 deg about Y on one joint: (20 deg in rad)^2, averaged over 22 joints.
+  // 120 deg about Y on one joint: (20 deg in rad)^2, averaged over the 21 joints
+  // below the root.
   q[0][0][kLeftForeArm] = AxisAngle(0, 1, 0, 120);
-  EXPECT_NEAR(TwistLoss(q).item<double>(), Rad(20) * Rad(20) / 22, 1e-7);
+  EXPECT_NEAR(TwistLoss(q).item<double>(), Rad(20) * Rad(20) / 21, 1e-7);
   q[0][0][kLeftForeArm] = AxisAngle(0, 1, 0, -120);
-  EXPECT_NEAR(TwistLoss(q).item<double>(), Rad(20) * Rad(20) / 22, 1e-7);
+  EXPECT_NEAR(TwistLoss(q).item<double>(), Rad(20) * Rad(20) / 21, 1e-7);
+  // The root's rotation is the body's heading: any angle, no penalty.
+  q[0][0][kLeftForeArm] = AxisAngle(0, 1, 0, 0);
+  q[0][0][0] = AxisAngle(0, 1, 0, 170);
+  EXPECT_NEAR(TwistLoss(q).item<double>(), 0.0, 1e-12);
+  q[0][0][0] = AxisAngle(0, 1, 0, 0);
   // Within the limit, or a large bend about another axis: no penalty.
   q[0][0][kLeftForeArm] = AxisAngle(0, 1, 0, 95);
   q[0][0][kRightLeg] = AxisAngle(1, 0, 0, 150);
@@ -149,9 +155,9 @@ TEST_F(LossTest, TwistLossPenalisesBeyondHundredDegrees) {
   // Mean over batch and time too: one joint of one of 2 x 3 frames at 160 deg.
   torch::Tensor q2 = IdentityQuats(2, 3);
   q2[1][2][kHead] = AxisAngle(0, 1, 0, 160);
-  EXPECT_NEAR(TwistLoss(q2).item<double>(), Rad(60) * Rad(60) / (22 * 6), 1e-7);
+  EXPECT_NEAR(TwistLoss(q2).item<double>(), Rad(60) * Rad(60) / (21 * 6), 1e-7);
   // A different limit.
-  EXPECT_NEAR(TwistLoss(q2, 150.0).item<double>(), Rad(10) * Rad(10) / (22 * 6), 1e-7);
+  EXPECT_NEAR(TwistLoss(q2, 150.0).item<double>(), Rad(10) * Rad(10) / (21 * 6), 1e-7);
 }
 
 TEST_F(LossTest, TwistLossGradientIsFiniteEverywhere) {
@@ -178,6 +184,33 @@ TEST_F(LossTest, SmoothingLossIsSquaredFrameDifference) {
   v[0][1][3] = 1.0;  // yaw spike: diffs +1 and -1 on one of 4 components
   EXPECT_NEAR(SmoothingLoss(v).item<double>(), 2.0 / 8, 1e-6);
   EXPECT_NEAR(SmoothingLoss(torch::ones({1, 1, 4})).item<double>(), 0.0, 1e-12);
+  // Summed over a frame's 4 components: the 2 squared differences over 2 frame pairs.
+  EXPECT_NEAR(SmoothingLoss(v, Reduction::kFrameSum).item<double>(), 2.0 / 2, 1e-6);
+}
+
+// NKN's reduction: the squared error summed over one frame's features (66
+// position values, 4 velocity values), averaged over frames and samples.
+TEST_F(LossTest, FrameSumReductionSumsOneFramesFeatures) {
+  torch::Tensor p = torch::zeros({2, 5, 22, 3});
+  torch::Tensor p_ref = p.clone();
+  p_ref[1][3][kHead][1] = 2.0;  // one coordinate of one frame of 10
+  EXPECT_NEAR(MaskedPositionError(p, p_ref, {}, {}, Reduction::kFrameSum).item<double>(),
+              4.0 / 10, 1e-6);
+  EXPECT_NEAR(MaskedPositionError(p, p_ref, {}, {}, Reduction::kElementMean).item<double>(),
+              4.0 / (10 * 66), 1e-7);
+  torch::Tensor v = torch::zeros({2, 5, 4});
+  torch::Tensor v_ref = v.clone();
+  v_ref[0][0][3] = 3.0;
+  EXPECT_NEAR(VelocityError(v, v_ref, {}, Reduction::kFrameSum).item<double>(), 9.0 / 10, 1e-6);
+  EXPECT_NEAR(SelfReconstructionLoss(p, v, p_ref, v_ref, {}, {}, Reduction::kFrameSum)
+                  .item<double>(),
+              (4.0 + 9.0) / 10, 1e-6);
+  // The trajectory sums x, y, z of a frame.
+  torch::Tensor step = torch::zeros({1, 2, 4});
+  step[0][0][0] = 1.0;  // 1 along x on the first frame: the path is off by 1 on both frames
+  EXPECT_NEAR(TrajectoryLoss(step, torch::zeros({1, 2, 4}), 1.0, Reduction::kFrameSum)
+                  .item<double>(),
+              1.0, 1e-6);
 }
 
 TEST_F(LossTest, LossWeightsDefaultsAndValidate) {

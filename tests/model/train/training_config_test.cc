@@ -34,6 +34,20 @@ TEST(TrainConfigTest, DefaultsAreThePapersAndValid) {
   EXPECT_DOUBLE_EQ(config.same_skeleton_probability, 0.2);
   EXPECT_DOUBLE_EQ(config.adversarial_weight, 0.001);
   EXPECT_EQ(config.weighted_joints.size(), 6u);
+  // NKN's code: summed per-frame errors, discriminator gated at 0.3.
+  EXPECT_EQ(config.loss_reduction, "frame");
+  EXPECT_DOUBLE_EQ(config.discriminator_margin, 0.3);
+}
+
+// The A = B branch needs no second body: one character is enough when every
+// sample is A = B, and not otherwise.
+TEST(TrainConfigTest, OneCharacterOnlyWhenEverySampleIsAEqualsB) {
+  absl::StatusOr<TrainingConfig> one = TrainingConfigFromJson(
+      nlohmann::json{{"characters", {"Aj"}}, {"same_skeleton_probability", 1.0}}, "x.json");
+  EXPECT_TRUE(one.ok()) << one.status();
+  absl::StatusOr<TrainingConfig> mixed = TrainingConfigFromJson(
+      nlohmann::json{{"characters", {"Aj"}}, {"same_skeleton_probability", 0.9}}, "x.json");
+  EXPECT_FALSE(mixed.ok());
 }
 
 TEST(TrainConfigTest, ParsesEveryKeyAndRoundTrips) {
@@ -48,6 +62,9 @@ TEST(TrainConfigTest, ParsesEveryKeyAndRoundTrips) {
   config.held_out_motions = {"Walk"};
   config.seed = 7;
   config.device = "cpu";
+  config.same_skeleton_draw = "batch";
+  config.loss_reduction = "element";
+  config.discriminator_margin = 0.0;
   const std::string path = WriteFile(TrainingConfigToJson(config).dump(2));
   absl::StatusOr<TrainingConfig> loaded = LoadTrainingConfig(path);
   ASSERT_TRUE(loaded.ok()) << loaded.status();
@@ -142,6 +159,10 @@ TEST(TrainConfigTest, BadValuesNameTheirKey) {
       {R"({"same_skeleton_probability": 1.2})", "same_skeleton_probability"},
       {R"({"held_out_characters": ["Nobody"]})", "held_out_characters"},
       {R"({"characters": ["Aj"]})", "characters"},
+      {R"({"loss_reduction": "sum"})", "loss_reduction"},
+      {R"({"same_skeleton_draw": "step"})", "same_skeleton_draw"},
+      {R"({"discriminator_margin": 1})", "discriminator_margin"},
+      {R"({"discriminator_margin": -0.1})", "discriminator_margin"},
       {R"({"characters": ["Aj", "Aj"]})", "characters"},
       {R"({"fps": -30})", "fps"},
       {R"({"device": "tpu"})", "device"},
