@@ -23,7 +23,8 @@
 #                                           (ratios to copy, targets), and with MODEL (a model
 #                                           trained on all six) X Bot <-> Y Bot beside copy
 #   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 (each may take modifiers: nkn-n2-seed2, -h256,
-#        -lr0.001, -warm100, -noadv, -batchdraw, -element, -nomargin, -paperlr;
+#        -lr0.001, -warm100 (-warm0: none), -noadv, -batchdraw, -element, -frame,
+#        -nomargin, -paperlr;
 #        e.g. nkn-n2-noadv-seed3)
 #        residual-unpaired residual-paired residual-legs
 #        residual-legs-notraj residual-legs-rootscale residual-legs-rootscale-notraj
@@ -76,7 +77,7 @@ if [ "${1:-}" = --table ]; then
 fi
 hold_out "${HELD_OUT:-BigVegas}"
 if [ "${1:-}" = --folds ]; then
-  [ $# -eq 3 ] || { sed -n '2,33p' "$0" >&2; exit 2; }
+  [ $# -eq 3 ] || { sed -n '2,34p' "$0" >&2; exit 2; }
   mkdir -p "$root"
   pids=()
   for c in "${characters[@]}"; do
@@ -88,7 +89,7 @@ if [ "${1:-}" = --folds ]; then
   exec "$0" --summary "$3-s$2"
 fi
 if [ "${1:-}" = --serve ]; then
-  [ $# -ge 5 ] || { sed -n '2,33p' "$0" >&2; exit 2; }
+  [ $# -ge 5 ] || { sed -n '2,34p' "$0" >&2; exit 2; }
   steps=$2 run=$3 as=$4
   shift 4
   for c in "${characters[@]}"; do
@@ -104,7 +105,7 @@ if [ "${1:-}" = --serve ]; then
   exit 0
 fi
 if [ "${1:-}" = --summary ]; then
-  [ $# -ge 2 ] || { sed -n '2,33p' "$0" >&2; exit 2; }
+  [ $# -ge 2 ] || { sed -n '2,34p' "$0" >&2; exit 2; }
   name=$2 model=${3:-}
   if [ -n "$model" ]; then
     [ -s build/results/exp-copy-xy/scores.jsonl ] ||
@@ -114,7 +115,7 @@ if [ "${1:-}" = --summary ]; then
   exec python3 scripts/folds_table.py --name "$name" --characters "${characters[@]}" \
     ${model:+--xy}
 fi
-[ $# -ge 1 ] || { sed -n '2,33p' "$0" >&2; exit 2; }
+[ $# -ge 1 ] || { sed -n '2,34p' "$0" >&2; exit 2; }
 steps=$1
 shift
 runs=("$@")
@@ -130,7 +131,7 @@ base = ("configs/cpu.json" if run.startswith("nkn") else
         "configs/residual-cpu.json")
 c = json.load(open(base))
 c.update(model_name="%s-s%d%s" % (run, steps, suffix), steps=steps, held_out_characters=[held],
-         checkpoint_interval=steps, log_interval=max(1, steps // 20))
+         checkpoint_interval=max(1, steps // 4), log_interval=max(1, steps // 20))
 if run.startswith("nkn-n"):
     # nkn-nN[-MODIFIER...]: the plain network with mask n = N and these changes.
     parts = run[5:].split("-")
@@ -139,6 +140,7 @@ if run.startswith("nkn-n"):
         "noadv": dict(adversarial_weight=0),           # the adversarial term off
         "batchdraw": dict(same_skeleton_draw="batch"),  # one A = B draw per batch
         "element": dict(loss_reduction="element"),      # means over every element
+        "frame": dict(loss_reduction="frame"),          # NKN's per-frame sums
         "nomargin": dict(discriminator_margin=0),       # D updated every step
         "paperlr": dict(learning_rate=1e-4),            # the paper's rate (50,000 steps)
     }

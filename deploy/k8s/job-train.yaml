@@ -7,13 +7,14 @@ metadata:
   name: retarget-train-config
   labels: {app.kubernetes.io/name: retarget, app.kubernetes.io/component: trainer}
 data:
-  # configs/cpu.json of the repository (2 x 128 GRU, 2,500 steps, about an hour on 2 cores).
+  # configs/cpu.json of the repository (2 x 128 GRU, 2,500 steps, about half an hour on 2 cores).
   train.json: |
     {
       "model_name": "nkn-cpu", "hidden_size": 128, "layers": 2, "dropout": 0.1,
-      "learning_rate": 0.0001, "adam_beta1": 0.5, "adam_beta2": 0.999, "grad_clip": 25,
+      "learning_rate": 0.001, "warmup_steps": 100, "adam_beta1": 0.5, "adam_beta2": 0.999, "grad_clip": 25,
       "batch_size": 16, "window": 60, "steps": 2500, "lambda": 10, "omega": 0.01,
       "adversarial_weight": 0.001, "identity_weight": 1, "same_skeleton_probability": 0.2,
+      "loss_reduction": "element",
       "n": 2, "weighted_joints": ["Hips", "Head", "LeftHand", "RightHand", "LeftToeBase", "RightToeBase"],
       "characters": ["Aj", "BigVegas", "Goblin_m", "Kaya", "Mremireh_m", "Vampire_m"],
       "held_out_characters": [], "held_out_motions": [], "fps": 30, "seed": 1,

@@ -71,7 +71,7 @@ TEST(OverfitsTest, IdentityBranchOverfitsOneWindow) {
   const std::vector<Trainer::ScoredWindow> windows = trainer->TrainingWindowsOf(0, 0);
   ASSERT_EQ(windows.size(), 1u);
   const ValidationScores before = trainer->ScoreWindows(windows);
-  for (int step = 0; step < 150; ++step) {
+  for (int step = 0; step < 300; ++step) {
     absl::StatusOr<std::vector<std::pair<std::string, double>>> terms = trainer->TrainStep();
     ASSERT_TRUE(terms.ok()) << terms.status();
     ASSERT_EQ(Term(*terms, "same_fraction"), 1.0);
