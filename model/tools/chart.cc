@@ -81,18 +81,8 @@ absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string
   }
   if (!(most > 0.0)) most = 1.0;
   most *= 1.08;
-  std::unique_ptr<cairo_surface_t, void (*)(cairo_surface_t*)> surface(
-      cairo_image_surface_create(CAIRO_FORMAT_RGB24, report.width, report.height),
-      cairo_surface_destroy);
-  std::unique_ptr<cairo_t, void (*)(cairo_t*)> context(cairo_create(surface.get()), cairo_destroy);
-  cairo_t* cr = context.get();
-  cairo_set_source_rgb(cr, 1, 1, 1);
-  cairo_paint(cr);
-  cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
-  cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
-  cairo_set_font_size(cr, 13.0);
-  cairo_move_to(cr, left, 20.0);
-  cairo_show_text(cr, spec.title.c_str());
+  const Canvas canvas = TitledCanvas(report.width, report.height, spec.title, left);
+  cairo_t* cr = canvas.cr();
   // Legend.
   double lx = left;
   cairo_set_font_size(cr, 10.0);
@@ -149,7 +139,7 @@ absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string
     cairo_line_to(cr, report.width - 10.0, y_of(spec.reference));
     cairo_stroke(cr);
   }
-  if (absl::Status s = WritePng(surface.get(), out_path, "chart"); !s.ok()) return s;
+  if (absl::Status s = WritePng(canvas.surface.get(), out_path, "chart"); !s.ok()) return s;
   return report;
 }
 

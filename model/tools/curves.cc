@@ -118,18 +118,8 @@ absl::StatusOr<CurvesReport> RenderCurves(const std::vector<CurvePanel>& panels,
   }
   if (!any) return absl::InvalidArgumentError("curves: nothing to draw (no positive value)");
   if (x_max <= x_min) x_max = x_min + 1.0;
-  std::unique_ptr<cairo_surface_t, void (*)(cairo_surface_t*)> surface(
-      cairo_image_surface_create(CAIRO_FORMAT_RGB24, report.width, report.height),
-      cairo_surface_destroy);
-  std::unique_ptr<cairo_t, void (*)(cairo_t*)> context(cairo_create(surface.get()), cairo_destroy);
-  cairo_t* cr = context.get();
-  cairo_set_source_rgb(cr, 1, 1, 1);
-  cairo_paint(cr);
-  cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
-  cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
-  cairo_set_font_size(cr, 13.0);
-  cairo_move_to(cr, left, 20.0);
-  cairo_show_text(cr, title.c_str());
+  const Canvas canvas = TitledCanvas(report.width, report.height, title, left);
+  cairo_t* cr = canvas.cr();
   auto x_of = [&](double x) { return left + (x - x_min) / (x_max - x_min) * plot_width; };
   for (size_t p = 0; p < panels.size(); ++p) {
     const CurvePanel& panel = panels[p];
@@ -216,7 +206,7 @@ absl::StatusOr<CurvesReport> RenderCurves(const std::vector<CurvePanel>& panels,
       ++report.lines;
     }
   }
-  if (absl::Status s = WritePng(surface.get(), out_path, "curves"); !s.ok()) return s;
+  if (absl::Status s = WritePng(canvas.surface.get(), out_path, "curves"); !s.ok()) return s;
   return report;
 }
 

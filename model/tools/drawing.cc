@@ -27,4 +27,19 @@ absl::Status WritePng(cairo_surface_t* surface, const std::string& path, absl::s
   return absl::OkStatus();
 }
 
+Canvas TitledCanvas(int width, int height, const std::string& title, double title_x) {
+  Canvas canvas;
+  canvas.surface.reset(cairo_image_surface_create(CAIRO_FORMAT_RGB24, width, height));
+  canvas.context.reset(cairo_create(canvas.surface.get()));
+  cairo_t* cr = canvas.cr();
+  cairo_set_source_rgb(cr, 1, 1, 1);
+  cairo_paint(cr);
+  cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
+  cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
+  cairo_set_font_size(cr, 13.0);
+  cairo_move_to(cr, title_x, 20.0);
+  cairo_show_text(cr, title.c_str());
+  return canvas;
+}
+
 }  // namespace retarget

@@ -4,6 +4,7 @@
 
 #include <cairo.h>
 
+#include <memory>
 #include <string>
 
 #include "absl/status/status.h"
@@ -16,6 +17,16 @@ inline constexpr double kPalette[][3] = {{0.15, 0.35, 0.75}, {0.90, 0.45, 0.10},
                                          {0.15, 0.60, 0.25}, {0.55, 0.25, 0.65},
                                          {0.60, 0.60, 0.60}};
 inline constexpr int kPaletteSize = 5;
+
+// A white RGB24 image with `title` in 13 pt sans-serif at (title_x, 20), the
+// pen left at its colour and face: how `chart` and `curves` begin.
+struct Canvas {
+  std::unique_ptr<cairo_surface_t, void (*)(cairo_surface_t*)> surface{nullptr,
+                                                                       cairo_surface_destroy};
+  std::unique_ptr<cairo_t, void (*)(cairo_t*)> context{nullptr, cairo_destroy};
+  cairo_t* cr() const { return context.get(); }
+};
+Canvas TitledCanvas(int width, int height, const std::string& title, double title_x);
 
 // InvalidArgument unless `path` ends in .png (any case); `tool` names the caller.
 absl::Status CheckPngPath(const std::string& path, absl::string_view tool);
