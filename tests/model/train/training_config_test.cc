@@ -160,6 +160,7 @@ TEST(TrainConfigTest, BadValuesNameTheirKey) {
       {R"({"held_out_characters": ["Nobody"]})", "held_out_characters"},
       {R"({"characters": ["Aj"]})", "characters"},
       {R"({"loss_reduction": "sum"})", "loss_reduction"},
+      {R"({"warmup_steps": -1})", "warmup_steps"},
       {R"({"same_skeleton_draw": "step"})", "same_skeleton_draw"},
       {R"({"discriminator_margin": 1})", "discriminator_margin"},
       {R"({"discriminator_margin": -0.1})", "discriminator_margin"},
