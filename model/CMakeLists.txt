@@ -16,15 +16,27 @@ target_link_libraries(retarget_checkpoint
   PUBLIC retarget_core nlohmann_json::nlohmann_json absl::status absl::statusor absl::strings
          absl::str_format)
 
+# Configs read without LibTorch: the network's keys, the training job's and a
+# device's spelling (fuzz/config_fuzzer.cc links these alone).
+set(RETARGET_CONFIG_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/nn/network_config.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/nn/device_spec.cc ${CMAKE_CURRENT_SOURCE_DIR}/train/training_config.cc)
+add_library(retarget_config STATIC ${RETARGET_CONFIG_SOURCES})
+target_include_directories(retarget_config PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(retarget_config
+  PUBLIC retarget_core retarget_checkpoint absl::status absl::statusor
+  PRIVATE nlohmann_json::nlohmann_json)
+
 # model/nn: network, FK layer, discriminator, losses (LibTorch). Built when
 # LibTorch is found (Debian's libtorch-dev here; a CUDA LibTorch on GPU hosts).
 find_package(Torch QUIET GLOBAL)  # GLOBAL: tests/ and bench/ link its targets too
 if(Torch_FOUND)
   file(GLOB RETARGET_NN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/nn/*.cc)
+  list(REMOVE_ITEM RETARGET_NN_SOURCES ${RETARGET_CONFIG_SOURCES})
   if(RETARGET_NN_SOURCES)
     add_library(retarget_nn STATIC ${RETARGET_NN_SOURCES})
     target_include_directories(retarget_nn PUBLIC ${PROJECT_SOURCE_DIR})
-    target_link_libraries(retarget_nn PUBLIC retarget_core retarget_checkpoint nlohmann_json::nlohmann_json
+    target_link_libraries(retarget_nn PUBLIC retarget_core retarget_checkpoint retarget_config
+      nlohmann_json::nlohmann_json
       ${TORCH_LIBRARIES} ${CMAKE_DL_LIBS})
     # LibTorch's headers trip -Wextra; keep our own warnings on.
     target_include_directories(retarget_nn SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})

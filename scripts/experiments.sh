@@ -23,8 +23,8 @@
 #                                           (ratios to copy, targets), and with MODEL (a model
 #                                           trained on all six) X Bot <-> Y Bot beside copy
 #   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 (each may take modifiers: nkn-n2-seed2, -h256,
-#        -lr0.001, -warm100 (-warm0: none), -noadv, -batchdraw, -element, -frame,
-#        -nomargin, -paperlr;
+#        -lr0.001, -warm100 (-warm0: none), -fps60 (training rate), -win120 (window),
+#        -noadv, -batchdraw, -element, -frame, -nomargin, -paperlr;
 #        e.g. nkn-n2-noadv-seed3)
 #        residual-unpaired residual-paired residual-legs
 #        residual-legs-notraj residual-legs-rootscale residual-legs-rootscale-notraj
@@ -131,7 +131,7 @@ base = ("configs/cpu.json" if run.startswith("nkn") else
         "configs/residual-cpu.json")
 c = json.load(open(base))
 c.update(model_name="%s-s%d%s" % (run, steps, suffix), steps=steps, held_out_characters=[held],
-         checkpoint_interval=max(1, steps // 4), log_interval=max(1, steps // 20))
+         checkpoint_interval=max(1, min(steps // 4, 1000)), log_interval=max(1, steps // 20))
 if run.startswith("nkn-n"):
     # nkn-nN[-MODIFIER...]: the plain network with mask n = N and these changes.
     parts = run[5:].split("-")
@@ -151,12 +151,16 @@ if run.startswith("nkn-n"):
             c["learning_rate"] = float(m[2:])
         elif m.startswith("warm") and m[4:].isdigit():  # e.g. warm100
             c["warmup_steps"] = int(m[4:])
+        elif m.startswith("fps") and m[3:].isdigit():  # e.g. fps60 (fps0: each file's own)
+            c["fps"] = int(m[3:])
+        elif m.startswith("win") and m[3:].isdigit():  # training window, frames
+            c["window"] = int(m[3:])
         elif m.startswith("h") and m[1:].isdigit():
             c["hidden_size"] = int(m[1:])
         elif m in modifiers:
             c.update(modifiers[m])
         else:
-            sys.exit("experiments: unknown modifier '%s' in run '%s' (seedS, hN, lrX, warmN, %s)"
+            sys.exit("experiments: unknown modifier '%s' in run '%s' (seedS, hN, lrX, warmN, fpsN, winN, %s)"
                      % (m, run, ", ".join(modifiers)))
 if run == "residual-unpaired":  # the paper's losses on the residual network
     ref = json.load(open("configs/cpu.json"))

@@ -4,11 +4,17 @@ find_package(gRPC CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CPP_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
+# The wire's session checks without LibTorch (fuzz/session_request_fuzzer.cc links them too).
+add_library(retarget_session_request STATIC session_request.cc)
+target_include_directories(retarget_session_request PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(retarget_session_request PUBLIC retarget_proto_convert retarget_checkpoint)
+
 add_library(retarget_server_lib STATIC
   metrics.cc model_repository.cc retargeter_service.cc server.cc session.cc
   step_batcher.cc)
 target_include_directories(retarget_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(retarget_server_lib PUBLIC retarget_nn retarget_proto retarget_proto_convert gRPC::grpc++
+target_link_libraries(retarget_server_lib PUBLIC retarget_nn retarget_proto retarget_proto_convert
+  retarget_session_request gRPC::grpc++
   gRPC::grpc++_reflection)
 # Debian's cpp-httplib is a compiled library; the tests use its client too.
 target_link_libraries(retarget_server_lib PUBLIC PkgConfig::CPP_HTTPLIB)

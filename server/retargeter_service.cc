@@ -21,10 +21,6 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-// How far |q| of an incoming rotation may be from 1 before it is refused;
-// accepted rotations are normalised.
-constexpr double kUnitQuaternionTolerance = 1e-3;
-
 // How long one slice of a RetargetClip may hold the inference thread before
 // the streams' waiting frames get their turn (at least one frame per slice).
 constexpr std::chrono::microseconds kClipSliceBudget{2000};

@@ -15,6 +15,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include "retarget/v1/retarget.grpc.pb.h"
+#include "server/session_request.h"
 
 namespace retarget {
 
@@ -28,7 +29,7 @@ struct ServiceOptions {
   int max_clip_frames = 100000;
   // Joints of a source or target skeleton (per-frame work and answers grow
   // with them on the shared inference thread).
-  int max_joints = 512;
+  int max_joints = kDefaultMaxJoints;
   // Clips in progress at once; more get RESOURCE_EXHAUSTED (each one's slices
   // take turns with the streams' batches on the one inference thread).
   int max_clips = 8;

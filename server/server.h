@@ -10,6 +10,7 @@
 #include "absl/status/statusor.h"
 #include "model/nn/cpu_threads.h"
 #include "model/nn/precision.h"
+#include "server/session_request.h"
 
 namespace retarget {
 
@@ -27,7 +28,7 @@ struct ServerOptions {
   int max_streams = 256;
   int max_message_bytes = 16 << 20;
   int max_clip_frames = 100000;
-  int max_joints = 512;  // per source or target skeleton
+  int max_joints = kDefaultMaxJoints;  // per source or target skeleton
   int max_clips = 8;     // RetargetClip calls in progress at once
   std::chrono::milliseconds idle_timeout{60000};
   std::chrono::milliseconds poll_interval{250};

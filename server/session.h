@@ -41,10 +41,4 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
                                             const v1::OpenSession& open, const std::string& field,
                                             int max_joints);
 
-// An upper bound of the serialized size of a RetargetClipResponse holding
-// `opened` and `frames` frames of `target_joints` rotations: what a clip's
-// answer can reach, known before any work.
-int64_t ClipResponseBytesBound(const v1::SessionOpened& opened, int64_t frames,
-                               int64_t target_joints);
-
 }  // namespace retarget

@@ -17,7 +17,7 @@ data:
       "loss_reduction": "element",
       "n": 2, "weighted_joints": ["Hips", "Head", "LeftHand", "RightHand", "LeftToeBase", "RightToeBase"],
       "characters": ["Aj", "BigVegas", "Goblin_m", "Kaya", "Mremireh_m", "Vampire_m"],
-      "held_out_characters": [], "held_out_motions": [], "fps": 30, "seed": 1,
+      "held_out_characters": [], "held_out_motions": [], "fps": 60, "seed": 1,
       "device": "cpu", "checkpoint_interval": 500, "log_interval": 50, "threads": 1,
       "validation_windows": 64, "validation_window": 120
     }

@@ -16,7 +16,7 @@
 #include "model/checkpoint/model_name.h"
 #include "model/core/canonical_skeleton.h"
 #include "model/core/status_macros.h"
-#include "model/nn/device.h"
+#include "model/nn/device_spec.h"
 
 namespace retarget {
 namespace {
@@ -245,7 +245,9 @@ absl::Status TrainingConfig::Validate() const {
   if (!std::isfinite(fps) || fps < 0.0) {
     return KeyError("fps", absl::StrFormat("is %g, must be >= 0 (0 = native)", fps));
   }
-  if (absl::StatusOr<torch::Device> d = ParseDevice(device); !d.ok()) {
+  // The spelling only: whether this machine has the GPU is the trainer's check
+  // (ParseDevice), so a GPU job's config can be checked anywhere.
+  if (absl::StatusOr<DeviceSpec> d = ParseDeviceSpec(device); !d.ok()) {
     return KeyError("device", std::string(d.status().message()));
   }
   if (checkpoint_interval < 1) {

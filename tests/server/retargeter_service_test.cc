@@ -12,6 +12,7 @@
 
 #include "tests/model/nn/stream_test_util.h"
 #include "server/session.h"
+#include "server/session_request.h"
 #include "tests/server/server_test_util.h"
 
 namespace retarget {

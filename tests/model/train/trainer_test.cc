@@ -51,6 +51,20 @@ TEST(TrainTrainerTest, MissingDataFolder) {
   EXPECT_THAT(trainer.status().message(), HasSubstr("/nonexistent/mixamo"));
 }
 
+// A config names a device by spelling alone (it loads on any machine); the
+// trainer is what refuses a GPU this machine does not have, before any data is read.
+TEST(TrainTrainerTest, UnavailableGpuIsRefusedBeforeTheData) {
+  TrainingConfig config = TinyConfig();
+  config.device = "cuda:999";
+  ASSERT_TRUE(config.Validate().ok());
+  std::ostringstream out, err;
+  auto trainer =
+      Trainer::Create(config, {"/nonexistent/mixamo", testing::MakeTempDir()}, &out, &err);
+  ASSERT_FALSE(trainer.ok());
+  EXPECT_EQ(trainer.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(trainer.status().message(), HasSubstr("cuda:999"));
+}
+
 TEST(TrainTrainerTest, UnknownCharacter) {
   REQUIRE_UNPACKED_DATA();
   TrainingConfig config = TinyConfig();

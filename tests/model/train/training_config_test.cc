@@ -167,6 +167,7 @@ TEST(TrainConfigTest, BadValuesNameTheirKey) {
       {R"({"characters": ["Aj", "Aj"]})", "characters"},
       {R"({"fps": -30})", "fps"},
       {R"({"device": "tpu"})", "device"},
+      {R"({"device": "cuda:x"})", "device"},
       {R"({"checkpoint_interval": 0})", "checkpoint_interval"},
       {R"({"log_interval": 0})", "log_interval"},
       {R"({"threads": 0})", "threads"},

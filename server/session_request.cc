@@ -1,0 +1,91 @@
+#include "server/session_request.h"
+
+#include <cmath>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_replace.h"
+#include "model/core/foot_planting.h"
+#include "proto/convert/proto_convert.h"
+
+namespace retarget {
+
+absl::StatusOr<SessionRequest> DecodeSessionRequest(const v1::OpenSession& open,
+                                                    const std::string& field, int max_joints) {
+  for (const auto& [name, skeleton] :
+       {std::pair{".source", &open.source()}, std::pair{".target", &open.target()}}) {
+    if (skeleton->joints_size() > max_joints) {
+      return absl::ResourceExhaustedError(absl::StrCat(field, name, ": ", skeleton->joints_size(),
+                                                       " joints, more than the limit of ",
+                                                       max_joints, " (--max-joints)"));
+    }
+  }
+  SessionRequest request;
+  request.fps = open.fps() == 0.0 ? 30.0 : open.fps();
+  if (!std::isfinite(request.fps) || request.fps <= 0.0 || request.fps > 1000.0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ".fps: ", open.fps(), " is not in (0, 1000]"));
+  }
+  absl::StatusOr<Skeleton> source = SkeletonFromProto(open.source(), field + ".source");
+  if (!source.ok()) return source.status();
+  request.source = *std::move(source);
+  request.has_target = open.target().joints_size() > 0;
+  if (request.has_target) {
+    absl::StatusOr<Skeleton> target = SkeletonFromProto(open.target(), field + ".target");
+    if (!target.ok()) return target.status();
+    request.target = *std::move(target);
+  }
+  switch (open.contacts()) {
+    case v1::FOOT_CONTACTS_DEFAULT:
+      request.plant_feet = kPlantFeetByDefault;
+      break;
+    case v1::FOOT_CONTACTS_ON:
+      request.plant_feet = true;
+      break;
+    case v1::FOOT_CONTACTS_OFF:
+      request.plant_feet = false;
+      break;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ".contacts: unknown value ", static_cast<int>(open.contacts()),
+                       " (FOOT_CONTACTS_DEFAULT, FOOT_CONTACTS_ON or FOOT_CONTACTS_OFF)"));
+  }
+  return request;
+}
+
+absl::StatusOr<JointMap> MapSessionSkeleton(
+    const Skeleton& skeleton, const SkeletonSpec& spec,
+    const google::protobuf::Map<std::string, std::string>& sent, const std::string& field,
+    const std::string& map_field) {
+  absl::StatusOr<JointMap> map;
+  if (!sent.empty()) {
+    map = MapToCanonical(skeleton, UserJointMap(sent.begin(), sent.end()));
+  } else if (spec.any || spec.joint_map.empty()) {
+    map = MapToCanonical(skeleton);
+  } else {
+    map = MapToCanonical(skeleton, spec.joint_map);
+  }
+  if (!map.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, ": ",
+        absl::StrReplaceAll(map.status().message(),
+                            {{"--joint-map FILE.json, a JSON object", map_field + ", a map"},
+                             {"the --joint-map file", map_field},
+                             {"--joint-map file", map_field}})));
+  }
+  return map;
+}
+
+int64_t ClipResponseBytesBound(const v1::SessionOpened& opened, int64_t frames,
+                               int64_t target_joints) {
+  // Per rotation: a Quat of four fixed32 floats (4 x 5 bytes) behind its tag
+  // and length (2); per frame: the root Vec3 (3 x 5 + 2), three varints of at
+  // most 11 bytes each, and the frame's own tag and length (at most 6).
+  constexpr int64_t kPerJoint = 22;
+  constexpr int64_t kPerFrame = 17 + 33 + 6;
+  // The frame's length prefix grows by a byte per 7 bits of its size.
+  const int64_t per_frame = kPerFrame + kPerJoint * target_joints + 5;
+  return static_cast<int64_t>(opened.ByteSizeLong()) + 6 + frames * per_frame;
+}
+
+}  // namespace retarget

@@ -1,0 +1,56 @@
+// What an OpenSession asks for, decoded and checked before any model is looked
+// up: the size limits, fps, skeletons, joint maps and foot-contact choice. No
+// LibTorch here, so the wire's validation is fuzzed on its own
+// (fuzz/session_request_fuzzer.cc) exactly as the server runs it.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "model/checkpoint/manifest.h"
+#include "model/core/joint_map.h"
+#include "model/core/skeleton.h"
+#include "retarget/v1/retarget.pb.h"
+
+namespace retarget {
+
+// --max-joints' default: a few hundred joints per skeleton (a game rig with
+// fingers and face has ~200; per-frame work is O(joints) on the shared thread).
+inline constexpr int kDefaultMaxJoints = 512;
+
+// How far |q| of an incoming rotation may be from 1 before it is refused;
+// accepted rotations are normalised.
+inline constexpr double kUnitQuaternionTolerance = 1e-3;
+
+struct SessionRequest {
+  double fps = 30.0;  // OpenSession.fps, 30 when unset
+  Skeleton source;
+  Skeleton target;  // empty when the caller sent none (the model's own target)
+  bool has_target = false;
+  bool plant_feet = false;  // OpenSession.contacts resolved (DEFAULT: kPlantFeetByDefault)
+};
+
+// ResourceExhausted naming the limit for a skeleton of more than `max_joints`
+// joints (checked before it is decoded); InvalidArgument naming the field
+// (prefixed by `field`, "open" or "session") for a bad fps, skeleton or
+// contacts value.
+absl::StatusOr<SessionRequest> DecodeSessionRequest(const v1::OpenSession& open,
+                                                    const std::string& field, int max_joints);
+
+// The joint map of one side of a session: `sent` (the caller's map from
+// OpenSession) wins when given; else the model's own map for a fixed skeleton
+// (`spec`); else automatic. Errors are InvalidArgument prefixed by `field` and
+// name the message field a gRPC caller can send (`map_field`), not the CLI's flag.
+absl::StatusOr<JointMap> MapSessionSkeleton(
+    const Skeleton& skeleton, const SkeletonSpec& spec,
+    const google::protobuf::Map<std::string, std::string>& sent, const std::string& field,
+    const std::string& map_field);
+
+// An upper bound of the serialized size of a RetargetClipResponse holding
+// `opened` and `frames` frames of `target_joints` rotations: what a clip's
+// answer can reach, known before any work.
+int64_t ClipResponseBytesBound(const v1::SessionOpened& opened, int64_t frames,
+                               int64_t target_joints);
+
+}  // namespace retarget
