@@ -54,6 +54,9 @@ std::string Metrics::Render() const {
   gauge("retarget_streams_total", "counter", "Streams opened.", streams_total.load());
   gauge("retarget_frames_in_total", "counter", "Frames received.", frames_in.load());
   gauge("retarget_frames_out_total", "counter", "Retargeted frames sent.", frames_out.load());
+  gauge("retarget_streams_stalled_total", "counter",
+        "Streams cancelled because the client read no answer for --write-timeout-s.",
+        streams_stalled.load());
   gauge("retarget_versions_loaded", "gauge", "Model versions ready.", versions_loaded.load());
   gauge("retarget_models_dir_readable", "gauge",
         "1 when the last scan could list MODELS_DIR, 0 when not (loaded versions go on serving).",

@@ -89,6 +89,10 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       FinishOnce(grpc::Status(grpc::StatusCode::CANCELLED, "write failed"));
       return;
     }
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      writing_ = false;
+    }
     if (response_.has_frame()) service_->metrics_->frames_out.fetch_add(1);
     StartReading();
   }
@@ -110,6 +114,21 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
   }
   void FinishClaimed(const grpc::Status& status) { Finish(status); }
 
+  // The sweeper's other check: claims the finish of a stream whose answer has
+  // waited in a write for `timeout` (the client does not read).
+  bool ClaimStalled(Clock::time_point now, std::chrono::milliseconds timeout) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (finished_ || !writing_ || now - write_started_ < timeout) return false;
+    finished_ = true;
+    return true;
+  }
+  // The write waits on flow control and the status would queue behind it, so
+  // the call is cancelled first (the write then fails; OnDone follows Finish).
+  void CancelClaimed(const grpc::Status& status) {
+    context_->TryCancel();
+    Finish(status);
+  }
+
  private:
   void StartReading() {
     {
@@ -122,6 +141,15 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     StartRead(&request_);
     std::lock_guard<std::mutex> lock(mu_);
     read_starting_ = false;
+  }
+
+  void Write() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      writing_ = true;
+      write_started_ = Clock::now();
+    }
+    StartWrite(&response_);
   }
 
   void FinishOnce(const grpc::Status& status) {
@@ -138,9 +166,8 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       FinishOnce(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "open: session already open"));
       return;
     }
-    absl::StatusOr<Session> session =
-        OpenRetargetSession(*service_->repository_, request_.open(), "open",
-                            service_->options_.max_joints);
+    absl::StatusOr<Session> session = OpenRetargetSession(*service_->repository_, request_.open(),
+                                                          "open", service_->options_.max_joints);
     if (!session.ok()) {
       FinishOnce(ToGrpc(session.status()));
       return;
@@ -149,7 +176,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     service_->batcher_->AddStream(session_.model.get());
     response_.Clear();
     *response_.mutable_opened() = session_.opened;
-    StartWrite(&response_);
+    Write();
   }
 
   void HandleFrame() {
@@ -197,7 +224,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     v1::RetargetedFrame* out = response_.mutable_frame();
     *out = RetargetedFrameToProto(session_.stream->output(), 0, input_index_, capture_time_us_);
     out->set_server_latency_us(MicrosSince(received_));
-    StartWrite(&response_);
+    Write();
   }
 
   RetargeterService* const service_;
@@ -214,7 +241,9 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
   bool finished_ = false;
   bool reading_ = false;
   bool read_starting_ = false;
+  bool writing_ = false;
   Clock::time_point last_activity_ = Clock::now();
+  Clock::time_point write_started_;
 };
 
 RetargeterService::RetargeterService(ModelRepository* repository, StepBatcher* batcher,
@@ -282,12 +311,16 @@ void RetargeterService::Unregister(StreamReactor* reactor) {
 }
 
 void RetargeterService::SweepIdle() {
-  std::vector<StreamReactor*> idle;
+  std::vector<StreamReactor*> idle, stalled;
   {
     const Clock::time_point now = Clock::now();
     std::lock_guard<std::mutex> lock(mu_);
     for (StreamReactor* reactor : reactors_) {
-      if (reactor->ClaimIdle(now, options_.idle_timeout)) idle.push_back(reactor);
+      if (reactor->ClaimIdle(now, options_.idle_timeout)) {
+        idle.push_back(reactor);
+      } else if (reactor->ClaimStalled(now, options_.write_timeout)) {
+        stalled.push_back(reactor);
+      }
     }
   }
   // A claimed reactor cannot reach OnDone before its Finish, so it is alive.
@@ -295,6 +328,13 @@ void RetargeterService::SweepIdle() {
     reactor->FinishClaimed(grpc::Status(
         grpc::StatusCode::DEADLINE_EXCEEDED,
         absl::StrCat("stream idle for more than ", options_.idle_timeout.count(), " ms")));
+  }
+  for (StreamReactor* reactor : stalled) {
+    metrics_->streams_stalled.fetch_add(1);
+    reactor->CancelClaimed(
+        grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
+                     absl::StrCat("the client read no answer for ", options_.write_timeout.count(),
+                                  " ms (--write-timeout-s)")));
   }
 }
 
@@ -344,9 +384,9 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
     ClipDone();
   };
   if (clips > options_.max_clips) {
-    finish(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                        absl::StrCat("too many clips in progress (limit ", options_.max_clips,
-                                     ", --max-clips)")));
+    finish(grpc::Status(
+        grpc::StatusCode::RESOURCE_EXHAUSTED,
+        absl::StrCat("too many clips in progress (limit ", options_.max_clips, ", --max-clips)")));
     return reactor;
   }
   const int frames = request->frames_size();
@@ -355,10 +395,9 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
     return reactor;
   }
   if (frames > options_.max_clip_frames) {
-    finish(
-        grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                     absl::StrCat("frames: ", frames, " frames, more than the limit of ",
-                                  options_.max_clip_frames)));
+    finish(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        absl::StrCat("frames: ", frames, " frames, more than the limit of ",
+                                     options_.max_clip_frames)));
     return reactor;
   }
   absl::StatusOr<Session> opened =

@@ -38,6 +38,11 @@ struct ServiceOptions {
   int64_t max_response_bytes = 16 << 20;
   // A stream that sends nothing for this long is ended (DEADLINE_EXCEEDED).
   std::chrono::milliseconds idle_timeout{60000};
+  // A stream whose answer the client has not taken for this long (it sends
+  // but does not read: the answer's write waits on flow control) is cancelled,
+  // freeing its --max-streams slot and its model version; meanwhile every
+  // batch of that version would wait --max-wait-us for it.
+  std::chrono::milliseconds write_timeout{10000};
   // When set, calls need "authorization: Bearer <token>".
   std::string token;
 };

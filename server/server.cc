@@ -104,6 +104,7 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
   service_options.max_clips = options.max_clips;
   service_options.max_response_bytes = options.max_message_bytes;
   service_options.idle_timeout = options.idle_timeout;
+  service_options.write_timeout = options.write_timeout;
   service_options.token = options.token;
   impl->service = std::make_unique<RetargeterService>(impl->repository.get(), impl->batcher.get(),
                                                       &impl->metrics, service_options);

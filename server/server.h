@@ -31,6 +31,7 @@ struct ServerOptions {
   int max_joints = kDefaultMaxJoints;  // per source or target skeleton
   int max_clips = 8;     // RetargetClip calls in progress at once
   std::chrono::milliseconds idle_timeout{60000};
+  std::chrono::milliseconds write_timeout{10000};  // an answer not taken (ServiceOptions)
   std::chrono::milliseconds poll_interval{250};
   std::string tls_cert_file;  // both or neither
   std::string tls_key_file;

@@ -7,7 +7,7 @@
 //     [--torch-threads 1] [--blas-threads 1 (0: OPENBLAS_NUM_THREADS or one per core)]
 //     [--max-streams 256] [--max-message-bytes 16777216] [--max-clip-frames 100000]
 //     [--max-joints 512] [--max-clips 8]
-//     [--idle-timeout-s 60] [--grace-s 10] [--poll-ms 250]
+//     [--idle-timeout-s 60] [--write-timeout-s 10] [--grace-s 10] [--poll-ms 250]
 //     [--tls-cert FILE --tls-key FILE] [--token-file FILE]
 // SIGTERM/SIGINT (through a self-pipe): stop taking new calls, let open streams finish for
 // --grace-s, then exit 0 -- from the very start of the process: a signal that
@@ -81,7 +81,7 @@ int Usage(const std::string& error) {
                " [--torch-threads N]"
                " [--blas-threads N] [--max-streams N]"
                " [--max-message-bytes N] [--max-clip-frames N] [--max-joints N] [--max-clips N]"
-               " [--idle-timeout-s S]"
+               " [--idle-timeout-s S] [--write-timeout-s S]"
                " [--grace-s S] [--poll-ms MS] [--tls-cert FILE --tls-key FILE]"
                " [--token-file FILE]\n";
   return 2;
@@ -150,6 +150,9 @@ int main(int argc, char** argv) {
     } else if (name == "idle-timeout-s") {
       ok = absl::SimpleAtod(value, &seconds) && seconds > 0;
       options.idle_timeout = std::chrono::milliseconds(static_cast<int64_t>(seconds * 1000));
+    } else if (name == "write-timeout-s") {
+      ok = absl::SimpleAtod(value, &seconds) && seconds > 0;
+      options.write_timeout = std::chrono::milliseconds(static_cast<int64_t>(seconds * 1000));
     } else if (name == "grace-s") {
       ok = absl::SimpleAtod(value, &grace_s) && grace_s >= 0;
     } else if (name == "poll-ms") {

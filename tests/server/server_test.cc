@@ -10,8 +10,8 @@
 #include <thread>
 #include <vector>
 
-#include <google/protobuf/descriptor.pb.h>
 #include <gmock/gmock.h>
+#include <google/protobuf/descriptor.pb.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <httplib.h>
@@ -52,10 +52,11 @@ TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
   const std::string source_path = data + "/average/walk.bvh";
   const std::string target_path = data + "/tall/squat.bvh";
   const std::string out_path = data + "/out.bvh";
-  ASSERT_EQ(testing::RunShell(bin + " apply --model " + models_dir_ + "/tiny --source " + source_path +
-                           " --target " + target_path + " --out " + out_path + " --device cpu",
-                       &log),
-            0)
+  ASSERT_EQ(
+      testing::RunShell(bin + " apply --model " + models_dir_ + "/tiny --source " + source_path +
+                            " --target " + target_path + " --out " + out_path + " --device cpu",
+                        &log),
+      0)
       << log;
   absl::StatusOr<Animation> source = ReadMotionFile(source_path);
   absl::StatusOr<Animation> target = ReadMotionFile(target_path);
@@ -121,8 +122,8 @@ TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
 // same frames (copy computed here).
 double MaxRotationOffCopy(const testing::StreamResult& streamed, const Animation& source,
                           const Skeleton& target) {
-  absl::StatusOr<Motion> copy = CopyRetarget(source, testing::MapOrDie(source.skeleton), target,
-                                             testing::MapOrDie(target));
+  absl::StatusOr<Motion> copy =
+      CopyRetarget(source, testing::MapOrDie(source.skeleton), target, testing::MapOrDie(target));
   EXPECT_TRUE(copy.ok()) << copy.status();
   if (!copy.ok()) return 1e9;
   double worst = 0.0;
@@ -175,7 +176,8 @@ TEST_F(ServerTest, ServerPlantsTheFeetWhenAskedStreamAndClipAlike) {
   double worst = 0.0, moved = 0.0;
   for (int f = 0; f < 60; ++f) {
     for (int j = 0; j < target.size(); ++j) {
-      worst = std::max(worst, QuatDistance(streamed.frames[f].rotations(j), planted->rotation(f, j)));
+      worst =
+          std::max(worst, QuatDistance(streamed.frames[f].rotations(j), planted->rotation(f, j)));
       moved = std::max(moved, QuatDistance(plain.frames[f].rotations(j), planted->rotation(f, j)));
     }
   }
@@ -321,8 +323,8 @@ TEST_F(ServerTest, ServerServesWithBf16GrusAndRefusesAnUnknownPrecision) {
   testing::StreamResult streamed = testing::RunStream(
       stub_.get(), testing::MakeOpen("residual", source, target), source.motion, 20);
   ASSERT_TRUE(streamed.status.ok()) << streamed.status.error_message();
-  absl::StatusOr<Motion> copy = CopyRetarget(source, testing::MapOrDie(source.skeleton), target,
-                                             testing::MapOrDie(target));
+  absl::StatusOr<Motion> copy =
+      CopyRetarget(source, testing::MapOrDie(source.skeleton), target, testing::MapOrDie(target));
   ASSERT_TRUE(copy.ok()) << copy.status();
   ASSERT_EQ(static_cast<int>(streamed.frames.size()), 20);
   double worst = 0.0;
@@ -645,6 +647,45 @@ double MetricValue(const std::string& text, const std::string& name) {
   return std::stod(text.substr(at + name.size() + 2));
 }
 
+// A client that sends frames but never reads the answers: its answer's write
+// waits on flow control (the client's channel announces a 1 KiB window and no
+// BDP growth, so that happens after a few answers), the server cancels the
+// stream after --write-timeout-s, counts it, and serves the next stream.
+TEST_F(ServerTest, ServerCancelsAStreamWhoseClientDoesNotRead) {
+  ServerOptions options;
+  options.write_timeout = std::chrono::milliseconds(500);
+  StartServer(options);
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(10);
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 1024);
+  const std::shared_ptr<grpc::Channel> narrow = grpc::CreateCustomChannel(
+      "127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials(), args);
+  const std::unique_ptr<v1::Retargeter::Stub> stub = v1::Retargeter::NewStub(narrow);
+  {
+    testing::ClientStream stream(stub.get(), walk.open);
+    ASSERT_TRUE(stream.is_open());
+    const Clock::time_point start = Clock::now();
+    int sent = 0;
+    // Writes go through until the server stops reading, then block until the cancel.
+    while (stream.Send(walk.source.motion, sent % 10) &&
+           Clock::now() - start < std::chrono::seconds(30)) {
+      ++sent;
+    }
+    const auto took = Clock::now() - start;
+    EXPECT_GT(sent, 0);
+    EXPECT_GE(took, std::chrono::milliseconds(500));
+    EXPECT_LT(took, std::chrono::seconds(10)) << sent << " frames sent";
+    EXPECT_NE(stream.Finish().error_code(), grpc::StatusCode::OK);
+  }
+  EXPECT_TRUE(WaitNoOpenStreams());
+  httplib::Client http("127.0.0.1", server_->metrics_port());
+  const auto metrics = http.Get("/metrics");
+  ASSERT_TRUE(metrics);
+  EXPECT_EQ(MetricValue(metrics->body, "retarget_streams_stalled_total"), 1.0);
+  EXPECT_TRUE(testing::RunStream(stub_.get(), walk.open, walk.source.motion, 3).status.ok());
+}
+
 TEST_F(ServerTest, ServerBatchesConcurrentStreamsAndBoundsTheWait) {
   ServerOptions options;
   options.max_wait_us = 20000;
@@ -763,9 +804,8 @@ TEST_F(ServerTest, ServerRetriesAFailedVersionWhenItsFolderChanges) {
   ASSERT_TRUE(testing::SaveTinyModel(staging, "tiny", 11, 2).ok());
   testing::CopyVersionInto(staging + "/tiny/2", models_dir_, "tiny", 2);
   const std::string weights = models_dir_ + "/tiny/2/weights.pt";
-  ASSERT_TRUE(PollList(stub_.get(), [](const auto& list) {
-    return StateOf(list, 2) == v1::ModelVersion::READY;
-  }));
+  ASSERT_TRUE(PollList(
+      stub_.get(), [](const auto& list) { return StateOf(list, 2) == v1::ModelVersion::READY; }));
   // Break it in place: version 3 = 2's files with corrupt weights.
   testing::CopyVersionInto(staging + "/tiny/2", staging, "tiny", 3);
   {
@@ -784,21 +824,19 @@ TEST_F(ServerTest, ServerRetriesAFailedVersionWhenItsFolderChanges) {
     w.write("garbage!", 8);
   }
   testing::CopyVersionInto(staging + "/tiny/3", models_dir_, "tiny", 3);
-  ASSERT_TRUE(PollList(stub_.get(), [](const auto& list) {
-    return StateOf(list, 3) == v1::ModelVersion::FAILED;
-  }));
+  ASSERT_TRUE(PollList(
+      stub_.get(), [](const auto& list) { return StateOf(list, 3) == v1::ModelVersion::FAILED; }));
   // Fixed in place: the same folder, the good weights copied over the bad.
   std::this_thread::sleep_for(std::chrono::milliseconds(20));  // a new mtime
   fs::copy_file(good, models_dir_ + "/tiny/3/weights.pt", fs::copy_options::overwrite_existing);
-  EXPECT_TRUE(PollList(stub_.get(), [](const auto& list) {
-    return StateOf(list, 3) == v1::ModelVersion::READY;
-  }));
+  EXPECT_TRUE(PollList(
+      stub_.get(), [](const auto& list) { return StateOf(list, 3) == v1::ModelVersion::READY; }));
   const Animation source = testing::ProceduralClip("average", "walk", 3);
   const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
-  EXPECT_EQ(testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target),
-                               source.motion, 1)
-                .opened.version(),
-            3);
+  EXPECT_EQ(
+      testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target), source.motion, 1)
+          .opened.version(),
+      3);
   fs::remove_all(staging);
 }
 
@@ -810,9 +848,8 @@ TEST_F(ServerTest, ServerKeepsServingWhenTheModelsFolderVanishesAndReportsIt) {
   StartServer();
   const std::string moved = models_dir_ + ".moved";
   fs::rename(models_dir_, moved);
-  EXPECT_TRUE(PollList(stub_.get(), [](const auto& list) {
-    return !list.models_dir_error().empty();
-  }));
+  EXPECT_TRUE(
+      PollList(stub_.get(), [](const auto& list) { return !list.models_dir_error().empty(); }));
   {
     v1::ListModelsResponse list;
     grpc::ClientContext context;
@@ -829,9 +866,8 @@ TEST_F(ServerTest, ServerKeepsServingWhenTheModelsFolderVanishesAndReportsIt) {
   ASSERT_TRUE(metrics);
   EXPECT_THAT(metrics->body, HasSubstr("retarget_models_dir_readable 0"));
   fs::rename(moved, models_dir_);
-  EXPECT_TRUE(PollList(stub_.get(), [](const auto& list) {
-    return list.models_dir_error().empty();
-  }));
+  EXPECT_TRUE(
+      PollList(stub_.get(), [](const auto& list) { return list.models_dir_error().empty(); }));
   // Now the last version goes for real.
   fs::remove_all(models_dir_ + "/tiny/1");
   bool not_serving = false;
@@ -849,11 +885,12 @@ TEST_F(ServerTest, ServerKeepsServingWhenTheModelsFolderVanishesAndReportsIt) {
 TEST_F(ServerTest, ServerServesOverTls) {
   const std::string dir = testing::MakeTempDir();
   std::string log;
-  ASSERT_EQ(testing::RunShell("openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost "
-                       "-addext subjectAltName=DNS:localhost -keyout " +
-                           dir + "/key.pem -out " + dir + "/cert.pem",
-                       &log),
-            0)
+  ASSERT_EQ(
+      testing::RunShell("openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost "
+                        "-addext subjectAltName=DNS:localhost -keyout " +
+                            dir + "/key.pem -out " + dir + "/cert.pem",
+                        &log),
+      0)
       << log;
   ServerOptions options;
   options.tls_cert_file = dir + "/cert.pem";
