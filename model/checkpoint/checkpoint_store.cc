@@ -28,6 +28,16 @@ namespace fs = std::filesystem;
 
 std::string ErrnoText(int error) { return std::strerror(error); }
 
+// A full disk or quota (ENOSPC, EDQUOT, EFBIG) is ResourceExhausted, so a caller can
+// tell "make room" from a bug; anything else is Internal.
+absl::Status WriteError(const fs::path& path, const char* what, int error) {
+  const std::string message = absl::StrCat(path.string(), ": ", what, ": ", ErrnoText(error));
+  if (error == ENOSPC || error == EDQUOT || error == EFBIG) {
+    return absl::ResourceExhaustedError(absl::StrCat(message, " (the disk or quota is full)"));
+  }
+  return absl::InternalError(message);
+}
+
 bool IsDir(const fs::path& path) {
   std::error_code ec;
   return fs::is_directory(path, ec);
@@ -70,33 +80,6 @@ absl::Status SyncPath(const fs::path& path, bool directory) {
   ::close(fd);
   if (rc != 0) {
     return absl::InternalError(absl::StrCat(path.string(), ": fsync: ", ErrnoText(error)));
-  }
-  return absl::OkStatus();
-}
-
-absl::Status WriteFileSynced(const fs::path& path, std::string_view text) {
-  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) {
-    return absl::InternalError(absl::StrCat(path.string(), ": cannot create: ", ErrnoText(errno)));
-  }
-  size_t done = 0;
-  while (done < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      const int error = errno;
-      ::close(fd);
-      return absl::InternalError(absl::StrCat(path.string(), ": write: ", ErrnoText(error)));
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (::fsync(fd) != 0) {
-    const int error = errno;
-    ::close(fd);
-    return absl::InternalError(absl::StrCat(path.string(), ": fsync: ", ErrnoText(error)));
-  }
-  if (::close(fd) != 0) {
-    return absl::InternalError(absl::StrCat(path.string(), ": close: ", ErrnoText(errno)));
   }
   return absl::OkStatus();
 }
@@ -337,6 +320,33 @@ absl::StatusOr<std::string> CheckpointWriter::WriteVersion(const std::string& mo
   }
   return absl::AbortedError(absl::StrCat(
       model_dir.string(), ": gave up finding a free version after ", kMaxAttempts, " attempts"));
+}
+
+absl::Status WriteFileSynced(const std::filesystem::path& path, std::string_view text) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    return absl::InternalError(absl::StrCat(path.string(), ": cannot create: ", ErrnoText(errno)));
+  }
+  size_t done = 0;
+  while (done < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      const int error = errno;
+      ::close(fd);
+      return WriteError(path, "write", error);
+    }
+    done += static_cast<size_t>(n);
+  }
+  if (::fsync(fd) != 0) {
+    const int error = errno;
+    ::close(fd);
+    return WriteError(path, "fsync", error);
+  }
+  if (::close(fd) != 0) {
+    return WriteError(path, "close", errno);
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace retarget

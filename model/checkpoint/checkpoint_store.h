@@ -7,9 +7,11 @@
 #pragma once
 
 #include <cstdint>
+#include <filesystem>
 #include <functional>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -57,6 +59,11 @@ struct LoadedCheckpoint {
 //   DataLoss            weights size or SHA-256 differ from the manifest (truncated
 //                       or corrupt).
 absl::StatusOr<LoadedCheckpoint> ReadCheckpoint(const std::string& version_dir);
+
+// Writes `bytes` to `path` (created or truncated) and fsyncs it. ResourceExhausted
+// naming the path when the disk or quota is full (ENOSPC, EDQUOT, EFBIG); Internal
+// for any other failure.
+absl::Status WriteFileSynced(const std::filesystem::path& path, std::string_view bytes);
 
 // Writes the weights into `weights_path` (a file that does not exist yet).
 using WriteWeightsFn = std::function<absl::Status(const std::string& weights_path)>;

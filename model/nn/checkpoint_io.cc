@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <map>
+#include <sstream>
 #include <utility>
 #include <vector>
 
@@ -46,6 +47,18 @@ bool Close(const std::vector<double>& a, const std::vector<double>& b) {
 
 }  // namespace
 
+absl::Status SaveArchive(torch::serialize::OutputArchive& archive, const std::string& path,
+                         const char* what) {
+  std::ostringstream bytes;
+  try {
+    archive.save_to(bytes);
+  } catch (const c10::Error& e) {
+    return absl::InternalError(
+        absl::StrCat(path, ": serialising ", what, " failed: ", e.what_without_backtrace()));
+  }
+  return WriteFileSynced(path, bytes.str());
+}
+
 absl::StatusOr<std::string> SaveNetworkCheckpoint(const std::string& models_dir,
                                                   std::string_view name,
                                                   std::optional<int64_t> version,
@@ -56,15 +69,9 @@ absl::StatusOr<std::string> SaveNetworkCheckpoint(const std::string& models_dir,
   return CheckpointWriter::WriteVersion(
       models_dir, name, version, std::move(manifest),
       [&network](const std::string& weights_path) -> absl::Status {
-        try {
-          torch::serialize::OutputArchive archive;
-          network.save(archive);
-          archive.save_to(weights_path);
-        } catch (const c10::Error& e) {
-          return absl::InternalError(absl::StrCat(
-              weights_path, ": saving the network failed: ", e.what_without_backtrace()));
-        }
-        return absl::OkStatus();
+        torch::serialize::OutputArchive archive;
+        network.save(archive);
+        return SaveArchive(archive, weights_path, "the network");
       });
 }
 
@@ -86,8 +93,8 @@ absl::StatusOr<LoadedNetwork> LoadNetworkCheckpoint(const std::string& path, tor
   }
   if (config->variant != manifest.variant) {
     return absl::FailedPreconditionError(
-        absl::StrCat(manifest_path, ": variant '", manifest.variant, "' but network_config.variant '",
-                     config->variant, "'"));
+        absl::StrCat(manifest_path, ": variant '", manifest.variant,
+                     "' but network_config.variant '", config->variant, "'"));
   }
   try {
     auto network = std::make_shared<NknNetwork>(*config, manifest.normalization);

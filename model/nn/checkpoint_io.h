@@ -9,6 +9,7 @@
 #include <string>
 #include <string_view>
 
+#include <torch/serialize/output-archive.h>
 #include <torch/types.h>
 
 #include "absl/status/statusor.h"
@@ -16,6 +17,13 @@
 #include "model/nn/nkn_network.h"
 
 namespace retarget {
+
+// Serialises `archive` in memory, then writes it with WriteFileSynced: LibTorch's
+// own file writer throws from a destructor when a write fails (a full disk
+// aborted the trainer), so no file write is left to it. `what` names the
+// content in errors ("the network", "the training state").
+absl::Status SaveArchive(torch::serialize::OutputArchive& archive, const std::string& path,
+                         const char* what);
 
 // Writes MODELS_DIR/<name>/<version or next>/ through CheckpointWriter. The
 // writer fills manifest.network_config, normalization and variant (the config's) from

@@ -345,12 +345,11 @@ absl::Status Trainer::SaveTrainingState(const std::string& path) {
     std::ostringstream rng;
     rng << rng_;
     archive.write("sampler_rng", c10::IValue(rng.str()));
-    archive.save_to(path);
+    return SaveArchive(archive, path, "the training state");
   } catch (const c10::Error& e) {
     return absl::InternalError(
         absl::StrCat(path, ": saving the training state failed: ", e.what_without_backtrace()));
   }
-  return absl::OkStatus();
 }
 
 absl::Status Trainer::LoadTrainingState(const std::string& path) {
@@ -712,14 +711,9 @@ absl::StatusOr<std::string> Trainer::SaveCheckpoint(const ValidationScores& scor
       CheckpointWriter::WriteVersion(
           paths_.models_dir, config_.model_name, std::nullopt, std::move(manifest),
           [this](const std::string& weights_path) -> absl::Status {
-            try {
-              torch::serialize::OutputArchive archive;
-              network_->save(archive);
-              archive.save_to(weights_path);
-            } catch (const c10::Error& e) {
-              return absl::InternalError(absl::StrCat(
-                  weights_path, ": saving the network failed: ", e.what_without_backtrace()));
-            }
+            torch::serialize::OutputArchive archive;
+            network_->save(archive);
+            RETURN_IF_ERROR(SaveArchive(archive, weights_path, "the network"));
             return SaveTrainingState(
                 (fs::path(weights_path).parent_path() / kTrainingStateFile).string());
           }));
