@@ -10,6 +10,8 @@
 #
 #   scripts/experiments.sh STEPS [RUN...]   train and score RUNs (default: all) at STEPS
 #   scripts/experiments.sh --table          the tables of every run scored so far
+#   scripts/experiments.sh --chart RUN OUT.png  RUN's per-pair local and global MSE over copy's
+#                                           as bars (retarget chart; BigVegas or HELD_OUT out)
 #   HELD_OUT=Aj scripts/experiments.sh ...  hold out another character instead
 #   scripts/experiments.sh --folds STEPS RUN  leave-one-out: RUN trained with each of the six
 #                                           characters held out in turn (two at a time),
@@ -76,8 +78,18 @@ if [ "${1:-}" = --table ]; then
   exit 0
 fi
 hold_out "${HELD_OUT:-BigVegas}"
+if [ "${1:-}" = --chart ]; then
+  [ $# -eq 3 ] || { sed -n '2,36p' "$0" >&2; exit 2; }
+  run=$2 png=$3 spec=$(mktemp --suffix=.json)
+  trap 'rm -f "$spec"' EXIT
+  python3 scripts/results_table.py --copy "build/results/exp-copy$suffix/scores.jsonl" \
+    --known "${known_pairs[@]}" --new "${new_pairs[@]}" \
+    --run "$run=build/results/exp-$run/scores.jsonl" --chart "$spec" --chart-run "$run" > /dev/null
+  build/bin/retarget chart --spec "$spec" --out "$png"
+  exit 0
+fi
 if [ "${1:-}" = --folds ]; then
-  [ $# -eq 3 ] || { sed -n '2,34p' "$0" >&2; exit 2; }
+  [ $# -eq 3 ] || { sed -n '2,36p' "$0" >&2; exit 2; }
   mkdir -p "$root"
   pids=()
   for c in "${characters[@]}"; do
@@ -89,7 +101,7 @@ if [ "${1:-}" = --folds ]; then
   exec "$0" --summary "$3-s$2"
 fi
 if [ "${1:-}" = --serve ]; then
-  [ $# -ge 5 ] || { sed -n '2,34p' "$0" >&2; exit 2; }
+  [ $# -ge 5 ] || { sed -n '2,36p' "$0" >&2; exit 2; }
   steps=$2 run=$3 as=$4
   shift 4
   for c in "${characters[@]}"; do
@@ -105,7 +117,7 @@ if [ "${1:-}" = --serve ]; then
   exit 0
 fi
 if [ "${1:-}" = --summary ]; then
-  [ $# -ge 2 ] || { sed -n '2,34p' "$0" >&2; exit 2; }
+  [ $# -ge 2 ] || { sed -n '2,36p' "$0" >&2; exit 2; }
   name=$2 model=${3:-}
   if [ -n "$model" ]; then
     [ -s build/results/exp-copy-xy/scores.jsonl ] ||
@@ -115,7 +127,7 @@ if [ "${1:-}" = --summary ]; then
   exec python3 scripts/folds_table.py --name "$name" --characters "${characters[@]}" \
     ${model:+--xy}
 fi
-[ $# -ge 1 ] || { sed -n '2,34p' "$0" >&2; exit 2; }
+[ $# -ge 1 ] || { sed -n '2,36p' "$0" >&2; exit 2; }
 steps=$1
 shift
 runs=("$@")

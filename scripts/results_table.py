@@ -2,10 +2,13 @@
 """Tables of docs/RESULTS.md from scripts/score.sh's scores.jsonl files.
 
   results_table.py --copy COPY.jsonl --known A:B ... --new A:B ... --run NAME=FILE.jsonl ...
+                   [--chart SPEC.json --chart-run NAME]
 
 Per split (known characters / held-out character) the mean over pairs of each
 pair's mean, +- the combined standard error (sqrt(sum SE^2) / pairs); then the
 accuracy target on the held-out pairs: the mean over pairs of model / copy.
+--chart writes a `retarget chart` spec: per pair (known, then held-out), the
+--chart-run run's local and global MSE over copy's.
 """
 import argparse
 import json
@@ -34,18 +37,35 @@ def fmt(v):
     return "n/a" if v is None else "%.2f +- %.2f" % v
 
 
+def write_chart(path, run, scores, copy, pairs):
+    groups = []
+    for p in pairs:
+        if label(p) in scores and label(p) in copy:
+            groups.append({"label": label(p), "values": [
+                scores[label(p)][k][0] / copy[label(p)][k][0] for k in ("local_mse", "global_mse")]})
+    with open(path, "w") as f:
+        json.dump({"title": "%s: MSE over copy's per pair (1 = copy)" % run,
+                   "series": ["local MSE / copy", "global MSE / copy"], "groups": groups,
+                   "reference": 1.0}, f, indent=1)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--copy", required=True)
     ap.add_argument("--known", nargs="+", required=True)
     ap.add_argument("--new", nargs="+", required=True)
     ap.add_argument("--run", action="append", default=[])
+    ap.add_argument("--chart")
+    ap.add_argument("--chart-run")
     args = ap.parse_args()
     methods = [("copy", load(args.copy))]
     for r in args.run:
         name, path = r.split("=", 1)
         methods.append((name, load(path)))
     copy = methods[0][1]
+    if args.chart:
+        write_chart(args.chart, args.chart_run, dict(methods)[args.chart_run], copy,
+                    args.known + args.new)
 
     print("| method | known: local MSE | known: global MSE | new character: local MSE "
           "| new character: global MSE | new: foot skate |")
