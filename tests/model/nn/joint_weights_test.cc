@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "model/core/canonical_skeleton.h"
+#include "tests/float_bounds.h"
 
 namespace retarget {
 namespace {
@@ -28,9 +29,10 @@ TEST_F(JointWeightMaskTest, DefaultIsNTwoOnLimbEndsHeadAndRoot) {
   torch::Tensor mask = JointWeightMask(config);
   ASSERT_EQ(mask.sizes(), torch::IntArrayRef({22}));
   EXPECT_EQ(mask.scalar_type(), torch::kFloat);
-  // |J_E| = 6, |J_N| = 16: 2 * 22 / 28 and 22 / 28.
+  // |J_E| = 6, |J_N| = 16: 2 * 22 / 28 and 22 / 28 (a float32 quotient: a few roundings).
   for (int j = 0; j < kCanonicalJointCount; ++j) {
-    EXPECT_NEAR(mask[j].item<double>(), IsDefaultWeighted(j) ? 44.0 / 28 : 22.0 / 28, 1e-6)
+    EXPECT_NEAR(mask[j].item<double>(), IsDefaultWeighted(j) ? 44.0 / 28 : 22.0 / 28,
+                testing::OpsBound(4, 2.0))
         << kCanonicalNames[j];
   }
 }
@@ -46,11 +48,14 @@ TEST_F(JointWeightMaskTest, ValuesForPaperRatios) {
     config.n = c.n;
     torch::Tensor mask = JointWeightMask(config);
     for (int j = 0; j < kCanonicalJointCount; ++j) {
-      EXPECT_NEAR(mask[j].item<double>(), IsDefaultWeighted(j) ? c.weighted : c.rest, 1e-6)
+      EXPECT_NEAR(mask[j].item<double>(), IsDefaultWeighted(j) ? c.weighted : c.rest,
+                  testing::OpsBound(4, c.weighted))
           << "n=" << c.n << " " << kCanonicalNames[j];
     }
-    EXPECT_NEAR(mask.sum().item<double>(), 22.0, 1e-5) << "n=" << c.n;
-    EXPECT_NEAR(mask[kHips].item<double>() / mask[kSpine].item<double>(), c.n, 1e-5);
+    // A float32 sum of 22 weights; a ratio of two weights, each a few roundings off.
+    EXPECT_NEAR(mask.sum().item<double>(), 22.0, testing::SumBound(22, 22.0)) << "n=" << c.n;
+    EXPECT_NEAR(mask[kHips].item<double>() / mask[kSpine].item<double>(), c.n,
+                testing::OpsBound(9, c.n));
   }
 }
 
@@ -59,7 +64,8 @@ TEST_F(JointWeightMaskTest, SumsToJointCount) {
   config.weighted_joints = {"LeftFoot", "RightFoot", "Neck"};
   for (double n : {1.0, 1.5, 3.0, 100.0}) {
     config.n = n;
-    EXPECT_NEAR(JointWeightMask(config).sum().item<double>(), 22.0, 1e-4) << n;
+    EXPECT_NEAR(JointWeightMask(config).sum().item<double>(), 22.0, testing::SumBound(22, 22.0))
+        << n;
   }
 }
 
@@ -76,8 +82,8 @@ TEST_F(JointWeightMaskTest, DuplicatesCountOnce) {
   JointWeightConfig config;
   config.weighted_joints = {"Head", "Head"};
   torch::Tensor mask = JointWeightMask(config);
-  EXPECT_NEAR(mask[kHead].item<double>(), 44.0 / 23, 1e-6);
-  EXPECT_NEAR(mask.sum().item<double>(), 22.0, 1e-5);
+  EXPECT_NEAR(mask[kHead].item<double>(), 44.0 / 23, testing::OpsBound(4, 2.0));
+  EXPECT_NEAR(mask.sum().item<double>(), 22.0, testing::SumBound(22, 22.0));
 }
 
 TEST_F(JointWeightMaskTest, ValidateRejectsBadConfigs) {

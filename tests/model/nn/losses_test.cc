@@ -10,6 +10,7 @@
 #include "model/core/euler.h"
 #include "model/core/features.h"
 #include "model/nn/joint_weights.h"
+#include "tests/float_bounds.h"
 
 namespace retarget {
 namespace {
@@ -42,8 +43,10 @@ TEST_F(LossTest, PositionErrorWithoutMaskIsMse) {
   torch::Tensor p = torch::randn({2, 5, 22, 3});
   torch::Tensor r = torch::randn({2, 5, 22, 3});
   const double mse = (p - r).square().mean().item<double>();
-  EXPECT_NEAR(MaskedPositionError(p, r, torch::Tensor()).item<double>(), mse, 1e-6);
-  EXPECT_NEAR(MaskedPositionError(p, r, torch::ones({22})).item<double>(), mse, 1e-6);
+  // Two float32 means of the same 660 squares, maybe summed in other orders.
+  const double bound = testing::SumBound(p.numel(), mse);
+  EXPECT_NEAR(MaskedPositionError(p, r, torch::Tensor()).item<double>(), mse, bound);
+  EXPECT_NEAR(MaskedPositionError(p, r, torch::ones({22})).item<double>(), mse, bound);
 }
 
 TEST_F(LossTest, MaskMultipliesEachJointsThreeCoordinates) {
@@ -55,11 +58,13 @@ TEST_F(LossTest, MaskMultipliesEachJointsThreeCoordinates) {
   torch::Tensor p = r.clone();
   p.select(2, kLeftHand).fill_(1.0);
   // Paper: ||M∘p - M∘p_ref||^2 -> each element weighted M_j^2, mean over 2*22*3.
-  EXPECT_NEAR(MaskedPositionError(p, r, mask).item<double>(), m_hand * m_hand * 6 / 132, 1e-6);
+  // Means of 132 float32 terms (here all but 6 exactly 0) against the double formula.
+  EXPECT_NEAR(MaskedPositionError(p, r, mask).item<double>(), m_hand * m_hand * 6 / 132,
+              testing::SumBound(132, m_hand * m_hand * 6 / 132));
   p = r.clone();
   p.select(2, kSpine).select(2, 1).fill_(2.0);  // y only
   EXPECT_NEAR(MaskedPositionError(p, r, mask).item<double>(), m_spine * m_spine * 4 * 2 / 132,
-              1e-6);
+              testing::SumBound(132, m_spine * m_spine * 4 * 2 / 132));
   // Weighted joints now cost n^2 times more than the others.
   torch::Tensor ph = r.clone();
   ph.select(2, kHead).fill_(1.0);
@@ -67,7 +72,7 @@ TEST_F(LossTest, MaskMultipliesEachJointsThreeCoordinates) {
   pn.select(2, kNeck).fill_(1.0);
   EXPECT_NEAR(MaskedPositionError(ph, r, mask).item<double>() /
                   MaskedPositionError(pn, r, mask).item<double>(),
-              4.0, 1e-4);
+              4.0, 2 * testing::SumBound(132, 4.0));  // a ratio: both errors add
 }
 
 TEST_F(LossTest, ScaleMeasuresInNormalisedUnits) {
@@ -79,14 +84,17 @@ TEST_F(LossTest, ScaleMeasuresInNormalisedUnits) {
     return (x - mean.reshape({22, 3})) / std.reshape({22, 3});
   };
   const torch::Tensor mask = JointWeightMask(JointWeightConfig{});
-  EXPECT_NEAR(MaskedPositionError(p, r, mask, std).item<double>(),
-              MaskedPositionError(normalise(p), normalise(r), mask).item<double>(), 1e-5);
+  const double normalised = MaskedPositionError(normalise(p), normalise(r), mask).item<double>();
+  // The same 264 terms, each through up to 6 rounded operations (subtract, divide, weight).
+  EXPECT_NEAR(MaskedPositionError(p, r, mask, std).item<double>(), normalised,
+              testing::SumBound(p.numel(), normalised, 6));
 
   torch::Tensor v = torch::randn({3, 4, 4});
   torch::Tensor w = torch::randn({3, 4, 4});
   torch::Tensor vstd = torch::tensor({2.0f, 0.5f, 1.0f, 0.1f});
-  EXPECT_NEAR(VelocityError(v, w, vstd).item<double>(),
-              ((v - w) / vstd).square().mean().item<double>(), 1e-5);
+  const double velocity = ((v - w) / vstd).square().mean().item<double>();
+  EXPECT_NEAR(VelocityError(v, w, vstd).item<double>(), velocity,
+              testing::SumBound(v.numel(), velocity, 6));
 }
 
 TEST_F(LossTest, CycleAndSelfReconstructionArePositionsPlusVelocity) {
@@ -95,8 +103,11 @@ TEST_F(LossTest, CycleAndSelfReconstructionArePositionsPlusVelocity) {
   const torch::Tensor mask = JointWeightMask(JointWeightConfig{});
   const double expected =
       MaskedPositionError(p, pi, mask).item<double>() + (v - vi).square().mean().item<double>();
-  EXPECT_NEAR(CycleLoss(p, v, pi, vi, mask).item<double>(), expected, 1e-5);
-  EXPECT_NEAR(SelfReconstructionLoss(p, v, pi, vi, mask).item<double>(), expected, 1e-5);
+  // Two means (792 and 48 terms) added: each side's error within its own sum's bound.
+  const double bound =
+      testing::SumBound(p.numel(), expected) + testing::SumBound(v.numel(), expected);
+  EXPECT_NEAR(CycleLoss(p, v, pi, vi, mask).item<double>(), expected, bound);
+  EXPECT_NEAR(SelfReconstructionLoss(p, v, pi, vi, mask).item<double>(), expected, bound);
   EXPECT_NEAR(CycleLoss(pi, vi, pi, vi, mask).item<double>(), 0.0, 1e-12);
 
   torch::Tensor pg = p.clone().requires_grad_(true);
@@ -116,14 +127,21 @@ TEST_F(LossTest, ShapeMismatchThrows) {
 }
 
 TEST_F(LossTest, TwistAngleIsYOfYzxEuler) {
-  EXPECT_NEAR(TwistAngles(AxisAngle(0, 1, 0, 120)).item<double>(), Rad(120), 1e-6);
-  EXPECT_NEAR(TwistAngles(AxisAngle(0, 1, 0, -170)).item<double>(), Rad(-170), 1e-6);
-  EXPECT_NEAR(TwistAngles(AxisAngle(1, 0, 0, 150)).item<double>(), 0.0, 1e-6);
-  EXPECT_NEAR(TwistAngles(AxisAngle(0, 0, 1, 60)).item<double>(), 0.0, 1e-6);
-  // Sign and length of the quaternion do not matter.
-  EXPECT_NEAR(TwistAngles(-3 * AxisAngle(0, 1, 0, 120)).item<double>(), Rad(120), 1e-6);
+  // float32: the quaternion rounded (1 op per component), the atan2 arguments 4 ops each
+  // on unit-sized values (an angle error of about their two errors), atan2 itself one
+  // ulp of up to pi.
+  const double angle = testing::OpsBound(1 + 4 + 4 + 4, kPi);
+  EXPECT_NEAR(TwistAngles(AxisAngle(0, 1, 0, 120)).item<double>(), Rad(120), angle);
+  EXPECT_NEAR(TwistAngles(AxisAngle(0, 1, 0, -170)).item<double>(), Rad(-170), angle);
+  EXPECT_NEAR(TwistAngles(AxisAngle(1, 0, 0, 150)).item<double>(), 0.0, angle);
+  EXPECT_NEAR(TwistAngles(AxisAngle(0, 0, 1, 60)).item<double>(), 0.0, angle);
+  // Sign and length of the quaternion do not matter (scaling by 3 is one more rounding).
+  EXPECT_NEAR(TwistAngles(-3 * AxisAngle(0, 1, 0, 120)).item<double>(), Rad(120),
+              testing::OpsBound(1 + 1 + 4 + 4 + 4, kPi));
 
-  // Matches the core's Euler decomposition R = Ry(a) Rz(b) Rx(c).
+  // Matches the core's Euler decomposition R = Ry(a) Rz(b) Rx(c), in float64: the two
+  // agree to a few double ulps of pi (1e-9 leaves 1e6 of them; near gimbal lock at
+  // b = 80 degrees the sensitivity is 1 / cos b = 5.8).
   const EulerOrder yzx = {1, 2, 0};
   for (const glm::dvec3& deg : {glm::dvec3(120, 30, -40), glm::dvec3(-150, -60, 170),
                                 glm::dvec3(10, 80, 90), glm::dvec3(179, -5, 0)}) {
@@ -138,11 +156,18 @@ TEST_F(LossTest, TwistLossPenalisesBeyondHundredDegrees) {
   torch::Tensor q = IdentityQuats(1, 1);
   EXPECT_NEAR(TwistLoss(q).item<double>(), 0.0, 1e-12);
   // 120 deg about Y on one joint: (20 deg in rad)^2, averaged over the 21 joints
-  // below the root.
+  // below the root. The excess angle e carries the angle's float32 error (see
+  // TwistAngleIsYOfYzxEuler) plus the limit's subtraction; e^2 / 21 moves by 2 e de / 21,
+  // plus a few roundings of its own.
+  const auto twist_bound = [](double excess_degrees, int frames) {
+    const double e = Rad(excess_degrees);
+    return 2 * e * testing::OpsBound(14, kPi) / (21 * frames) +
+           testing::SumBound(21 * frames, e * e / (21 * frames));
+  };
   q[0][0][kLeftForeArm] = AxisAngle(0, 1, 0, 120);
-  EXPECT_NEAR(TwistLoss(q).item<double>(), Rad(20) * Rad(20) / 21, 1e-7);
+  EXPECT_NEAR(TwistLoss(q).item<double>(), Rad(20) * Rad(20) / 21, twist_bound(20, 1));
   q[0][0][kLeftForeArm] = AxisAngle(0, 1, 0, -120);
-  EXPECT_NEAR(TwistLoss(q).item<double>(), Rad(20) * Rad(20) / 21, 1e-7);
+  EXPECT_NEAR(TwistLoss(q).item<double>(), Rad(20) * Rad(20) / 21, twist_bound(20, 1));
   // The root's rotation is the body's heading: any angle, no penalty.
   q[0][0][kLeftForeArm] = AxisAngle(0, 1, 0, 0);
   q[0][0][0] = AxisAngle(0, 1, 0, 170);
@@ -155,9 +180,10 @@ TEST_F(LossTest, TwistLossPenalisesBeyondHundredDegrees) {
   // Mean over batch and time too: one joint of one of 2 x 3 frames at 160 deg.
   torch::Tensor q2 = IdentityQuats(2, 3);
   q2[1][2][kHead] = AxisAngle(0, 1, 0, 160);
-  EXPECT_NEAR(TwistLoss(q2).item<double>(), Rad(60) * Rad(60) / (21 * 6), 1e-7);
+  EXPECT_NEAR(TwistLoss(q2).item<double>(), Rad(60) * Rad(60) / (21 * 6), twist_bound(60, 6));
   // A different limit.
-  EXPECT_NEAR(TwistLoss(q2, 150.0).item<double>(), Rad(10) * Rad(10) / (21 * 6), 1e-7);
+  EXPECT_NEAR(TwistLoss(q2, 150.0).item<double>(), Rad(10) * Rad(10) / (21 * 6),
+              twist_bound(10, 6));
 }
 
 TEST_F(LossTest, TwistLossGradientIsFiniteEverywhere) {
@@ -170,7 +196,8 @@ TEST_F(LossTest, TwistLossGradientIsFiniteEverywhere) {
   ASSERT_TRUE(q.grad().defined());
   EXPECT_TRUE(torch::isfinite(q.grad()).all().item<bool>());
   EXPECT_GT(q.grad()[0][0][kSpine].abs().sum().item<double>(), 0.0);
-  EXPECT_NEAR(TwistAngles(q.detach()[0][1][kSpine]).item<double>(), 0.0, 1e-6);
+  EXPECT_NEAR(TwistAngles(q.detach()[0][1][kSpine]).item<double>(), 0.0,
+              testing::OpsBound(13, kPi));
 }
 
 TEST_F(LossTest, SmoothingLossIsSquaredFrameDifference) {
@@ -179,13 +206,15 @@ TEST_F(LossTest, SmoothingLossIsSquaredFrameDifference) {
   // v[t] = 0.5 t on every component: every difference is 0.5.
   torch::Tensor ramp =
       (torch::arange(10, torch::kFloat) * 0.5).reshape({1, 10, 1}).expand({2, 10, 4});
-  EXPECT_NEAR(SmoothingLoss(ramp).item<double>(), 0.25, 1e-6);
+  // Exact in float32 (0.5 steps, squares of 0.5): the bound of a 72-term mean covers it.
+  EXPECT_NEAR(SmoothingLoss(ramp).item<double>(), 0.25, testing::SumBound(72, 0.25));
   torch::Tensor v = torch::zeros({1, 3, 4});
   v[0][1][3] = 1.0;  // yaw spike: diffs +1 and -1 on one of 4 components
-  EXPECT_NEAR(SmoothingLoss(v).item<double>(), 2.0 / 8, 1e-6);
+  EXPECT_NEAR(SmoothingLoss(v).item<double>(), 2.0 / 8, testing::SumBound(8, 2.0 / 8));
   EXPECT_NEAR(SmoothingLoss(torch::ones({1, 1, 4})).item<double>(), 0.0, 1e-12);
   // Summed over a frame's 4 components: the 2 squared differences over 2 frame pairs.
-  EXPECT_NEAR(SmoothingLoss(v, Reduction::kFrameSum).item<double>(), 2.0 / 2, 1e-6);
+  EXPECT_NEAR(SmoothingLoss(v, Reduction::kFrameSum).item<double>(), 2.0 / 2,
+              testing::SumBound(8, 2.0 / 2));
 }
 
 // NKN's reduction: the squared error summed over one frame's features (66
@@ -194,23 +223,25 @@ TEST_F(LossTest, FrameSumReductionSumsOneFramesFeatures) {
   torch::Tensor p = torch::zeros({2, 5, 22, 3});
   torch::Tensor p_ref = p.clone();
   p_ref[1][3][kHead][1] = 2.0;  // one coordinate of one frame of 10
-  EXPECT_NEAR(MaskedPositionError(p, p_ref, {}, {}, Reduction::kFrameSum).item<double>(),
-              4.0 / 10, 1e-6);
+  // Sums and means of 660 float32 terms (here one non-zero) against the double formula.
+  EXPECT_NEAR(MaskedPositionError(p, p_ref, {}, {}, Reduction::kFrameSum).item<double>(), 4.0 / 10,
+              testing::SumBound(660, 4.0 / 10));
   EXPECT_NEAR(MaskedPositionError(p, p_ref, {}, {}, Reduction::kElementMean).item<double>(),
-              4.0 / (10 * 66), 1e-7);
+              4.0 / (10 * 66), testing::SumBound(660, 4.0 / (10 * 66)));
   torch::Tensor v = torch::zeros({2, 5, 4});
   torch::Tensor v_ref = v.clone();
   v_ref[0][0][3] = 3.0;
-  EXPECT_NEAR(VelocityError(v, v_ref, {}, Reduction::kFrameSum).item<double>(), 9.0 / 10, 1e-6);
-  EXPECT_NEAR(SelfReconstructionLoss(p, v, p_ref, v_ref, {}, {}, Reduction::kFrameSum)
-                  .item<double>(),
-              (4.0 + 9.0) / 10, 1e-6);
+  EXPECT_NEAR(VelocityError(v, v_ref, {}, Reduction::kFrameSum).item<double>(), 9.0 / 10,
+              testing::SumBound(40, 9.0 / 10));
+  EXPECT_NEAR(
+      SelfReconstructionLoss(p, v, p_ref, v_ref, {}, {}, Reduction::kFrameSum).item<double>(),
+      (4.0 + 9.0) / 10, testing::SumBound(700, (4.0 + 9.0) / 10));
   // The trajectory sums x, y, z of a frame.
   torch::Tensor step = torch::zeros({1, 2, 4});
   step[0][0][0] = 1.0;  // 1 along x on the first frame: the path is off by 1 on both frames
-  EXPECT_NEAR(TrajectoryLoss(step, torch::zeros({1, 2, 4}), 1.0, Reduction::kFrameSum)
-                  .item<double>(),
-              1.0, 1e-6);
+  EXPECT_NEAR(
+      TrajectoryLoss(step, torch::zeros({1, 2, 4}), 1.0, Reduction::kFrameSum).item<double>(), 1.0,
+      testing::SumBound(6, 1.0));
 }
 
 TEST_F(LossTest, LossWeightsDefaultsAndValidate) {
@@ -235,11 +266,13 @@ TEST_F(LossTest, CombineLossesWeightsAndReportsEachTerm) {
   terms.twist = torch::tensor(0.1);
   terms.smoothing = torch::tensor(5.0);
   LossTerms out = CombineLosses(terms, LossWeights{});
-  EXPECT_NEAR(out.total.item<double>(), 2.0 + 0.001 * 0.7 + 10 * 0.1 + 0.01 * 5.0, 1e-6);
+  // Four float32 products added (the weights and 0.7, 0.1 are not exact in float32).
+  const double total = 2.0 + 0.001 * 0.7 + 10 * 0.1 + 0.01 * 5.0;
+  EXPECT_NEAR(out.total.item<double>(), total, testing::SumBound(4, total, 3));
   auto scalars = out.Scalars();
   ASSERT_EQ(scalars.size(), 8u);
   EXPECT_EQ(scalars[0].first, "cycle");
-  EXPECT_NEAR(scalars[0].second, 2.0, 1e-6);
+  EXPECT_EQ(scalars[0].second, 2.0);  // exact in float32
   EXPECT_EQ(scalars[2].first, "identity");
   EXPECT_EQ(scalars[2].second, 0.0);  // undefined on an A != B step
   EXPECT_EQ(scalars[5].first, "paired");
@@ -250,7 +283,7 @@ TEST_F(LossTest, CombineLossesWeightsAndReportsEachTerm) {
   LossTerms same;
   same.cycle = torch::tensor(1.0);
   same.identity = torch::tensor(0.5);
-  EXPECT_NEAR(CombineLosses(same, LossWeights{}).total.item<double>(), 1.5, 1e-6);
+  EXPECT_EQ(CombineLosses(same, LossWeights{}).total.item<double>(), 1.5);  // exact
   EXPECT_THROW(CombineLosses(LossTerms{}, LossWeights{}), c10::Error);
 
   // Gradients reach every term through the total.
@@ -259,7 +292,7 @@ TEST_F(LossTest, CombineLossesWeightsAndReportsEachTerm) {
   g.cycle = x * 1;
   g.twist = x * 1;
   CombineLosses(g, LossWeights{}).total.backward();
-  EXPECT_NEAR(x.grad().item<double>(), 11.0, 1e-6);
+  EXPECT_NEAR(x.grad().item<double>(), 11.0, testing::OpsBound(3, 11.0));  // 1 + 10, float32
 }
 
 // The batched path integration is RootIntegrator's (the CPU inverse of v_t) and
@@ -276,9 +309,12 @@ TEST(TrajectoryLossTest, IntegratesLikeRootIntegratorAndPenalisesDrift) {
       float frame[4];
       for (int k = 0; k < 4; ++k) frame[k] = static_cast<float>(v[b][t][k].item<double>());
       const RootPose pose = integrator.Push(frame);
-      EXPECT_NEAR(path[b][t][0].item<double>(), pose.position.x, 1e-5) << b << " " << t;
-      EXPECT_NEAR(path[b][t][1].item<double>(), pose.position.y, 1e-5) << b << " " << t;
-      EXPECT_NEAR(path[b][t][2].item<double>(), pose.position.z, 1e-5) << b << " " << t;
+      // The integrator reads float32 steps: about ten roundings a frame (the input, the
+      // yaw's sum, cos and sin, the rotation, the sum) on positions up to ~3, for t + 1 frames.
+      const double bound = testing::OpsBound(10 * (t + 1), 3.0);
+      EXPECT_NEAR(path[b][t][0].item<double>(), pose.position.x, bound) << b << " " << t;
+      EXPECT_NEAR(path[b][t][1].item<double>(), pose.position.y, bound) << b << " " << t;
+      EXPECT_NEAR(path[b][t][2].item<double>(), pose.position.z, bound) << b << " " << t;
     }
   }
   EXPECT_EQ(TrajectoryLoss(v, v, 2.0).item<double>(), 0.0);
