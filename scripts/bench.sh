@@ -6,7 +6,8 @@
 #                              default precision), the streams again with fp32 GRUs,
 #                              training speed;
 #                              prints the tables and writes them into docs/BENCHMARKS.md
-#                              (between its bench:begin/end markers; the notes stay)
+#                              (between its bench:begin/end markers; the notes stay) and
+#                              the latency-vs-streams chart, docs/images/latency-vs-streams.png
 #   scripts/bench.sh --short   a few seconds of the streaming bench (N = 1, 8, reload
 #                              under 8) and nothing written: CI runs it so it cannot rot.
 #                              Fails when the bench breaks, never on timing.
@@ -69,6 +70,26 @@ if ! "$bin/stream_bench" "${stream_args[@]}" --markdown "$tmp/stream.md" > /dev/
   [ -f "$tmp/stream.md" ] && cat "$tmp/stream.md"
   echo "bench: stream_bench FAILED (the benchmark is broken, not slow)" >&2
   exit 1
+fi
+
+# The latency-vs-streams picture (docs/images/latency-vs-streams.png, full runs only): p50
+# and p99 of the first streams table, on a log axis, the 120 fps frame period dashed.
+latency_chart() {  # stream.md out.png
+  awk -F'|' '
+    /^\| streams \| offered/ { table = 1; next }
+    table && /^\|---/ { next }
+    table && /^\|/ { gsub(/ /, ""); rows[n++] = sprintf("{\"label\": \"%s\", \"values\": [%s, %s]}", $2, $7, $8); next }
+    table { exit }
+    END {
+      printf "{\"title\": \"Latency of answered frames against live 120 fps streams (ms)\", "
+      printf "\"series\": [\"p50\", \"p99\"], \"log_scale\": true, \"reference\": 8.33, \"groups\": ["
+      for (i = 0; i < n; ++i) printf "%s%s", (i ? ", " : ""), rows[i]
+      print "]}"
+    }' "$1" > "$tmp/latency-chart.json"
+  "$bin/retarget" chart --spec "$tmp/latency-chart.json" --out "$2" > /dev/null
+}
+if [ "$mode" = full ]; then
+  latency_chart "$tmp/stream.md" "$(dirname "$out_doc")/images/latency-vs-streams.png"
 fi
 
 # The same streams with float32 GRUs, for comparison (the run above uses the

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <memory>
 
 #include <nlohmann/json.hpp>
@@ -61,6 +62,26 @@ absl::StatusOr<ChartSpec> ParseChartSpec(const std::string& json_text) {
     spec.reference = j["reference"].get<double>();
     spec.has_reference = true;
   }
+  if (j.contains("log_scale")) {
+    if (!j["log_scale"].is_boolean()) {
+      return absl::InvalidArgumentError("chart spec: 'log_scale' is not true or false");
+    }
+    spec.log_scale = j["log_scale"].get<bool>();
+  }
+  if (spec.log_scale) {
+    for (const ChartSpec::Group& g : spec.groups) {
+      for (double v : g.values) {
+        if (!(v > 0.0)) {
+          return absl::InvalidArgumentError(absl::StrFormat(
+              "chart spec: group '%s' has a value of 0, which a log_scale chart cannot draw",
+              g.label));
+        }
+      }
+    }
+    if (spec.has_reference && !(spec.reference > 0.0)) {
+      return absl::InvalidArgumentError("chart spec: a log_scale 'reference' must be > 0");
+    }
+  }
   return spec;
 }
 
@@ -76,11 +97,19 @@ absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string
       std::max({480.0, left + group_width * spec.groups.size() + 20.0, legend + 10.0}));
   report.height = static_cast<int>(top + plot_height + bottom);
   double most = spec.has_reference ? spec.reference : 0.0;
+  double least = spec.has_reference ? spec.reference : std::numeric_limits<double>::infinity();
   for (const ChartSpec::Group& g : spec.groups) {
-    for (double v : g.values) most = std::max(most, v);
+    for (double v : g.values) {
+      most = std::max(most, v);
+      least = std::min(least, v);
+    }
   }
   if (!(most > 0.0)) most = 1.0;
-  most *= 1.08;
+  // Log scale: whole decades around the values; linear: 0 to 8 % above the largest.
+  const double low_decade = spec.log_scale ? std::floor(std::log10(least)) : 0.0;
+  const double high_decade =
+      spec.log_scale ? std::max(low_decade + 1.0, std::ceil(std::log10(most))) : 0.0;
+  if (!spec.log_scale) most *= 1.08;
   const Canvas canvas = TitledCanvas(report.width, report.height, spec.title, left);
   cairo_t* cr = canvas.cr();
   // Legend.
@@ -99,15 +128,20 @@ absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string
     lx += 30.0 + extents.x_advance;
   }
   const double base = top + plot_height;
-  auto y_of = [&](double v) { return base - v / most * plot_height; };
+  auto y_of = [&](double v) {
+    if (!spec.log_scale) return base - v / most * plot_height;
+    return base - (std::log10(v) - low_decade) / (high_decade - low_decade) * plot_height;
+  };
   // Axis with a few ticks.
   cairo_set_source_rgb(cr, 0.3, 0.3, 0.3);
   cairo_set_line_width(cr, 1.0);
   cairo_move_to(cr, left - 4.0, base);
   cairo_line_to(cr, report.width - 10.0, base);
   cairo_stroke(cr);
-  for (int t = 0; t <= 4; ++t) {
-    const double v = most / 1.08 * t / 4.0;
+  const int ticks = spec.log_scale ? static_cast<int>(high_decade - low_decade) : 4;
+  for (int t = 0; t <= ticks; ++t) {
+    const double v =
+        spec.log_scale ? std::pow(10.0, low_decade + t) : most / 1.08 * t / 4.0;
     cairo_move_to(cr, 8.0, y_of(v) + 4.0);
     cairo_show_text(cr, absl::StrFormat("%.3g", v).c_str());
     cairo_move_to(cr, left - 4.0, y_of(v));

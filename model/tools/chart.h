@@ -4,7 +4,9 @@
 //    "groups": [{"label": "Aj -> Kaya", "values": [0.52, 1.21]}, ...],
 //    "reference": 1.0}
 // One bar per series in each group; "reference" (optional) draws a dashed line
-// (e.g. 1 = no change).
+// (e.g. 1 = no change); "log_scale": true (optional) draws the values on a
+// logarithmic axis of whole decades (latencies from 1 ms to seconds), where
+// every value must be > 0.
 #pragma once
 
 #include <string>
@@ -24,6 +26,7 @@ struct ChartSpec {
   std::vector<Group> groups;
   double reference = 0.0;
   bool has_reference = false;
+  bool log_scale = false;
 };
 
 // Parses the JSON above; InvalidArgument naming the field that is wrong.

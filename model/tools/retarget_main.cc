@@ -43,7 +43,7 @@ constexpr char kUsage[] =
     "           per-joint error bars and the error over time\n"
     "  chart    --spec S.json --out OUT.png\n"
     "           grouped bars from {\"title\", \"series\": [...], \"groups\": [{\"label\",\n"
-    "           \"values\": [...]}], \"reference\"} (the docs' pictures)\n"
+    "           \"values\": [...]}], \"reference\", \"log_scale\"} (the docs' pictures)\n"
     "  curves   --log A/train_log.jsonl[,B/train_log.jsonl...] [--labels a,b] [--title T]\n"
     "           --out OUT.png\n"
     "           learning curves: loss terms and validation position MSE against the step\n"

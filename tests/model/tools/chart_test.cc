@@ -1,11 +1,14 @@
 #include "model/tools/chart.h"
 
+#include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <string>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "absl/strings/str_cat.h"
 #include "tests/test_data.h"
 
 #ifdef RETARGET_HAVE_PREVIEW
@@ -34,6 +37,47 @@ TEST(ChartTest, DrawsTheSpecIntoAPngOfTheReportedSize) {
   EXPECT_EQ(cairo_image_surface_get_width(png), report->width);
   EXPECT_EQ(cairo_image_surface_get_height(png), report->height);
   cairo_surface_destroy(png);
+  std::filesystem::remove_all(dir);
+}
+
+// Pixels that are not white in column x of the plot area (top 50, base 270: chart.cc's
+// layout), i.e. the height of a bar drawn there.
+int BarHeightAt(const std::string& png_path, int x) {
+  cairo_surface_t* png = cairo_image_surface_create_from_png(png_path.c_str());
+  cairo_surface_flush(png);
+  const unsigned char* data = cairo_image_surface_get_data(png);
+  const int stride = cairo_image_surface_get_stride(png);
+  int height = 0;
+  for (int y = 51; y < 269; ++y) {
+    const uint32_t pixel = *reinterpret_cast<const uint32_t*>(data + y * stride + 4 * x);
+    if ((pixel & 0xffffff) != 0xffffff) ++height;
+  }
+  cairo_surface_destroy(png);
+  return height;
+}
+
+// Latencies from 1 ms to seconds: on a linear axis the small bar vanishes, on a
+// log axis of whole decades it keeps a height proportional to its decades.
+TEST(ChartTest, LogScaleKeepsSmallValuesVisible) {
+  const char* groups = R"("series": ["p99 ms"], "groups": [{"label": "1", "values": [2]},
+      {"label": "96", "values": [5000]}])";
+  const std::string dir = testing::MakeTempDir();
+  absl::StatusOr<ChartSpec> linear = ParseChartSpec(absl::StrCat("{", groups, "}"));
+  absl::StatusOr<ChartSpec> log = ParseChartSpec(absl::StrCat("{", groups, R"(, "log_scale": true})"));
+  ASSERT_TRUE(linear.ok() && log.ok()) << linear.status() << log.status();
+  EXPECT_TRUE(log->log_scale);
+  ASSERT_TRUE(RenderChart(*linear, dir + "/linear.png").ok());
+  ASSERT_TRUE(RenderChart(*log, dir + "/log.png").ok());
+  // The first group's bar is at x = 60 (left) + 9 (half a gap) + 6.
+  EXPECT_LE(BarHeightAt(dir + "/linear.png", 75), 1);
+  // 2 on an axis of 1 ... 10^4: log10(2) / 4 of the 220-pixel plot, ~16 pixels.
+  EXPECT_NEAR(BarHeightAt(dir + "/log.png", 75), 220 * std::log10(2.0) / 4, 2);
+  EXPECT_THAT(std::string(ParseChartSpec(absl::StrCat(R"({"series": ["a"], "groups": [{"label": "x",
+      "values": [0]}], "log_scale": true})")).status().message()),
+              HasSubstr("group 'x' has a value of 0"));
+  EXPECT_THAT(std::string(ParseChartSpec(absl::StrCat("{", groups, R"(, "log_scale": 1})"))
+                              .status().message()),
+              HasSubstr("'log_scale'"));
   std::filesystem::remove_all(dir);
 }
 
