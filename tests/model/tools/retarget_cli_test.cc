@@ -267,6 +267,12 @@ TEST_F(RetargetCliTest, ContactsAndPreviewFlagsRefuseBadValues) {
   const RunResult none = Retarget({"preview", "--out", dir_ + "/p.png"});
   EXPECT_EQ(none.exit_code, 2);
   EXPECT_THAT(none.output, HasSubstr("at least one of --source, --result, --truth"));
+  // Checked before any log is read: the logs need not exist.
+  const RunResult labels = Retarget({"curves", "--log", dir_ + "/a.jsonl," + dir_ + "/b.jsonl",
+                                     "--labels", "only-one", "--out", dir_ + "/c.png"});
+  EXPECT_EQ(labels.exit_code, 2);
+  EXPECT_THAT(labels.output, HasSubstr("--labels names 1 runs but --log has 2"));
+  EXPECT_FALSE(fs::exists(dir_ + "/c.png"));
 #endif
 }
 
