@@ -25,7 +25,8 @@
 #                                           (ratios to copy, targets), and with MODEL (a model
 #                                           trained on all six) X Bot <-> Y Bot beside copy
 #   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 (each may take modifiers: nkn-n2-seed2, -h256,
-#        -lr0.001, -warm100 (-warm0: none), -fps60 (training rate), -win120 (window),
+#        -lr0.001, -warm100 (-warm0: none), -decay9000 (lr x 0.1 from step 9,000),
+#        -fps60 (training rate), -win120 (window),
 #        -noadv, -batchdraw, -element, -frame, -nomargin, -paperlr;
 #        e.g. nkn-n2-noadv-seed3)
 #        residual-unpaired residual-paired residual-legs
@@ -79,7 +80,7 @@ if [ "${1:-}" = --table ]; then
 fi
 hold_out "${HELD_OUT:-BigVegas}"
 if [ "${1:-}" = --chart ]; then
-  [ $# -eq 3 ] || { sed -n '2,36p' "$0" >&2; exit 2; }
+  [ $# -eq 3 ] || { sed -n '2,37p' "$0" >&2; exit 2; }
   run=$2 png=$3 spec=$(mktemp --suffix=.json)
   trap 'rm -f "$spec"' EXIT
   python3 scripts/results_table.py --copy "build/results/exp-copy$suffix/scores.jsonl" \
@@ -89,7 +90,7 @@ if [ "${1:-}" = --chart ]; then
   exit 0
 fi
 if [ "${1:-}" = --folds ]; then
-  [ $# -eq 3 ] || { sed -n '2,36p' "$0" >&2; exit 2; }
+  [ $# -eq 3 ] || { sed -n '2,37p' "$0" >&2; exit 2; }
   mkdir -p "$root"
   pids=()
   for c in "${characters[@]}"; do
@@ -101,7 +102,7 @@ if [ "${1:-}" = --folds ]; then
   exec "$0" --summary "$3-s$2"
 fi
 if [ "${1:-}" = --serve ]; then
-  [ $# -ge 5 ] || { sed -n '2,36p' "$0" >&2; exit 2; }
+  [ $# -ge 5 ] || { sed -n '2,37p' "$0" >&2; exit 2; }
   steps=$2 run=$3 as=$4
   shift 4
   for c in "${characters[@]}"; do
@@ -117,7 +118,7 @@ if [ "${1:-}" = --serve ]; then
   exit 0
 fi
 if [ "${1:-}" = --summary ]; then
-  [ $# -ge 2 ] || { sed -n '2,36p' "$0" >&2; exit 2; }
+  [ $# -ge 2 ] || { sed -n '2,37p' "$0" >&2; exit 2; }
   name=$2 model=${3:-}
   if [ -n "$model" ]; then
     [ -s build/results/exp-copy-xy/scores.jsonl ] ||
@@ -127,7 +128,7 @@ if [ "${1:-}" = --summary ]; then
   exec python3 scripts/folds_table.py --name "$name" --characters "${characters[@]}" \
     ${model:+--xy}
 fi
-[ $# -ge 1 ] || { sed -n '2,36p' "$0" >&2; exit 2; }
+[ $# -ge 1 ] || { sed -n '2,37p' "$0" >&2; exit 2; }
 steps=$1
 shift
 runs=("$@")
@@ -163,6 +164,8 @@ if run.startswith("nkn-n"):
             c["learning_rate"] = float(m[2:])
         elif m.startswith("warm") and m[4:].isdigit():  # e.g. warm100
             c["warmup_steps"] = int(m[4:])
+        elif m.startswith("decay") and m[5:].isdigit():  # e.g. decay9000: lr x 0.1 from then
+            c["learning_rate_decay_step"] = int(m[5:])
         elif m.startswith("fps") and m[3:].isdigit():  # e.g. fps60 (fps0: each file's own)
             c["fps"] = int(m[3:])
         elif m.startswith("win") and m[3:].isdigit():  # training window, frames
@@ -172,7 +175,7 @@ if run.startswith("nkn-n"):
         elif m in modifiers:
             c.update(modifiers[m])
         else:
-            sys.exit("experiments: unknown modifier '%s' in run '%s' (seedS, hN, lrX, warmN, fpsN, winN, %s)"
+            sys.exit("experiments: unknown modifier '%s' in run '%s' (seedS, hN, lrX, warmN, decayN, fpsN, winN, %s)"
                      % (m, run, ", ".join(modifiers)))
 if run == "residual-unpaired":  # the paper's losses on the residual network
     ref = json.load(open("configs/cpu.json"))

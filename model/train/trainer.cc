@@ -480,11 +480,7 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
   try {
     network_->train();
     discriminator_->train();
-    const double learning_rate =
-        config_.warmup_steps > 0
-            ? config_.learning_rate *
-                  std::min(1.0, double(step_ + 1) / double(config_.warmup_steps))
-            : config_.learning_rate;
+    const double learning_rate = config_.LearningRateAt(step_);
     for (torch::optim::Optimizer* optimizer :
          {static_cast<torch::optim::Optimizer*>(generator_optimizer_.get()),
           static_cast<torch::optim::Optimizer*>(discriminator_optimizer_.get())}) {

@@ -112,6 +112,9 @@ std::map<std::string, Reader> Readers(TrainingConfig* c) {
       {"adam_beta2", Double("adam_beta2", &c->adam_beta2)},
       {"grad_clip", Double("grad_clip", &c->grad_clip)},
       {"warmup_steps", Int64("warmup_steps", &c->warmup_steps)},
+      {"learning_rate_decay_step", Int64("learning_rate_decay_step", &c->learning_rate_decay_step)},
+      {"learning_rate_decay_factor",
+       Double("learning_rate_decay_factor", &c->learning_rate_decay_factor)},
       {"batch_size", Int("batch_size", &c->batch_size)},
       {"window", Int("window", &c->window)},
       {"steps", Int64("steps", &c->steps)},
@@ -177,6 +180,14 @@ absl::Status TrainingConfig::Validate() const {
   RETURN_IF_ERROR(CheckNonNegative("grad_clip", grad_clip));
   if (warmup_steps < 0) {
     return KeyError("warmup_steps", absl::StrCat("is ", warmup_steps, ", must be >= 0"));
+  }
+  if (learning_rate_decay_step < 0) {
+    return KeyError("learning_rate_decay_step",
+                    absl::StrCat("is ", learning_rate_decay_step, ", must be >= 0 (0 = none)"));
+  }
+  if (!(learning_rate_decay_factor > 0.0 && learning_rate_decay_factor <= 1.0)) {
+    return KeyError("learning_rate_decay_factor",
+                    absl::StrFormat("is %g, must be in (0, 1]", learning_rate_decay_factor));
   }
   if (batch_size < 1)
     return KeyError("batch_size", absl::StrCat("is ", batch_size, ", must be >= 1"));
@@ -275,6 +286,8 @@ nlohmann::json TrainingConfigToJson(const TrainingConfig& c) {
       {"adam_beta2", c.adam_beta2},
       {"grad_clip", c.grad_clip},
       {"warmup_steps", c.warmup_steps},
+      {"learning_rate_decay_step", c.learning_rate_decay_step},
+      {"learning_rate_decay_factor", c.learning_rate_decay_factor},
       {"batch_size", c.batch_size},
       {"window", c.window},
       {"steps", c.steps},
@@ -342,6 +355,15 @@ absl::StatusOr<TrainingConfig> TrainingConfigFromJson(const nlohmann::json& json
     return absl::InvalidArgumentError(absl::StrCat(source, ": ", s.message()));
   }
   return config;
+}
+
+double TrainingConfig::LearningRateAt(int64_t step) const {
+  double rate = learning_rate;
+  if (warmup_steps > 0) rate *= std::min(1.0, double(step + 1) / double(warmup_steps));
+  if (learning_rate_decay_step > 0 && step >= learning_rate_decay_step) {
+    rate *= learning_rate_decay_factor;
+  }
+  return rate;
 }
 
 absl::StatusOr<TrainingConfig> LoadTrainingConfig(const std::string& path) {

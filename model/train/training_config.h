@@ -5,7 +5,8 @@
 //   model_name, the network's keys (NetworkConfigFromJson: variant, hidden_size,
 //   layers, dropout, head_init_std, corrected_joints, root_scale_from_skeletons,
 //   root_height_head, serve_root_height_head, root_scale_from_body_ratios,
-//   root_scale_bound, same_body_width, trust_region), learning_rate, adam_beta1, adam_beta2, grad_clip, warmup_steps, batch_size, window, steps,
+//   root_scale_bound, same_body_width, trust_region), learning_rate, adam_beta1, adam_beta2, grad_clip, warmup_steps,
+//   learning_rate_decay_step, learning_rate_decay_factor, batch_size, window, steps,
 //   lambda, omega, adversarial_weight, identity_weight, cycle_weight,
 //   paired_weight, trajectory_weight, root_scale_prior_weight, same_skeleton_probability,
 //   same_skeleton_draw, loss_reduction, discriminator_margin, n, weighted_joints (J_E), characters, held_out_characters, motions,
@@ -43,6 +44,12 @@ struct TrainingConfig {
   // every joint at once: at 1e-3 without warm-up the A = B loss of a small
   // procedural set went from 80 to ~20,000 in 25 steps before recovering.
   int64_t warmup_steps = 0;
+  // A step decay: the rate times learning_rate_decay_factor from step
+  // learning_rate_decay_step on (0 = none, the paper). Measured: after 9,000
+  // steps at 1e-3 on cpu.json, 2,000 more at 1e-4 took the held-out body's
+  // global MSE from 1,561 to 899 (docs/RESULTS.md).
+  int64_t learning_rate_decay_step = 0;
+  double learning_rate_decay_factor = 0.1;
 
   int batch_size = 16;
   int window = 60;  // frames per training window
@@ -123,6 +130,8 @@ struct TrainingConfig {
   // than two training characters (one is enough when every sample is A = B),
   // an unknown same_skeleton_draw or loss_reduction, a margin outside [0, 1), a bad device spelling.
   absl::Status Validate() const;
+  // The rate of both optimisers at `step` (0-based): warm-up, then the decay.
+  double LearningRateAt(int64_t step) const;
 };
 
 nlohmann::json TrainingConfigToJson(const TrainingConfig& config);

@@ -65,11 +65,28 @@ TEST(TrainConfigTest, ParsesEveryKeyAndRoundTrips) {
   config.same_skeleton_draw = "batch";
   config.loss_reduction = "element";
   config.discriminator_margin = 0.0;
+  config.learning_rate_decay_step = 9000;
+  config.learning_rate_decay_factor = 0.25;
   const std::string path = WriteFile(TrainingConfigToJson(config).dump(2));
   absl::StatusOr<TrainingConfig> loaded = LoadTrainingConfig(path);
   ASSERT_TRUE(loaded.ok()) << loaded.status();
   EXPECT_EQ(TrainingConfigToJson(*loaded), TrainingConfigToJson(config));
   EXPECT_EQ(loaded->TrainingCharacters(), (std::vector<std::string>{"Aj", "BigVegas"}));
+}
+
+TEST(TrainConfigTest, LearningRateWarmsUpThenDecays) {
+  TrainingConfig config;
+  config.learning_rate = 1e-3;
+  EXPECT_EQ(config.LearningRateAt(0), 1e-3);  // neither: the paper's constant rate
+  EXPECT_EQ(config.LearningRateAt(50000), 1e-3);
+  config.warmup_steps = 100;
+  config.learning_rate_decay_step = 9000;
+  EXPECT_DOUBLE_EQ(config.LearningRateAt(0), 1e-5);  // 1 / 100 of the rate on step 0
+  EXPECT_DOUBLE_EQ(config.LearningRateAt(49), 5e-4);
+  EXPECT_EQ(config.LearningRateAt(99), 1e-3);
+  EXPECT_EQ(config.LearningRateAt(8999), 1e-3);
+  EXPECT_DOUBLE_EQ(config.LearningRateAt(9000), 1e-4);  // the default factor, 0.1
+  EXPECT_DOUBLE_EQ(config.LearningRateAt(20000), 1e-4);
 }
 
 TEST(TrainConfigTest, AbsentKeysKeepDefaults) {
@@ -161,6 +178,9 @@ TEST(TrainConfigTest, BadValuesNameTheirKey) {
       {R"({"characters": ["Aj"]})", "characters"},
       {R"({"loss_reduction": "sum"})", "loss_reduction"},
       {R"({"warmup_steps": -1})", "warmup_steps"},
+      {R"({"learning_rate_decay_step": -5})", "learning_rate_decay_step"},
+      {R"({"learning_rate_decay_factor": 0})", "learning_rate_decay_factor"},
+      {R"({"learning_rate_decay_factor": 2})", "learning_rate_decay_factor"},
       {R"({"same_skeleton_draw": "step"})", "same_skeleton_draw"},
       {R"({"discriminator_margin": 1})", "discriminator_margin"},
       {R"({"discriminator_margin": -0.1})", "discriminator_margin"},
