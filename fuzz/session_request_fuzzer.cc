@@ -88,7 +88,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
            .ok()) {
     return 0;
   }
-  if (request->has_target) {
+  if (request->has_target()) {
     (void)retarget::MapSessionSkeleton(request->target, any, clip.session().target_joint_map(),
                                        "session.target", "session.target_joint_map");
   }

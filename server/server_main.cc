@@ -113,7 +113,13 @@ int main(int argc, char** argv) {
       *out = static_cast<std::remove_pointer_t<decltype(out)>>(v);
       return true;
     };
-    double seconds = 0.0;
+    // A positive number of seconds, kept as milliseconds.
+    auto as_seconds = [&](std::chrono::milliseconds* out) {
+      double seconds = 0.0;
+      if (!absl::SimpleAtod(value, &seconds) || !(seconds > 0)) return false;
+      *out = std::chrono::milliseconds(static_cast<int64_t>(seconds * 1000));
+      return true;
+    };
     int64_t ms = 0;
     bool ok = true;
     if (name == "models") {
@@ -148,11 +154,9 @@ int main(int argc, char** argv) {
     } else if (name == "max-clips") {
       ok = as_int(&options.max_clips);
     } else if (name == "idle-timeout-s") {
-      ok = absl::SimpleAtod(value, &seconds) && seconds > 0;
-      options.idle_timeout = std::chrono::milliseconds(static_cast<int64_t>(seconds * 1000));
+      ok = as_seconds(&options.idle_timeout);
     } else if (name == "write-timeout-s") {
-      ok = absl::SimpleAtod(value, &seconds) && seconds > 0;
-      options.write_timeout = std::chrono::milliseconds(static_cast<int64_t>(seconds * 1000));
+      ok = as_seconds(&options.write_timeout);
     } else if (name == "grace-s") {
       ok = absl::SimpleAtod(value, &grace_s) && grace_s >= 0;
     } else if (name == "poll-ms") {

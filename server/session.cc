@@ -38,11 +38,12 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
                                             int max_joints) {
   absl::StatusOr<SessionRequest> request = DecodeSessionRequest(open, field, max_joints);
   if (!request.ok()) return request.status();
+  // Whether the caller sent a target: read before the move (the model's own may fill in).
+  const bool has_target = request->has_target();
   Session session;
   session.fps = request->fps;
   session.source = std::move(request->source);
   session.target = std::move(request->target);
-  const bool has_target = request->has_target;
 
   if (!open.model().empty()) {
     absl::StatusOr<std::shared_ptr<const RetargetModel>> model =

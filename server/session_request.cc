@@ -29,8 +29,7 @@ absl::StatusOr<SessionRequest> DecodeSessionRequest(const v1::OpenSession& open,
   absl::StatusOr<Skeleton> source = SkeletonFromProto(open.source(), field + ".source");
   if (!source.ok()) return source.status();
   request.source = *std::move(source);
-  request.has_target = open.target().joints_size() > 0;
-  if (request.has_target) {
+  if (open.target().joints_size() > 0) {
     absl::StatusOr<Skeleton> target = SkeletonFromProto(open.target(), field + ".target");
     if (!target.ok()) return target.status();
     request.target = *std::move(target);

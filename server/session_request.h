@@ -27,8 +27,10 @@ struct SessionRequest {
   double fps = 30.0;  // OpenSession.fps, 30 when unset
   Skeleton source;
   Skeleton target;  // empty when the caller sent none (the model's own target)
-  bool has_target = false;
   bool plant_feet = false;  // OpenSession.contacts resolved (DEFAULT: kPlantFeetByDefault)
+
+  // A decoded skeleton has at least one joint (SkeletonFromProto).
+  bool has_target() const { return target.size() > 0; }
 };
 
 // ResourceExhausted naming the limit for a skeleton of more than `max_joints`

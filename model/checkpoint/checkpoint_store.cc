@@ -324,9 +324,7 @@ absl::StatusOr<std::string> CheckpointWriter::WriteVersion(const std::string& mo
 
 absl::Status WriteFileSynced(const std::filesystem::path& path, std::string_view text) {
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) {
-    return absl::InternalError(absl::StrCat(path.string(), ": cannot create: ", ErrnoText(errno)));
-  }
+  if (fd < 0) return WriteError(path, "cannot create", errno);
   size_t done = 0;
   while (done < text.size()) {
     const ssize_t n = ::write(fd, text.data() + done, text.size() - done);

@@ -240,14 +240,13 @@ absl::Status Trainer::LoadData() {
     }
     if (!any) break;
   }
-  std::set<std::pair<int, int>> pairs;
-  for (const ValidationItem& item : validation_items_) pairs.insert({item.a, item.b});
-  validation_pairs_ = static_cast<int>(pairs.size());
   if (out_) {
+    std::set<std::pair<int, int>> pairs;
+    for (const ValidationItem& item : validation_items_) pairs.insert({item.a, item.b});
     *out_ << "data: " << training_characters_.size() << " training characters, "
           << train_clips_.size() << " training clips, " << validation_clips_.size()
           << " validation clips (" << validation_items_.size() << " validation windows over "
-          << validation_pairs_ << " pairs)\n";
+          << pairs.size() << " pairs)\n";
   }
   return absl::OkStatus();
 }
@@ -607,11 +606,7 @@ absl::StatusOr<std::vector<std::pair<std::string, double>>> Trainer::TrainStep()
   return scalars;
 }
 
-ValidationScores Trainer::Validate() {
-  ValidationScores scores = ScoreWindows(validation_items_);
-  scores.pairs = validation_pairs_;
-  return scores;
-}
+ValidationScores Trainer::Validate() { return ScoreWindows(validation_items_); }
 
 ValidationScores Trainer::ScoreWindows(const std::vector<ScoredWindow>& windows) {
   ValidationScores scores;

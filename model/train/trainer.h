@@ -161,7 +161,6 @@ class Trainer {
   // The fixed validation set: A -> B over a window of both clips of one motion.
   using ValidationItem = ScoredWindow;
   std::vector<ValidationItem> validation_items_;
-  int validation_pairs_ = 0;
   // Per training character: its training clips and their window-start weights.
   std::vector<std::vector<int>> character_clips_;
   std::vector<std::discrete_distribution<int>> character_clip_choice_;

@@ -39,6 +39,19 @@ TEST_F(ServerMainTest, ServerProcessRefusesAnUnknownPrecision) {
   EXPECT_THAT(run.output, HasSubstr("--precision: precision 'fp16'"));
 }
 
+// Timeouts are positive seconds; anything else is refused naming the flag and the value.
+TEST_F(ServerMainTest, ServerProcessRefusesBadTimeouts) {
+  for (const char* flag : {"--idle-timeout-s", "--write-timeout-s"}) {
+    for (const char* value : {"0", "-1", "soon"}) {
+      const testing::RunResult run = testing::RunBinary(
+          "retarget-server", {"--models", models_dir_, flag, value, "--listen", "127.0.0.1:0",
+                              "--metrics-listen", ""});
+      EXPECT_EQ(run.exit_code, 2) << flag << " " << value;
+      EXPECT_THAT(run.output, HasSubstr(std::string(flag) + ": bad value '" + value + "'"));
+    }
+  }
+}
+
 TEST_F(ServerMainTest, ServerProcessDrainsOnSigtermAndExitsZero) {
   testing::ServerProcess process(models_dir_, {"--grace-s", "5"});
   channel_ = grpc::CreateChannel(process.address(), grpc::InsecureChannelCredentials());

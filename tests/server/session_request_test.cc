@@ -25,7 +25,7 @@ TEST(SessionRequestTest, DecodesSourceFpsAndNoTarget) {
   const absl::StatusOr<SessionRequest> request = DecodeSessionRequest(open, "open", 512);
   ASSERT_TRUE(request.ok()) << request.status();
   EXPECT_EQ(request->fps, 30.0);  // unset
-  EXPECT_FALSE(request->has_target);
+  EXPECT_FALSE(request->has_target());
   EXPECT_EQ(request->source.size(), open.source().joints_size());
   EXPECT_EQ(request->plant_feet, kPlantFeetByDefault);
   open.set_fps(120.0);
@@ -34,7 +34,7 @@ TEST(SessionRequestTest, DecodesSourceFpsAndNoTarget) {
   const absl::StatusOr<SessionRequest> onto = DecodeSessionRequest(open, "open", 512);
   ASSERT_TRUE(onto.ok()) << onto.status();
   EXPECT_EQ(onto->fps, 120.0);
-  EXPECT_TRUE(onto->has_target);
+  EXPECT_TRUE(onto->has_target());
   EXPECT_TRUE(onto->plant_feet);
 }
 
