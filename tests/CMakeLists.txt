@@ -3,11 +3,19 @@ include(GoogleTest)
 # One test executable per source folder; tests mirror the source tree
 # (tests/model/core/foo_test.cc tests model/core/foo.cc).
 #   retarget_test_suite(NAME FOLDER LIBS ... [SOURCES ...] [DEPENDS ...]
-#                       [DEFINITIONS ...] [PROPERTIES ...])
+#                       [DEFINITIONS ...] [PROPERTIES ...] [ONLY ...] [EXCLUDE ...])
 # DEPENDS: binaries the tests run, built first. PROPERTIES go to every test.
+# ONLY: these FOLDER/*_test.cc files instead of all; EXCLUDE: all but these.
 function(retarget_test_suite name folder)
-  cmake_parse_arguments(ARG "" "" "LIBS;SOURCES;DEPENDS;DEFINITIONS;PROPERTIES" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "LIBS;SOURCES;DEPENDS;DEFINITIONS;PROPERTIES;ONLY;EXCLUDE"
+                        ${ARGN})
   file(GLOB tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cc)
+  if(ARG_ONLY)
+    list(TRANSFORM ARG_ONLY PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/ OUTPUT_VARIABLE tests)
+  endif()
+  foreach(excluded ${ARG_EXCLUDE})
+    list(REMOVE_ITEM tests ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/${excluded})
+  endforeach()
   if(NOT tests)
     return()
   endif()
@@ -103,15 +111,20 @@ if(TARGET retarget_server_lib)
   if(TARGET retarget_python_client AND RETARGET_PYTHON)
     set(python_client_target retarget_python_client)
   endif()
-  retarget_test_suite(retarget_server_tests server
+  set(server_suite_args
     LIBS retarget_server_lib retarget_test_grpc_stubs nlohmann_json::nlohmann_json
     SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/server/server_test_util.cc
             ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/stream_test_util.cc
-    DEPENDS retarget retarget-server ${python_client_target}
+    DEPENDS retarget retarget-server retarget-client ${python_client_target}
     DEFINITIONS RETARGET_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                 RETARGET_PYTHON="${RETARGET_PYTHON}"
-                RETARGET_PYTHON_MODULE_DIR="${CMAKE_BINARY_DIR}/python"
-    PROPERTIES TIMEOUT 300)
+                RETARGET_PYTHON_MODULE_DIR="${CMAKE_BINARY_DIR}/python")
+  retarget_test_suite(retarget_server_tests server ${server_suite_args}
+    EXCLUDE chaos_test.cc PROPERTIES TIMEOUT 300)
+  # The storm (1,000 streams with kills, reloads and bad input; CI runs it under
+  # ASan + UBSan): its own binary, so its ASan options are its own; `ctest -L chaos`.
+  retarget_test_suite(retarget_chaos_tests server ${server_suite_args}
+    ONLY chaos_test.cc PROPERTIES TIMEOUT 900 LABELS chaos)
 endif()
 
 # deploy/ (Dockerfiles, compose, Kubernetes) agrees with the image and with the

@@ -37,23 +37,21 @@ using Clock = std::chrono::steady_clock;
 
 using testing::ServerTest;
 
-double QuatDistance(const v1::Quat& a, const glm::dquat& b) {
-  const double s = a.w() * b.w + a.x() * b.x + a.y() * b.y + a.z() * b.z < 0 ? -1.0 : 1.0;
-  return std::max({std::abs(a.w() - s * b.w), std::abs(a.x() - s * b.x), std::abs(a.y() - s * b.y),
-                   std::abs(a.z() - s * b.z)});
-}
+using testing::QuatDistance;
 
 TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
+  // A contractive network, so that the offline bound holds over the whole clip.
+  ASSERT_TRUE(testing::SaveTinyModel(models_dir_, "calm", 7, 1, testing::kCalmWeightNoise).ok());
   StartServer();
   const std::string data = testing::MakeTempDir();
   std::string log;
   const std::string bin = testing::BinDir() + "/retarget";
-  ASSERT_EQ(testing::RunShell(bin + " generate --out " + data + " --frames 20", &log), 0) << log;
+  ASSERT_EQ(testing::RunShell(bin + " generate --out " + data + " --frames 40", &log), 0) << log;
   const std::string source_path = data + "/average/walk.bvh";
   const std::string target_path = data + "/tall/squat.bvh";
   const std::string out_path = data + "/out.bvh";
   ASSERT_EQ(
-      testing::RunShell(bin + " apply --model " + models_dir_ + "/tiny --source " + source_path +
+      testing::RunShell(bin + " apply --model " + models_dir_ + "/calm --source " + source_path +
                             " --target " + target_path + " --out " + out_path + " --device cpu",
                         &log),
       0)
@@ -65,10 +63,10 @@ TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
   const int frames = source->motion.frame_count();
   ASSERT_EQ(offline->motion.frame_count(), frames);
 
-  const v1::OpenSession open = testing::MakeOpen("tiny", *source, target->skeleton);
+  const v1::OpenSession open = testing::MakeOpen("calm", *source, target->skeleton);
   testing::StreamResult streamed = testing::RunStream(stub_.get(), open, source->motion, frames);
   ASSERT_TRUE(streamed.status.ok()) << streamed.status.error_message();
-  EXPECT_EQ(streamed.opened.model(), "tiny");
+  EXPECT_EQ(streamed.opened.model(), "calm");
   EXPECT_EQ(streamed.opened.version(), 1);
   EXPECT_EQ(streamed.opened.target().joints_size(), target->skeleton.size());
   ASSERT_EQ(static_cast<int>(streamed.frames.size()), frames);
@@ -82,35 +80,21 @@ TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
   ASSERT_TRUE(stub_->RetargetClip(&context, clip_request, &clip).ok());
   ASSERT_EQ(clip.frames_size(), frames);
 
-  double worst = 0.0, worst_rotation = 0.0;
   for (int f = 0; f < frames; ++f) {
     const v1::RetargetedFrame& s = streamed.frames[f];
     EXPECT_EQ(s.input_index(), f);
     EXPECT_EQ(s.capture_time_us(), 1000 * f);
     ASSERT_EQ(s.rotations_size(), target->skeleton.size());
     for (int j = 0; j < s.rotations_size(); ++j) {
-      worst_rotation =
-          std::max(worst_rotation, QuatDistance(s.rotations(j), offline->motion.rotation(f, j)));
-      worst = std::max(worst, worst_rotation);
       // Clip == stream exactly (the same stream path, batch of one).
       EXPECT_EQ(clip.frames(f).rotations(j).SerializeAsString(),
                 s.rotations(j).SerializeAsString());
     }
-    const glm::dvec3& t = offline->motion.translation(f, 0);
-    worst =
-        std::max(worst, std::abs(s.root_translation().x() - t.x) / std::max(1.0, std::abs(t.x)));
-    worst =
-        std::max(worst, std::abs(s.root_translation().y() - t.y) / std::max(1.0, std::abs(t.y)));
-    worst =
-        std::max(worst, std::abs(s.root_translation().z() - t.z) / std::max(1.0, std::abs(t.z)));
   }
-  // Bound: `apply` writes BVH, whose ZXY Euler angles come from float32
-  // quaternions; near gimbal lock the middle angle asin(v) of a float32 v is off by
-  // up to sqrt(2 * 2^-24) = 3.5e-4 rad (the other two compensate, so the rotation
-  // itself is kept, but its read-back components can move that much). A random
-  // network puts some joints there (3.1e-4 measured); 1e-3 is that bound with a
-  // factor ~3. A server that differed from the offline path would be far above.
-  EXPECT_LT(worst, 1e-3);
+  double worst_rotation = 0.0;
+  const double worst =
+      testing::MaxDifferenceFromOffline(streamed.frames, offline->motion, &worst_rotation);
+  EXPECT_LT(worst, testing::kOfflineBvhTolerance);
   std::cout << "[ server vs retarget apply: max difference " << worst << ", rotations "
             << worst_rotation << " ]\n";
   fs::remove_all(data);

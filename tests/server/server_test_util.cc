@@ -8,7 +8,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -69,8 +71,10 @@ v1::StreamRequest FrameRequest(const v1::Frame& frame) {
   return request;
 }
 
-ClientStream::ClientStream(v1::Retargeter::Stub* stub, const v1::OpenSession& open)
-    : stream_(stub->Stream(&context_)) {
+ClientStream::ClientStream(v1::Retargeter::Stub* stub, const v1::OpenSession& open,
+                           std::chrono::milliseconds deadline) {
+  if (deadline.count() > 0) context_.set_deadline(std::chrono::system_clock::now() + deadline);
+  stream_ = stub->Stream(&context_);
   v1::StreamResponse response;
   is_open_ = stream_->Write(OpenRequest(open)) && stream_->Read(&response) &&
              response.has_opened();
@@ -126,6 +130,33 @@ StreamResult RunStream(v1::Retargeter::Stub* stub, const v1::OpenSession& open,
   }
   result.status = stream.Finish();
   return result;
+}
+
+double QuatDistance(const v1::Quat& a, const glm::dquat& b) {
+  const double s = a.w() * b.w + a.x() * b.x + a.y() * b.y + a.z() * b.z < 0 ? -1.0 : 1.0;
+  return std::max({std::abs(a.w() - s * b.w), std::abs(a.x() - s * b.x), std::abs(a.y() - s * b.y),
+                   std::abs(a.z() - s * b.z)});
+}
+
+double MaxDifferenceFromOffline(const std::vector<v1::RetargetedFrame>& frames,
+                                const Motion& offline, double* worst_rotation) {
+  double worst = 0.0, rotation = 0.0;
+  for (size_t f = 0; f < frames.size(); ++f) {
+    const int frame = static_cast<int>(f);
+    if (frame >= offline.frame_count() || frames[f].rotations_size() != offline.joint_count) {
+      return 1e9;  // a different shape is as far as it gets
+    }
+    for (int j = 0; j < frames[f].rotations_size(); ++j) {
+      rotation = std::max(rotation, QuatDistance(frames[f].rotations(j), offline.rotation(frame, j)));
+    }
+    const glm::dvec3& t = offline.translation(frame, 0);
+    const v1::Vec3& r = frames[f].root_translation();
+    worst = std::max({worst, std::abs(r.x() - t.x) / std::max(1.0, std::abs(t.x)),
+                      std::abs(r.y() - t.y) / std::max(1.0, std::abs(t.y)),
+                      std::abs(r.z() - t.z) / std::max(1.0, std::abs(t.z))});
+  }
+  if (worst_rotation != nullptr) *worst_rotation = rotation;
+  return std::max(worst, rotation);
 }
 
 bool WaitServing(const std::shared_ptr<grpc::Channel>& channel, std::chrono::milliseconds timeout) {

@@ -13,6 +13,8 @@
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
+#include <glm/gtc/quaternion.hpp>
+
 #include "model/core/animation.h"
 #include "retarget/v1/retarget.grpc.pb.h"
 #include "server/server.h"
@@ -43,7 +45,9 @@ long ResidentKb();
 // stream that was not finished.
 class ClientStream {
  public:
-  ClientStream(v1::Retargeter::Stub* stub, const v1::OpenSession& open);
+  // A positive `deadline` is the call's deadline from now (DEADLINE_EXCEEDED after it).
+  ClientStream(v1::Retargeter::Stub* stub, const v1::OpenSession& open,
+               std::chrono::milliseconds deadline = std::chrono::milliseconds(0));
   ~ClientStream();
   ClientStream(const ClientStream&) = delete;
   ClientStream& operator=(const ClientStream&) = delete;
@@ -83,6 +87,27 @@ struct StreamResult {
 // each answer), then closes. `pause_ms` between frames.
 StreamResult RunStream(v1::Retargeter::Stub* stub, const v1::OpenSession& open,
                        const Motion& source, int frames, int pause_ms = 0);
+
+// The largest component difference between two unit quaternions, up to sign.
+double QuatDistance(const v1::Quat& a, const glm::dquat& b);
+
+// How far answers [0, frames.size()) are from frames of the offline result
+// `offline` (`retarget apply`'s BVH): the largest of the rotations'
+// QuatDistance and the root translations' difference (relative above 1 unit).
+// *worst_rotation (when given) gets the rotations' part alone.
+double MaxDifferenceFromOffline(const std::vector<v1::RetargetedFrame>& frames,
+                                const Motion& offline, double* worst_rotation = nullptr);
+// Bound for MaxDifferenceFromOffline: `apply` writes BVH, whose ZXY Euler
+// angles come from float32 quaternions; near gimbal lock the middle angle
+// asin(v) of a float32 v is off by up to sqrt(2 * 2^-24) = 3.5e-4 rad (the other
+// two compensate, so the rotation is kept, but its read-back components can
+// move that much); 1e-3 is that with a factor ~3. The stream's own rounding
+// (float32 on the wire, batched vs single-row GEMMs) is far below: 2e-6 over
+// 40 frames, measured. That holds for a contractive network only (SaveTinyModel
+// with weight_noise 0.05, kCalmWeightNoise): a chaotic one amplifies rounding
+// past any bound. A server that differed from the offline path would be far above.
+inline constexpr double kCalmWeightNoise = 0.05;
+inline constexpr double kOfflineBvhTolerance = 1e-3;
 
 // Polls grpc.health.v1 on `channel` until SERVING or `timeout`.
 bool WaitServing(const std::shared_ptr<grpc::Channel>& channel, std::chrono::milliseconds timeout);

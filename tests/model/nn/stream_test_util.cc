@@ -56,7 +56,7 @@ absl::StatusOr<Normalization> ProceduralNormalization() {
 
 absl::StatusOr<std::string> SaveRandomModel(const std::string& models_dir, const std::string& name,
                                             int hidden_size, int layers, unsigned seed,
-                                            int64_t version) {
+                                            int64_t version, double weight_noise) {
   ASSIGN_OR_RETURN(const Normalization normalization, ProceduralNormalization());
   NetworkConfig config;
   config.hidden_size = hidden_size;
@@ -66,7 +66,7 @@ absl::StatusOr<std::string> SaveRandomModel(const std::string& models_dir, const
   {
     // Heads start near zero; perturb everything so the outputs move.
     torch::NoGradGuard no_grad;
-    for (auto& p : network.parameters()) p.add_(torch::randn_like(p) * 0.3);
+    for (auto& p : network.parameters()) p.add_(torch::randn_like(p) * weight_noise);
   }
   network.eval();
   Manifest manifest;
@@ -76,8 +76,9 @@ absl::StatusOr<std::string> SaveRandomModel(const std::string& models_dir, const
 }
 
 absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const std::string& name,
-                                          unsigned seed, int64_t version) {
-  return SaveRandomModel(models_dir, name, /*hidden_size=*/16, /*layers=*/2, seed, version);
+                                          unsigned seed, int64_t version, double weight_noise) {
+  return SaveRandomModel(models_dir, name, /*hidden_size=*/16, /*layers=*/2, seed, version,
+                         weight_noise);
 }
 
 absl::StatusOr<std::string> SaveZeroHeadResidualModel(const std::string& models_dir,

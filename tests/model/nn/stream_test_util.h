@@ -19,17 +19,24 @@ Animation ProceduralClip(const std::string& preset, const std::string& kind, int
                          double fps = 30.0);
 JointMap MapOrDie(const Skeleton& skeleton);
 
-// Saves a perturbed random network (hidden_size x layers GRU) with
-// normalisation computed from procedural clips as MODELS_DIR/<name>/<version>
-// (through CheckpointWriter: the folder appears complete, atomically) and
-// returns the version folder. The benchmarks use it at the paper's size.
+// Saves a perturbed random network (hidden_size x layers GRU; every weight
+// plus Gaussian noise of std `weight_noise`) with normalisation computed from
+// procedural clips as MODELS_DIR/<name>/<version> (through CheckpointWriter: the
+// folder appears complete, atomically) and returns the version folder. The
+// benchmarks use it at the paper's size. At the default noise the tiny network
+// is chaotic: its output feedback amplifies the rounding difference between a
+// stream and `retarget apply` (2e-7 at frame 0) to 1e-3 by frame 21 (seed 7)
+// and to O(1) by frame 28 (seed 11); at 0.05 it stays near 2e-6 over 40
+// frames (measured), as a trained network's would: tests that hold a stream to
+// another path over many frames use that.
 absl::StatusOr<std::string> SaveRandomModel(const std::string& models_dir, const std::string& name,
                                             int hidden_size, int layers, unsigned seed,
-                                            int64_t version);
+                                            int64_t version, double weight_noise = 0.3);
 
 // SaveRandomModel at hidden 16, 2 layers: fast enough for every test.
 absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const std::string& name,
-                                          unsigned seed = 7, int64_t version = 1);
+                                          unsigned seed = 7, int64_t version = 1,
+                                          double weight_noise = 0.3);
 
 // A tiny "residual" network whose output heads are exactly zero (its GRUs
 // random): it must retarget exactly like copy. Saved like SaveTinyModel, with
