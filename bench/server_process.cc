@@ -1,6 +1,7 @@
 #include "bench/server_process.h"
 
 #include <fcntl.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -35,6 +36,13 @@ int NumberAfter(const std::string& text, const std::string& key) {
 
 }  // namespace
 
+bool PinTo(const std::vector<int>& cpus) {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  for (int cpu : cpus) CPU_SET(cpu, &set);
+  return sched_setaffinity(0, sizeof(set), &set) == 0;
+}
+
 std::string FileTail(const std::string& path, size_t max_bytes) {
   const std::string text = ReadFile(path);
   return text.size() <= max_bytes ? text : text.substr(text.size() - max_bytes);
@@ -42,7 +50,8 @@ std::string FileTail(const std::string& path, size_t max_bytes) {
 
 absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
     const std::string& binary, const std::string& models_dir,
-    const std::vector<std::string>& extra_args, const std::string& log_path, double timeout_s) {
+    const std::vector<std::string>& extra_args, const std::string& log_path, double timeout_s,
+    const std::vector<int>& cpus) {
   std::vector<std::string> args = {binary,        "--models",         models_dir,   "--listen",
                                    "127.0.0.1:0", "--metrics-listen", "127.0.0.1:0"};
   args.insert(args.end(), extra_args.begin(), extra_args.end());
@@ -62,6 +71,10 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
   if (pid == 0) {
     dup2(log_fd, STDOUT_FILENO);
     dup2(log_fd, STDERR_FILENO);
+    if (!cpus.empty() && !PinTo(cpus)) {
+      std::fprintf(stderr, "sched_setaffinity: %s\n", strerror(errno));
+      _exit(127);
+    }
     execv(argv[0], argv.data());
     std::fprintf(stderr, "exec %s: %s\n", argv[0], strerror(errno));
     _exit(127);

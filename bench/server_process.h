@@ -20,16 +20,21 @@ struct MemoryUsage {
   long hwm_kb = 0;  // VmHWM (peak RSS)
 };
 
+// Runs this process (its threads created from now on) on `cpus` only; false
+// with errno set when the kernel refuses (e.g. a CPU that is not there).
+bool PinTo(const std::vector<int>& cpus);
+
 class ServerProcess {
  public:
   // Runs `binary --models MODELS_DIR --listen 127.0.0.1:0 --metrics-listen
   // 127.0.0.1:0 EXTRA_ARGS...` with stderr in `log_path` and waits (up to
   // `timeout_s`) for its "listening on port" line. Unavailable with the log's
-  // tail when it exits or does not start in time.
+  // tail when it exits or does not start in time. Non-empty `cpus`: the child
+  // runs on those CPUs only (sched_setaffinity before exec).
   static absl::StatusOr<std::unique_ptr<ServerProcess>> Start(
       const std::string& binary, const std::string& models_dir,
       const std::vector<std::string>& extra_args, const std::string& log_path,
-      double timeout_s = 30.0);
+      double timeout_s = 30.0, const std::vector<int>& cpus = {});
   ~ServerProcess();  // Stop()
 
   pid_t pid() const { return pid_; }

@@ -4,6 +4,7 @@
 //                [--server-bin DIR/retarget-server] [--server-arg ARG]...
 //                [--torch-threads N] [--blas-threads N] [--sweep-threads N]
 //                [--precision auto|fp32|bf16 (default auto, as the server)]
+//                [--server-cpus 0 --client-cpus 1] [--profile-streams 48]
 //                [--markdown FILE]
 // 1. The network's batched step in-process (no server) at every batch size,
 //    and one RetargetStream stepped alone (features + step + pose, batch 1).
@@ -18,13 +19,22 @@
 //    the swap vs before it.
 // 4. --sweep-threads N: for torch x OpenBLAS threads in {1, 2}^2, the step
 //    in-process and N served streams, each setting on a fresh server.
+// --server-cpus / --client-cpus (lists, e.g. 0 or 0,1): the server child and
+// this process (the load generator, one event loop: client/load_generator.h,
+// and the in-process step timings) each on its own CPUs, so that neither
+// takes the other's time; without them both share every core.
+// --profile-streams N: `perf record -g` of the server while N streams run, and
+// `perf report`'s heaviest symbols (skipped with a note when perf is missing).
 // --short (CI): N = 1 and 8 for 2 s, reload during the 8-stream run.
 // Exit 1 when something is broken (server start/stop, a failed RPC, the new
 // version never served, nothing answered); timing targets only print
 // "missed", since a noisy machine must not fail a build.
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -45,6 +55,7 @@
 #include "absl/strings/str_split.h"
 #include "bench/server_process.h"
 #include "client/latency_stats.h"
+#include "client/load_generator.h"
 #include "client/retarget_client.h"
 #include "model/core/features.h"
 #include "model/core/status_macros.h"
@@ -83,6 +94,8 @@ struct Options {
   std::vector<std::string> server_args;
   std::string markdown;
   int sweep_streams = 0;  // > 0: compare thread settings at this many streams
+  std::vector<int> server_cpus, client_cpus;  // empty: not pinned
+  int profile_streams = 0;  // > 0: perf profile of the server at this many streams
 };
 
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
@@ -290,6 +303,30 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
 
 // ---- the server ----
 
+// Runs `command` with /bin/sh; its stdout and stderr in *output, its exit status.
+int RunCommand(const std::string& command, std::string* output) {
+  output->clear();
+  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
+  if (pipe == nullptr) return -1;
+  char buffer[4096];
+  size_t got = 0;
+  while ((got = fread(buffer, 1, sizeof(buffer), pipe)) > 0) output->append(buffer, got);
+  const int status = pclose(pipe);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+// Where the server and the load generator ran, for the tables' headings.
+std::string Placement(const Options& options) {
+  if (options.server_cpus.empty() && options.client_cpus.empty()) {
+    return "shared: server and load generator on every core";
+  }
+  auto list = [](const std::vector<int>& cpus) {
+    return cpus.empty() ? std::string("any") : absl::StrJoin(cpus, ",");
+  };
+  return absl::StrFormat("pinned: server on CPU %s, load generator on CPU %s",
+                         list(options.server_cpus), list(options.client_cpus));
+}
+
 std::vector<std::string> ServerArgs(const Options& options, const CpuThreads& threads) {
   std::vector<std::string> args = {"--torch-threads", std::to_string(threads.torch_threads),
                                    "--blas-threads",  std::to_string(threads.blas_threads),
@@ -304,7 +341,8 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> StartServer(const Options& option
                                                            const std::string& models_dir,
                                                            const std::string& log) {
   ASSIGN_OR_RETURN(std::unique_ptr<ServerProcess> server,
-                   ServerProcess::Start(options.server_bin, models_dir, args, log));
+                   ServerProcess::Start(options.server_bin, models_dir, args, log,
+                                        /*timeout_s=*/30.0, options.server_cpus));
   ClientOptions client_options;
   client_options.address = server->address();
   ASSIGN_OR_RETURN(std::unique_ptr<RetargetClient> client, RetargetClient::Create(client_options));
@@ -378,6 +416,19 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
       options.server_args.push_back(std::move(server_arg));
     } else if (arg == "--sweep-threads") {
       RETURN_IF_ERROR(number(&options.sweep_streams));
+    } else if (arg == "--server-cpus" || arg == "--client-cpus") {
+      ASSIGN_OR_RETURN(const std::string list, value());
+      std::vector<int>& cpus = arg == "--server-cpus" ? options.server_cpus : options.client_cpus;
+      for (absl::string_view item : absl::StrSplit(list, ',')) {
+        int cpu = -1;
+        if (!absl::SimpleAtoi(item, &cpu) || cpu < 0) {
+          return absl::InvalidArgumentError(arg + " expects CPU numbers like 0 or 0,1, got '" +
+                                            list + "'");
+        }
+        cpus.push_back(cpu);
+      }
+    } else if (arg == "--profile-streams") {
+      RETURN_IF_ERROR(number(&options.profile_streams));
     } else if (arg == "--markdown") {
       ASSIGN_OR_RETURN(options.markdown, value());
     } else {
@@ -404,6 +455,10 @@ int Main(int argc, char** argv) {
   Bench bench;
   bench.options = *parsed;
   const Options& options = bench.options;
+  if (!options.client_cpus.empty() && !PinTo(options.client_cpus)) {
+    std::fprintf(stderr, "stream_bench: --client-cpus: %s\n", std::strerror(errno));
+    return 2;
+  }
   // The server's settings, here and there (it gets them as flags below).
   ApplyCpuThreads(options.threads);
   const std::string threads =
@@ -505,12 +560,12 @@ int Main(int argc, char** argv) {
     if (run.answered == 0) error(absl::StrFormat("%d streams: no frame answered", n));
   }
   out += absl::StrFormat(
-      "\n### Streams at %.0f fps for %.0f s each (server: %s)\n\n"
+      "\n### Streams at %.0f fps for %.0f s each (server: %s; %s)\n\n"
       "| streams | offered frames/s | served frames/s | raw step frames/s | served / raw | "
       "p50 ms | p99 ms | max ms | late | dropped | failed | mean batch | step ms | queue ms | "
       "RSS MiB | peak RSS MiB |\n"
       "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
-      kFps, options.seconds, absl::StrJoin(server_args, " "));
+      kFps, options.seconds, absl::StrJoin(server_args, " "), Placement(options));
   for (const ServedRun& r : runs) {
     const double raw_n = raw_rate(r.streams);
     out += absl::StrFormat(
@@ -550,6 +605,39 @@ int Main(int argc, char** argv) {
         failed, reload.steady_p99_ms, reload.steady_frames, reload.swap_p99_ms, reload.swap_frames,
         reload.steady_p99_ms > 0 ? reload.swap_p99_ms / reload.steady_p99_ms : 0.0,
         reload.run.dropped());
+  }
+
+  // CPU profile of the server.
+  if (options.profile_streams > 0) {
+    const int n = options.profile_streams;
+    std::fprintf(stderr, "stream_bench: perf profile at %d streams\n", n);
+    const std::string data = work + "/perf.data";
+    std::string log;
+    int perf_status = -1;
+    const ServedRun run = RunStreams(bench, n, bench.stream, [&] {
+      // The streams open within the first second; record the rest of the run.
+      std::this_thread::sleep_for(std::chrono::seconds(1));
+      perf_status = RunCommand(absl::StrFormat("perf record -F 999 -g -p %d -o %s -- sleep %.0f",
+                                               bench.server->pid(), data,
+                                               std::max(1.0, options.seconds - 2.0)),
+                               &log);
+    });
+    out += absl::StrFormat("\n### CPU profile of the server at %d streams (%s)\n\n", n,
+                           Placement(options));
+    if (perf_status != 0) {
+      out += "perf did not run (install Debian's linux-perf; as root or with "
+             "kernel.perf_event_paranoid <= 1): " + log.substr(0, 300) + "\n";
+    } else {
+      std::string report;
+      RunCommand("perf report --stdio --no-children --percent-limit 0.7 --sort dso,symbol -g none "
+                 "-i " + data + " 2>/dev/null | grep -v '^#' | grep -v '^$' | sed 's/ *- *- *$//' | "
+                 "cut -c1-150 | head -45",
+                 &report);
+      out += absl::StrFormat(
+          "Served %.0f frames/s, p99 %.2f ms, %d dropped while recorded. Self time by shared "
+          "object and symbol (`perf report --no-children --sort dso,symbol`, >= 0.7 %%):\n\n```\n%s```\n",
+          run.served_per_s, run.latency.Percentile(99), run.dropped(), report);
+    }
   }
 
   const int exit_status = bench.server->Stop();

@@ -4,6 +4,7 @@
 #include <set>
 
 #include "absl/strings/str_format.h"
+#include "client/load_generator.h"
 #include "client/retarget_client.h"
 #include "model/core/motion_io.h"
 #include "model/core/status_macros.h"

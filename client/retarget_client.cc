@@ -13,6 +13,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/strip.h"
 #include "client/pacing.h"
+#include "client/stream_recorder.h"
 #include "model/core/status_macros.h"
 #include "proto/convert/proto_convert.h"
 
@@ -84,10 +85,6 @@ int ParseHealthResponse(const std::string& bytes) {
     if ((key >> 3) == 1) status = static_cast<int>(value);
   }
   return status;
-}
-
-double MillisBetween(SteadyClock::time_point a, SteadyClock::time_point b) {
-  return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
 }  // namespace
@@ -293,8 +290,7 @@ absl::StatusOr<StreamReport> RetargetClient::Stream(const StreamOptions& options
   const int frames = options.source_motion.frame_count();
 
   grpc::ClientContext context;
-  // The whole stream: its duration plus a generous margin for opening/draining.
-  Prepare(&context, options_.rpc_timeout_s + 2.0 * frames / options.fps);
+  Prepare(&context, StreamTimeoutS(options_, options));
   std::unique_ptr<grpc::ClientReaderWriter<v1::StreamRequest, v1::StreamResponse>> rpc =
       stub_->Stream(&context);
 
@@ -314,92 +310,43 @@ absl::StatusOr<StreamReport> RetargetClient::Stream(const StreamOptions& options
     return absl::InternalError(absl::StrFormat(
         "%s answered OpenSession with a frame instead of SessionOpened", options_.address));
   }
-  report.open_ms = MillisBetween(open_start, SteadyClock::now());
-  report.result.session = first.opened();
   auto target = AnswerSkeleton(options.session, first.opened(), options_.address);
   if (!target.ok()) {
     context.TryCancel();
     rpc->Finish();
     return target.status();
   }
-  report.result.target = *target;
-  report.result.motion.fps = options.fps;
-  report.result.motion.joint_count = report.result.target.size();
-
-  report.schedule_start = SteadyClock::now();
-  const FrameSchedule schedule(report.schedule_start, options.fps, options.late_periods);
-  std::vector<char> answered(frames, 0);
-  if (options.keep_latencies) report.frame_latency_ms.assign(frames, -1.0);
-  absl::Status answer_error;
+  StreamRecorder recorder(options, &report);
+  recorder.Opened(first.opened(), *target, open_start, SteadyClock::now());
   std::thread reader([&] {
-    int64_t expected = 0;
     v1::StreamResponse response;
     while (rpc->Read(&response)) {
       const SteadyClock::time_point now = SteadyClock::now();
-      if (!response.has_frame()) continue;
-      const v1::RetargetedFrame& frame = response.frame();
-      const int64_t index = frame.input_index();
-      if (index != expected) ++report.out_of_order;
-      expected = index + 1;
-      if (index < 0 || index >= frames || answered[index]) continue;
-      answered[index] = 1;
-      ++report.answered;
-      const double latency_ms = MillisBetween(schedule.CaptureTime(index), now);
-      report.latency_ms.Add(latency_ms);
-      if (options.keep_latencies) report.frame_latency_ms[index] = latency_ms;
-      report.server_latency_ms.Add(frame.server_latency_us() / 1000.0);
-      if (schedule.IsLate(index, now)) ++report.late;
-      if (options.keep_frames && answer_error.ok()) {
-        answer_error = FrameFromProto(frame, report.result.target, &report.result.motion,
-                                      absl::StrFormat("answer to frame %d", index));
-        if (!answer_error.ok()) context.TryCancel();
-      }
+      if (response.has_frame() && !recorder.Answer(response.frame(), now)) context.TryCancel();
     }
   });
-  report.frames_sent = RunPaced(schedule, frames, [&](int f, SteadyClock::time_point capture) {
-    v1::StreamRequest request;
-    *request.mutable_frame() = FrameToProto(options.source_motion, f, f, SteadyMicros(capture));
-    return rpc->Write(request);
-  });
+  const int sent =
+      RunPaced(recorder.schedule(), frames, [&](int f, SteadyClock::time_point capture) {
+        v1::StreamRequest request;
+        *request.mutable_frame() = FrameToProto(options.source_motion, f, f, SteadyMicros(capture));
+        return rpc->Write(request);
+      });
   rpc->WritesDone();
   reader.join();
-  report.wall_s = std::chrono::duration<double>(SteadyClock::now() - open_start).count();
-  report.status = FromGrpc(rpc->Finish(), "Stream");
-  if (report.status.ok() && !answer_error.ok()) report.status = answer_error;
-  report.missing = report.frames_sent - report.answered;
-  if (report.status.ok() && report.result.motion.frame_count() != frames && options.keep_frames) {
-    report.status = absl::DataLossError(
-        absl::StrFormat("%s answered %d of %d frames", options_.address, report.answered, frames));
-  }
+  recorder.End(FromGrpc(rpc->Finish(), "Stream"), sent, open_start, options_.address);
   return report;
 }
 
-std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
-                                               const StreamOptions& stream, int streams) {
-  std::vector<StreamReport> reports(std::max(streams, 0));
-  std::vector<std::thread> threads;
-  for (int i = 0; i < streams; ++i) {
-    threads.emplace_back([&, i] {
-      ClientOptions own = options;
-      own.connection_id = options.connection_id * 1000 + i;
-      StreamOptions stream_options = stream;
-      stream_options.keep_frames = stream.keep_frames && i == 0;
-      auto client = RetargetClient::Create(own);
-      absl::Status status = client.ok() ? (*client)->Connect() : client.status();
-      if (!status.ok()) {
-        reports[i].status = status;
-        return;
-      }
-      auto report = (*client)->Stream(stream_options);
-      if (report.ok()) {
-        reports[i] = std::move(*report);
-      } else {
-        reports[i].status = report.status();
-      }
-    });
-  }
-  for (std::thread& thread : threads) thread.join();
-  return reports;
+std::unique_ptr<grpc::ClientAsyncReaderWriter<v1::StreamRequest, v1::StreamResponse>>
+RetargetClient::PrepareAsyncStream(grpc::ClientContext* context, grpc::CompletionQueue* queue,
+                                   double timeout_s) const {
+  Prepare(context, timeout_s);
+  return stub_->PrepareAsyncStream(context, queue);
+}
+
+absl::StatusOr<Skeleton> RetargetClient::AnswerTarget(const SessionSpec& spec,
+                                                      const v1::SessionOpened& opened) const {
+  return AnswerSkeleton(spec, opened, options_.address);
 }
 
 std::string FormatStreamTable(const std::vector<StreamReport>& reports) {

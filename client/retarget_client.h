@@ -1,5 +1,5 @@
 // A client of the retarget.v1.Retargeter service: models, health, whole clips
-// and paced live streams (one, or N at once as a load generator).
+// and paced live streams (one here; N at once: client/load_generator.h).
 #pragma once
 
 #include <cstdint>
@@ -126,21 +126,26 @@ class RetargetClient {
 
   const ClientOptions& options() const { return options_; }
 
+  // For event-loop callers (client/load_generator.h): a Stream call on
+  // `queue`, not started, with the token and a deadline `timeout_s` from now.
+  std::unique_ptr<grpc::ClientAsyncReaderWriter<v1::StreamRequest, v1::StreamResponse>>
+  PrepareAsyncStream(grpc::ClientContext* context, grpc::CompletionQueue* queue,
+                     double timeout_s) const;
+  // The skeleton the answers of a session opened as `opened` are on (checked
+  // against spec.target when the server names its own).
+  absl::StatusOr<Skeleton> AnswerTarget(const SessionSpec& spec,
+                                        const v1::SessionOpened& opened) const;
+  // "ADDR: RPC_NAME: CODE: message", with the gRPC code kept.
+  absl::Status FromGrpc(const grpc::Status& status, const char* rpc) const;
+
  private:
   explicit RetargetClient(const ClientOptions& options, std::shared_ptr<grpc::Channel> channel);
   void Prepare(grpc::ClientContext* context, double timeout_s) const;
-  // "ADDR: RPC_NAME: CODE: message", with the gRPC code kept.
-  absl::Status FromGrpc(const grpc::Status& status, const char* rpc) const;
 
   ClientOptions options_;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::Retargeter::Stub> stub_;
 };
-
-// Runs `streams` Stream calls at once, each on its own connection (threads),
-// after connecting each. Reports in stream order; only stream 0 keeps frames.
-std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
-                                               const StreamOptions& stream, int streams);
 
 // The summary table: one row per stream and an "all" row (latencies pooled).
 std::string FormatStreamTable(const std::vector<StreamReport>& reports);

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # The benchmarks of bench/ in one command. Builds nothing: it runs build/bin/*.
-#   scripts/bench.sh           streaming (N = 1..96 streams at 120 fps), hot reload
-#                              under 48 streams, the in-process step, torch x OpenBLAS
-#                              thread settings at 48 streams (all with the server's
-#                              default precision), the streams again with fp32 GRUs,
-#                              training speed;
+#   scripts/bench.sh           streaming (N = 1..96 streams at 120 fps, 10 s each; the
+#                              server pinned to CPU 0 and the load generator, one event
+#                              loop, to CPU 1), a perf profile of the server at 48
+#                              streams, hot reload under 48 streams, the in-process
+#                              step, torch x OpenBLAS thread settings at 48 streams (all
+#                              with the server's default precision), the streams again
+#                              on shared cores and with fp32 GRUs, training speed;
 #                              prints the tables and writes them into docs/BENCHMARKS.md
 #                              (between its bench:begin/end markers; the notes stay) and
 #                              the latency-vs-streams chart, docs/images/latency-vs-streams.png
@@ -60,11 +62,17 @@ load_start=$(load)
 } > "$tmp/header.md"
 
 echo "bench: streaming ($mode)" >&2
+# Pinned: the server on CPU 0 and the load generator (one event loop) on CPU 1,
+# so neither takes the other's time; the same streams shared follow, for
+# comparison. One core: shared only.
+pinned=()
+[ "$cores" -ge 2 ] && pinned=(--server-cpus 0 --client-cpus 1)
 stream_args=("$@")
 if [ "$mode" = short ]; then
-  stream_args=(--short "${stream_args[@]}")
+  stream_args=(--short "${pinned[@]}" "${stream_args[@]}")
 else
-  stream_args=(--sweep-threads 48 "${stream_args[@]}")
+  stream_args=(--seconds 10 --sweep-threads 48 --profile-streams 48 "${pinned[@]}"
+               "${stream_args[@]}")
 fi
 if ! "$bin/stream_bench" "${stream_args[@]}" --markdown "$tmp/stream.md" > /dev/null; then
   [ -f "$tmp/stream.md" ] && cat "$tmp/stream.md"
@@ -92,12 +100,24 @@ if [ "$mode" = full ]; then
   latency_chart "$tmp/stream.md" "$(dirname "$out_doc")/images/latency-vs-streams.png"
 fi
 
+# The same streams unpinned: server and load generator on every core.
+if [ "$mode" = full ] && [ ${#pinned[@]} -gt 0 ]; then
+  echo "bench: streaming, shared cores (comparison)" >&2
+  if ! "$bin/stream_bench" --seconds 10 --reload-streams 0 "$@" \
+      --markdown "$tmp/stream-shared.md" > /dev/null; then
+    echo "bench: stream_bench (shared cores) FAILED" >&2
+    exit 1
+  fi
+  { echo; echo "## Comparison: the same streams on shared cores (nothing pinned)"; echo
+    sed -n '/^### Streams at/,/^$/p' "$tmp/stream-shared.md" | sed 's/^### /#### /'; } >> "$tmp/stream.md"
+fi
+
 # The same streams with float32 GRUs, for comparison (the run above uses the
 # server's default, --precision auto: bf16 on a CPU with native bf16).
 if [ "$mode" = full ]; then
   echo "bench: streaming with --precision fp32 (comparison)" >&2
   if ! "$bin/stream_bench" --precision fp32 --reload-streams 0 --streams 1,16,48,96 \
-      "$@" --markdown "$tmp/stream-fp32.md" > /dev/null; then
+      "${pinned[@]}" "$@" --markdown "$tmp/stream-fp32.md" > /dev/null; then
     echo "bench: stream_bench --precision fp32 FAILED" >&2
     exit 1
   fi

@@ -18,7 +18,7 @@ build=(
 test=(
   libgtest-dev libgmock-dev libbenchmark-dev
   python3-grpcio python3-protobuf python3-yaml
-  jq  # scripts/bench.sh
+  jq linux-perf  # scripts/bench.sh (perf: its profile of the server)
   libcairo2-dev  # retarget preview (built only when found)
 )
 # The fuzz preset.

@@ -1,5 +1,6 @@
 // End-to-end tests of client/retarget_client.cc against the fake service over
 // loopback (tests/client/fake_retargeter.h).
+#include "client/load_generator.h"
 #include "client/retarget_client.h"
 
 #include <chrono>
@@ -146,40 +147,52 @@ TEST(ClientEndToEnd, Stream) {
   ExpectEchoed(inputs.motion, report->result.motion, report->result.target);
 }
 
+// A stream of `inputs` at `fps`.
+StreamOptions StreamOf(const Inputs& inputs, double fps) {
+  StreamOptions options;
+  options.session = inputs.spec;
+  options.source_motion = inputs.motion;
+  options.fps = fps;
+  return options;
+}
+
+// A stream of `inputs` at 100 fps whose answers are late after 3 periods
+// (30 ms), every latency recorded.
+StreamOptions LateCountingStream(const Inputs& inputs) {
+  StreamOptions options = StreamOf(inputs, 100);
+  options.late_periods = 3;
+  options.keep_latencies = true;
+  return options;
+}
+
+// Every one of `frames` answers came 40 ms (the fake's delay) after capture.
+void ExpectEveryAnswerLate(const StreamReport& report, int frames) {
+  EXPECT_EQ(report.answered, frames);
+  EXPECT_EQ(report.late, frames);
+  EXPECT_EQ(report.dropped(), frames);
+  EXPECT_EQ(report.out_of_order, 0);
+  EXPECT_GE(report.latency_ms.Percentile(50), 40.0);
+  EXPECT_GE(report.server_latency_ms.Percentile(50), 39.0);
+  // keep_latencies: one entry per frame index, the same samples as latency_ms.
+  ASSERT_EQ(report.frame_latency_ms.size(), static_cast<size_t>(frames));
+  for (double ms : report.frame_latency_ms) EXPECT_GE(ms, 40.0);
+}
+
 TEST(ClientEndToEnd, SlowAnswersCountAsLate) {
   testing::FakeOptions fake;
   fake.answer_delay_ms = 40;  // > 3 periods of 10 ms
   testing::FakeServer server(fake);
-  const Inputs inputs = MakeInputs(5);
-  StreamOptions options;
-  options.session = inputs.spec;
-  options.source_motion = inputs.motion;
-  options.fps = 100;
-  options.late_periods = 3;
-  options.keep_latencies = true;
-  auto report = MakeClient(server.address())->Stream(options);
+  auto report = MakeClient(server.address())->Stream(LateCountingStream(MakeInputs(5)));
   ASSERT_TRUE(report.ok()) << report.status();
-  EXPECT_EQ(report->answered, 5);
-  EXPECT_EQ(report->late, 5);
-  EXPECT_EQ(report->dropped(), 5);
-  EXPECT_GE(report->latency_ms.Percentile(50), 40.0);
-  EXPECT_GE(report->server_latency_ms.Percentile(50), 39.0);
-  // keep_latencies: one entry per frame index, the same samples as latency_ms.
-  ASSERT_EQ(report->frame_latency_ms.size(), 5u);
-  for (double ms : report->frame_latency_ms) EXPECT_GE(ms, 40.0);
+  ExpectEveryAnswerLate(*report, 5);
   EXPECT_LE(report->schedule_start, std::chrono::steady_clock::now());
 }
 
 TEST(ClientEndToEnd, ConcurrentStreams) {
   testing::FakeServer server;
-  const Inputs inputs = MakeInputs(12);
-  StreamOptions options;
-  options.session = inputs.spec;
-  options.source_motion = inputs.motion;
-  options.fps = 120;
   ClientOptions client_options;
   client_options.address = server.address();
-  const auto reports = RunConcurrentStreams(client_options, options, 4);
+  const auto reports = RunConcurrentStreams(client_options, StreamOf(MakeInputs(12), 120), 4);
   ASSERT_EQ(reports.size(), 4u);
   for (const StreamReport& report : reports) {
     EXPECT_TRUE(report.status.ok()) << report.status;
@@ -192,6 +205,40 @@ TEST(ClientEndToEnd, ConcurrentStreams) {
   EXPECT_THAT(table, HasSubstr("p95_ms"));
   EXPECT_THAT(table, HasSubstr("\nall "));
   EXPECT_THAT(table, HasSubstr("\n3 "));
+}
+
+// The load generator's event loop keeps each stream's accounting apart: every
+// answer of every stream is late.
+TEST(ClientEndToEnd, ConcurrentStreamsCountLateAnswersPerStream) {
+  testing::FakeOptions fake;
+  fake.answer_delay_ms = 40;
+  testing::FakeServer server(fake);
+  ClientOptions client_options;
+  client_options.address = server.address();
+  const auto reports = RunConcurrentStreams(client_options, LateCountingStream(MakeInputs(6)), 3);
+  ASSERT_EQ(reports.size(), 3u);
+  for (const StreamReport& report : reports) {
+    ASSERT_TRUE(report.status.ok()) << report.status;
+    EXPECT_EQ(report.frames_sent, 6);
+    ExpectEveryAnswerLate(report, 6);
+  }
+}
+
+// A session the server refuses ends each stream with the server's error (the
+// event loop's open path), and nothing is sent.
+TEST(ClientEndToEnd, ConcurrentStreamsReportTheServersRefusal) {
+  testing::FakeOptions fake;
+  fake.required_token = "secret";
+  testing::FakeServer server(fake);
+  ClientOptions client_options;
+  client_options.address = server.address();
+  client_options.token = "wrong";
+  const auto reports = RunConcurrentStreams(client_options, StreamOf(MakeInputs(4), 120), 2);
+  ASSERT_EQ(reports.size(), 2u);
+  for (const StreamReport& report : reports) {
+    EXPECT_EQ(report.status.code(), absl::StatusCode::kUnauthenticated) << report.status;
+    EXPECT_EQ(report.frames_sent, 0);
+  }
 }
 
 TEST(ClientEndToEnd, NoModelIsRefusedBeforeSending) {

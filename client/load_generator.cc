@@ -1,0 +1,238 @@
+#include "client/load_generator.h"
+
+#include <algorithm>
+#include <chrono>
+#include <functional>
+#include <memory>
+#include <queue>
+#include <utility>
+
+#include <grpcpp/grpcpp.h>
+
+#include "absl/strings/str_format.h"
+#include "client/stream_recorder.h"
+#include "proto/convert/proto_convert.h"
+
+namespace retarget {
+namespace {
+
+enum class Op { kStart, kWrite, kRead, kFinish };
+
+struct Call;
+struct Tag {
+  Call* call;
+  Op op;
+};
+
+// One stream's state; every field is touched by the event-loop thread only.
+struct Call {
+  explicit Call(StreamReport* report) : report(report) {}
+
+  std::unique_ptr<RetargetClient> client;
+  StreamOptions options;
+  StreamReport* report;
+  std::unique_ptr<StreamRecorder> recorder;
+  grpc::ClientContext context;
+  std::unique_ptr<grpc::ClientAsyncReaderWriter<v1::StreamRequest, v1::StreamResponse>> rpc;
+  v1::StreamRequest request;  // the write in flight (kept until it completes)
+  v1::StreamResponse response;
+  grpc::Status status;
+  absl::Status open_error;  // why the session could not be used, once known
+  SteadyClock::time_point open_start;
+  bool opened = false;
+  bool writing = false;
+  bool write_failed = false;
+  bool writes_done = false;
+  bool reads_done = false;
+  bool finishing = false;
+  int due = 0;   // frames whose capture time has come
+  int sent = 0;  // frames written
+  Tag start{this, Op::kStart}, write{this, Op::kWrite}, read{this, Op::kRead},
+      finish{this, Op::kFinish};
+
+  int frames() const { return options.source_motion.frame_count(); }
+
+  void Write(v1::StreamRequest next) {
+    request = std::move(next);
+    writing = true;
+    rpc->Write(request, &write);
+  }
+  // Writes the next due frame (one write in flight at a time), or half-closes
+  // once every frame is written.
+  void SendDue() {
+    if (writing || write_failed || writes_done || !opened || reads_done) return;
+    if (sent < due) {
+      v1::StreamRequest next;
+      *next.mutable_frame() = FrameToProto(options.source_motion, sent, sent,
+                                           SteadyMicros(recorder->schedule().CaptureTime(sent)));
+      ++sent;
+      Write(std::move(next));
+    } else if (sent == frames()) {
+      writes_done = true;
+      writing = true;  // WritesDone completes on the write tag
+      rpc->WritesDone(&write);
+    }
+  }
+  // Finish once nothing is in flight but the reads, and they have ended.
+  void FinishWhenIdle() {
+    if (reads_done && !writing && !finishing) {
+      finishing = true;
+      rpc->Finish(&status, &finish);
+    }
+  }
+};
+
+using Due = std::pair<SteadyClock::time_point, Call*>;
+
+}  // namespace
+
+std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
+                                               const StreamOptions& stream, int streams) {
+  std::vector<StreamReport> reports(std::max(streams, 0));
+  if (reports.empty()) return reports;
+  if (!(stream.fps > 0.0)) {
+    for (StreamReport& report : reports) {
+      report.status = absl::InvalidArgumentError("stream fps must be positive");
+    }
+    return reports;
+  }
+  absl::StatusOr<v1::OpenSession> open = MakeOpenSession(stream.session, stream.fps);
+  absl::Status checked = open.ok() ? stream.source_motion.Validate(stream.session.source)
+                                   : open.status();
+  if (!checked.ok()) {
+    for (StreamReport& report : reports) report.status = checked;
+    return reports;
+  }
+
+  grpc::CompletionQueue queue;
+  std::vector<std::unique_ptr<Call>> calls;
+  int live = 0;
+  for (int i = 0; i < streams; ++i) {
+    auto call = std::make_unique<Call>(&reports[i]);
+    ClientOptions own = options;
+    own.connection_id = options.connection_id * 1000 + i;
+    absl::StatusOr<std::unique_ptr<RetargetClient>> client = RetargetClient::Create(own);
+    absl::Status status = client.ok() ? (*client)->Connect() : client.status();
+    if (!status.ok()) {
+      reports[i].status = status;
+      continue;
+    }
+    call->client = std::move(*client);
+    call->options = stream;
+    call->options.keep_frames = stream.keep_frames && i == 0;
+    call->recorder = std::make_unique<StreamRecorder>(call->options, call->report);
+    calls.push_back(std::move(call));
+  }
+  for (const std::unique_ptr<Call>& call : calls) {
+    call->rpc = call->client->PrepareAsyncStream(&call->context, &queue,
+                                                 StreamTimeoutS(options, call->options));
+    call->open_start = SteadyClock::now();
+    call->rpc->StartCall(&call->start);
+    ++live;
+  }
+
+  // When each opened stream's next frame comes due, earliest first.
+  std::priority_queue<Due, std::vector<Due>, std::greater<Due>> timers;
+  auto handle = [&](Call& call, Op op, bool ok) {
+    switch (op) {
+      case Op::kStart:
+        if (!ok) {
+          call.reads_done = true;
+          break;
+        }
+        {
+          v1::StreamRequest request;
+          *request.mutable_open() = *open;
+          call.Write(std::move(request));
+        }
+        call.rpc->Read(&call.response, &call.read);
+        break;
+      case Op::kWrite:
+        call.writing = false;
+        if (!ok) call.write_failed = true;
+        call.SendDue();
+        break;
+      case Op::kRead: {
+        if (!ok) {
+          call.reads_done = true;
+          break;
+        }
+        const SteadyClock::time_point now = SteadyClock::now();
+        if (!call.opened && call.open_error.ok()) {
+          absl::StatusOr<Skeleton> target =
+              call.response.has_opened()
+                  ? call.client->AnswerTarget(call.options.session, call.response.opened())
+                  : absl::InternalError(absl::StrFormat(
+                        "%s answered OpenSession with a frame instead of SessionOpened",
+                        options.address));
+          if (target.ok()) {
+            call.recorder->Opened(call.response.opened(), *target, call.open_start, now);
+            call.opened = true;
+            if (call.frames() > 0) timers.emplace(call.recorder->schedule().CaptureTime(0), &call);
+            call.SendDue();
+          } else {
+            call.open_error = target.status();
+            call.context.TryCancel();
+          }
+        } else if (call.opened && call.response.has_frame() &&
+                   !call.recorder->Answer(call.response.frame(), now)) {
+          call.context.TryCancel();
+        }
+        call.rpc->Read(&call.response, &call.read);
+        break;
+      }
+      case Op::kFinish: {
+        absl::Status status = call.client->FromGrpc(call.status, "Stream");
+        if (call.opened) {
+          call.recorder->End(std::move(status), call.sent, call.open_start, options.address);
+        } else if (!call.open_error.ok()) {
+          call.report->status = call.open_error;
+        } else {
+          call.report->status =
+              status.ok() ? absl::InternalError(absl::StrFormat(
+                                "%s closed the stream before SessionOpened", options.address))
+                          : status;
+        }
+        --live;
+        return;
+      }
+    }
+    call.FinishWhenIdle();
+  };
+
+  while (live > 0) {
+    const SteadyClock::time_point wake =
+        timers.empty() ? SteadyClock::now() + std::chrono::seconds(1) : timers.top().first;
+    void* tag = nullptr;
+    bool ok = false;
+    // gRPC takes system-clock deadlines; the schedule is on the steady clock.
+    const auto wait = std::max(wake - SteadyClock::now(), SteadyClock::duration::zero());
+    const grpc::CompletionQueue::NextStatus next = queue.AsyncNext(
+        &tag, &ok,
+        std::chrono::system_clock::now() +
+            std::chrono::duration_cast<std::chrono::system_clock::duration>(wait));
+    if (next == grpc::CompletionQueue::SHUTDOWN) break;
+    if (next == grpc::CompletionQueue::GOT_EVENT) {
+      const Tag* event = static_cast<const Tag*>(tag);
+      handle(*event->call, event->op, ok);
+    }
+    const SteadyClock::time_point now = SteadyClock::now();
+    while (!timers.empty() && timers.top().first <= now) {
+      Call* call = timers.top().second;
+      timers.pop();
+      ++call->due;
+      if (call->due < call->frames() && !call->write_failed) {
+        timers.emplace(call->recorder->schedule().CaptureTime(call->due), call);
+      }
+      call->SendDue();
+    }
+  }
+  queue.Shutdown();
+  void* tag = nullptr;
+  bool ok = false;
+  while (queue.Next(&tag, &ok)) {
+  }
+  return reports;
+}
+
+}  // namespace retarget

@@ -1,0 +1,23 @@
+// N paced live streams at once, from one thread: gRPC's asynchronous API on one
+// completion queue, so the load generator costs one core however many streams
+// it drives. (A thread or two per stream, as before, competed with the server it
+// measured on the same cores and could not be pinned away from it.) Each stream
+// is on its own connection, as capture stations would be.
+#pragma once
+
+#include <vector>
+
+#include "client/retarget_client.h"
+
+namespace retarget {
+
+// Connects `streams` clients (connection_id * 1000 + i), then runs their
+// Stream calls together: each opens its session, then sends its frames paced
+// from its own SessionOpened (frame i at open + i / fps; a frame whose slot
+// passes while the previous write is still in flight is written right after
+// it, late). Reports in stream order, as RetargetClient::Stream's; only stream
+// 0 keeps its answers (when stream.keep_frames).
+std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
+                                               const StreamOptions& stream, int streams);
+
+}  // namespace retarget
