@@ -19,7 +19,7 @@ test=(
   libgtest-dev libgmock-dev libbenchmark-dev
   python3-grpcio python3-protobuf python3-yaml
   jq linux-perf  # scripts/bench.sh (perf: its profile of the server)
-  libcairo2-dev  # retarget preview (built only when found)
+  libcairo2-dev libwebp-dev  # retarget preview (built only when found; webp: its animation)
 )
 # The fuzz preset.
 fuzz=(clang-14 libclang-rt-14-dev)

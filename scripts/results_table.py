@@ -9,10 +9,15 @@ pair's mean, +- the combined standard error (sqrt(sum SE^2) / pairs); then the
 accuracy target on the held-out pairs: the mean over pairs of model / copy.
 --chart writes a `retarget chart` spec: per pair (known, then held-out), the
 --chart-run run's local and global MSE over copy's.
+Runs that differ only by a -seedN part of their name (no part: seed 1) are also
+summarised over seeds: the mean of the runs' split means +- the standard error
+over seeds (sample std / sqrt(seeds)), which is what tells a setting from noise.
 """
 import argparse
 import json
 import math
+import re
+from collections import OrderedDict
 
 
 def load(path):
@@ -31,6 +36,29 @@ def split_mean(scores, pairs, key):
     mean = sum(v[0] for v in values) / len(values)
     se = math.sqrt(sum(v[1] ** 2 for v in values)) / len(values)
     return mean, se
+
+
+def over_seeds(methods, known, new):
+    """Rows of the over-seeds table: (base run, seeds, 4 x (mean, SE over seeds))."""
+    groups = OrderedDict()
+    for name, s in methods[1:]:
+        groups.setdefault(re.sub(r"-seed\d+", "", name), []).append(s)
+    rows = []
+    for base, runs in groups.items():
+        if len(runs) < 2:
+            continue
+        cells = []
+        for pairs, key in ((known, "local_mse"), (known, "global_mse"), (new, "local_mse"),
+                           (new, "global_mse")):
+            means = [m[0] for m in (split_mean(r, pairs, key) for r in runs) if m is not None]
+            if len(means) != len(runs):
+                cells.append(None)
+                continue
+            mean = sum(means) / len(means)
+            sd = math.sqrt(sum((v - mean) ** 2 for v in means) / (len(means) - 1))
+            cells.append((mean, sd / math.sqrt(len(means))))
+        rows.append((base, len(runs), cells))
+    return rows
 
 
 def fmt(v):
@@ -76,6 +104,16 @@ def main():
             fmt(split_mean(s, args.known, "global_mse")),
             fmt(split_mean(s, args.new, "local_mse")), fmt(split_mean(s, args.new, "global_mse")),
             fmt(split_mean(s, args.new, "skate"))))
+    seeds = over_seeds(methods, args.known, args.new)
+    if seeds:
+        print()
+        print("Over seeds (mean of the runs' split means +- SE over seeds):")
+        print()
+        print("| run | seeds | known: local MSE | known: global MSE | new character: local MSE "
+              "| new character: global MSE |")
+        print("|---|---|---|---|---|---|")
+        for base, count, cells in seeds:
+            print("| %s | %d | %s |" % (base, count, " | ".join(fmt(c) for c in cells)))
     print()
     print("Accuracy target on the held-out character (mean over %d pairs of model / copy; "
           "target: global <= 0.5, local <= 1, skate <= 1):" % len(args.new))

@@ -48,6 +48,12 @@ set(tools_test_definitions)
 if(TARGET retarget_preview)  # Cairo found: `retarget preview` is built and tested
   list(APPEND tools_test_libs retarget_preview)
   list(APPEND tools_test_definitions RETARGET_HAVE_PREVIEW=1)
+  # Its animations are decoded again with libwebp's demuxer.
+  find_package(PkgConfig QUIET)
+  pkg_check_modules(WEBPDEMUX QUIET IMPORTED_TARGET libwebpdemux)
+  if(WEBPDEMUX_FOUND)
+    list(APPEND tools_test_libs PkgConfig::WEBPDEMUX)
+  endif()
 endif()
 retarget_test_suite(retarget_tools_tests model/tools
   LIBS ${tools_test_libs} DEPENDS retarget DEFINITIONS ${tools_test_definitions})

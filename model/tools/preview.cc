@@ -8,6 +8,7 @@
 
 #include <glm/geometric.hpp>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "model/core/apply_job.h"
@@ -17,6 +18,9 @@
 #include "model/core/metrics.h"
 #include "model/core/status_macros.h"
 #include "model/tools/drawing.h"
+#if RETARGET_HAVE_WEBP
+#include "model/tools/webp_animation.h"
+#endif
 
 namespace retarget {
 namespace {
@@ -32,6 +36,7 @@ struct LoadedClip {
   int frames = 0;
   double floor = 0.0;   // lowest foot joint Y over the clip
   double height = 1.0;  // rest extent in Y: the figure's scale
+  double fps = 30.0;
   std::vector<bool> contact;  // frame-major, kFootJointCount per frame
 };
 
@@ -47,6 +52,7 @@ absl::StatusOr<LoadedClip> Load(const PreviewClip& spec) {
   clip.canonical.world = CanonicalWorldTransforms(animation.skeleton, map, animation.motion);
   clip.canonical.rest = CanonicalRestTransforms(animation.skeleton, map);
   clip.frames = animation.motion.frame_count();
+  clip.fps = animation.motion.fps > 0.0 ? animation.motion.fps : 30.0;
   if (clip.frames == 0) {
     return absl::InvalidArgumentError(absl::StrCat(spec.label, " '", spec.path, "' has no frames"));
   }
@@ -209,12 +215,88 @@ absl::Status DrawErrors(cairo_t* cr, const LoadedClip& result, const LoadedClip&
   return absl::OkStatus();
 }
 
+// White, the text face chosen and the pen dark: how a page starts.
+void ClearPage(cairo_t* cr) {
+  cairo_set_source_rgb(cr, 1.0, 1.0, 1.0);
+  cairo_paint(cr);
+  cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
+  cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
+}
+
+// One row per clip (its label, then front and side views at each of
+// `frames`, one column each); the figures' places appended to *figures.
+void DrawRows(cairo_t* cr, const PreviewJob& job, const std::vector<LoadedClip>& clips,
+              const std::vector<int>& frames, std::vector<PreviewFigure>* figures) {
+  for (size_t r = 0; r < clips.size(); ++r) {
+    const double floor_y = kTitleHeight + (r + 1) * kRowHeight - 20.0;
+    const double* color = kPalette[std::min<size_t>(r, 3)];
+    cairo_set_source_rgb(cr, color[0], color[1], color[2]);
+    Text(cr, 8.0, floor_y - kRowHeight / 2.0, job.clips[r].label, 13.0);
+    for (size_t k = 0; k < frames.size(); ++k) {
+      const double left = kLabelWidth + k * 2 * kViewWidth;
+      for (const bool side : {false, true}) {
+        PreviewFigure figure = DrawFigure(cr, clips[r], frames[k], side,
+                                          left + (side ? kViewWidth : 0.0), floor_y, color);
+        figure.row = static_cast<int>(r);
+        figures->push_back(figure);
+      }
+    }
+  }
+}
+
+bool IsWebpPath(const std::string& path) {
+  return path.size() > 5 && absl::AsciiStrToLower(path.substr(path.size() - 5)) == ".webp";
+}
+
+#if RETARGET_HAVE_WEBP
+// Every frame (every k-th beyond kMaxAnimationFrames) of the shortest clip as
+// one animation frame: each clip's row, front and side, played at the first
+// clip's rate.
+constexpr int kMaxAnimationFrames = 600;
+
+absl::StatusOr<PreviewReport> RenderAnimation(const PreviewJob& job,
+                                              const std::vector<LoadedClip>& clips, int shortest) {
+  PreviewReport report;
+  report.width = static_cast<int>(kLabelWidth + 2 * kViewWidth + 10.0);
+  report.height = static_cast<int>(kTitleHeight + clips.size() * kRowHeight);
+  const int every = (shortest + kMaxAnimationFrames - 1) / kMaxAnimationFrames;
+  const double frame_ms = 1000.0 * every / clips[0].fps;
+  ASSIGN_OR_RETURN(std::unique_ptr<WebpAnimation> animation,
+                   WebpAnimation::Create(report.width, report.height));
+  std::unique_ptr<cairo_surface_t, CairoDeleter> surface(
+      cairo_image_surface_create(CAIRO_FORMAT_RGB24, report.width, report.height));
+  for (int f = 0; f < shortest; f += every) {
+    std::unique_ptr<cairo_t, CairoDeleter> context(cairo_create(surface.get()));
+    cairo_t* cr = context.get();
+    ClearPage(cr);
+    Text(cr, kLabelWidth + 8.0, 16.0, absl::StrFormat("frame %d / %d: front | side", f, shortest));
+    DrawRows(cr, job, clips, {f}, &report.figures);
+    context.reset();
+    RETURN_IF_ERROR(animation->Add(surface.get(), static_cast<int>(std::lround(
+                                                       report.frames.size() * frame_ms))));
+    report.frames.push_back(f);
+  }
+  RETURN_IF_ERROR(animation->Write(static_cast<int>(std::lround(report.frames.size() * frame_ms)),
+                                   job.out_path));
+  return report;
+}
+#endif
+
 }  // namespace
 
 absl::Status PreviewJob::Validate() const {
   if (clips.empty()) return absl::InvalidArgumentError("preview: no clip to draw");
   if (out_path.empty()) return absl::InvalidArgumentError("preview: no output file (--out)");
-  RETURN_IF_ERROR(CheckPngPath(out_path, "preview"));
+  if (IsWebpPath(out_path)) {
+#if !RETARGET_HAVE_WEBP
+    return absl::FailedPreconditionError(
+        "preview: built without libwebp, so no animation (apt install libwebp-dev, rebuild)");
+#endif
+  } else if (!CheckPngPath(out_path, "preview").ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("preview: --out must end in .png (frames) or .webp (an animation), got '",
+                     out_path, "'"));
+  }
   if (frames.empty() && !(frame_count >= 1 && frame_count <= 32)) {
     return absl::InvalidArgumentError("preview: --frames N must be 1 to 32");
   }
@@ -238,6 +320,9 @@ absl::StatusOr<PreviewReport> RenderPreview(const PreviewJob& job) {
     shortest = clips.empty() ? clip.frames : std::min(shortest, clip.frames);
     clips.push_back(std::move(clip));
   }
+#if RETARGET_HAVE_WEBP
+  if (IsWebpPath(job.out_path)) return RenderAnimation(job, clips, shortest);
+#endif
   PreviewReport report;
   report.frames = job.frames;
   if (report.frames.empty()) {
@@ -263,29 +348,12 @@ absl::StatusOr<PreviewReport> RenderPreview(const PreviewJob& job) {
       cairo_image_surface_create(CAIRO_FORMAT_RGB24, report.width, report.height));
   std::unique_ptr<cairo_t, CairoDeleter> context(cairo_create(surface.get()));
   cairo_t* cr = context.get();
-  cairo_set_source_rgb(cr, 1.0, 1.0, 1.0);
-  cairo_paint(cr);
-  cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
-  cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
+  ClearPage(cr);
   for (size_t k = 0; k < report.frames.size(); ++k) {
     const double left = kLabelWidth + k * 2 * kViewWidth;
     Text(cr, left + 8.0, 16.0, absl::StrFormat("frame %d: front | side", report.frames[k]));
   }
-  for (size_t r = 0; r < clips.size(); ++r) {
-    const double floor_y = kTitleHeight + (r + 1) * kRowHeight - 20.0;
-    const double* color = kPalette[std::min<size_t>(r, 3)];
-    cairo_set_source_rgb(cr, color[0], color[1], color[2]);
-    Text(cr, 8.0, floor_y - kRowHeight / 2.0, job.clips[r].label, 13.0);
-    for (size_t k = 0; k < report.frames.size(); ++k) {
-      const double left = kLabelWidth + k * 2 * kViewWidth;
-      for (const bool side : {false, true}) {
-        PreviewFigure figure = DrawFigure(cr, clips[r], report.frames[k], side,
-                                          left + (side ? kViewWidth : 0.0), floor_y, color);
-        figure.row = static_cast<int>(r);
-        report.figures.push_back(figure);
-      }
-    }
-  }
+  DrawRows(cr, job, clips, report.frames, &report.figures);
   if (panel) {
     RETURN_IF_ERROR(DrawErrors(cr, clips[job.result], clips[job.truth], report.frames,
                                kTitleHeight + clips.size() * kRowHeight, report.width));

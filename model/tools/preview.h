@@ -5,6 +5,9 @@
 // foot joints in contact (foot_contacts.h, on each clip) marked. With a truth,
 // a bottom panel adds the result's per-joint global MSE as bars and its error
 // over time as a strip (metrics.h's alignment: the first frame's roots).
+// An out path ending in .webp writes an animation instead (built with libwebp):
+// every frame of the shortest clip (every k-th beyond 600), each clip's row in
+// front and side view, played at the first clip's frame rate.
 #pragma once
 
 #include <string>
@@ -27,7 +30,7 @@ struct PreviewJob {
   int result = -1;                 // the clip scored against the truth (with truth)
   std::vector<int> frames;         // explicit frames; empty = `frame_count` evenly spaced
   int frame_count = 6;
-  std::string out_path;            // .png
+  std::string out_path;            // .png, or .webp for an animation
 
   absl::Status Validate() const;
 };

@@ -41,7 +41,7 @@ absl::Status RunPreviewCommand(const std::vector<std::string>& args) {
   if (job.clips.empty()) {
     return absl::InvalidArgumentError("preview needs at least one of --source, --result, --truth");
   }
-  if (job.truth >= 0 && job.result < 0) job.truth = -1;  // nothing to score: just draw it
+  if (job.truth < 0 || job.result < 0) job.truth = job.result = -1;  // nothing to score: draw
   const std::string frames = cl.Get("frames", "6");
   if (frames.find(',') == std::string::npos) {
     if (!absl::SimpleAtoi(frames, &job.frame_count)) {
@@ -61,7 +61,12 @@ absl::Status RunPreviewCommand(const std::vector<std::string>& args) {
   ASSIGN_OR_RETURN(const PreviewReport report, RenderPreview(job));
   std::printf("wrote %s: %d x %d, %zu clips at frames", job.out_path.c_str(), report.width,
               report.height, job.clips.size());
-  for (const int f : report.frames) std::printf(" %d", f);
+  if (report.frames.size() > 32) {  // an animation
+    std::printf(" %d to %d (%zu frames)", report.frames.front(), report.frames.back(),
+                report.frames.size());
+  } else {
+    for (const int f : report.frames) std::printf(" %d", f);
+  }
   std::printf("\n");
   return absl::OkStatus();
 }

@@ -14,6 +14,12 @@
 #ifdef RETARGET_HAVE_PREVIEW
 #include <cairo.h>
 #endif
+#if RETARGET_HAVE_WEBP
+#include <webp/demux.h>
+
+#include <fstream>
+#include <iterator>
+#endif
 
 namespace retarget {
 namespace {
@@ -89,10 +95,74 @@ TEST_F(PreviewTest, ChosenFramesAndClearErrors) {
   job = Job();
   job.out_path = dir_ + "/preview.jpg";
   EXPECT_EQ(RenderPreview(job).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(RenderPreview(job).status().message()),
+              HasSubstr("must end in .png (frames) or .webp (an animation)"));
   job = Job();
   job.clips[0].path = dir_ + "/missing.bvh";
   EXPECT_EQ(RenderPreview(job).status().code(), absl::StatusCode::kNotFound);
 }
+
+#if RETARGET_HAVE_WEBP
+// .webp: every frame, decoded again with libwebp's own decoder: as many frames
+// as drawn, at 30 fps, each with its figures drawn where the report says and
+// white far from them.
+TEST_F(PreviewTest, WritesAnAnimatedWebpOfEveryFrame) {
+  PreviewJob job = Job();
+  job.out_path = dir_ + "/preview.webp";
+  absl::StatusOr<PreviewReport> report = RenderPreview(job);
+  ASSERT_TRUE(report.ok()) << report.status();
+  ASSERT_EQ(report->frames.size(), 60u);
+  ASSERT_EQ(report->figures.size(), 60u * 3 * 2);  // frames x clips x (front, side)
+  for (const PreviewFigure& figure : report->figures) {
+    EXPECT_GE(figure.min_x, 0.0);
+    EXPECT_LE(figure.max_x, report->width);
+    if (!figure.side) {
+      EXPECT_LT(figure.head_y, figure.lowest_foot_y - 100.0) << figure.frame;
+    }
+  }
+  std::ifstream in(job.out_path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  WebPData data = {reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()};
+  WebPAnimDecoderOptions options;
+  ASSERT_TRUE(WebPAnimDecoderOptionsInit(&options));
+  options.color_mode = MODE_RGBA;
+  WebPAnimDecoder* decoder = WebPAnimDecoderNew(&data, &options);
+  ASSERT_NE(decoder, nullptr);
+  WebPAnimInfo info;
+  ASSERT_TRUE(WebPAnimDecoderGetInfo(decoder, &info));
+  EXPECT_EQ(static_cast<int>(info.canvas_width), report->width);
+  EXPECT_EQ(static_cast<int>(info.canvas_height), report->height);
+  EXPECT_EQ(info.frame_count, 60u);
+  auto dark = [&](const uint8_t* rgba, int x, int y) {
+    const uint8_t* p = rgba + 4 * (static_cast<size_t>(y) * info.canvas_width + x);
+    return p[0] + p[1] + p[2] < 3 * 200;
+  };
+  int frame = 0, last_ms = 0;
+  uint8_t* rgba = nullptr;
+  int timestamp_ms = 0;
+  while (WebPAnimDecoderHasMoreFrames(decoder) &&
+         WebPAnimDecoderGetNext(decoder, &rgba, &timestamp_ms)) {
+    // Figures of this frame: something drawn inside each box, and the bottom
+    // right corner (no figure reaches it) white.
+    for (const PreviewFigure& figure : report->figures) {
+      if (figure.frame != report->frames[frame]) continue;
+      int inked = 0;
+      for (int y = static_cast<int>(figure.min_y); y <= static_cast<int>(figure.max_y); ++y) {
+        for (int x = static_cast<int>(figure.min_x); x <= static_cast<int>(figure.max_x); ++x) {
+          inked += dark(rgba, x, y);
+        }
+      }
+      EXPECT_GT(inked, 20) << "frame " << frame << " row " << figure.row;
+    }
+    EXPECT_FALSE(dark(rgba, report->width - 3, report->height - 3));
+    last_ms = timestamp_ms;
+    ++frame;
+  }
+  WebPAnimDecoderDelete(decoder);
+  EXPECT_EQ(frame, 60);
+  EXPECT_NEAR(last_ms, 60 * 1000.0 / 30.0, 1.0);  // each frame shown 1/30 s
+}
+#endif
 
 #else
 
