@@ -109,7 +109,8 @@ if [ "$mode" = full ] && [ ${#pinned[@]} -gt 0 ]; then
     exit 1
   fi
   { echo; echo "## Comparison: the same streams on shared cores (nothing pinned)"; echo
-    sed -n '/^### Streams at/,/^$/p' "$tmp/stream-shared.md" | sed 's/^### /#### /'; } >> "$tmp/stream.md"
+    awk '/^### Streams at/ { p = 1 } p && /^Server RSS/ { exit } p' "$tmp/stream-shared.md" |
+      sed 's/^### /#### /'; } >> "$tmp/stream.md"
 fi
 
 # The same streams with float32 GRUs, for comparison (the run above uses the
