@@ -10,6 +10,16 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
+// Tolerances: x_t is float32, computed in double and rounded once, so a
+// feature is off by half an ulp of its magnitude plus what the double path adds
+// (a few eps): positions of ~100 cm (ulp 7.6e-6) are held to 1e-4, velocities
+// of ~2 cm/frame (ulp 2.4e-7) to 1e-5 and yaw rates of ~0.1 rad/frame (ulp
+// 7.5e-9) to 1e-6 / 1e-7, each a few to a few tens of ulps. The facing and
+// the root are double: 1e-12 for one frame's angle, 1e-9 after 300 frames of
+// accumulation (300 additions of a few eps each), and for the circle walk's
+// lag after 1,200 frames (the filter's steady state, reached to e^-200 by then;
+// 1,200 steps of ~13 rad carry ~1e-11 of rounding: it matched to the last bit).
+
 // A Mixamo-like rest pose (Y up, facing +Z, left at +X): offsets from parents.
 std::array<glm::dvec3, kCanonicalJointCount> RestOffsets() {
   return {{
@@ -215,7 +225,7 @@ TEST(FeaturesTest, RootIntegratorInvertsExtractorOnCircleWalk) {
   const double omega = -2.0 * kPi / 600.0;
   const double alpha = 1.0 - std::exp(-1.0 / 6.0);
   EXPECT_NEAR(clip->facing[frames - 1] - clip->facing[0],
-              omega * (frames - 1) - omega * (1.0 - alpha) / alpha, 1e-3);
+              omega * (frames - 1) - omega * (1.0 - alpha) / alpha, 1e-9);
   RootIntegrator integrator({clip->root[0], clip->facing[0]});
   double max_root_error = 0.0, max_joint_error = 0.0;
   std::array<glm::dvec3, kCanonicalJointCount> joints;

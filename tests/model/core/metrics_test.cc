@@ -15,6 +15,18 @@ namespace {
 
 constexpr int kJ = kCanonicalJointCount;
 
+// Tolerances (double precision, eps = 2.2e-16; positions within ~300 cm, one
+// ulp there 5.7e-14):
+// - "Exactly zero" after a rigid motion applied and taken away again (a shift,
+//   a turn about the root): each coordinate is off by a few ulps, so a squared
+//   distance by ~1e-26; 1e-18 / 1e-20 hold that with margin, and any real
+//   error (1e-6 cm or more: 1e-12 cm2) is far above.
+// - Values built from exactly representable offsets (3-4-5, 1 cm/frame): each
+//   squared distance d^2 is off by about 2 d ulp (d <= 120 cm: 1.4e-11), a mean
+//   of them by as much; 1e-9 .. 1e-12 are chosen per magnitude above that.
+// - Sums of a handful of bone lengths or unit vectors (height, heading): a few
+//   eps of the value, 1e-9 for ~170 cm and 1e-12 for 1.
+
 CanonicalClip ClipOf(const Animation& animation) {
   return ::retarget::testing::ProceduralClipOf(animation);
 }
@@ -119,6 +131,8 @@ TEST(MetricsTest, ConstantOffsetIsAlignedAway) {
     const WindowScores& w = scores->windows[i];
     EXPECT_NEAR(w.global_mse, 0.0, 1e-20);
     EXPECT_NEAR(w.local_mse, 0.0, 1e-20);
+    // Skate is a speed (a difference of two positions): the shift cancels to
+    // an ulp of the ~300 cm coordinates per frame, 1e-9 is far above that.
     EXPECT_NEAR(*w.skate, *self->windows[i].skate, 1e-9);
   }
 }
@@ -326,7 +340,10 @@ TEST(MetricsTest, WalkWithSlidingFeetSkates) {
   ASSERT_TRUE(scores.ok()) << scores.status();
   for (const WindowScores& w : scores->windows) {
     ASSERT_TRUE(w.skate.has_value());
-    // Planted truth feet do not move, so the prediction's speed is the creep.
+    // Planted truth feet barely move, so the prediction's speed is the creep:
+    // the contact rule admits truth speeds up to 0.005 h per frame, the walk's
+    // planted feet move far less, and 0.05 (10 % of the creep) tells a creep
+    // from the truth's own motion.
     EXPECT_NEAR(*w.skate, 0.5, 0.05);
     EXPECT_GT(w.global_mse, 0.0);
   }
