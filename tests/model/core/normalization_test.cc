@@ -10,6 +10,17 @@
 namespace retarget {
 namespace {
 
+// Tolerances: the statistics are accumulated in double over a few hundred
+// values of at most ~300, so they are off by ~1e-13 of their magnitude;
+// 1e-12 holds them. Normalising and denormalising float32 features rounds
+// twice to float (x / std and back, values up to ~300: ulp 3e-5), so a round
+// trip is off by a few ulps: 1e-4. Re-measured statistics of normalised
+// float32 data are off by about their float rounding (~1e-7 relative, summed
+// in double): 1e-6. The floored std is compared with a floor computed here
+// from the other stds, which leaves out the floored entry's own pre-floor std
+// (~6e-5, its square ~4e-9 against a sum of squares of ~1e4): ~1e-13 relative
+// (measured 2e-13); 1e-9 relative holds it.
+
 // A clip whose frame f has x[i] = base + i + f (pose) and v = f * (1, 2, 3, 4).
 ClipFeatures MakeClip(int frames, float base, float s_value) {
   ClipFeatures clip;
@@ -187,7 +198,7 @@ TEST(NormalizationTest, TinyStdsAreFloored) {
   // nothing measurable to the RMS.
   const double others = sum - n->pose_std[4] * n->pose_std[4];
   const double floor = 0.1 * std::sqrt(others / count);
-  EXPECT_NEAR(n->pose_std[4], floor, 0.02 * floor);
+  EXPECT_NEAR(n->pose_std[4], floor, 1e-9 * floor);
   EXPECT_DOUBLE_EQ(n->velocity_std[3], 0.01);
 }
 
