@@ -18,8 +18,8 @@ namespace {
 // float32 data are off by about their float rounding (~1e-7 relative, summed
 // in double): 1e-6. The floored std is compared with a floor computed here
 // from the other stds, which leaves out the floored entry's own pre-floor std
-// (~6e-5, its square ~4e-9 against a sum of squares of ~1e4): ~1e-13 relative
-// (measured 2e-13); 1e-9 relative holds it.
+// (~6e-5: its square, ~4e-9, is lost against the others' sum of squares),
+// measured 2e-13 relative here; 1e-9 relative holds that on any CPU.
 
 // A clip whose frame f has x[i] = base + i + f (pose) and v = f * (1, 2, 3, 4).
 ClipFeatures MakeClip(int frames, float base, float s_value) {
