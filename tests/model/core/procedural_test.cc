@@ -14,6 +14,12 @@
 namespace retarget {
 namespace {
 
+// Tolerances: the skeletons and motions are built in double from lengths of
+// ~10-100 cm and angles; a position is a chain of at most ~7 rotations and
+// additions, off by a few ulps of ~200 cm (~1e-13). 1e-9 (cm, or for unit
+// quaternions and directions) holds that with margin on any CPU; a wrong
+// proportion or pose is off by millimetres or more.
+
 using ::testing::HasSubstr;
 
 constexpr double kFps = 30.0;
@@ -218,8 +224,9 @@ TEST(ProceduralTest, JumpLeavesTheGroundAndLands) {
   }
   EXPECT_GT(top, rest_hips + 10.0);
   EXPECT_GT(highest_lowest_foot, 8.0);  // both feet in the air
-  // Lands: standing again at the end of the cycle (2.2 s = 66 frames).
-  EXPECT_NEAR(p[65 * kCanonicalJointCount + kLeftToeBase].y, 0.0, 0.5);
+  // Lands: standing again at the end of the cycle (2.2 s = 66 frames): the
+  // toe back on Y = 0 to rounding (measured 1.8e-15 cm).
+  EXPECT_NEAR(p[65 * kCanonicalJointCount + kLeftToeBase].y, 0.0, 1e-9);
 }
 
 TEST(ProceduralTest, SquatGoesDownAndUp) {
