@@ -28,8 +28,18 @@ struct Canvas {
 };
 Canvas TitledCanvas(int width, int height, const std::string& title, double title_x);
 
+// White, the text face chosen (sans-serif) and the pen dark: how a page starts.
+void ClearPage(cairo_t* cr);
+
+// Whether `path`'s extension is `extension` (".png"), in any case.
+bool HasExtension(const std::string& path, absl::string_view extension);
+
 // InvalidArgument unless `path` ends in .png (any case); `tool` names the caller.
 absl::Status CheckPngPath(const std::string& path, absl::string_view tool);
+
+// Creates the folder `path` is to be written into, when it has one and it is
+// missing (errors show when the file is written).
+void CreateParentFolder(const std::string& path);
 
 // Writes `surface` to `path` (creating its folder); PermissionDenied naming the
 // path when it cannot.

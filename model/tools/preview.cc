@@ -8,7 +8,6 @@
 
 #include <glm/geometric.hpp>
 
-#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "model/core/apply_job.h"
@@ -215,14 +214,6 @@ absl::Status DrawErrors(cairo_t* cr, const LoadedClip& result, const LoadedClip&
   return absl::OkStatus();
 }
 
-// White, the text face chosen and the pen dark: how a page starts.
-void ClearPage(cairo_t* cr) {
-  cairo_set_source_rgb(cr, 1.0, 1.0, 1.0);
-  cairo_paint(cr);
-  cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
-  cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
-}
-
 // One row per clip (its label, then front and side views at each of
 // `frames`, one column each); the figures' places appended to *figures.
 void DrawRows(cairo_t* cr, const PreviewJob& job, const std::vector<LoadedClip>& clips,
@@ -244,9 +235,7 @@ void DrawRows(cairo_t* cr, const PreviewJob& job, const std::vector<LoadedClip>&
   }
 }
 
-bool IsWebpPath(const std::string& path) {
-  return path.size() > 5 && absl::AsciiStrToLower(path.substr(path.size() - 5)) == ".webp";
-}
+bool IsWebpPath(const std::string& path) { return HasExtension(path, ".webp"); }
 
 #if RETARGET_HAVE_WEBP
 // Every frame (every k-th beyond kMaxAnimationFrames) of the shortest clip as
@@ -257,6 +246,7 @@ constexpr int kMaxAnimationFrames = 600;
 absl::StatusOr<PreviewReport> RenderAnimation(const PreviewJob& job,
                                               const std::vector<LoadedClip>& clips, int shortest) {
   PreviewReport report;
+  report.animation = true;
   report.width = static_cast<int>(kLabelWidth + 2 * kViewWidth + 10.0);
   report.height = static_cast<int>(kTitleHeight + clips.size() * kRowHeight);
   const int every = (shortest + kMaxAnimationFrames - 1) / kMaxAnimationFrames;

@@ -46,6 +46,7 @@ struct PreviewFigure {
 };
 
 struct PreviewReport {
+  bool animation = false;  // a .webp of every frame, not one PNG
   int width = 0;
   int height = 0;
   std::vector<int> frames;  // the frames drawn

@@ -61,7 +61,7 @@ absl::Status RunPreviewCommand(const std::vector<std::string>& args) {
   ASSIGN_OR_RETURN(const PreviewReport report, RenderPreview(job));
   std::printf("wrote %s: %d x %d, %zu clips at frames", job.out_path.c_str(), report.width,
               report.height, job.clips.size());
-  if (report.frames.size() > 32) {  // an animation
+  if (report.animation) {
     std::printf(" %d to %d (%zu frames)", report.frames.front(), report.frames.back(),
                 report.frames.size());
   } else {

@@ -3,10 +3,10 @@
 #include <webp/encode.h>
 #include <webp/mux.h>
 
-#include <filesystem>
 #include <fstream>
 
 #include "absl/strings/str_cat.h"
+#include "model/tools/drawing.h"
 
 namespace retarget {
 
@@ -48,8 +48,8 @@ absl::Status WebpAnimation::Add(cairo_surface_t* surface, int timestamp_ms) {
   }
   WebPConfig config;
   if (!WebPConfigInit(&config)) return absl::InternalError("webp: WebPConfigInit failed");
-  // Lossy at quality 80: about a third of lossless's size for these
-  // drawings, the lines still sharp at 1:1.
+  // Lossy at quality 80: 69 % of lossless's size for these drawings (393 vs
+  // 573 KB for 60 frames of two walkers), the lines still sharp at 1:1.
   config.lossless = 0;
   config.quality = 80;
   config.method = 4;
@@ -82,9 +82,7 @@ absl::Status WebpAnimation::Write(int end_ms, const std::string& path) {
     return absl::InternalError(
         absl::StrCat("webp: ", WebPAnimEncoderGetError(encoder_->encoder)));
   }
-  std::error_code ignored;
-  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
-  if (!parent.empty()) std::filesystem::create_directories(parent, ignored);
+  CreateParentFolder(path);
   std::ofstream out(path, std::ios::binary);
   out.write(reinterpret_cast<const char*>(data.bytes), static_cast<std::streamsize>(data.size));
   out.close();
