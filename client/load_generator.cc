@@ -9,7 +9,6 @@
 
 #include <grpcpp/grpcpp.h>
 
-#include "absl/strings/str_format.h"
 #include "client/stream_recorder.h"
 #include "proto/convert/proto_convert.h"
 
@@ -90,17 +89,9 @@ std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
                                                const StreamOptions& stream, int streams) {
   std::vector<StreamReport> reports(std::max(streams, 0));
   if (reports.empty()) return reports;
-  if (!(stream.fps > 0.0)) {
-    for (StreamReport& report : reports) {
-      report.status = absl::InvalidArgumentError("stream fps must be positive");
-    }
-    return reports;
-  }
-  absl::StatusOr<v1::OpenSession> open = MakeOpenSession(stream.session, stream.fps);
-  absl::Status checked = open.ok() ? stream.source_motion.Validate(stream.session.source)
-                                   : open.status();
-  if (!checked.ok()) {
-    for (StreamReport& report : reports) report.status = checked;
+  const absl::StatusOr<v1::StreamRequest> open = StreamOpenRequest(stream);
+  if (!open.ok()) {
+    for (StreamReport& report : reports) report.status = open.status();
     return reports;
   }
 
@@ -140,11 +131,7 @@ std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
           call.reads_done = true;
           break;
         }
-        {
-          v1::StreamRequest request;
-          *request.mutable_open() = *open;
-          call.Write(std::move(request));
-        }
+        call.Write(*open);
         call.rpc->Read(&call.response, &call.read);
         break;
       case Op::kWrite:
@@ -159,12 +146,8 @@ std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
         }
         const SteadyClock::time_point now = SteadyClock::now();
         if (!call.opened && call.open_error.ok()) {
-          absl::StatusOr<Skeleton> target =
-              call.response.has_opened()
-                  ? call.client->AnswerTarget(call.options.session, call.response.opened())
-                  : absl::InternalError(absl::StrFormat(
-                        "%s answered OpenSession with a frame instead of SessionOpened",
-                        options.address));
+          const absl::StatusOr<Skeleton> target =
+              call.client->AnswerTarget(call.options.session, call.response);
           if (target.ok()) {
             call.recorder->Opened(call.response.opened(), *target, call.open_start, now);
             call.opened = true;
@@ -188,10 +171,7 @@ std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
         } else if (!call.open_error.ok()) {
           call.report->status = call.open_error;
         } else {
-          call.report->status =
-              status.ok() ? absl::InternalError(absl::StrFormat(
-                                "%s closed the stream before SessionOpened", options.address))
-                          : status;
+          call.report->status = status.ok() ? ClosedBeforeOpened(options.address) : status;
         }
         --live;
         return;

@@ -284,9 +284,7 @@ absl::StatusOr<RetargetResult> RetargetClient::Clip(const SessionSpec& spec, con
 }
 
 absl::StatusOr<StreamReport> RetargetClient::Stream(const StreamOptions& options) {
-  if (!(options.fps > 0.0)) return absl::InvalidArgumentError("stream fps must be positive");
-  RETURN_IF_ERROR(options.source_motion.Validate(options.session.source));
-  ASSIGN_OR_RETURN(v1::OpenSession open_session, MakeOpenSession(options.session, options.fps));
+  ASSIGN_OR_RETURN(const v1::StreamRequest open_request, StreamOpenRequest(options));
   const int frames = options.source_motion.frame_count();
 
   grpc::ClientContext context;
@@ -296,21 +294,12 @@ absl::StatusOr<StreamReport> RetargetClient::Stream(const StreamOptions& options
 
   StreamReport report;
   const SteadyClock::time_point open_start = SteadyClock::now();
-  v1::StreamRequest open_request;
-  *open_request.mutable_open() = std::move(open_session);
   v1::StreamResponse first;
   if (!rpc->Write(open_request) || !rpc->Read(&first)) {
     RETURN_IF_ERROR(FromGrpc(rpc->Finish(), "Stream"));
-    return absl::InternalError(
-        absl::StrFormat("%s closed the stream before SessionOpened", options_.address));
+    return ClosedBeforeOpened(options_.address);
   }
-  if (!first.has_opened()) {
-    context.TryCancel();
-    rpc->Finish();
-    return absl::InternalError(absl::StrFormat(
-        "%s answered OpenSession with a frame instead of SessionOpened", options_.address));
-  }
-  auto target = AnswerSkeleton(options.session, first.opened(), options_.address);
+  auto target = AnswerTarget(options.session, first);
   if (!target.ok()) {
     context.TryCancel();
     rpc->Finish();
@@ -345,8 +334,12 @@ RetargetClient::PrepareAsyncStream(grpc::ClientContext* context, grpc::Completio
 }
 
 absl::StatusOr<Skeleton> RetargetClient::AnswerTarget(const SessionSpec& spec,
-                                                      const v1::SessionOpened& opened) const {
-  return AnswerSkeleton(spec, opened, options_.address);
+                                                      const v1::StreamResponse& first) const {
+  if (!first.has_opened()) {
+    return absl::InternalError(absl::StrFormat(
+        "%s answered OpenSession with a frame instead of SessionOpened", options_.address));
+  }
+  return AnswerSkeleton(spec, first.opened(), options_.address);
 }
 
 std::string FormatStreamTable(const std::vector<StreamReport>& reports) {

@@ -131,10 +131,11 @@ class RetargetClient {
   std::unique_ptr<grpc::ClientAsyncReaderWriter<v1::StreamRequest, v1::StreamResponse>>
   PrepareAsyncStream(grpc::ClientContext* context, grpc::CompletionQueue* queue,
                      double timeout_s) const;
-  // The skeleton the answers of a session opened as `opened` are on (checked
-  // against spec.target when the server names its own).
+  // The skeleton the answers of a stream are on, from its first answer (which
+  // must be SessionOpened; checked against spec.target when the server names
+  // its own).
   absl::StatusOr<Skeleton> AnswerTarget(const SessionSpec& spec,
-                                        const v1::SessionOpened& opened) const;
+                                        const v1::StreamResponse& first) const;
   // "ADDR: RPC_NAME: CODE: message", with the gRPC code kept.
   absl::Status FromGrpc(const grpc::Status& status, const char* rpc) const;
 

@@ -3,12 +3,26 @@
 #include <chrono>
 
 #include "absl/strings/str_format.h"
+#include "model/core/status_macros.h"
 #include "proto/convert/proto_convert.h"
 
 namespace retarget {
 
 double MillisBetween(SteadyClock::time_point a, SteadyClock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+absl::StatusOr<v1::StreamRequest> StreamOpenRequest(const StreamOptions& stream) {
+  if (!(stream.fps > 0.0)) return absl::InvalidArgumentError("stream fps must be positive");
+  RETURN_IF_ERROR(stream.source_motion.Validate(stream.session.source));
+  v1::StreamRequest request;
+  ASSIGN_OR_RETURN(*request.mutable_open(), MakeOpenSession(stream.session, stream.fps));
+  return request;
+}
+
+absl::Status ClosedBeforeOpened(const std::string& address) {
+  return absl::InternalError(
+      absl::StrFormat("%s closed the stream before SessionOpened", address));
 }
 
 double StreamTimeoutS(const ClientOptions& client, const StreamOptions& stream) {

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "client/pacing.h"
 #include "client/retarget_client.h"
 #include "retarget/v1/retarget.pb.h"
@@ -14,6 +15,13 @@
 namespace retarget {
 
 double MillisBetween(SteadyClock::time_point a, SteadyClock::time_point b);
+
+// The checks before a stream (fps, the motion on the session's source) and its
+// first message, the open; an error naming what is wrong.
+absl::StatusOr<v1::StreamRequest> StreamOpenRequest(const StreamOptions& stream);
+
+// A stream the server ended before its SessionOpened, without an error.
+absl::Status ClosedBeforeOpened(const std::string& address);
 
 // A stream call's deadline from now: the stream's duration plus a generous
 // margin (rpc_timeout_s) for opening and draining.

@@ -241,6 +241,24 @@ TEST(ClientEndToEnd, ConcurrentStreamsReportTheServersRefusal) {
   }
 }
 
+// A stream that cannot be paced is refused before anything is sent, by the
+// one-stream client and by the load generator alike (StreamOpenRequest).
+TEST(ClientEndToEnd, ZeroFpsIsRefusedBeforeSending) {
+  testing::FakeServer server;
+  const StreamOptions options = StreamOf(MakeInputs(3), 0.0);
+  auto one = MakeClient(server.address())->Stream(options);
+  EXPECT_EQ(one.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(one.status().message()), HasSubstr("stream fps must be positive"));
+  ClientOptions client_options;
+  client_options.address = server.address();
+  for (const StreamReport& report : RunConcurrentStreams(client_options, options, 2)) {
+    EXPECT_EQ(report.status.code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(report.status.message()), HasSubstr("stream fps must be positive"));
+    EXPECT_EQ(report.frames_sent, 0);
+  }
+  EXPECT_EQ(server.service().streams_opened, 0);
+}
+
 TEST(ClientEndToEnd, NoModelIsRefusedBeforeSending) {
   testing::FakeServer server;
   const Inputs inputs = MakeInputs(2);
