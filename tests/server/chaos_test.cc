@@ -20,10 +20,8 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <functional>
 #include <iostream>
-#include <iterator>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -41,11 +39,6 @@
 #include "tests/model/nn/stream_test_util.h"
 #include "tests/server/server_test_util.h"
 #include "tests/test_data.h"
-
-// ASan keeps freed memory in a quarantine (256 MB by default) that the
-// resident-set check would read as growth; 16 MB keeps use-after-free
-// detection for the storm's short-lived objects and the check meaningful.
-extern "C" const char* __asan_default_options() { return "quarantine_size_mb=16"; }
 
 namespace retarget {
 namespace {
@@ -321,32 +314,13 @@ class ChaosTest : public testing::ServerTest {
   std::map<int64_t, Motion> offline_;  // version -> `retarget apply`'s result
 };
 
-// Swaps version `version`'s manifest number in place (its folder was staged
-// as another version) and garbles its weights: a corrupt version.
-void CorruptVersion(const std::string& folder, int64_t from, int64_t to) {
-  std::fstream weights(folder + "/weights.pt", std::ios::in | std::ios::out | std::ios::binary);
-  weights.seekp(100);
-  weights.write("garbage!", 8);
-  weights.close();
-  std::ifstream in(folder + "/manifest.json");
-  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  in.close();
-  const std::string was = "\"version\": " + std::to_string(from);
-  const size_t at = text.find(was);
-  ASSERT_NE(at, std::string::npos) << text;
-  text.replace(at, was.size(), "\"version\": " + std::to_string(to));
-  std::ofstream(folder + "/manifest.json") << text;
-}
-
 TEST_F(ChaosTest, ChaosThousandStreamsWithKillsReloadsAndBadInputs) {
   SetUpJob();
   if (HasFatalFailure()) return;
   const std::string version1 = StageVersion(7, 1);
   const std::string version2 = StageVersion(11, 2);
   const std::string version4 = StageVersion(12, 4);
-  const std::string version3 = staging_ + "/" + kModel + "/3";
-  testing::CopyVersionInto(version2, staging_, kModel, 3);
-  CorruptVersion(version3, 2, 3);
+  const std::string version3 = testing::StageCorruptVersion(version2, staging_, kModel, 2, 3);
   offline_[1] = Offline(version1);
   offline_[2] = Offline(version2);
   offline_[4] = Offline(version4);

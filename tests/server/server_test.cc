@@ -422,22 +422,7 @@ TEST_F(ServerTest, ServerHotSwapsANewVersionWhileEightStreamsFinishOnTheOld) {
   }
 
   // A corrupt version 3 is reported and never replaces version 2.
-  testing::CopyVersionInto(staging + "/tiny/2", staging, "tiny", 3);
-  {
-    std::fstream weights(staging + "/tiny/3/weights.pt",
-                         std::ios::in | std::ios::out | std::ios::binary);
-    weights.seekp(100);
-    weights.write("garbage!", 8);
-  }
-  // Its manifest says version 2; fix the number so only the weights are bad.
-  {
-    std::ifstream in(staging + "/tiny/3/manifest.json");
-    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    const size_t at = text.find("\"version\": 2");
-    ASSERT_NE(at, std::string::npos) << text;
-    text.replace(at, 12, "\"version\": 3");
-    std::ofstream(staging + "/tiny/3/manifest.json") << text;
-  }
+  testing::StageCorruptVersion(staging + "/tiny/2", staging, "tiny", 2, 3);
   testing::CopyVersionInto(staging + "/tiny/3", models_dir_, "tiny", 3);
   bool failed = false;
   for (int i = 0; i < 100 && !failed; ++i) {
@@ -790,23 +775,9 @@ TEST_F(ServerTest, ServerRetriesAFailedVersionWhenItsFolderChanges) {
   const std::string weights = models_dir_ + "/tiny/2/weights.pt";
   ASSERT_TRUE(PollList(
       stub_.get(), [](const auto& list) { return StateOf(list, 2) == v1::ModelVersion::READY; }));
-  // Break it in place: version 3 = 2's files with corrupt weights.
-  testing::CopyVersionInto(staging + "/tiny/2", staging, "tiny", 3);
-  {
-    std::ifstream in(staging + "/tiny/3/manifest.json");
-    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    const size_t at = text.find("\"version\": 2");
-    ASSERT_NE(at, std::string::npos);
-    text.replace(at, 12, "\"version\": 3");
-    std::ofstream(staging + "/tiny/3/manifest.json") << text;
-  }
-  const std::string good = staging + "/good-weights.pt";
-  fs::copy_file(staging + "/tiny/3/weights.pt", good);
-  {
-    std::fstream w(staging + "/tiny/3/weights.pt", std::ios::in | std::ios::out | std::ios::binary);
-    w.seekp(100);
-    w.write("garbage!", 8);
-  }
+  // Break it in place: version 3 = 2's files with corrupt weights (2's are the good ones).
+  testing::StageCorruptVersion(staging + "/tiny/2", staging, "tiny", 2, 3);
+  const std::string good = staging + "/tiny/2/weights.pt";
   testing::CopyVersionInto(staging + "/tiny/3", models_dir_, "tiny", 3);
   ASSERT_TRUE(PollList(
       stub_.get(), [](const auto& list) { return StateOf(list, 3) == v1::ModelVersion::FAILED; }));

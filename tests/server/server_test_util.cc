@@ -185,6 +185,29 @@ void CopyVersionInto(const std::string& version_dir, const std::string& models_d
   fs::rename(temp, model / std::to_string(version));
 }
 
+std::string StageCorruptVersion(const std::string& version_dir, const std::string& dir,
+                                const std::string& name, int64_t from, int64_t to) {
+  CopyVersionInto(version_dir, dir, name, to);
+  const std::string folder = dir + "/" + name + "/" + std::to_string(to);
+  {
+    std::fstream weights(folder + "/weights.pt", std::ios::in | std::ios::out | std::ios::binary);
+    weights.seekp(100);
+    weights.write("garbage!", 8);
+  }
+  std::ifstream in(folder + "/manifest.json");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  in.close();
+  const std::string was = "\"version\": " + std::to_string(from);
+  const size_t at = text.find(was);
+  if (at == std::string::npos) {
+    ADD_FAILURE() << folder << "/manifest.json has no " << was << ":\n" << text;
+    return folder;
+  }
+  text.replace(at, was.size(), "\"version\": " + std::to_string(to));
+  std::ofstream(folder + "/manifest.json") << text;
+  return folder;
+}
+
 int RunShell(const std::string& command, std::string* output) {
   FILE* pipe = popen((command + " 2>&1").c_str(), "r");
   if (pipe == nullptr) return -1;

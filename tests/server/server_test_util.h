@@ -117,6 +117,13 @@ bool WaitServing(const std::shared_ptr<grpc::Channel>& channel, std::chrono::mil
 void CopyVersionInto(const std::string& version_dir, const std::string& models_dir,
                      const std::string& name, int64_t version);
 
+// Copies the version folder `version_dir` (manifest version `from`) as version
+// `to` of `name` under `dir`, its weights garbled and its manifest renumbered
+// so that only the weights are bad (the load check says DATA_LOSS); returns the
+// new folder.
+std::string StageCorruptVersion(const std::string& version_dir, const std::string& dir,
+                                const std::string& name, int64_t from, int64_t to);
+
 // Runs `command` with /bin/sh, stdout and stderr into *output; the exit code,
 // or -1 when it could not run or was killed.
 int RunShell(const std::string& command, std::string* output);
