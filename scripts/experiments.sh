@@ -21,7 +21,7 @@
 #                                           way (scripts/retrust.py ARGS: --no-trust, --inside X
 #                                           --beyond Y, --serve-root-scale false), scored on the
 #                                           fold's new pairs as exp-RUN-AS-sSTEPS[-noX]
-#   scripts/experiments.sh --summary NAME [MODEL]  the six-fold table of results exp-NAME[-noX]
+#   scripts/experiments.sh --summary NAME [MODEL] [--chart OUT.png]  the six-fold table of results exp-NAME[-noX]
 #                                           (ratios to copy, targets), and with MODEL (a model
 #                                           trained on all six) X Bot <-> Y Bot beside copy
 #   RUN: nkn-n1 nkn-n2 nkn-n4 nkn-n8 (each may take modifiers: nkn-n2-seed2, -h256,
@@ -119,14 +119,29 @@ if [ "${1:-}" = --serve ]; then
 fi
 if [ "${1:-}" = --summary ]; then
   [ $# -ge 2 ] || { sed -n '2,37p' "$0" >&2; exit 2; }
-  name=$2 model=${3:-}
+  name=$2 model= chart_png=
+  shift 2
+  while [ $# -gt 0 ]; do
+    case $1 in
+      --chart) chart_png=${2:?experiments: --chart needs OUT.png}; shift 2 ;;
+      *) model=$1; shift ;;
+    esac
+  done
   if [ -n "$model" ]; then
     [ -s build/results/exp-copy-xy/scores.jsonl ] ||
       scripts/score.sh copy exp-copy-xy xbot-ybot > /dev/null
     scripts/score.sh "$model" "exp-$name-xy" xbot-ybot > /dev/null
   fi
-  exec python3 scripts/folds_table.py --name "$name" --characters "${characters[@]}" \
-    ${model:+--xy}
+  if [ -z "$chart_png" ]; then
+    exec python3 scripts/folds_table.py --name "$name" --characters "${characters[@]}" ${model:+--xy}
+  fi
+  spec=$(mktemp --suffix=.json)
+  trap 'rm -f "$spec"' EXIT
+  python3 scripts/folds_table.py --name "$name" --characters "${characters[@]}" ${model:+--xy} \
+    --chart "$spec"
+  [ -s "$spec" ] || { echo "experiments: no fold of $name is scored yet: no chart" >&2; exit 1; }
+  build/bin/retarget chart --spec "$spec" --out "$chart_png"
+  exit 0
 fi
 [ $# -ge 1 ] || { sed -n '2,37p' "$0" >&2; exit 2; }
 steps=$1

@@ -1,14 +1,15 @@
 #!/usr/bin/env python3
 """The leave-one-out table of docs/RESULTS.md from scripts/score.sh's scores.jsonl files.
 
-  folds_table.py --name NAME --characters C... [--fold C=NAME2 ...] [--xy]
+  folds_table.py --name NAME --characters C... [--fold C=NAME2 ...] [--xy] [--chart SPEC.json]
 
 Fold C = the model trained with C held out: results build/results/exp-NAME-noC (no suffix
 for BigVegas, the first held-out character of earlier runs), copy in exp-copy-noC. Per fold,
 the mean over the pairs onto C of model / copy for local MSE, global MSE and foot skate;
 targets: each <= 1 on every fold and the mean global over folds <= 0.8. With --xy, the
 rows of exp-NAME-xy (X Bot <-> Y Bot) beside exp-copy-xy. --fold C=NAME2 takes fold C from
-the results of NAME2 instead (named in the table).
+the results of NAME2 instead (named in the table). --chart writes a `retarget chart` spec:
+per fold, the three ratios as bars (1 = copy).
 """
 import argparse
 import json
@@ -34,6 +35,7 @@ def main():
     ap.add_argument("--characters", nargs="+", required=True)
     ap.add_argument("--xy", action="store_true")
     ap.add_argument("--fold", action="append", default=[])
+    ap.add_argument("--chart")
     args = ap.parse_args()
     names = dict(f.split("=", 1) for f in args.fold)
     print(f"## {args.name}: each character held out in turn (model / copy on the pairs onto it)")
@@ -58,19 +60,26 @@ def main():
         # A fold the trust region leaves to copy scores copy to float32 rounding
         # (the model's path runs its FK in float32): within 0.05 % counts as equal.
         ok = all(ratios[k] <= 1.0005 for k, _ in KEYS)
-        folds.append((ratios, ok))
         label = c if name == args.name else f"{c} ({name})"
+        folds.append((label, ratios, ok))
         print(f"| {label} | {len(pairs)} | {ratios['local_mse']:.3f} | {ratios['global_mse']:.3f} | "
               f"{ratios['skate']:.3f} | {mg:.2f} | {cg:.2f} | {'yes' if ok else 'no'} |")
     if folds:
-        mean = {k: sum(r[k] for r, _ in folds) / len(folds) for k, _ in KEYS}
-        met = (len(folds) == len(args.characters) and all(ok for _, ok in folds) and
+        mean = {k: sum(r[k] for _, r, _ in folds) / len(folds) for k, _ in KEYS}
+        met = (len(folds) == len(args.characters) and all(ok for _, _, ok in folds) and
                mean["global_mse"] <= 0.8)
         print(f"| mean of {len(folds)} folds | | {mean['local_mse']:.3f} | {mean['global_mse']:.3f} | "
               f"{mean['skate']:.3f} | | | |")
         print()
         print(f"Targets (every fold local, global, skate <= 1.0x copy; mean global <= 0.8x): "
               f"{'met' if met else 'NOT met'}.")
+        if args.chart:
+            groups = [{"label": label, "values": [r[k] for k, _ in KEYS]} for label, r, _ in folds]
+            groups.append({"label": "mean", "values": [mean[k] for k, _ in KEYS]})
+            with open(args.chart, "w") as f:
+                json.dump({"title": f"{args.name}: each character held out, model / copy on the pairs onto it",
+                           "series": [f"{what} / copy" for _, what in KEYS], "groups": groups,
+                           "reference": 1.0}, f, indent=1)
     if args.xy:
         model = load(f"build/results/exp-{args.name}-xy/scores.jsonl")
         copy = load("build/results/exp-copy-xy/scores.jsonl")
