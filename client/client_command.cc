@@ -1,7 +1,9 @@
 #include "client/client_command.h"
 
 #include <cstdio>
+#include <optional>
 #include <set>
+#include <string>
 
 #include "absl/strings/str_format.h"
 #include "client/load_generator.h"
@@ -26,12 +28,15 @@ const char kClientUsage[] =
     "           --contacts on plants the feet while IN's are on the ground\n"
     "  stream   --model M --source IN --target REF [--out OUT] [--version V] [--fps N]\n"
     "           [--streams N] [--late-periods K] [--contacts on|off]\n"
+    "           [--queue-policy skip-late|answer-all (default: the server's)]\n"
     "           send IN's frames paced at --fps (default: IN's rate) like a live capture\n"
     "           and report frames, late/missing/dropped and latency p50/p95/p99;\n"
     "           --streams N runs N streams at once, each on its own connection\n"
     "           (a load generator; stream 0 writes OUT). A frame answered more than\n"
     "           K (default 3) frame periods after its capture time is late;\n"
-    "           dropped = late + never answered\n"
+    "           a server that falls behind skips frames that waited too long\n"
+    "           (skip-late; OUT holds the answer before each); answer-all asks for\n"
+    "           every frame however late; dropped = late + skipped + never answered\n"
     "\n"
     "IN/REF/OUT are .bvh, .glb or .gltf (glTF input is sampled at --fps, default 30\n"
     "for clip). --token-file sends 'authorization: Bearer <token>'; --tls-ca uses TLS\n"
@@ -73,7 +78,9 @@ absl::StatusOr<Parsed> Parse(const std::vector<std::string>& args) {
                              "source-joint-map", "target-joint-map"});
     spec.required.insert({"model", "source", "target"});
     if (parsed.command == "clip") spec.required.insert("out");
-    if (parsed.command == "stream") spec.value_flags.insert({"streams", "late-periods"});
+    if (parsed.command == "stream") {
+      spec.value_flags.insert({"streams", "late-periods", "queue-policy"});
+    }
   } else if (parsed.command != "models" && parsed.command != "health") {
     return absl::InvalidArgumentError(absl::StrFormat("unknown command '%s'", parsed.command));
   }
@@ -212,9 +219,19 @@ absl::Status RunStream(RetargetClient& client, const CommandLine& flags) {
   if (streams < 1) return absl::InvalidArgumentError("--streams must be at least 1");
   ASSIGN_OR_RETURN(const double late_periods, flags.GetDouble("late-periods", 3.0));
   if (!(late_periods > 0)) return absl::InvalidArgumentError("--late-periods must be positive");
+  std::optional<bool> skip_late;
+  if (flags.Has("queue-policy")) {
+    const std::string policy = flags.Get("queue-policy");
+    if (policy != "skip-late" && policy != "answer-all") {
+      return absl::InvalidArgumentError("--queue-policy must be skip-late or answer-all, not '" +
+                                        policy + "'");
+    }
+    skip_late = policy == "skip-late";
+  }
   ASSIGN_OR_RETURN(const Inputs inputs, ReadInputs(flags, fps_flag > 0 ? fps_flag : 30.0));
   RETURN_IF_ERROR(client.Connect());
   StreamOptions options;
+  options.skip_late = skip_late;
   options.session = inputs.spec;
   options.source_motion = inputs.source.motion;
   options.fps = fps_flag > 0 ? fps_flag : inputs.source.motion.fps;

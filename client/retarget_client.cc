@@ -343,32 +343,35 @@ absl::StatusOr<Skeleton> RetargetClient::AnswerTarget(const SessionSpec& spec,
 }
 
 std::string FormatStreamTable(const std::vector<StreamReport>& reports) {
-  std::string out = absl::StrFormat("%-6s %7s %8s %5s %7s %7s %8s %8s %8s %8s %9s  %s\n", "stream",
-                                    "frames", "answered", "late", "missing", "dropped", "p50_ms",
-                                    "p95_ms", "p99_ms", "max_ms", "server_p50", "status");
-  auto row = [](const std::string& name, int sent, int answered, int late, int missing,
-                const LatencyStats& latency, const LatencyStats& server,
+  std::string out = absl::StrFormat(
+      "%-6s %7s %8s %5s %7s %7s %7s %8s %8s %8s %8s %9s  %s\n", "stream", "frames", "answered",
+      "late", "skipped", "missing", "dropped", "p50_ms", "p95_ms", "p99_ms", "max_ms", "server_p50",
+      "status");
+  auto row = [](const std::string& name, int sent, int answered, int late, int skipped,
+                int missing, const LatencyStats& latency, const LatencyStats& server,
                 const std::string& status) {
-    return absl::StrFormat("%-6s %7d %8d %5d %7d %7d %8.2f %8.2f %8.2f %8.2f %9.2f  %s\n", name,
-                           sent, answered, late, missing, late + missing, latency.Percentile(50),
-                           latency.Percentile(95), latency.Percentile(99), latency.Max(),
-                           server.Percentile(50), status);
+    return absl::StrFormat("%-6s %7d %8d %5d %7d %7d %7d %8.2f %8.2f %8.2f %8.2f %9.2f  %s\n",
+                           name, sent, answered, late, skipped, missing, late + skipped + missing,
+                           latency.Percentile(50), latency.Percentile(95), latency.Percentile(99),
+                           latency.Max(), server.Percentile(50), status);
   };
-  int sent = 0, answered = 0, late = 0, missing = 0, failed = 0;
+  int sent = 0, answered = 0, late = 0, skipped = 0, missing = 0, failed = 0;
   LatencyStats all, all_server;
   for (size_t i = 0; i < reports.size(); ++i) {
     const StreamReport& r = reports[i];
-    out += row(std::to_string(i), r.frames_sent, r.answered, r.late, r.missing, r.latency_ms,
-               r.server_latency_ms, r.status.ok() ? "OK" : std::string(r.status.ToString()));
+    out += row(std::to_string(i), r.frames_sent, r.answered, r.late, r.skipped, r.missing,
+               r.latency_ms, r.server_latency_ms,
+               r.status.ok() ? "OK" : std::string(r.status.ToString()));
     sent += r.frames_sent;
     answered += r.answered;
     late += r.late;
+    skipped += r.skipped;
     missing += r.missing;
     if (!r.status.ok()) ++failed;
     all.Merge(r.latency_ms);
     all_server.Merge(r.server_latency_ms);
   }
-  out += row("all", sent, answered, late, missing, all, all_server,
+  out += row("all", sent, answered, late, skipped, missing, all, all_server,
              failed == 0 ? "OK" : absl::StrFormat("%d of %d failed", failed, reports.size()));
   return out;
 }

@@ -85,6 +85,10 @@ struct StreamOptions {
   // Record every frame's latency by index (StreamReport::frame_latency_ms),
   // so a benchmark can look at a time window (e.g. a model swap).
   bool keep_latencies = false;
+  // OpenSession.queue_policy: unset = the server's default; true = SKIP_LATE
+  // (a server that falls behind skips frames that waited too long); false =
+  // ANSWER_ALL (every frame, however late).
+  std::optional<bool> skip_late;
 };
 
 struct StreamReport {
@@ -92,16 +96,18 @@ struct StreamReport {
   int frames_sent = 0;
   int answered = 0;
   int late = 0;          // answered after the deadline
-  int missing = 0;       // sent, never answered
+  int skipped = 0;       // named by the server as skipped (it fell behind), never answered
+  int missing = 0;       // sent, neither answered nor named as skipped
   int out_of_order = 0;  // answers whose input_index was not the next expected
-  int dropped() const { return late + missing; }
+  int dropped() const { return late + skipped + missing; }
   LatencyStats latency_ms;         // capture to answer, client side
   LatencyStats server_latency_ms;  // RetargetedFrame.server_latency_us
   double open_ms = 0.0;            // OpenSession to SessionOpened
   double wall_s = 0.0;
   // Frame i was captured at schedule_start + i / fps.
   SteadyClock::time_point schedule_start;
-  // When keep_latencies: capture-to-answer ms per input index, -1 = no answer.
+  // When keep_latencies: capture-to-answer ms per input index, -1 = no answer
+  // (-2: skipped).
   std::vector<double> frame_latency_ms;
   RetargetResult result;  // when keep_frames
 };

@@ -17,6 +17,10 @@ absl::StatusOr<v1::StreamRequest> StreamOpenRequest(const StreamOptions& stream)
   RETURN_IF_ERROR(stream.source_motion.Validate(stream.session.source));
   v1::StreamRequest request;
   ASSIGN_OR_RETURN(*request.mutable_open(), MakeOpenSession(stream.session, stream.fps));
+  if (stream.skip_late.has_value()) {
+    request.mutable_open()->set_queue_policy(*stream.skip_late ? v1::QUEUE_POLICY_SKIP_LATE
+                                                               : v1::QUEUE_POLICY_ANSWER_ALL);
+  }
   return request;
 }
 
@@ -50,11 +54,20 @@ void StreamRecorder::Opened(const v1::SessionOpened& opened, const Skeleton& tar
 
 bool StreamRecorder::Answer(const v1::RetargetedFrame& frame, SteadyClock::time_point now) {
   const int64_t index = frame.input_index();
+  const int64_t frames = static_cast<int64_t>(answered_.size());
+  int held = 0;  // skipped frames the kept result holds the neighbouring answer for
+  for (const int64_t skipped : frame.skipped_input_indices()) {
+    if (skipped != expected_) ++report_->out_of_order;
+    expected_ = skipped + 1;
+    if (skipped < 0 || skipped >= index || answered_[skipped]) continue;
+    answered_[skipped] = 1;
+    ++report_->skipped;
+    ++held;
+    if (options_.keep_latencies) report_->frame_latency_ms[skipped] = -2.0;
+  }
   if (index != expected_) ++report_->out_of_order;
   expected_ = index + 1;
-  if (index < 0 || index >= static_cast<int64_t>(answered_.size()) || answered_[index]) {
-    return true;
-  }
+  if (index < 0 || index >= frames || answered_[index]) return true;
   answered_[index] = 1;
   ++report_->answered;
   const double latency_ms = MillisBetween(schedule_.CaptureTime(index), now);
@@ -63,9 +76,15 @@ bool StreamRecorder::Answer(const v1::RetargetedFrame& frame, SteadyClock::time_
   report_->server_latency_ms.Add(frame.server_latency_us() / 1000.0);
   if (schedule_.IsLate(index, now)) ++report_->late;
   if (options_.keep_frames && answer_error_.ok()) {
-    answer_error_ = FrameFromProto(frame, report_->result.target, &report_->result.motion,
+    // A skipped frame holds the answer before it (skipped first frames hold
+    // the first answer), so the result keeps one frame per input frame.
+    Motion& motion = report_->result.motion;
+    const bool first = motion.frame_count() == 0;
+    if (!first) RepeatFrame(&motion, motion.frame_count() - 1, held);
+    answer_error_ = FrameFromProto(frame, report_->result.target, &motion,
                                    absl::StrFormat("answer to frame %d", index));
-    return answer_error_.ok();
+    if (!answer_error_.ok()) return false;
+    if (first) RepeatFrame(&motion, 0, held);
   }
   return true;
 }
@@ -77,7 +96,7 @@ void StreamRecorder::End(absl::Status status, int frames_sent, SteadyClock::time
   report_->wall_s = std::chrono::duration<double>(SteadyClock::now() - open_start).count();
   report_->status = std::move(status);
   if (report_->status.ok() && !answer_error_.ok()) report_->status = answer_error_;
-  report_->missing = report_->frames_sent - report_->answered;
+  report_->missing = report_->frames_sent - report_->answered - report_->skipped;
   if (report_->status.ok() && options_.keep_frames &&
       report_->result.motion.frame_count() != frames) {
     report_->status = absl::DataLossError(

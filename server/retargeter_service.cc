@@ -1,5 +1,6 @@
 #include "server/retargeter_service.h"
 
+#include <deque>
 #include <memory>
 #include <utility>
 #include <vector>
@@ -12,6 +13,7 @@
 #include "proto/convert/proto_convert.h"
 #include "server/metrics.h"
 #include "server/model_repository.h"
+#include "server/queue_policy.h"
 #include "server/session.h"
 #include "server/step_batcher.h"
 
@@ -36,6 +38,15 @@ int64_t MicrosSince(Clock::time_point start) {
 
 }  // namespace
 
+// One live stream. Frames are read ahead of their steps into `waiting_` (up to
+// kMaxWaitingFrames, then reading pauses and flow control holds the client),
+// so the stream's turn sees how long its frames have waited: the overload
+// policy (queue_policy.h) skips all but the newest when the oldest waited past
+// the session's bound. One frame at a time is prepared, stepped and written
+// (`busy_`); the next is taken when its answer's write is done. Errors found
+// while reading (a bad frame, a second open) queue behind the frames before
+// them, so those are answered first. Finish is only called while no step is in
+// flight (the batcher holds the stream then and OnDone would delete it).
 class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1::StreamResponse> {
  public:
   StreamReactor(RetargeterService* service, grpc::CallbackServerContext* context)
@@ -44,7 +55,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
   // `admitted`: OK to start reading, else the call ends with it at once.
   void Begin(const grpc::Status& admitted) {
     if (!admitted.ok()) {
-      FinishOnce(admitted);
+      End(admitted);
       return;
     }
     StartReading();
@@ -56,9 +67,11 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       reading_ = false;
       if (finished_) return;
       last_activity_ = Clock::now();
+      // The client half-closed (or cancelled): what waits is answered, then OK.
+      if (!ok) half_closed_ = true;
     }
-    if (!ok) {  // the client half-closed (or cancelled) with nothing in flight
-      FinishOnce(grpc::Status::OK);
+    if (!ok) {
+      Pump();
       return;
     }
     switch (request_.message_case()) {
@@ -66,35 +79,40 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
         HandleOpen();
         return;
       case v1::StreamRequest::kFrame:
-        HandleFrame();
+        Enqueue(ReadFrame());
         return;
-      case v1::StreamRequest::kReset:
+      case v1::StreamRequest::kReset: {
+        Waiting reset;
+        reset.reset = true;
         if (session_.stream == nullptr) {
-          FinishOnce(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                                  "reset: sent before the open message"));
-          return;
+          reset.error = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                     "reset: sent before the open message");
         }
-        session_.stream->Reset();
-        StartReading();
+        Enqueue(std::move(reset));
         return;
-      default:
-        FinishOnce(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                                "message: empty StreamRequest (set open, frame or reset)"));
+      }
+      default: {
+        Waiting empty;
+        empty.error = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                   "message: empty StreamRequest (set open, frame or reset)");
+        Enqueue(std::move(empty));
         return;
+      }
     }
   }
 
   void OnWriteDone(bool ok) override {
     if (!ok) {
-      FinishOnce(grpc::Status(grpc::StatusCode::CANCELLED, "write failed"));
+      Fail(grpc::Status(grpc::StatusCode::CANCELLED, "write failed"));
       return;
     }
     {
       std::lock_guard<std::mutex> lock(mu_);
       writing_ = false;
+      busy_ = false;
     }
     if (response_.has_frame()) service_->metrics_->frames_out.fetch_add(1);
-    StartReading();
+    Pump();
   }
 
   void OnCancel() override { cancelled_ = true; }
@@ -105,17 +123,22 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     delete this;
   }
 
-  // The sweeper's check: claims the finish of a stream idle in a read.
+  // The sweeper's check: claims the finish of a stream idle in a read (nothing
+  // of it waiting or in flight).
   bool ClaimIdle(Clock::time_point now, std::chrono::milliseconds timeout) {
     std::lock_guard<std::mutex> lock(mu_);
-    if (finished_ || !reading_ || read_starting_ || now - last_activity_ < timeout) return false;
+    if (finished_ || !reading_ || read_starting_ || busy_ || !waiting_.empty() ||
+        now - last_activity_ < timeout) {
+      return false;
+    }
     finished_ = true;
     return true;
   }
   void FinishClaimed(const grpc::Status& status) { Finish(status); }
 
   // The sweeper's other check: claims the finish of a stream whose answer has
-  // waited in a write for `timeout` (the client does not read).
+  // waited in a write for `timeout` (the client does not read). No step is in
+  // flight during a write.
   bool ClaimStalled(Clock::time_point now, std::chrono::milliseconds timeout) {
     std::lock_guard<std::mutex> lock(mu_);
     if (finished_ || !writing_ || now - write_started_ < timeout) return false;
@@ -130,6 +153,23 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
   }
 
  private:
+  // Frames read but not yet stepped: a stream may be this far ahead of its
+  // steps before reading pauses (the client's further frames then wait in
+  // flow control, as every frame did before read-ahead). At 120 fps, 32
+  // frames are 0.27 s; the skip policy keeps far fewer.
+  static constexpr size_t kMaxWaitingFrames = 32;
+
+  // A message read and waiting for its turn: a frame, a reset, or an error
+  // found while reading (the call ends with it at its turn).
+  struct Waiting {
+    Motion motion;  // one frame on the session's source
+    int64_t index = 0;
+    int64_t capture_time_us = 0;
+    Clock::time_point received;
+    bool reset = false;
+    grpc::Status error;
+  };
+
   void StartReading() {
     {
       std::lock_guard<std::mutex> lock(mu_);
@@ -143,6 +183,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     read_starting_ = false;
   }
 
+  // Only while busy_ (the response buffer is the pipeline's).
   void Write() {
     {
       std::lock_guard<std::mutex> lock(mu_);
@@ -152,7 +193,8 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     StartWrite(&response_);
   }
 
-  void FinishOnce(const grpc::Status& status) {
+  // Ends the call; only while not busy_ (nothing of it in the batcher).
+  void End(const grpc::Status& status) {
     {
       std::lock_guard<std::mutex> lock(mu_);
       if (finished_) return;
@@ -161,69 +203,171 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     Finish(status);
   }
 
+  // The pipeline's own end: its step or write is over.
+  void Fail(const grpc::Status& status) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      busy_ = false;
+      writing_ = false;
+    }
+    End(status);
+  }
+
   void HandleOpen() {
     if (session_.stream != nullptr) {
-      FinishOnce(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "open: session already open"));
+      Waiting again;
+      again.error = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "open: session already open");
+      Enqueue(std::move(again));
       return;
     }
     absl::StatusOr<Session> session = OpenRetargetSession(*service_->repository_, request_.open(),
                                                           "open", service_->options_.max_joints);
     if (!session.ok()) {
-      FinishOnce(ToGrpc(session.status()));
+      End(ToGrpc(session.status()));
       return;
     }
     session_ = *std::move(session);
+    queue_delay_ = QueueDelayBound(session_.queue_policy, session_.fps,
+                                   service_->options_.max_queue_delay_periods);
+    session_.opened.set_max_queue_delay_us(queue_delay_.count());
     service_->batcher_->AddStream(session_.model.get());
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      busy_ = true;  // the SessionOpened write goes first
+    }
     response_.Clear();
     *response_.mutable_opened() = session_.opened;
     Write();
+    StartReading();
   }
 
-  void HandleFrame() {
+  // The frame just read, decoded on this (gRPC) thread.
+  Waiting ReadFrame() {
+    Waiting waiting;
+    waiting.received = Clock::now();
     if (session_.stream == nullptr) {
-      FinishOnce(
-          grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "frame: sent before the open message"));
-      return;
+      waiting.error = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                   "frame: sent before the open message");
+      return waiting;
     }
-    received_ = Clock::now();
     service_->metrics_->frames_in.fetch_add(1);
     const v1::Frame& frame = request_.frame();
-    Motion motion;
-    motion.fps = session_.fps;
-    const absl::Status converted =
-        FrameFromProto(frame, session_.source, &motion,
-                       absl::StrCat("frame[index ", frame.index(), "]"), kUnitQuaternionTolerance);
-    if (!converted.ok()) {
-      FinishOnce(ToGrpc(converted));
+    waiting.index = frame.index();
+    waiting.capture_time_us = frame.capture_time_us();
+    waiting.motion.fps = session_.fps;
+    waiting.error = ToGrpc(FrameFromProto(frame, session_.source, &waiting.motion,
+                                          absl::StrCat("frame[index ", frame.index(), "]"),
+                                          kUnitQuaternionTolerance));
+    return waiting;
+  }
+
+  // Queues what was read, reads on unless the queue is full or the call will
+  // end at `waiting`'s error, and lets the stream take its turn.
+  void Enqueue(Waiting waiting) {
+    const bool ends = !waiting.error.ok();
+    bool read_more = false;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (finished_) return;
+      waiting_.push_back(std::move(waiting));
+      read_more = !ends && !ending_ && waiting_.size() < kMaxWaitingFrames;
+      read_paused_ = !read_more && !ends && !ending_;
+      ending_ = ending_ || ends;
+    }
+    if (read_more) StartReading();
+    Pump();
+  }
+
+  // The stream's turn, when nothing of it is in flight: skips per the policy,
+  // then prepares and submits the next frame (or applies a reset, or ends).
+  void Pump() {
+    for (;;) {
+      std::vector<Waiting> skip;
+      Waiting next;
+      bool took = false;  // this call holds busy_ now
+      bool resume_reading = false;
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        if (finished_ || busy_) return;
+        if (waiting_.empty() && !half_closed_ && !cancelled_) return;
+        if (!waiting_.empty() && !cancelled_) {
+          busy_ = took = true;
+          received_scratch_.clear();
+          for (const Waiting& w : waiting_) {
+            if (w.reset || !w.error.ok()) break;
+            received_scratch_.push_back(w.received);
+          }
+          const size_t skips = FramesToSkip(received_scratch_, Clock::now(), queue_delay_);
+          for (size_t i = 0; i < skips; ++i) {
+            skip.push_back(std::move(waiting_.front()));
+            waiting_.pop_front();
+          }
+          next = std::move(waiting_.front());
+          waiting_.pop_front();
+          if (read_paused_ && waiting_.size() < kMaxWaitingFrames) {
+            read_paused_ = false;
+            resume_reading = true;
+          }
+        }
+      }
+      if (!took) {  // nothing waits: half-closed (answered all) or cancelled
+        End(cancelled_ ? grpc::Status(grpc::StatusCode::CANCELLED, "cancelled")
+                       : grpc::Status::OK);
+        return;
+      }
+      if (resume_reading) StartReading();
+      for (Waiting& w : skip) {
+        const absl::Status prepared = session_.stream->Prepare(w.motion, 0);
+        if (!prepared.ok()) {
+          Fail(ToGrpc(prepared));
+          return;
+        }
+        session_.stream->SkipPending().IgnoreError();  // just prepared
+        skipped_.push_back(w.index);
+        service_->metrics_->frames_skipped.fetch_add(1);
+      }
+      if (!next.error.ok()) {
+        Fail(next.error);
+        return;
+      }
+      if (next.reset) {
+        session_.stream->Reset();
+        std::lock_guard<std::mutex> lock(mu_);
+        busy_ = false;
+        continue;
+      }
+      // Features on this (gRPC) thread, so the inference thread only steps;
+      // the stream is the batcher's until the step completes.
+      const absl::Status prepared = session_.stream->Prepare(next.motion, 0);
+      if (!prepared.ok()) {
+        Fail(ToGrpc(prepared));
+        return;
+      }
+      input_index_ = next.index;
+      capture_time_us_ = next.capture_time_us;
+      received_ = next.received;
+      service_->batcher_->Submit(session_.stream.get(),
+                                 [this](absl::Status status) { OnStepped(status); });
       return;
     }
-    // Features on this (gRPC) thread, so the inference thread only steps; the
-    // stream is ours until the step completes (one frame in flight).
-    const absl::Status prepared = session_.stream->Prepare(motion, 0);
-    if (!prepared.ok()) {
-      FinishOnce(ToGrpc(prepared));
-      return;
-    }
-    input_index_ = frame.index();
-    capture_time_us_ = frame.capture_time_us();
-    service_->batcher_->Submit(session_.stream.get(),
-                               [this](absl::Status status) { OnStepped(status); });
   }
 
   // On the inference thread.
   void OnStepped(const absl::Status& status) {
     if (cancelled_) {
-      FinishOnce(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
+      Fail(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
       return;
     }
     if (!status.ok()) {
-      FinishOnce(ToGrpc(status));
+      Fail(ToGrpc(status));
       return;
     }
     response_.Clear();
     v1::RetargetedFrame* out = response_.mutable_frame();
     *out = RetargetedFrameToProto(session_.stream->output(), 0, input_index_, capture_time_us_);
     out->set_server_latency_us(MicrosSince(received_));
+    for (int64_t index : skipped_) out->add_skipped_input_indices(index);
+    skipped_.clear();
     Write();
   }
 
@@ -232,12 +376,21 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
   v1::StreamRequest request_;
   v1::StreamResponse response_;
   Session session_;
+  std::chrono::microseconds queue_delay_{0};  // 0: never skip
+  // The frame in the pipeline (owned by whoever holds busy_).
   Clock::time_point received_;
   int64_t input_index_ = 0;
   int64_t capture_time_us_ = 0;
+  std::vector<int64_t> skipped_;  // since the last answer
   std::atomic<bool> cancelled_{false};
 
   std::mutex mu_;
+  std::deque<Waiting> waiting_;  // guarded by mu_
+  std::vector<Clock::time_point> received_scratch_;  // guarded by mu_
+  bool busy_ = false;         // a frame (or the open) is being prepared, stepped or written
+  bool half_closed_ = false;  // the client sends no more
+  bool ending_ = false;       // an error waits in waiting_: read no more
+  bool read_paused_ = false;  // waiting_ was full: no read outstanding
   bool finished_ = false;
   bool reading_ = false;
   bool read_starting_ = false;

@@ -15,6 +15,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include "retarget/v1/retarget.grpc.pb.h"
+#include "server/queue_policy.h"
 #include "server/session_request.h"
 
 namespace retarget {
@@ -43,6 +44,8 @@ struct ServiceOptions {
   // freeing its --max-streams slot and its model version; meanwhile every
   // batch of that version would wait --max-wait-us for it.
   std::chrono::milliseconds write_timeout{10000};
+  // A stream's queue-delay bound in its frame periods (queue_policy.h).
+  double max_queue_delay_periods = kDefaultMaxQueueDelayPeriods;
   // When set, calls need "authorization: Bearer <token>".
   std::string token;
 };

@@ -42,6 +42,7 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
   const bool has_target = request->has_target();
   Session session;
   session.fps = request->fps;
+  session.queue_policy = request->queue_policy;
   session.source = std::move(request->source);
   session.target = std::move(request->target);
 

@@ -30,6 +30,7 @@ struct Session {
   std::unique_ptr<RetargetStream> stream;
   v1::SessionOpened opened;  // the first response
   double fps = 30.0;
+  v1::QueuePolicy queue_policy = v1::QUEUE_POLICY_DEFAULT;  // streams only (queue_policy.h)
 };
 
 // NotFound for an unknown model or version; InvalidArgument naming the field

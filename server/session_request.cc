@@ -49,6 +49,12 @@ absl::StatusOr<SessionRequest> DecodeSessionRequest(const v1::OpenSession& open,
           absl::StrCat(field, ".contacts: unknown value ", static_cast<int>(open.contacts()),
                        " (FOOT_CONTACTS_DEFAULT, FOOT_CONTACTS_ON or FOOT_CONTACTS_OFF)"));
   }
+  if (!v1::QueuePolicy_IsValid(open.queue_policy())) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, ".queue_policy: unknown value ", static_cast<int>(open.queue_policy()),
+        " (QUEUE_POLICY_DEFAULT, QUEUE_POLICY_SKIP_LATE or QUEUE_POLICY_ANSWER_ALL)"));
+  }
+  request.queue_policy = open.queue_policy();
   return request;
 }
 

@@ -28,6 +28,7 @@ struct SessionRequest {
   Skeleton source;
   Skeleton target;  // empty when the caller sent none (the model's own target)
   bool plant_feet = false;  // OpenSession.contacts resolved (DEFAULT: kPlantFeetByDefault)
+  v1::QueuePolicy queue_policy = v1::QUEUE_POLICY_DEFAULT;  // a value this server knows
 
   // A decoded skeleton has at least one joint (SkeletonFromProto).
   bool has_target() const { return target.size() > 0; }
@@ -35,8 +36,8 @@ struct SessionRequest {
 
 // ResourceExhausted naming the limit for a skeleton of more than `max_joints`
 // joints (checked before it is decoded); InvalidArgument naming the field
-// (prefixed by `field`, "open" or "session") for a bad fps, skeleton or
-// contacts value.
+// (prefixed by `field`, "open" or "session") for a bad fps, skeleton,
+// contacts or queue_policy value.
 absl::StatusOr<SessionRequest> DecodeSessionRequest(const v1::OpenSession& open,
                                                     const std::string& field, int max_joints);
 

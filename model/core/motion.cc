@@ -64,4 +64,19 @@ void TruncateFrames(Motion* motion, int frame_count) {
   if (!motion->scales.empty()) motion->scales.resize(values);
 }
 
+void RepeatFrame(Motion* motion, int frame, int count) {
+  const size_t joints = static_cast<size_t>(motion->joint_count);
+  const size_t first = static_cast<size_t>(frame) * joints;
+  auto repeat = [&](auto& values) {
+    if (values.empty()) return;
+    values.reserve(values.size() + joints * count);
+    for (int i = 0; i < count; ++i) {
+      for (size_t j = 0; j < joints; ++j) values.push_back(values[first + j]);
+    }
+  };
+  repeat(motion->translations);
+  repeat(motion->rotations);
+  repeat(motion->scales);
+}
+
 }  // namespace retarget

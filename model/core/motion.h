@@ -47,6 +47,9 @@ struct Motion {
 // Keeps the first `frame_count` frames (no-op when it has no more).
 void TruncateFrames(Motion* motion, int frame_count);
 
+// Appends `count` copies of frame `frame` (which must exist; count >= 0).
+void RepeatFrame(Motion* motion, int frame, int count);
+
 // A motion of `frame_count` frames holding the skeleton's rest pose.
 Motion RestMotion(const Skeleton& skeleton, int frame_count, double fps);
 

@@ -92,6 +92,8 @@ void RetargetStream::Reset() {
   pending_.reset();
   output_ = RestMotion(target_, 1, options_.fps);
   frames_done_ = 0;
+  frames_skipped_ = 0;
+  root_started_ = false;
 }
 
 absl::Status RetargetStream::Prepare(const Motion& source, int frame) {
@@ -131,23 +133,44 @@ absl::Status RetargetStream::Prepare(const Motion& source, int frame) {
   return absl::OkStatus();
 }
 
-void RetargetStream::Finish(const StepRow& row) {
-  const Pending& pending = *pending_;
-  if (frames_done_ == 0) {
+RootPose RetargetStream::AdvanceRoot(const Pending& pending, const float* velocity) {
+  if (!root_started_) {
     // The target starts where copy would put it: the source's first-frame hips
-    // (horizontal, scaled by the hip-height ratio) and facing.
+    // (horizontal, scaled by the hip-height ratio) and facing. v_0 is 0 by
+    // definition of the features (backward differences), so the first frame's
+    // velocity is not integrated: frame 0 sits at the start.
     RootPose start;
     start.position = scale_.ratio * glm::dvec3(pending.root.x, 0.0, pending.root.z);
     start.facing = pending.facing;
     root_.Reset(start);
+    root_started_ = true;
+    return root_.pose();
   }
-  // v_0 is 0 by definition of the features (backward differences), so the
-  // first frame's predicted velocity is not integrated: frame 0 sits at the start.
-  float velocity[kVelocityFeatureSize] = {0.f, 0.f, 0.f, 0.f};
-  if (frames_done_ > 0) {
-    for (int i = 0; i < kVelocityFeatureSize; ++i) velocity[i] = row.velocity[i] / velocity_scale_;
+  return root_.Push(velocity);
+}
+
+absl::Status RetargetStream::SkipPending() {
+  if (!pending_.has_value()) {
+    return absl::FailedPreconditionError("RetargetStream::SkipPending: no prepared input");
   }
-  const RootPose root = root_.Push(velocity);
+  // Copy's v_t: the source's (in the model's rate in x) back in the stream's
+  // rate, its travel times the hip-height ratio.
+  float velocity[kVelocityFeatureSize];
+  for (int i = 0; i < kVelocityFeatureSize; ++i) {
+    velocity[i] = pending_->x[kPoseFeatureSize + i] / velocity_scale_;
+    if (i < 3) velocity[i] = static_cast<float>(velocity[i] * scale_.ratio);
+  }
+  AdvanceRoot(*pending_, velocity);
+  pending_.reset();
+  ++frames_skipped_;
+  return absl::OkStatus();
+}
+
+void RetargetStream::Finish(const StepRow& row) {
+  const Pending& pending = *pending_;
+  float velocity[kVelocityFeatureSize];
+  for (int i = 0; i < kVelocityFeatureSize; ++i) velocity[i] = row.velocity[i] / velocity_scale_;
+  const RootPose root = AdvanceRoot(pending, velocity);
 
   CanonicalPose pose;
   pose.hips_position =

@@ -81,6 +81,19 @@ class RetargetStream {
   absl::Status Prepare(const Motion& source, int frame);
   bool has_pending() const { return pending_.has_value(); }
 
+  // Consumes the pending input without a network step (the server's overload
+  // policy skips a frame that waited too long for its turn). The root moves
+  // as copy moves it (the source's travel times the hip-height ratio, its
+  // turn as it is: what the residual model serves with copy's root), so the
+  // trajectory has no gap; the recurrent state and output() stay as they
+  // are, so the network sees the motion as if the frame were missing, while
+  // the next input's velocities are still taken from this frame (the
+  // features saw it). Foot planting holds through it. FailedPrecondition
+  // without a pending input.
+  absl::Status SkipPending();
+  // Frames skipped since creation or Reset().
+  int frames_skipped() const { return frames_skipped_; }
+
   // Prepare + a batch-of-one StepStreams: the next output frame.
   absl::StatusOr<const Motion*> Push(const Motion& source, int frame);
 
@@ -127,6 +140,9 @@ class RetargetStream {
                  const RetargetStreamOptions& options, const RootScale& scale);
   // Turns the step's row for this stream into output_ and consumes pending_.
   void Finish(const StepRow& row);
+  // Moves the root by `velocity` (v_t in the stream's rate), or for the first
+  // frame places it where copy would (the velocity is then not integrated).
+  RootPose AdvanceRoot(const Pending& pending, const float* velocity);
 
   std::shared_ptr<const RetargetModel> model_;
   Skeleton source_;
@@ -148,6 +164,8 @@ class RetargetStream {
   std::optional<Pending> pending_;
   Motion output_;
   int frames_done_ = 0;
+  int frames_skipped_ = 0;
+  bool root_started_ = false;
   PairTrust trust_;
   std::optional<FootPlanter> planter_;  // when options_.plant_feet; points at target_
   // Scratch.

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <fstream>
 #include <initializer_list>
+#include <sstream>
 #include <string>
 
 #include <gmock/gmock.h>
@@ -92,6 +93,42 @@ TEST(ClientCli, BadNumber) {
                                 files.source, "--target", files.target, "--fps", "fast"});
   EXPECT_EQ(run.exit_code, 2);
   EXPECT_THAT(run.output, HasSubstr("--fps expects a number"));
+}
+
+TEST(ClientCli, BadQueuePolicy) {
+  const Files files = WriteFiles(2);
+  const RunResult run = Client({"--server", "localhost:1", "stream", "--model", "m", "--source",
+                                files.source, "--target", files.target, "--queue-policy", "drop"});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("--queue-policy must be skip-late or answer-all, not 'drop'"));
+}
+
+// A stream the server skips frames of: the table says how many, and OUT still
+// has every frame (a skipped one holds the answer before it).
+TEST(ClientCli, StreamWithSkippedFramesWritesEveryFrame) {
+  testing::FakeOptions fake;
+  fake.skip_period = 4;
+  testing::FakeServer server(fake);
+  const Files files = WriteFiles(24);
+  const std::string out = files.dir + "/streamed.bvh";
+  const RunResult run = Client({"--server", server.address(), "stream", "--model", "echo",
+                                "--source", files.source, "--target", files.target, "--out", out,
+                                "--fps", "120", "--queue-policy", "skip-late"});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  // The "all" row: frames, answered, late, skipped (1, 5, ..., 21), missing.
+  const size_t all = run.output.find("\nall ");
+  ASSERT_NE(all, std::string::npos) << run.output;
+  std::istringstream row(run.output.substr(all + 5));
+  int frames = 0, answered = 0, late = 0, skipped = 0, missing = 0;
+  row >> frames >> answered >> late >> skipped >> missing;
+  EXPECT_EQ(frames, 24);
+  EXPECT_EQ(answered, 18);
+  EXPECT_EQ(skipped, 6);
+  EXPECT_EQ(missing, 0);
+  EXPECT_EQ(server.service().last_queue_policy, v1::QUEUE_POLICY_SKIP_LATE);
+  auto written = ReadMotionFile(out);
+  ASSERT_TRUE(written.ok()) << written.status();
+  EXPECT_EQ(written->motion.frame_count(), 24);
 }
 
 TEST(ClientCli, MissingTokenFile) {

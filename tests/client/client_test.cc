@@ -178,6 +178,57 @@ void ExpectEveryAnswerLate(const StreamReport& report, int frames) {
   for (double ms : report.frame_latency_ms) EXPECT_GE(ms, 40.0);
 }
 
+// Frames the server names as skipped are counted as such (not missing, not
+// out of order), and the kept result holds the answer before each, so it
+// still has one frame per input frame. Both clients: the one-stream client and
+// the load generator; the queue policy asked for reaches the server.
+TEST(ClientEndToEnd, SkippedFramesAreCountedAndHoldThePreviousAnswer) {
+  testing::FakeOptions fake;
+  fake.skip_period = 3;  // frames 1, 4, 7, ...
+  testing::FakeServer server(fake);
+  const Inputs inputs = MakeInputs(12);
+  StreamOptions options = StreamOf(inputs, 120);
+  options.keep_latencies = true;
+  options.skip_late = true;
+  auto one = MakeClient(server.address())->Stream(options);
+  ASSERT_TRUE(one.ok()) << one.status();
+  EXPECT_EQ(server.service().last_queue_policy, v1::QUEUE_POLICY_SKIP_LATE);
+  ClientOptions client_options;
+  client_options.address = server.address();
+  options.skip_late = false;
+  const std::vector<StreamReport> many = RunConcurrentStreams(client_options, options, 2);
+  EXPECT_EQ(server.service().last_queue_policy, v1::QUEUE_POLICY_ANSWER_ALL);
+  const StreamReport* reports[] = {&*one, &many.at(0), &many.at(1)};
+  for (const StreamReport* report : reports) {
+    EXPECT_TRUE(report->status.ok()) << report->status;
+    EXPECT_EQ(report->frames_sent, 12);
+    EXPECT_EQ(report->answered, 8);
+    EXPECT_EQ(report->skipped, 4);
+    EXPECT_EQ(report->missing, 0);
+    EXPECT_EQ(report->out_of_order, 0);
+    EXPECT_EQ(report->dropped(), report->late + 4);
+    ASSERT_EQ(report->frame_latency_ms.size(), 12u);
+    for (int f = 0; f < 12; ++f) {
+      if (f % 3 == 1) {
+        EXPECT_EQ(report->frame_latency_ms[f], -2.0) << f;
+      } else {
+        EXPECT_GE(report->frame_latency_ms[f], 0.0) << f;
+      }
+    }
+  }
+  for (const StreamReport* report : {reports[0], reports[1]}) {
+    const Motion& result = report->result.motion;
+    ASSERT_EQ(result.frame_count(), 12);
+    for (int f = 0; f < 12; ++f) {
+      const int held = f % 3 == 1 ? f - 1 : f;  // the fake echoes frame `held`
+      EXPECT_NEAR(glm::length(result.translation(f, 0) - inputs.motion.translation(held, 0)), 0.0,
+                  1e-3)
+          << f;
+    }
+  }
+  EXPECT_THAT(FormatStreamTable(many), HasSubstr("skipped"));
+}
+
 TEST(ClientEndToEnd, SlowAnswersCountAsLate) {
   testing::FakeOptions fake;
   fake.answer_delay_ms = 40;  // > 3 periods of 10 ms

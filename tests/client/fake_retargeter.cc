@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <thread>
+#include <vector>
 
 #include <grpcpp/health_check_service_interface.h>
 
@@ -80,11 +81,17 @@ grpc::Status FakeRetargeter::Stream(
   Session session;
   if (grpc::Status status = session.Open(request.open()); !status.ok()) return status;
   ++streams_opened;
+  last_queue_policy = request.open().queue_policy();
   v1::StreamResponse response;
   *response.mutable_opened() = session.opened;
   stream->Write(response);
+  std::vector<int64_t> skipped;
   while (stream->Read(&request)) {
     if (!request.has_frame()) continue;
+    if (options_.skip_period > 0 && request.frame().index() % options_.skip_period == 1) {
+      skipped.push_back(request.frame().index());
+      continue;
+    }
     const auto received = std::chrono::steady_clock::now();
     if (options_.answer_delay_ms > 0) {
       std::this_thread::sleep_for(std::chrono::milliseconds(options_.answer_delay_ms));
@@ -94,6 +101,8 @@ grpc::Status FakeRetargeter::Stream(
         !status.ok()) {
       return status;
     }
+    for (int64_t index : skipped) answer.mutable_frame()->add_skipped_input_indices(index);
+    skipped.clear();
     answer.mutable_frame()->set_server_latency_us(
         std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now() -
                                                               received)

@@ -18,6 +18,9 @@ struct FakeOptions {
   std::string required_token;  // when set, calls need "authorization: Bearer <it>"
   int answer_delay_ms = 0;     // sleep before each streamed answer
   bool health_service = true;  // grpc.health.v1 (default health check service)
+  // Skips (answers nothing for) frames whose index % skip_period is 1, named
+  // in the next answer's skipped_input_indices, as an overloaded server does.
+  int skip_period = 0;
 };
 
 class FakeRetargeter final : public v1::Retargeter::Service {
@@ -34,6 +37,7 @@ class FakeRetargeter final : public v1::Retargeter::Service {
 
   std::atomic<int> streams_opened{0};
   std::atomic<int> last_auth_ok{-1};
+  std::atomic<int> last_queue_policy{-1};  // OpenSession.queue_policy of the last stream
 
  private:
   grpc::Status CheckToken(grpc::ServerContext* context);

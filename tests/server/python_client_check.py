@@ -30,8 +30,13 @@ def main():
         models = retarget_client.list_models(client)
         clip = retarget_client.retarget_clip(
             client, job["model"], job["source"], job["target"], job["frames"], fps=job["fps"])
+        # Sent at once: "answer_all", or a server that falls behind would skip some.
         items = list(retarget_client.stream(client, job["model"], job["source"], job["target"],
-                                            job["frames"], fps=job["fps"], pace=False))
+                                            job["frames"], fps=job["fps"], pace=False,
+                                            queue_policy="answer_all"))
+        skipping = list(retarget_client.stream(client, job["model"], job["source"], job["target"],
+                                               job["frames"], fps=job["fps"], pace=False,
+                                               queue_policy="skip_late"))
         planted = retarget_client.retarget_clip(
             client, job["model"], job["source"], job["target"], job["frames"], fps=job["fps"],
             contacts=True)
@@ -43,12 +48,14 @@ def main():
             source_joint_map=joint_map)
         planted_stream = list(retarget_client.stream(
             client, job["model"], job["source"], job["target"], job["frames"], fps=job["fps"],
-            pace=False, contacts=True))
+            pace=False, contacts=True, queue_policy="answer_all"))
     with open(args.output, "w") as f:
         json.dump({"models": models, "clip": clip, "stream_opened": items[0].get("opened"),
                    "stream": items[1:], "planted_clip": planted, "mapped_clip": mapped,
                    "planted_stream_opened": planted_stream[0].get("opened"),
-                   "planted_stream": planted_stream[1:]}, f)
+                   "planted_stream": planted_stream[1:],
+                   "skipping_stream_opened": skipping[0].get("opened"),
+                   "skipping_stream": skipping[1:]}, f)
     return 0
 
 

@@ -1,10 +1,12 @@
 // The Python client module (client/python/retarget_client, generated into
 // build/python) against the real retarget-server on a tiny model: a clip and
 // a stream, checked against the C++ client's RetargetClip of the same frames.
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -146,6 +148,16 @@ TEST_F(ServerPythonClientTest, ServerPythonClientClipAndStream) {
     }
   }
   EXPECT_EQ(planted_vs_stream, 0.0);
+  // queue_policy: "answer_all" above says 0 (never skips); "skip_late" gets the
+  // server's bound, and each frame is answered or listed as skipped, once.
+  EXPECT_EQ(result["stream_opened"]["max_queue_delay_us"], 0);
+  EXPECT_EQ(result["skipping_stream_opened"]["max_queue_delay_us"], 66667);  // 2 periods at 30 fps
+  std::vector<int> seen(frames, 0);
+  for (const json& answer : result.at("skipping_stream")) {
+    for (const json& skipped : answer["skipped"]) ++seen.at(skipped.get<int>());
+    ++seen.at(answer["index"].get<int>());
+  }
+  EXPECT_EQ(std::count(seen.begin(), seen.end(), 1), frames);
   // A renamed rig with source_joint_map is served as the named one.
   const json& mapped = result.at("mapped_clip")["frames"];
   ASSERT_EQ(mapped.size(), clip["frames"].size());

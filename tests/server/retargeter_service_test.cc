@@ -1,6 +1,8 @@
 // The service's limits (open streams, message size) and its scheduling: a
 // long RetargetClip is stepped in slices between the streams' batches.
 #include <algorithm>
+#include <cmath>
+#include <iostream>
 #include <atomic>
 #include <chrono>
 #include <string>
@@ -370,6 +372,177 @@ TEST_F(RetargeterServiceTest, ServerLongClipDoesNotStallOpenStreams) {
     EXPECT_EQ(answers[f].root_translation().SerializeAsString(),
               clip.frames(f).root_translation().SerializeAsString());
   }
+}
+
+// ---- overload: the queue-delay bound (server/queue_policy.h) ----
+
+// A stream's whole clip sent at once (nothing read meanwhile), then every
+// answer read: the frames pile up faster than one stream's steps take them.
+struct BurstResult {
+  grpc::Status status;
+  v1::SessionOpened opened;
+  std::vector<v1::RetargetedFrame> answers;
+};
+BurstResult SendBurst(v1::Retargeter::Stub* stub, const v1::OpenSession& open, const Motion& motion,
+                      int bad_frame = -1) {
+  BurstResult result;
+  testing::ClientStream stream(stub, open);
+  EXPECT_TRUE(stream.is_open());
+  result.opened = stream.opened();
+  for (int f = 0; f < motion.frame_count(); ++f) {
+    v1::Frame frame = testing::MakeFrame(motion, f);
+    if (f == bad_frame) frame.mutable_rotations(2)->set_w(std::nan(""));
+    if (!stream.Send(testing::FrameRequest(frame))) break;
+  }
+  result.status = stream.Finish(&result.answers);
+  return result;
+}
+
+// The same clip's RetargetClip answer (never skipped) by input index.
+std::vector<v1::RetargetedFrame> ClipAnswers(v1::Retargeter::Stub* stub, const v1::OpenSession& open,
+                                             const Motion& motion) {
+  grpc::ClientContext context;
+  v1::RetargetClipResponse response;
+  const grpc::Status status = stub->RetargetClip(&context, ClipRequest(open, motion), &response);
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  return {response.frames().begin(), response.frames().end()};
+}
+
+// Largest difference of an answer from the clip's frame of the same index:
+// quaternion components, and the root translation relative to max(1, |x|).
+double MaxDifferenceFromClip(const std::vector<v1::RetargetedFrame>& answers,
+                             const std::vector<v1::RetargetedFrame>& clip) {
+  double worst = 0.0;
+  for (const v1::RetargetedFrame& a : answers) {
+    const v1::RetargetedFrame& c = clip.at(a.input_index());
+    for (int j = 0; j < a.rotations_size(); ++j) {
+      const v1::Quat& q = c.rotations(j);
+      worst = std::max(worst, testing::QuatDistance(a.rotations(j),
+                                                    glm::dquat(q.w(), q.x(), q.y(), q.z())));
+    }
+    const double ta[3] = {a.root_translation().x(), a.root_translation().y(),
+                          a.root_translation().z()};
+    const double tc[3] = {c.root_translation().x(), c.root_translation().y(),
+                          c.root_translation().z()};
+    for (int k = 0; k < 3; ++k) {
+      worst = std::max(worst, std::abs(ta[k] - tc[k]) / std::max(1.0, std::abs(tc[k])));
+    }
+  }
+  return worst;
+}
+
+class QueuePolicyTest : public RetargeterServiceTest {
+ protected:
+  void SetUp() override {
+    RetargeterServiceTest::SetUp();
+    // A residual network with zero heads is copy: a skipped frame moves the
+    // root as copy does, so even a stream with skips answers what the whole
+    // clip does at every answered frame.
+    absl::StatusOr<std::string> copy = testing::SaveZeroHeadResidualModel(models_dir_, "copy");
+    ASSERT_TRUE(copy.ok()) << copy.status();
+  }
+};
+
+// Bound for MaxDifferenceFromClip with the copy network: the pose is the same
+// computation on both paths, the root's travel differs only in the rounding of
+// one ratio multiply per skipped frame (float32, ~6e-8 relative), summed over
+// <= 120 frames of a walk: ~1e-5 relative; a lost or doubled frame of travel
+// (~1 cm of ~100) would be 1e-2.
+constexpr double kSkipRoundingBound = 1e-4;
+
+TEST_F(QueuePolicyTest, FramesThatWaitedPastTheBoundAreSkippedNamedAndTheNewestAnswered) {
+  ServerOptions options;
+  options.max_queue_delay_periods = 1e-3;  // 33 us at 30 fps: any frame that waits is late
+  StartServer(options);
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(120);
+  const v1::OpenSession open = testing::MakeOpen("copy", walk.source, walk.target);
+  const BurstResult burst = SendBurst(stub_.get(), open, walk.source.motion);
+  ASSERT_TRUE(burst.status.ok()) << burst.status.error_message();
+  EXPECT_EQ(burst.opened.max_queue_delay_us(), 33);
+
+  // Every frame sent is answered or named as skipped, once, in order; the
+  // skipped ones in the answer that follows them.
+  std::vector<int> seen(120, 0);
+  int64_t previous = -1;
+  int skipped = 0;
+  for (const v1::RetargetedFrame& answer : burst.answers) {
+    for (const int64_t index : answer.skipped_input_indices()) {
+      EXPECT_GT(index, previous);
+      EXPECT_LT(index, answer.input_index());
+      previous = index;
+      ++seen.at(index);
+      ++skipped;
+    }
+    EXPECT_GT(answer.input_index(), previous);
+    previous = answer.input_index();
+    ++seen.at(answer.input_index());
+  }
+  EXPECT_EQ(std::count(seen.begin(), seen.end(), 1), 120);
+  ASSERT_FALSE(burst.answers.empty());
+  EXPECT_EQ(burst.answers.back().input_index(), 119) << "the newest frame is never skipped";
+  EXPECT_GT(skipped, 0) << "120 frames at once onto a 33 us bound";
+  std::cout << "[ " << skipped << " of 120 frames skipped ]\n";
+
+  const std::vector<v1::RetargetedFrame> clip = ClipAnswers(stub_.get(), open, walk.source.motion);
+  ASSERT_EQ(clip.size(), 120u);
+  EXPECT_LT(MaxDifferenceFromClip(burst.answers, clip), kSkipRoundingBound);
+}
+
+TEST_F(QueuePolicyTest, AnAnswerAllSessionGetsEveryFrameHoweverLate) {
+  ServerOptions options;
+  options.max_queue_delay_periods = 1e-3;
+  StartServer(options);
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(120);
+  v1::OpenSession open = testing::MakeOpen("copy", walk.source, walk.target);
+  open.set_queue_policy(v1::QUEUE_POLICY_ANSWER_ALL);
+  const BurstResult burst = SendBurst(stub_.get(), open, walk.source.motion);
+  ASSERT_TRUE(burst.status.ok()) << burst.status.error_message();
+  EXPECT_EQ(burst.opened.max_queue_delay_us(), 0);
+  ASSERT_EQ(burst.answers.size(), 120u);
+  for (int f = 0; f < 120; ++f) {
+    EXPECT_EQ(burst.answers[f].input_index(), f);
+    EXPECT_EQ(burst.answers[f].skipped_input_indices_size(), 0);
+  }
+  // Not skipped, the stream is the clip (the same steps in the same order).
+  EXPECT_LT(MaxDifferenceFromClip(burst.answers, ClipAnswers(stub_.get(), open, walk.source.motion)),
+            1e-6);
+}
+
+// A server that does not skip by default (--max-queue-delay-periods 0) still
+// skips for a session that asks to.
+TEST_F(QueuePolicyTest, ASkipLateSessionSkipsOnAServerThatDoesNotByDefault) {
+  ServerOptions options;
+  options.max_queue_delay_periods = 0.0;
+  StartServer(options);
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(30);
+  v1::OpenSession open = testing::MakeOpen("copy", walk.source, walk.target);
+  testing::ClientStream plain(stub_.get(), open);
+  ASSERT_TRUE(plain.is_open());
+  EXPECT_EQ(plain.opened().max_queue_delay_us(), 0);
+  EXPECT_TRUE(plain.Finish().ok());
+  open.set_queue_policy(v1::QUEUE_POLICY_SKIP_LATE);
+  testing::ClientStream asking(stub_.get(), open);
+  ASSERT_TRUE(asking.is_open());
+  EXPECT_EQ(asking.opened().max_queue_delay_us(), 66667);  // kDefaultMaxQueueDelayPeriods at 30 fps
+  EXPECT_TRUE(asking.Finish().ok());
+}
+
+// An error found while reading ahead waits its turn: the frames before a bad
+// one are answered first, then the call ends naming it.
+TEST_F(QueuePolicyTest, ABadFrameEndsTheCallAfterTheFramesBeforeItAreAnswered) {
+  StartServer();
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(40);
+  v1::OpenSession open = testing::MakeOpen("copy", walk.source, walk.target);
+  open.set_queue_policy(v1::QUEUE_POLICY_ANSWER_ALL);
+  const BurstResult burst = SendBurst(stub_.get(), open, walk.source.motion, /*bad_frame=*/30);
+  EXPECT_EQ(burst.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(burst.status.error_message(), HasSubstr("frame[index 30]"));
+  ASSERT_EQ(burst.answers.size(), 30u);
+  EXPECT_EQ(burst.answers.back().input_index(), 29);
+  // And the server serves on.
+  const testing::StreamResult next = testing::RunStream(stub_.get(), open, walk.source.motion, 5);
+  EXPECT_TRUE(next.status.ok()) << next.status.error_message();
+  EXPECT_EQ(next.frames.size(), 5u);
 }
 
 }  // namespace

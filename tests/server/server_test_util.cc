@@ -111,11 +111,12 @@ bool ClientStream::SendAndReceive(const Motion& motion, int first, int last,
   return true;
 }
 
-grpc::Status ClientStream::Finish() {
+grpc::Status ClientStream::Finish(std::vector<v1::RetargetedFrame>* answers) {
   finished_ = true;
   stream_->WritesDone();
   v1::StreamResponse response;
   while (stream_->Read(&response)) {
+    if (answers != nullptr && response.has_frame()) answers->push_back(response.frame());
   }
   return stream_->Finish();
 }

@@ -66,8 +66,9 @@ class ClientStream {
   // *answers (when given); false at the first failed send or read.
   bool SendAndReceive(const Motion& motion, int first, int last,
                       std::vector<v1::RetargetedFrame>* answers = nullptr, int pause_ms = 0);
-  // Half-closes, reads what is left and returns the call's status.
-  grpc::Status Finish();
+  // Half-closes, reads what is left (appended to *answers when given) and
+  // returns the call's status.
+  grpc::Status Finish(std::vector<v1::RetargetedFrame>* answers = nullptr);
 
  private:
   grpc::ClientContext context_;

@@ -58,6 +58,8 @@ TEST(SessionRequestTest, BadValuesNameTheirField) {
       {[](v1::OpenSession* o) { o->set_fps(5000.0); }, "session.fps"},
       {[](v1::OpenSession* o) { o->set_contacts(static_cast<v1::FootContacts>(9)); },
        "session.contacts"},
+      {[](v1::OpenSession* o) { o->set_queue_policy(static_cast<v1::QueuePolicy>(7)); },
+       "session.queue_policy"},
       {[](v1::OpenSession* o) { o->mutable_source()->mutable_joints(3)->set_parent(7); },
        "session.source.joints[3].parent"},
       {[](v1::OpenSession* o) {

@@ -103,12 +103,23 @@ def answer_to_dict(answer):
         "root_translation": [t.x, t.y, t.z],
         "rotations": [[q.w, q.x, q.y, q.z] for q in answer.rotations],
         "server_latency_us": answer.server_latency_us,
+        # Input frames before this one the server skipped (overloaded; see
+        # stream()'s queue_policy).
+        "skipped": list(answer.skipped_input_indices),
     }
 
 
+_QUEUE_POLICIES = {None: pb.QUEUE_POLICY_DEFAULT, "skip_late": pb.QUEUE_POLICY_SKIP_LATE,
+                   "answer_all": pb.QUEUE_POLICY_ANSWER_ALL}
+
+
 def _open_session(model, source, target, fps, version, contacts=None, source_joint_map=None,
-                  target_joint_map=None):
-    session = pb.OpenSession(model=model, version=version, fps=fps)
+                  target_joint_map=None, queue_policy=None):
+    if queue_policy not in _QUEUE_POLICIES:
+        raise ValueError("queue_policy must be None, 'skip_late' or 'answer_all', not %r"
+                         % (queue_policy,))
+    session = pb.OpenSession(model=model, version=version, fps=fps,
+                             queue_policy=_QUEUE_POLICIES[queue_policy])
     session.source_joint_map.update(source_joint_map or {})
     session.target_joint_map.update(target_joint_map or {})
     if contacts is not None:
@@ -163,9 +174,16 @@ def retarget_clip(client, model, source, target, frames, fps=30.0, version=0, ti
 
 
 def stream(client, model, source, target, frames, fps=30.0, version=0, pace=True,
-           timeout=None, contacts=None, source_joint_map=None, target_joint_map=None):
+           timeout=None, contacts=None, source_joint_map=None, target_joint_map=None,
+           queue_policy=None):
     """Streams `frames` (any iterable of frame dicts, e.g. a live capture) and
-    yields one answer dict per frame, in order, as they arrive. With pace=True
+    yields one answer dict per frame, in order, as they arrive. A server that
+    falls behind skips frames that waited too long (live capture: an old frame
+    is worthless): each answer's "skipped" lists the input indices skipped
+    before it, so every frame is answered or listed once. queue_policy
+    "answer_all" asks for every frame however late; "skip_late" asks for
+    skipping on a server that does not skip by default; None = the server's
+    (the opened item's "max_queue_delay_us", 0 = never skips). With pace=True
     frame i is sent no earlier than start + i / fps (like a capture at fps);
     pass pace=False when the iterator itself blocks on a live source. Each
     answer's "latency_ms" is the time from sending the frame to its answer
@@ -177,7 +195,8 @@ def stream(client, model, source, target, frames, fps=30.0, version=0, pace=True
 
     def requests():
         yield pb.StreamRequest(open=_open_session(model, source, target, fps, version, contacts,
-                                                  source_joint_map, target_joint_map))
+                                                  source_joint_map, target_joint_map,
+                                                  queue_policy))
         start[0] = time.monotonic()
         for i, frame in enumerate(frames):
             if pace:
@@ -192,6 +211,7 @@ def stream(client, model, source, target, frames, fps=30.0, version=0, pace=True
             o = response.opened
             yield {"opened": {"model": o.model, "version": o.version, "device": o.device,
                               "feet_planted": o.feet_planted,
+                              "max_queue_delay_us": o.max_queue_delay_us,
                               "target_joints": [j.name for j in o.target.joints]}}
         else:
             answer = answer_to_dict(response.frame)

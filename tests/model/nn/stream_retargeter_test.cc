@@ -492,5 +492,90 @@ TEST(TrustRegionStreamTest, FarOutsideTheTrainingBodiesTheModelIsCopyAndSaysSo) 
   fs::remove_all(data);
 }
 
+// A skipped frame (the server's overload policy) moves the root as copy does:
+// with a model that is copy (zero heads), every frame stepped after skips
+// equals the same frame of the whole clip, also at 60 fps on a 30 fps model.
+// Bound: the pose is the same computation on both paths; only the root's
+// travel differs in rounding (the skip scales it by the hip-height ratio in
+// double and rounds to float once, the network scales it in float32): ~6e-8
+// of <= 5 cm per frame summed over <= 90 frames, ~3e-5 cm, so 1e-4 cm. A skip
+// that lost or doubled a frame's travel would be off by ~1 cm.
+TEST(SkipPendingTest, SkippedFramesMoveTheRootAsCopySoLaterFramesEqualTheClip) {
+  torch::set_num_threads(1);
+  const std::string models_dir = testing::MakeTempDir();
+  absl::StatusOr<std::string> dir = testing::SaveZeroHeadResidualModel(models_dir, "zero");
+  ASSERT_TRUE(dir.ok()) << dir.status();
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
+      RetargetModel::Load(*dir, torch::kCPU);
+  ASSERT_TRUE(model.ok()) << model.status();
+  const Skeleton target = testing::ProceduralClip("short_legs", "walk", 1).skeleton;
+  const JointMap target_map = testing::MapOrDie(target);
+  for (const char* kind : {"walk", "turn"}) {
+    for (double fps : {30.0, 60.0}) {
+      const Animation source = testing::ProceduralClip("average", kind, 90, fps);
+      const JointMap source_map = testing::MapOrDie(source.skeleton);
+      absl::StatusOr<Motion> clip =
+          RetargetClipWithModel(*model, source, source_map, target, target_map);
+      ASSERT_TRUE(clip.ok()) << clip.status();
+      RetargetStreamOptions options;
+      options.fps = fps;
+      absl::StatusOr<std::unique_ptr<RetargetStream>> stream = RetargetStream::Create(
+          *model, source.skeleton, source_map, target, target_map, options);
+      ASSERT_TRUE(stream.ok()) << stream.status();
+      // The first frame skipped too: the root must still start where copy's does.
+      const auto skipped = [](int f) { return f == 0 || f % 7 == 3 || (f > 40 && f < 52); };
+      double worst = 0.0;
+      int stepped = 0;
+      for (int f = 0; f < source.motion.frame_count(); ++f) {
+        ASSERT_TRUE((*stream)->Prepare(source.motion, f).ok());
+        if (skipped(f)) {
+          ASSERT_TRUE((*stream)->SkipPending().ok());
+          EXPECT_FALSE((*stream)->has_pending());
+          continue;
+        }
+        RetargetStream* self = stream->get();
+        ASSERT_TRUE(StepStreams(**model, absl::MakeConstSpan(&self, 1)).ok());
+        ++stepped;
+        Motion expected = RestMotion(target, 1, fps);
+        const size_t joints = static_cast<size_t>(target.size());
+        std::copy_n(clip->rotations.begin() + f * joints, joints, expected.rotations.begin());
+        std::copy_n(clip->translations.begin() + f * joints, joints,
+                    expected.translations.begin());
+        worst = std::max(worst, MaxPositionError(target, (*stream)->output(), expected));
+      }
+      EXPECT_LT(worst, 1e-4) << kind << " at " << fps << " fps";
+      EXPECT_EQ((*stream)->frames_done(), stepped);
+      EXPECT_EQ((*stream)->frames_skipped(), source.motion.frame_count() - stepped);
+    }
+  }
+  fs::remove_all(models_dir);
+}
+
+// Skipping needs a prepared input; after a skip the stream takes the next frame
+// and a learned network's answers stay finite.
+TEST_F(StreamTest, SkipPendingNeedsAPreparedInputAndTheStreamGoesOn) {
+  const Animation source = testing::ProceduralClip("average", "walk", 30);
+  const Skeleton target = testing::ProceduralClip("short_legs", "walk", 1).skeleton;
+  std::unique_ptr<RetargetStream> stream = MakeStream(source, target);
+  ASSERT_NE(stream, nullptr);
+  EXPECT_EQ(stream->SkipPending().code(), absl::StatusCode::kFailedPrecondition);
+  for (int f = 0; f < 30; ++f) {
+    if (f % 3 == 1) {
+      ASSERT_TRUE(stream->Prepare(source.motion, f).ok());
+      ASSERT_TRUE(stream->SkipPending().ok());
+      continue;
+    }
+    absl::StatusOr<const Motion*> out = stream->Push(source.motion, f);
+    ASSERT_TRUE(out.ok()) << out.status();
+    for (const glm::dvec3& t : (*out)->translations) {
+      ASSERT_TRUE(std::isfinite(t.x) && std::isfinite(t.y) && std::isfinite(t.z)) << f;
+    }
+  }
+  EXPECT_EQ(stream->frames_skipped(), 10);
+  EXPECT_EQ(stream->frames_done(), 20);
+  stream->Reset();
+  EXPECT_EQ(stream->frames_skipped(), 0);
+}
+
 }  // namespace
 }  // namespace retarget
