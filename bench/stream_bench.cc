@@ -5,6 +5,7 @@
 //                [--torch-threads N] [--blas-threads N] [--sweep-threads N]
 //                [--precision auto|fp32|bf16 (default auto, as the server)]
 //                [--server-cpus 0 --client-cpus 1] [--profile-streams 48]
+//                [--overload-streams N|auto]
 //                [--markdown FILE]
 // 1. The network's batched step in-process (no server) at every batch size,
 //    and one RetargetStream stepped alone (features + step + pose, batch 1).
@@ -25,6 +26,11 @@
 // takes the other's time; without them both share every core.
 // --profile-streams N: `perf record -g` of the server while N streams run, and
 // `perf report`'s heaviest symbols (skipped with a note when perf is missing).
+// --overload-streams N|auto: 2N streams for
+//    --seconds, then N of them for 3 s more (auto: N = the most streams served
+//    with <= 1 % dropped); p99, late and skipped frames during
+//    the overload, the second after it and from then on, with the server's
+//    default queue policy (skip late) and with every session answering all.
 // --short (CI): N = 1 and 8 for 2 s, reload during the 8-stream run.
 // Exit 1 when something is broken (server start/stop, a failed RPC, the new
 // version never served, nothing answered); timing targets only print
@@ -62,6 +68,7 @@
 #include "model/nn/cpu_threads.h"
 #include "model/nn/retarget_model.h"
 #include "model/nn/stream_retargeter.h"
+#include "server/queue_policy.h"  // the server's default deadline, for the tables
 #include "tests/model/nn/stream_test_util.h"
 
 namespace retarget::bench {
@@ -96,7 +103,13 @@ struct Options {
   int sweep_streams = 0;  // > 0: compare thread settings at this many streams
   std::vector<int> server_cpus, client_cpus;  // empty: not pinned
   int profile_streams = 0;  // > 0: perf profile of the server at this many streams
+  // > 0: the overload run at twice this many streams (kAutoOverload: twice the
+  // largest run of this bench that was served clean).
+  int overload_streams = 0;
 };
+constexpr int kAutoOverload = -1;
+// The overload run: twice the streams for --seconds, then half of them for this long.
+constexpr double kAfterOverloadS = 3.0;
 
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
 
@@ -156,7 +169,7 @@ absl::StatusOr<StepRate> TimeStreamAlone(std::shared_ptr<const RetargetModel> mo
 
 struct ServedRun {
   int streams = 0;
-  int sent = 0, answered = 0, late = 0, missing = 0, failed = 0;
+  int sent = 0, answered = 0, late = 0, skipped = 0, missing = 0, failed = 0;
   double served_per_s = 0;
   LatencyStats latency;
   MemoryUsage memory;
@@ -164,7 +177,7 @@ struct ServedRun {
   std::string first_error;
   std::vector<StreamReport> reports;
   double offered_per_s() const { return streams * kFps; }
-  int dropped() const { return late + missing; }
+  int dropped() const { return late + skipped + missing; }
 };
 
 double Delta(const std::map<std::string, double>& before,
@@ -180,6 +193,7 @@ void Summarize(const std::vector<StreamReport>& reports, ServedRun* run) {
     run->sent += r.frames_sent;
     run->answered += r.answered;
     run->late += r.late;
+    run->skipped += r.skipped;
     run->missing += r.missing;
     run->latency.Merge(r.latency_ms);
     longest_s = std::max(longest_s, r.wall_s - r.open_ms / 1000.0);
@@ -299,6 +313,77 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
   reload.steady_frames = steady.count();
   reload.swap_frames = swap.count();
   return reload;
+}
+
+// ---- overload: twice the sustainable load, then back ----
+
+struct Overload {
+  int base = 0;  // streams that stay; as many more come and go
+  bool answer_all = false;  // the sessions' queue policy (else the server's default)
+  int failed = 0;
+  std::string first_error;
+  struct Window {
+    LatencyStats latency;  // answered frames
+    int answered = 0, late = 0, skipped = 0, missing = 0;
+  };
+  // By capture time: during the overload (every stream, after half a second of
+  // opening), the second after it and from then on (the staying streams).
+  Window during, settling, after;
+};
+
+// Adds the frames of `r` captured in [from_s, to_s) of its schedule to `w`.
+void AddToWindow(const StreamReport& r, double from_s, double to_s, double late_ms,
+                 Overload::Window* w) {
+  for (size_t i = 0; i < r.frame_latency_ms.size(); ++i) {
+    const double t = i / kFps;
+    if (t < from_s || t >= to_s) continue;
+    const double ms = r.frame_latency_ms[i];
+    if (ms == -2.0) {
+      ++w->skipped;
+    } else if (ms < 0) {
+      ++w->missing;
+    } else {
+      ++w->answered;
+      w->latency.Add(ms);
+      if (ms > late_ms) ++w->late;
+    }
+  }
+}
+
+// 2 x `base` streams for `overload_s`, then `base` of them for kAfterOverloadS
+// more, all opened together (two event loops on the load generator's core).
+Overload RunOverload(const Bench& bench, int base, double overload_s, bool answer_all) {
+  Overload result;
+  result.base = base;
+  result.answer_all = answer_all;
+  StreamOptions leaving = bench.stream;
+  leaving.keep_latencies = true;
+  if (answer_all) leaving.skip_late = false;
+  const Animation walk = testing::ProceduralClip(
+      "average", "walk", static_cast<int>((overload_s + kAfterOverloadS) * kFps), kFps);
+  StreamOptions staying = leaving;
+  staying.source_motion = walk.motion;
+  leaving.source_motion = walk.motion;
+  TruncateFrames(&leaving.source_motion, static_cast<int>(overload_s * kFps));
+  ClientOptions leaving_client = bench.client;
+  leaving_client.connection_id = 1 << 16;  // connections apart from the staying ones
+  std::vector<StreamReport> stayed, left;
+  std::thread staying_loop([&] { stayed = RunConcurrentStreams(bench.client, staying, base); });
+  left = RunConcurrentStreams(leaving_client, leaving, base);
+  staying_loop.join();
+  const double late_ms = leaving.late_periods * 1000.0 / kFps;
+  const double end_s = overload_s + kAfterOverloadS;
+  for (const std::vector<StreamReport>* group : {&stayed, &left}) {
+    for (const StreamReport& r : *group) {
+      if (!r.status.ok() && result.failed++ == 0) result.first_error = r.status.ToString();
+      AddToWindow(r, 0.5, overload_s, late_ms, &result.during);
+    }
+  }
+  for (const StreamReport& r : stayed) {
+    AddToWindow(r, overload_s, overload_s + 1.0, late_ms, &result.settling);
+    AddToWindow(r, overload_s + 1.0, end_s, late_ms, &result.after);
+  }
+  return result;
 }
 
 // ---- the server ----
@@ -426,6 +511,15 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
                                             list + "'");
         }
         cpus.push_back(cpu);
+      }
+    } else if (arg == "--overload-streams") {
+      ASSIGN_OR_RETURN(const std::string text, value());
+      if (text == "auto") {
+        options.overload_streams = kAutoOverload;
+      } else if (!absl::SimpleAtoi(text, &options.overload_streams) ||
+                 options.overload_streams < 1) {
+        return absl::InvalidArgumentError("--overload-streams: a count >= 1 or auto, not '" +
+                                          text + "'");
       }
     } else if (arg == "--profile-streams") {
       RETURN_IF_ERROR(number(&options.profile_streams));
@@ -562,17 +656,18 @@ int Main(int argc, char** argv) {
   out += absl::StrFormat(
       "\n### Streams at %.0f fps for %.0f s each (server: %s; %s)\n\n"
       "| streams | offered frames/s | served frames/s | raw step frames/s | served / raw | "
-      "p50 ms | p99 ms | max ms | late | dropped | failed | mean batch | step ms | queue ms | "
-      "RSS MiB | peak RSS MiB |\n"
-      "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+      "p50 ms | p99 ms | max ms | late | skipped | dropped | failed | mean batch | step ms | "
+      "queue ms | RSS MiB | peak RSS MiB |\n"
+      "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
       kFps, options.seconds, absl::StrJoin(server_args, " "), Placement(options));
   for (const ServedRun& r : runs) {
     const double raw_n = raw_rate(r.streams);
     out += absl::StrFormat(
-        "| %d | %.0f | %.0f | %.0f | %.2f | %.2f | %.2f | %.2f | %d | %d | %d | %.1f | %.2f | %.2f "
-        "| %.0f | %.0f |\n",
+        "| %d | %.0f | %.0f | %.0f | %.2f | %.2f | %.2f | %.2f | %d | %d | %d | %d | %.1f | %.2f "
+        "| %.2f | %.0f | %.0f |\n",
         r.streams, r.offered_per_s(), r.served_per_s, raw_n, raw_n > 0 ? r.served_per_s / raw_n : 0,
-        r.latency.Percentile(50), r.latency.Percentile(99), r.latency.Max(), r.late, r.dropped(),
+        r.latency.Percentile(50), r.latency.Percentile(99), r.latency.Max(), r.late, r.skipped,
+        r.dropped(),
         r.failed, r.mean_batch, r.mean_compute_ms, r.mean_queue_ms, r.memory.rss_kb / 1024.0,
         r.memory.hwm_kb / 1024.0);
   }
@@ -605,6 +700,52 @@ int Main(int argc, char** argv) {
         failed, reload.steady_p99_ms, reload.steady_frames, reload.swap_p99_ms, reload.swap_frames,
         reload.steady_p99_ms > 0 ? reload.swap_p99_ms / reload.steady_p99_ms : 0.0,
         reload.run.dropped());
+  }
+
+  // Overload and recovery.
+  std::vector<Overload> overloads;
+  if (options.overload_streams != 0) {
+    int base = options.overload_streams;
+    if (base == kAutoOverload) {
+      // The sustainable load: the most streams served with at most 1 % of
+      // their frames dropped (late, skipped or missing; a noisy machine drops
+      // a few at any load).
+      base = 0;
+      for (const ServedRun& r : runs) {
+        if (r.failed == 0 && r.dropped() <= r.sent / 100) base = std::max(base, r.streams);
+      }
+    }
+    if (base > 0) {
+      for (const bool answer_all : {false, true}) {
+        std::fprintf(stderr, "stream_bench: overload, %d then %d streams (%s)\n", 2 * base, base,
+                     answer_all ? "answer all" : "skip late");
+        overloads.push_back(RunOverload(bench, base, options.seconds, answer_all));
+        if (overloads.back().failed > 0) error("overload: " + overloads.back().first_error);
+      }
+      out += absl::StrFormat(
+          "\n### Overload: %d streams for %.0f s (twice %d, the most served above with <= 1 %% "
+          "dropped), then %d "
+          "for %.0f s more (%s)\n\n"
+          "Answered frames by capture time (late: > 3 frame periods, %.1f ms, after capture); "
+          "\"skip late\" is the server's default (`--answer-deadline-periods` %g), \"answer all\" "
+          "the sessions' QUEUE_POLICY_ANSWER_ALL (every frame answered in order, as before).\n\n"
+          "| policy | overload p99 ms | late | skipped | answered | next 1 s p99 ms | late | "
+          "skipped | from 1 s after: p99 ms | late | skipped | answered |\n"
+          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+          2 * base, options.seconds, base, base, kAfterOverloadS, Placement(options),
+          3 * 1000.0 / kFps, kDefaultAnswerDeadlinePeriods);
+      for (const Overload& o : overloads) {
+        out += absl::StrFormat(
+            "| %s | %.2f | %d | %d | %d | %.2f | %d | %d | %.2f | %d | %d | %d |\n",
+            o.answer_all ? "answer all" : "skip late", o.during.latency.Percentile(99),
+            o.during.late, o.during.skipped, o.during.answered, o.settling.latency.Percentile(99),
+            o.settling.late, o.settling.skipped, o.after.latency.Percentile(99), o.after.late,
+            o.after.skipped, o.after.answered);
+      }
+    } else {
+      out += "\n### Overload\n\nNot run: no stream count above was served with <= 1 % "
+             "dropped.\n";
+    }
   }
 
   // CPU profile of the server.
@@ -727,6 +868,15 @@ int Main(int argc, char** argv) {
         "- hot reload (during %d streams; the target is at %d) within %.0f s, 0 failed RPCs, "
         "p99 during the swap <= %.0f x steady: %s\n",
         options.reload_streams, kStreamsTarget, kReloadTargetS, kSwapP99Factor, Verdict(met));
+  }
+  for (const Overload& o : overloads) {
+    if (o.answer_all) continue;
+    const bool met = o.failed == 0 && o.during.latency.Percentile(99) <= 3 * 1000.0 / kFps &&
+                     o.after.late == 0 && o.after.answered > 0;
+    out += absl::StrFormat(
+        "- overload (%d streams, twice %d): p99 of answered frames <= 3 frame periods, and 0 late "
+        "from 1 s after the load falls back: %s\n",
+        2 * o.base, o.base, Verdict(met));
   }
 
   std::fputs(out.c_str(), stdout);

@@ -3,7 +3,9 @@
 #   scripts/bench.sh           streaming (N = 1..96 streams at 120 fps, 10 s each; the
 #                              server pinned to CPU 0 and the load generator, one event
 #                              loop, to CPU 1), a perf profile of the server at 48
-#                              streams, hot reload under 48 streams, the in-process
+#                              streams, hot reload under 48 streams, overload (twice the
+#                              most streams served with <= 1 % dropped for 10 s, then
+#                              back, with and without skipping late frames), the in-process
 #                              step, torch x OpenBLAS thread settings at 48 streams (all
 #                              with the server's default precision), the streams again
 #                              on shared cores and with fp32 GRUs, training speed;
@@ -71,8 +73,8 @@ stream_args=("$@")
 if [ "$mode" = short ]; then
   stream_args=(--short "${pinned[@]}" "${stream_args[@]}")
 else
-  stream_args=(--seconds 10 --sweep-threads 48 --profile-streams 48 "${pinned[@]}"
-               "${stream_args[@]}")
+  stream_args=(--seconds 10 --sweep-threads 48 --profile-streams 48 --overload-streams auto
+               "${pinned[@]}" "${stream_args[@]}")
 fi
 if ! "$bin/stream_bench" "${stream_args[@]}" --markdown "$tmp/stream.md" > /dev/null; then
   [ -f "$tmp/stream.md" ] && cat "$tmp/stream.md"

@@ -55,8 +55,8 @@ std::string Metrics::Render() const {
   gauge("retarget_frames_in_total", "counter", "Frames received.", frames_in.load());
   gauge("retarget_frames_out_total", "counter", "Retargeted frames sent.", frames_out.load());
   gauge("retarget_frames_skipped_total", "counter",
-        "Stream frames skipped: they waited longer than their stream's queue-delay bound "
-        "(--max-queue-delay-periods) while a newer frame waited.",
+        "Stream frames skipped: they could not be answered by their stream's deadline "
+        "(--answer-deadline-periods) while a newer frame waited.",
         frames_skipped.load());
   gauge("retarget_streams_stalled_total", "counter",
         "Streams cancelled because the client read no answer for --write-timeout-s.",

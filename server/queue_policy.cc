@@ -5,23 +5,30 @@
 
 namespace retarget {
 
-std::chrono::microseconds QueueDelayBound(v1::QueuePolicy policy, double fps,
-                                          double server_periods) {
+std::chrono::microseconds AnswerDeadline(v1::QueuePolicy policy, double fps,
+                                         double server_periods) {
   double periods = 0.0;
   if (policy == v1::QUEUE_POLICY_SKIP_LATE) {
-    periods = server_periods > 0.0 ? server_periods : kDefaultMaxQueueDelayPeriods;
+    periods = server_periods > 0.0 ? server_periods : kDefaultAnswerDeadlinePeriods;
   } else if (policy == v1::QUEUE_POLICY_DEFAULT) {
     periods = server_periods;
   }
   if (!(periods > 0.0) || !(fps > 0.0)) return std::chrono::microseconds(0);
-  // At least 1 us: a positive bound never reads as "never skip".
+  // At least 1 us: a positive deadline never reads as "never skip".
   return std::chrono::microseconds(std::max<int64_t>(1, std::llround(periods * 1e6 / fps)));
 }
 
 size_t FramesToSkip(absl::Span<const std::chrono::steady_clock::time_point> received,
-                    std::chrono::steady_clock::time_point now, std::chrono::microseconds bound) {
-  if (bound.count() <= 0 || received.size() < 2) return 0;
-  return now - received.front() > bound ? received.size() - 1 : 0;
+                    std::chrono::steady_clock::time_point now, std::chrono::microseconds deadline,
+                    std::chrono::microseconds answer_time) {
+  if (deadline.count() <= 0 || received.size() < 2) return 0;
+  return now - received.front() + answer_time > deadline ? received.size() - 1 : 0;
+}
+
+std::chrono::microseconds UpdateAnswerTime(std::chrono::microseconds estimate,
+                                           std::chrono::microseconds sample) {
+  if (estimate.count() <= 0) return sample;
+  return std::chrono::microseconds((3 * estimate.count() + sample.count() + 2) / 4);
 }
 
 }  // namespace retarget

@@ -2,12 +2,14 @@
 // frames arrive faster than the one inference thread steps them, a stream's
 // frames wait; for live capture a frame several periods old is worthless, and
 // a server that answers every frame in order never catches up once behind.
-// So at a stream's turn, when its oldest waiting frame has waited longer than
-// the bound, every waiting frame but the newest is skipped (its features are
-// still computed and its root travel still integrated, as copy's: see
-// RetargetStream::SkipPending), and the newest is stepped. Answered frames
-// then lag by at most the bound plus one step, and a stream is on time again
-// the moment the load drops.
+// So each frame has an answer deadline (a few of the stream's frame periods
+// after it arrived): at a stream's turn, when its oldest waiting frame could
+// not be answered by its deadline (its wait so far plus the stream's recent
+// time from submit to answer written), every waiting frame but the newest is
+// skipped (its features are still computed and its root travel integrated,
+// as copy's: RetargetStream::SkipPending) and the newest is stepped. Answered
+// frames then stay near the deadline however large the overload, and a stream
+// is on time again the moment the load drops.
 #pragma once
 
 #include <chrono>
@@ -19,22 +21,37 @@
 
 namespace retarget {
 
-// The server's default bound, in the stream's frame periods
-// (--max-queue-delay-periods): two, so ordinary jitter (a batch that took a
-// little longer) skips nothing.
-inline constexpr double kDefaultMaxQueueDelayPeriods = 2.0;
+// The server's default deadline in the stream's frame periods
+// (--answer-deadline-periods). Below the three after which a client counts an
+// answer late (RetargetClient's late_periods) by half a period, for what the
+// server cannot see (the network both ways, the client's own wake-up, the
+// answer-time estimate's error); above twice a step-and-answer cycle, since a
+// frame that arrived during its predecessor's cycle waits up to one cycle and
+// then takes one: where a cycle is near a period (a 2 x 512 float32 network
+// at batch 16 on a 2-core Zen 3, 2026-12-17), a deadline of 2 periods skipped
+// frames at 4 streams of 120 fps, far from overload.
+inline constexpr double kDefaultAnswerDeadlinePeriods = 2.5;
 
-// The bound a session's frames get: 0 = never skipped (QUEUE_POLICY_ANSWER_ALL,
+// The deadline a session's frames get: 0 = never skipped (QUEUE_POLICY_ANSWER_ALL,
 // or DEFAULT on a server whose periods are 0); otherwise the periods (the
 // server's; for an explicit SKIP_LATE on a server that does not skip by
-// default, kDefaultMaxQueueDelayPeriods) of the session's `fps` (> 0).
-std::chrono::microseconds QueueDelayBound(v1::QueuePolicy policy, double fps,
-                                          double server_periods);
+// default, kDefaultAnswerDeadlinePeriods) of the session's `fps` (> 0).
+std::chrono::microseconds AnswerDeadline(v1::QueuePolicy policy, double fps,
+                                         double server_periods);
 
 // How many of a stream's waiting frames (their receipt times, oldest first) to
-// skip at its turn at `now`: all but the newest when the oldest has waited
-// longer than `bound`, else none; none for a zero bound.
+// skip at its turn at `now`, when answering one takes about `answer_time`: all
+// but the newest when the oldest would be answered after `deadline`, else none;
+// none for a zero deadline.
 size_t FramesToSkip(absl::Span<const std::chrono::steady_clock::time_point> received,
-                    std::chrono::steady_clock::time_point now, std::chrono::microseconds bound);
+                    std::chrono::steady_clock::time_point now, std::chrono::microseconds deadline,
+                    std::chrono::microseconds answer_time);
+
+// The stream's answer time estimate after one more measured `sample`: an
+// exponential average over the last few frames (weight 1/4), so one slow
+// batch moves it little and a lasting change within a few frames; the first
+// sample (estimate 0) is taken as it is.
+std::chrono::microseconds UpdateAnswerTime(std::chrono::microseconds estimate,
+                                           std::chrono::microseconds sample);
 
 }  // namespace retarget

@@ -41,8 +41,8 @@ int64_t MicrosSince(Clock::time_point start) {
 // One live stream. Frames are read ahead of their steps into `waiting_` (up to
 // kMaxWaitingFrames, then reading pauses and flow control holds the client),
 // so the stream's turn sees how long its frames have waited: the overload
-// policy (queue_policy.h) skips all but the newest when the oldest waited past
-// the session's bound. One frame at a time is prepared, stepped and written
+// policy (queue_policy.h) skips all but the newest when the oldest could not
+// be answered by its deadline. One frame at a time is prepared, stepped and written
 // (`busy_`); the next is taken when its answer's write is done. Errors found
 // while reading (a bad frame, a second open) queue behind the frames before
 // them, so those are answered first. Finish is only called while no step is in
@@ -106,12 +106,18 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       Fail(grpc::Status(grpc::StatusCode::CANCELLED, "write failed"));
       return;
     }
+    const bool answered = response_.has_frame();
+    if (answered) service_->metrics_->frames_out.fetch_add(1);
     {
       std::lock_guard<std::mutex> lock(mu_);
+      if (answered) {
+        answer_time_ = UpdateAnswerTime(
+            answer_time_,
+            std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - submitted_));
+      }
       writing_ = false;
       busy_ = false;
     }
-    if (response_.has_frame()) service_->metrics_->frames_out.fetch_add(1);
     Pump();
   }
 
@@ -227,9 +233,9 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       return;
     }
     session_ = *std::move(session);
-    queue_delay_ = QueueDelayBound(session_.queue_policy, session_.fps,
-                                   service_->options_.max_queue_delay_periods);
-    session_.opened.set_max_queue_delay_us(queue_delay_.count());
+    answer_deadline_ = AnswerDeadline(session_.queue_policy, session_.fps,
+                                      service_->options_.answer_deadline_periods);
+    session_.opened.set_answer_deadline_us(answer_deadline_.count());
     service_->batcher_->AddStream(session_.model.get());
     {
       std::lock_guard<std::mutex> lock(mu_);
@@ -297,7 +303,8 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
             if (w.reset || !w.error.ok()) break;
             received_scratch_.push_back(w.received);
           }
-          const size_t skips = FramesToSkip(received_scratch_, Clock::now(), queue_delay_);
+          const size_t skips =
+              FramesToSkip(received_scratch_, Clock::now(), answer_deadline_, answer_time_);
           for (size_t i = 0; i < skips; ++i) {
             skip.push_back(std::move(waiting_.front()));
             waiting_.pop_front();
@@ -346,6 +353,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       input_index_ = next.index;
       capture_time_us_ = next.capture_time_us;
       received_ = next.received;
+      submitted_ = Clock::now();
       service_->batcher_->Submit(session_.stream.get(),
                                  [this](absl::Status status) { OnStepped(status); });
       return;
@@ -376,7 +384,9 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
   v1::StreamRequest request_;
   v1::StreamResponse response_;
   Session session_;
-  std::chrono::microseconds queue_delay_{0};  // 0: never skip
+  std::chrono::microseconds answer_deadline_{0};  // 0: never skip
+  Clock::time_point submitted_;  // the pipeline's frame went to the batcher
+
   // The frame in the pipeline (owned by whoever holds busy_).
   Clock::time_point received_;
   int64_t input_index_ = 0;
@@ -387,6 +397,8 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
   std::mutex mu_;
   std::deque<Waiting> waiting_;  // guarded by mu_
   std::vector<Clock::time_point> received_scratch_;  // guarded by mu_
+  // Submit to answer written, recently (UpdateAnswerTime), guarded by mu_.
+  std::chrono::microseconds answer_time_{0};
   bool busy_ = false;         // a frame (or the open) is being prepared, stepped or written
   bool half_closed_ = false;  // the client sends no more
   bool ending_ = false;       // an error waits in waiting_: read no more

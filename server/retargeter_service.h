@@ -44,8 +44,8 @@ struct ServiceOptions {
   // freeing its --max-streams slot and its model version; meanwhile every
   // batch of that version would wait --max-wait-us for it.
   std::chrono::milliseconds write_timeout{10000};
-  // A stream's queue-delay bound in its frame periods (queue_policy.h).
-  double max_queue_delay_periods = kDefaultMaxQueueDelayPeriods;
+  // A stream frame's answer deadline in its frame periods (queue_policy.h).
+  double answer_deadline_periods = kDefaultAnswerDeadlinePeriods;
   // When set, calls need "authorization: Bearer <token>".
   std::string token;
 };

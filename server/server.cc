@@ -72,8 +72,8 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
   if (options.max_wait_us < 0) return absl::InvalidArgumentError("--max-wait-us: must be >= 0");
   if (options.max_joints < 1) return absl::InvalidArgumentError("--max-joints: must be >= 1");
   if (options.max_clips < 1) return absl::InvalidArgumentError("--max-clips: must be >= 1");
-  if (!(options.max_queue_delay_periods >= 0.0) || !std::isfinite(options.max_queue_delay_periods)) {
-    return absl::InvalidArgumentError("--max-queue-delay-periods: must be >= 0 (0: never skip)");
+  if (!(options.answer_deadline_periods >= 0.0) || !std::isfinite(options.answer_deadline_periods)) {
+    return absl::InvalidArgumentError("--answer-deadline-periods: must be >= 0 (0: never skip)");
   }
   if (options.tls_cert_file.empty() != options.tls_key_file.empty()) {
     return absl::InvalidArgumentError("--tls-cert and --tls-key go together");
@@ -109,7 +109,7 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
   service_options.max_response_bytes = options.max_message_bytes;
   service_options.idle_timeout = options.idle_timeout;
   service_options.write_timeout = options.write_timeout;
-  service_options.max_queue_delay_periods = options.max_queue_delay_periods;
+  service_options.answer_deadline_periods = options.answer_deadline_periods;
   service_options.token = options.token;
   impl->service = std::make_unique<RetargeterService>(impl->repository.get(), impl->batcher.get(),
                                                       &impl->metrics, service_options);

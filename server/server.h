@@ -33,10 +33,11 @@ struct ServerOptions {
   int max_clips = 8;     // RetargetClip calls in progress at once
   std::chrono::milliseconds idle_timeout{60000};
   std::chrono::milliseconds write_timeout{10000};  // an answer not taken (ServiceOptions)
-  // Overload: a stream frame that waited longer than this many of its frame
-  // periods while a newer one waited is skipped (server/queue_policy.h); 0 =
-  // every frame is answered unless the session asks for QUEUE_POLICY_SKIP_LATE.
-  double max_queue_delay_periods = kDefaultMaxQueueDelayPeriods;
+  // Overload: a stream frame that could not be answered within this many of
+  // its frame periods of arriving, while a newer one waited, is skipped
+  // (server/queue_policy.h); 0 = every frame is answered unless the session
+  // asks for QUEUE_POLICY_SKIP_LATE.
+  double answer_deadline_periods = kDefaultAnswerDeadlinePeriods;
   std::chrono::milliseconds poll_interval{250};
   std::string tls_cert_file;  // both or neither
   std::string tls_key_file;

@@ -6,7 +6,7 @@
 //     [--metrics-listen 127.0.0.1:9464 | ""] [--max-batch 64] [--max-wait-us 2000]
 //     [--torch-threads 1] [--blas-threads 1 (0: OPENBLAS_NUM_THREADS or one per core)]
 //     [--max-streams 256] [--max-message-bytes 16777216] [--max-clip-frames 100000]
-//     [--max-joints 512] [--max-clips 8] [--max-queue-delay-periods 2 (0: never skip)]
+//     [--max-joints 512] [--max-clips 8] [--answer-deadline-periods 2.5 (0: never skip)]
 //     [--idle-timeout-s 60] [--write-timeout-s 10] [--grace-s 10] [--poll-ms 250]
 //     [--tls-cert FILE --tls-key FILE] [--token-file FILE]
 // SIGTERM/SIGINT (through a self-pipe): stop taking new calls, let open streams finish for
@@ -81,7 +81,7 @@ int Usage(const std::string& error) {
                " [--torch-threads N]"
                " [--blas-threads N] [--max-streams N]"
                " [--max-message-bytes N] [--max-clip-frames N] [--max-joints N] [--max-clips N]"
-               " [--max-queue-delay-periods P]"
+               " [--answer-deadline-periods P]"
                " [--idle-timeout-s S] [--write-timeout-s S]"
                " [--grace-s S] [--poll-ms MS] [--tls-cert FILE --tls-key FILE]"
                " [--token-file FILE]\n";
@@ -154,8 +154,8 @@ int main(int argc, char** argv) {
       ok = as_int(&options.max_joints);
     } else if (name == "max-clips") {
       ok = as_int(&options.max_clips);
-    } else if (name == "max-queue-delay-periods") {
-      ok = absl::SimpleAtod(value, &options.max_queue_delay_periods);
+    } else if (name == "answer-deadline-periods") {
+      ok = absl::SimpleAtod(value, &options.answer_deadline_periods);
     } else if (name == "idle-timeout-s") {
       ok = as_seconds(&options.idle_timeout);
     } else if (name == "write-timeout-s") {

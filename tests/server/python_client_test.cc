@@ -150,8 +150,8 @@ TEST_F(ServerPythonClientTest, ServerPythonClientClipAndStream) {
   EXPECT_EQ(planted_vs_stream, 0.0);
   // queue_policy: "answer_all" above says 0 (never skips); "skip_late" gets the
   // server's bound, and each frame is answered or listed as skipped, once.
-  EXPECT_EQ(result["stream_opened"]["max_queue_delay_us"], 0);
-  EXPECT_EQ(result["skipping_stream_opened"]["max_queue_delay_us"], 66667);  // 2 periods at 30 fps
+  EXPECT_EQ(result["stream_opened"]["answer_deadline_us"], 0);
+  EXPECT_EQ(result["skipping_stream_opened"]["answer_deadline_us"], 83333);  // 2.5 periods at 30 fps
   std::vector<int> seen(frames, 0);
   for (const json& answer : result.at("skipping_stream")) {
     for (const json& skipped : answer["skipped"]) ++seen.at(skipped.get<int>());

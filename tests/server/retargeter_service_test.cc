@@ -374,7 +374,7 @@ TEST_F(RetargeterServiceTest, ServerLongClipDoesNotStallOpenStreams) {
   }
 }
 
-// ---- overload: the queue-delay bound (server/queue_policy.h) ----
+// ---- overload: the answer deadline (server/queue_policy.h) ----
 
 // A stream's whole clip sent at once (nothing read meanwhile), then every
 // answer read: the frames pile up faster than one stream's steps take them.
@@ -450,15 +450,15 @@ class QueuePolicyTest : public RetargeterServiceTest {
 // (~1 cm of ~100) would be 1e-2.
 constexpr double kSkipRoundingBound = 1e-4;
 
-TEST_F(QueuePolicyTest, FramesThatWaitedPastTheBoundAreSkippedNamedAndTheNewestAnswered) {
+TEST_F(QueuePolicyTest, FramesThatMissTheirDeadlineAreSkippedNamedAndTheNewestAnswered) {
   ServerOptions options;
-  options.max_queue_delay_periods = 1e-3;  // 33 us at 30 fps: any frame that waits is late
+  options.answer_deadline_periods = 1e-3;  // 33 us at 30 fps: any frame that waits is past it
   StartServer(options);
   const testing::WalkJob walk = testing::AverageWalkOntoTall(120);
   const v1::OpenSession open = testing::MakeOpen("copy", walk.source, walk.target);
   const BurstResult burst = SendBurst(stub_.get(), open, walk.source.motion);
   ASSERT_TRUE(burst.status.ok()) << burst.status.error_message();
-  EXPECT_EQ(burst.opened.max_queue_delay_us(), 33);
+  EXPECT_EQ(burst.opened.answer_deadline_us(), 33);
 
   // Every frame sent is answered or named as skipped, once, in order; the
   // skipped ones in the answer that follows them.
@@ -480,7 +480,7 @@ TEST_F(QueuePolicyTest, FramesThatWaitedPastTheBoundAreSkippedNamedAndTheNewestA
   EXPECT_EQ(std::count(seen.begin(), seen.end(), 1), 120);
   ASSERT_FALSE(burst.answers.empty());
   EXPECT_EQ(burst.answers.back().input_index(), 119) << "the newest frame is never skipped";
-  EXPECT_GT(skipped, 0) << "120 frames at once onto a 33 us bound";
+  EXPECT_GT(skipped, 0) << "120 frames at once onto a 33 us deadline";
   std::cout << "[ " << skipped << " of 120 frames skipped ]\n";
 
   const std::vector<v1::RetargetedFrame> clip = ClipAnswers(stub_.get(), open, walk.source.motion);
@@ -490,14 +490,14 @@ TEST_F(QueuePolicyTest, FramesThatWaitedPastTheBoundAreSkippedNamedAndTheNewestA
 
 TEST_F(QueuePolicyTest, AnAnswerAllSessionGetsEveryFrameHoweverLate) {
   ServerOptions options;
-  options.max_queue_delay_periods = 1e-3;
+  options.answer_deadline_periods = 1e-3;
   StartServer(options);
   const testing::WalkJob walk = testing::AverageWalkOntoTall(120);
   v1::OpenSession open = testing::MakeOpen("copy", walk.source, walk.target);
   open.set_queue_policy(v1::QUEUE_POLICY_ANSWER_ALL);
   const BurstResult burst = SendBurst(stub_.get(), open, walk.source.motion);
   ASSERT_TRUE(burst.status.ok()) << burst.status.error_message();
-  EXPECT_EQ(burst.opened.max_queue_delay_us(), 0);
+  EXPECT_EQ(burst.opened.answer_deadline_us(), 0);
   ASSERT_EQ(burst.answers.size(), 120u);
   for (int f = 0; f < 120; ++f) {
     EXPECT_EQ(burst.answers[f].input_index(), f);
@@ -508,22 +508,22 @@ TEST_F(QueuePolicyTest, AnAnswerAllSessionGetsEveryFrameHoweverLate) {
             1e-6);
 }
 
-// A server that does not skip by default (--max-queue-delay-periods 0) still
+// A server that does not skip by default (--answer-deadline-periods 0) still
 // skips for a session that asks to.
 TEST_F(QueuePolicyTest, ASkipLateSessionSkipsOnAServerThatDoesNotByDefault) {
   ServerOptions options;
-  options.max_queue_delay_periods = 0.0;
+  options.answer_deadline_periods = 0.0;
   StartServer(options);
   const testing::WalkJob walk = testing::AverageWalkOntoTall(30);
   v1::OpenSession open = testing::MakeOpen("copy", walk.source, walk.target);
   testing::ClientStream plain(stub_.get(), open);
   ASSERT_TRUE(plain.is_open());
-  EXPECT_EQ(plain.opened().max_queue_delay_us(), 0);
+  EXPECT_EQ(plain.opened().answer_deadline_us(), 0);
   EXPECT_TRUE(plain.Finish().ok());
   open.set_queue_policy(v1::QUEUE_POLICY_SKIP_LATE);
   testing::ClientStream asking(stub_.get(), open);
   ASSERT_TRUE(asking.is_open());
-  EXPECT_EQ(asking.opened().max_queue_delay_us(), 66667);  // kDefaultMaxQueueDelayPeriods at 30 fps
+  EXPECT_EQ(asking.opened().answer_deadline_us(), 83333);  // kDefaultAnswerDeadlinePeriods at 30 fps
   EXPECT_TRUE(asking.Finish().ok());
 }
 

@@ -183,7 +183,7 @@ def stream(client, model, source, target, frames, fps=30.0, version=0, pace=True
     before it, so every frame is answered or listed once. queue_policy
     "answer_all" asks for every frame however late; "skip_late" asks for
     skipping on a server that does not skip by default; None = the server's
-    (the opened item's "max_queue_delay_us", 0 = never skips). With pace=True
+    (the opened item's "answer_deadline_us", 0 = never skips). With pace=True
     frame i is sent no earlier than start + i / fps (like a capture at fps);
     pass pace=False when the iterator itself blocks on a live source. Each
     answer's "latency_ms" is the time from sending the frame to its answer
@@ -211,7 +211,7 @@ def stream(client, model, source, target, frames, fps=30.0, version=0, pace=True
             o = response.opened
             yield {"opened": {"model": o.model, "version": o.version, "device": o.device,
                               "feet_planted": o.feet_planted,
-                              "max_queue_delay_us": o.max_queue_delay_us,
+                              "answer_deadline_us": o.answer_deadline_us,
                               "target_joints": [j.name for j in o.target.joints]}}
         else:
             answer = answer_to_dict(response.frame)
