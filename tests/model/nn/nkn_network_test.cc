@@ -17,6 +17,7 @@
 #include "model/nn/device.h"
 #include "model/nn/fk_layer.h"
 #include "model/nn/network_config.h"
+#include "tests/float_bounds.h"
 
 namespace retarget {
 namespace {
@@ -28,6 +29,56 @@ constexpr int kJ = kCanonicalJointCount;
 double MaxAbsDiff(const torch::Tensor& a, const torch::Tensor& b) {
   return (a - b).abs().max().item<double>();
 }
+
+// Tolerances (everything here is float32; u = 2^-24 = 6.0e-8, tests/float_bounds.h):
+// - Exact by construction: the FK layer copies the root's (0, height, 0); a
+//   trust region that contains both bodies changes nothing. EXPECT_EQ.
+// - Two runs of the recurrence whose GEMMs may sum in other orders (another
+//   batch size, the whole sequence at once; the CPU's BLAS picks blocking and
+//   vector width): RecurrenceBound, relative to each output's magnitude.
+//   Where both runs have the same shapes they agree to the bit here; the bound
+//   is what another kernel may do.
+// - Unit quaternions and copy's rotations kept: a dozen roundings of values
+//   of size 1 (UnitBound).
+// - Copy's root rule, which the test evaluates again (CopyRootOf): the same
+//   formula on the same tensors is equal to the bit, a rearranged one (the
+//   height over the hips instead of the grounds) differs by a few roundings
+//   of its terms (CopyHeightError); factors read back as a quotient by a few
+//   roundings of the factor.
+// - Freshly initialised heads (not rounding): bounded by their weights, since
+//   the GRU's output h is within (-1, 1): |W h|_i <= |W_i|_1.
+// - Lower bounds (EXPECT_GT ... 1e-3, 1e-2) say that a term does move the
+//   output; each is 100 times or more the rounding bound of its quantity.
+
+// The float32 difference allowed between two runs of the network over `steps`
+// frames that differ only in the order their GEMMs sum (relative to each
+// output's magnitude, Scaled). One dot product of K terms of similar size
+// rounds to about sqrt(K) u of its magnitude (Higham and Mary's probabilistic
+// bound; K is the decoder's input, the longest); 2u per sqrt(K) leaves a
+// factor 2 for two runs. Each step adds such a difference to the GRU states
+// and the recurrence carries it on without growth (checked on the fixture's
+// weights: a perturbation of the states shrinks by about 0.6 per step in the
+// encoder and by 0.3 to 3 % per step in the decoder), so over `steps` frames
+// they add up, here linearly, where independent errors would add as
+// sqrt(steps). The heads pass a state difference on to the outputs damped (by
+// 0.04 or less here), and the FK layer adds 4 roundings per joint of its
+// depth-7 chains. Not for chaotic weights (ResidualNetworkTest's noise 0.1).
+double RecurrenceBound(int64_t steps, const NetworkConfig& config) {
+  const double k =
+      kFrameFeatureSize + config.hidden_size + kPoseFeatureSize * (config.residual() ? 2 : 1);
+  return (steps * std::sqrt(k) * 2 + 7 * 4 * 2) * testing::kFloat32Roundoff;
+}
+
+// |got - want| relative to want's magnitude (at least 1: rotations, states).
+double Scaled(const torch::Tensor& got, const torch::Tensor& want) {
+  return MaxAbsDiff(got, want) / std::max(1.0, want.abs().max().item<double>());
+}
+
+// A unit quaternion q / |q| and its norm or its dot product with another unit
+// quaternion, in float32: the norm of 4 squares is off by 3u, the division by
+// u, the test's own norm or dot product by 4u more, and q itself (normalised by
+// RandomRotations) by 4u: 12 roundings of 1 at most, doubled.
+constexpr double UnitBound() { return 24 * testing::kFloat32Roundoff; }
 
 // ---------------------------------------------------------------- NetworkConfig
 
@@ -127,7 +178,7 @@ TEST(DeviceTest, CudaNeedsCudaAndAValidIndex) {
 
 // ---------------------------------------------------------------- NknNetwork
 
-class NknNetworkTest : public testing::Test {
+class NknNetworkTest : public ::testing::Test {
  protected:
   void SetUp() override {
     torch::set_num_threads(1);
@@ -185,14 +236,31 @@ TEST_F(NknNetworkTest, ForwardShapesUnitQuaternionsAndFkConsistency) {
   EXPECT_EQ(out.velocity.sizes(), (std::vector<int64_t>{2, 5, 4}));
   EXPECT_EQ(out.rotations.sizes(), (std::vector<int64_t>{2, 5, kJ, 4}));
   EXPECT_EQ(out.height.sizes(), (std::vector<int64_t>{2, 5}));
-  EXPECT_LT(MaxAbsDiff(out.rotations.norm(2, -1), torch::ones({2, 5, kJ})), 1e-5);
-  // Root at (0, height, 0).
-  EXPECT_LT(out.positions.select(2, 0).select(-1, 0).abs().max().item<double>(), 1e-6);
-  EXPECT_LT(MaxAbsDiff(out.positions.select(2, 0).select(-1, 1), out.height), 1e-4);
-  // Freshly initialised heads: near-identity rotations, rest root height.
-  EXPECT_LT(MaxAbsDiff(out.rotations.select(-1, 0).abs(), torch::ones({2, 5, kJ})), 0.05);
+  EXPECT_LT(MaxAbsDiff(out.rotations.norm(2, -1), torch::ones({2, 5, kJ})), UnitBound());
+  // Root at (0, height, 0): the FK layer copies it.
+  EXPECT_EQ(out.positions.select(2, 0).select(-1, 0).abs().max().item<double>(), 0.0);
+  EXPECT_EQ(MaxAbsDiff(out.positions.select(2, 0).select(-1, 1), out.height), 0.0);
+  // Freshly initialised heads (std 0.002): near-identity rotations, rest root
+  // height. A quaternion (1 + e0, e1, e2, e3) with |e_i| <= e (the weights'
+  // largest row sum, |h| < 1; the bias is the identity) has
+  // |w| >= (1 - e) / sqrt((1 - e)^2 + 3 e^2), and the height head moves the
+  // rest height by pose_std[1] times its row sum at most.
+  const auto row_sum = [&](const char* name) {
+    return net->named_parameters()[name].abs().sum(1).max().item<double>();
+  };
+  const double e = row_sum("rotation_head.weight");
+  const double min_w = (1 - e) / std::sqrt((1 - e) * (1 - e) + 3 * e * e);
+  EXPECT_LT(MaxAbsDiff(out.rotations.select(-1, 0).abs(), torch::ones({2, 5, kJ})),
+            1 - min_w + UnitBound());
   const torch::Tensor rest_height = s.select(1, 1).unsqueeze(1).expand({2, 5});
-  EXPECT_LT(MaxAbsDiff(out.height, rest_height), 0.1 * normalization_.pose_std[1]);
+  const double root_row = net->named_parameters()["root_head.weight"]
+                              .select(0, kVelocityFeatureSize)
+                              .abs()
+                              .sum()
+                              .item<double>();
+  EXPECT_LT(MaxAbsDiff(out.height, rest_height),
+            normalization_.pose_std[1] * root_row +
+                testing::OpsBound(4, rest_height.abs().max().item<double>()));
   // Zero-length input.
   const NknOutput empty = net->Forward(RandomFrames(2, 0), s, s);
   EXPECT_EQ(empty.positions.sizes(), (std::vector<int64_t>{2, 0, kJ, 3}));
@@ -212,18 +280,22 @@ TEST_F(NknNetworkTest, StepMatchesForwardOverSixtyFrames) {
   double worst = 0.0;
   for (int64_t t = 0; t < frames; ++t) {
     StepResult r = net->Step(x.select(1, t), s_target, state);
-    worst = std::max({worst, MaxAbsDiff(r.positions, whole.positions.select(1, t)),
-                      MaxAbsDiff(r.velocity, whole.velocity.select(1, t)),
-                      MaxAbsDiff(r.rotations, whole.rotations.select(1, t)),
-                      MaxAbsDiff(r.height, whole.height.select(1, t))});
+    worst = std::max({worst, Scaled(r.positions, whole.positions.select(1, t)),
+                      Scaled(r.velocity, whole.velocity.select(1, t)),
+                      Scaled(r.rotations, whole.rotations.select(1, t)),
+                      Scaled(r.height, whole.height.select(1, t))});
     state = r.state;
   }
-  EXPECT_LT(worst, 1e-5);
-  EXPECT_LT(MaxAbsDiff(state.encoder_hidden, whole.final_state.encoder_hidden), 1e-5);
-  EXPECT_LT(MaxAbsDiff(state.decoder_hidden, whole.final_state.decoder_hidden), 1e-5);
-  EXPECT_LT(MaxAbsDiff(state.previous_output, whole.final_state.previous_output), 1e-5);
-  std::cout << "max |Step - Forward| over " << frames << " frames, B=" << batch << ": " << worst
-            << "\n";
+  // The same code on the same shapes (equal to the bit here); a BLAS that
+  // orders a GEMM differently between calls stays within the recurrence's
+  // bound (positions reach ~100 in these raw units, previous_output ~40).
+  const double bound = RecurrenceBound(frames, config_);
+  EXPECT_LT(worst, bound) << "relative to each output's magnitude";
+  EXPECT_LT(Scaled(state.encoder_hidden, whole.final_state.encoder_hidden), bound);
+  EXPECT_LT(Scaled(state.decoder_hidden, whole.final_state.decoder_hidden), bound);
+  EXPECT_LT(Scaled(state.previous_output, whole.final_state.previous_output), bound);
+  std::cout << "max |Step - Forward| / magnitude over " << frames << " frames, B=" << batch << ": "
+            << worst << "\n";
 }
 
 TEST_F(NknNetworkTest, StackedStreamsAtDifferentTimesMatchEachAlone) {
@@ -242,18 +314,11 @@ TEST_F(NknNetworkTest, StackedStreamsAtDifferentTimesMatchEachAlone) {
   std::vector<RecurrentState> state;
   for (int i = 0; i < streams; ++i) state.push_back(net->InitialState(1));
   // Batched and single-row float32 GEMMs sum in different orders (blocking,
-  // vector width: the CPU's kernels decide), so the two differ by rounding.
-  // A dot product of K terms of similar size rounds to about sqrt(K) eps of
-  // its magnitude; the recurrence carries such differences over the <= 30
-  // steps of a stream (the GRU is contractive, so they add up rather than
-  // grow), and the FK layer adds a few eps per joint of its depth-7 chains.
-  // Bound: steps x sqrt(K) x eps, relative to each output's own magnitude
-  // (positions reach ~100 in these raw units, where one ulp is already 7.6e-6).
-  const double reduction = kFrameFeatureSize + config_.hidden_size + kPoseFeatureSize;  // decoder input
-  const double relative = 30.0 * std::sqrt(reduction) * 1.1920929e-7 + 7 * 4 * 1.1920929e-7;
-  auto scaled = [&](const torch::Tensor& got, const torch::Tensor& want) {
-    return MaxAbsDiff(got, want) / std::max(1.0, want.abs().max().item<double>());
-  };
+  // vector width: the CPU's kernels decide), so the two differ by rounding:
+  // RecurrenceBound over the <= 30 steps of a stream, relative to each
+  // output's own magnitude (positions reach ~100 in these raw units, where one
+  // ulp is already 7.6e-6: an absolute 1e-5 failed on a Zen 4 at 1.53e-5).
+  const double relative = RecurrenceBound(30, config_);
   double worst = 0.0;
   int stacked_steps = 0;
   for (int64_t tick = 0; tick < 30; ++tick) {
@@ -275,10 +340,10 @@ TEST_F(NknNetworkTest, StackedStreamsAtDifferentTimesMatchEachAlone) {
       const int i = active[k];
       const int64_t t = tick - start[i];
       state[i] = SliceState(r.state, k);
-      worst = std::max({worst, scaled(r.positions[k], alone[i].positions[0][t]),
-                        scaled(r.velocity[k], alone[i].velocity[0][t]),
-                        scaled(r.rotations[k], alone[i].rotations[0][t]),
-                        scaled(r.height[k], alone[i].height[0][t])});
+      worst = std::max({worst, Scaled(r.positions[k], alone[i].positions[0][t]),
+                        Scaled(r.velocity[k], alone[i].velocity[0][t]),
+                        Scaled(r.rotations[k], alone[i].rotations[0][t]),
+                        Scaled(r.height[k], alone[i].height[0][t])});
     }
   }
   EXPECT_GT(stacked_steps, 10);
@@ -292,11 +357,13 @@ TEST_F(NknNetworkTest, WholeSequenceEncoderMatchesPerFrameToRounding) {
   const torch::Tensor s = RandomSkeletons(3);
   const NknOutput exact = net->Forward(x, s, s);
   const NknOutput fast = net->Forward(x, s, s, EncoderPass::kWholeSequence);
-  const double scale = exact.positions.abs().max().item<double>();
-  EXPECT_LT(MaxAbsDiff(fast.positions, exact.positions), 1e-6 * scale);
-  EXPECT_LT(MaxAbsDiff(fast.velocity, exact.velocity), 1e-5);
-  EXPECT_LT(MaxAbsDiff(fast.rotations, exact.rotations), 1e-5);
-  EXPECT_LT(MaxAbsDiff(fast.final_state.encoder_hidden, exact.final_state.encoder_hidden), 1e-5);
+  // The encoder's input GEMM over all 180 rows at once instead of 3 per frame:
+  // the recurrence's rounding over 60 frames.
+  const double bound = RecurrenceBound(60, config_);
+  EXPECT_LT(Scaled(fast.positions, exact.positions), bound);
+  EXPECT_LT(Scaled(fast.velocity, exact.velocity), bound);
+  EXPECT_LT(Scaled(fast.rotations, exact.rotations), bound);
+  EXPECT_LT(Scaled(fast.final_state.encoder_hidden, exact.final_state.encoder_hidden), bound);
   EXPECT_EQ(net->Forward(RandomFrames(3, 0), s, s, EncoderPass::kWholeSequence).height.size(1), 0);
 }
 
@@ -310,7 +377,8 @@ TEST_F(NknNetworkTest, ForwardThenStepContinuesTheSequence) {
   RecurrentState state = head.final_state;
   for (int64_t t = 8; t < 12; ++t) {
     StepResult r = net->Step(x.select(1, t), s, state);
-    EXPECT_LT(MaxAbsDiff(r.positions, whole.positions.select(1, t)), 1e-5);
+    // Same shapes as the whole run (equal to the bit here); see StepMatchesForward.
+    EXPECT_LT(Scaled(r.positions, whole.positions.select(1, t)), RecurrenceBound(t + 1, config_));
     state = r.state;
   }
 }
@@ -366,9 +434,12 @@ TEST_F(NknNetworkTest, SaveLoadCarriesWeightsAndStatistics) {
   }
   loaded->eval();
   const Normalization n = loaded->normalization();
+  // Stored as float32 buffers: each value rounded once (u relative), doubled.
   for (int i = 0; i < kPoseFeatureSize; ++i) {
-    EXPECT_NEAR(n.pose_mean[i], normalization_.pose_mean[i], 1e-4);
-    EXPECT_NEAR(n.pose_std[i], normalization_.pose_std[i], 1e-4);
+    EXPECT_NEAR(n.pose_mean[i], normalization_.pose_mean[i],
+                2 * testing::kFloat32Roundoff * std::abs(normalization_.pose_mean[i]));
+    EXPECT_NEAR(n.pose_std[i], normalization_.pose_std[i],
+                2 * testing::kFloat32Roundoff * std::abs(normalization_.pose_std[i]));
   }
   torch::NoGradGuard no_grad;
   const torch::Tensor x = RandomFrames(1, 8);
@@ -427,6 +498,30 @@ class ResidualNetworkTest : public NknNetworkTest {
             tgt.ground.unsqueeze(1) +
                 ratio.unsqueeze(1) * (in.x.select(2, 1) - src.ground.unsqueeze(1))};
   }
+  // Copy's root velocity is the same products on the same tensors in the
+  // network (times an exact 1 where no correction applies): equal to the bit;
+  // one rounding of each side, doubled, relative to its magnitude (Scaled).
+  static constexpr double kCopyVelocityBound = 4 * testing::kFloat32Roundoff;
+  // A root height against copy's, relative to the size of the rule's terms,
+  // M = |hips_t| + |ground_t| + ratio (|h| + |hips_s| + |ground_s|): the
+  // network places the root over the hips, CopyRootOf over the grounds (equal
+  // in exact arithmetic). Each side rounds 3 times (3u M), and the ratio's own
+  // 3 roundings move one against the other by 3u M: 9u M at most, doubled.
+  static constexpr double kCopyHeightBound = 18 * testing::kFloat32Roundoff;
+  static double CopyHeightError(const torch::Tensor& height, const Inputs& in) {
+    const int64_t batch = in.x.size(0);
+    const RootPlacementTensors src = RestRootPlacement(in.s_source);
+    const RootPlacementTensors tgt = RestRootPlacement(in.s_target);
+    const torch::Tensor ratio = (tgt.hips_height - tgt.ground) / (src.hips_height - src.ground);
+    const torch::Tensor terms =
+        (tgt.hips_height.abs() + tgt.ground.abs()).view({batch, 1}) +
+        ratio.abs().view({batch, 1}) *
+            (in.x.select(2, 1).abs() + (src.hips_height.abs() + src.ground.abs()).view({batch, 1}));
+    return ((height - CopyRootOf(in).height).abs() / terms).max().item<double>();
+  }
+  // A factor f read back as fl(fl(v f) / v): 2 roundings of f, and 2 more of
+  // the factor it is compared with; doubled.
+  static double FactorBound(double f) { return testing::OpsBound(8, f); }
 };
 
 TEST_F(ResidualNetworkTest, StepMatchesForwardAndNeedsTheCopyPrior) {
@@ -443,12 +538,16 @@ TEST_F(ResidualNetworkTest, StepMatchesForwardAndNeedsTheCopyPrior) {
   double worst = 0.0;
   for (int64_t t = 0; t < frames; ++t) {
     StepResult r = net->Step(x.select(1, t), s_target, state, s_source, q.select(1, t));
-    worst = std::max({worst, MaxAbsDiff(r.positions, whole.positions.select(1, t)),
-                      MaxAbsDiff(r.velocity, whole.velocity.select(1, t)),
-                      MaxAbsDiff(r.rotations, whole.rotations.select(1, t))});
+    worst = std::max({worst, Scaled(r.positions, whole.positions.select(1, t)),
+                      Scaled(r.velocity, whole.velocity.select(1, t)),
+                      Scaled(r.rotations, whole.rotations.select(1, t))});
     state = r.state;
   }
-  EXPECT_LT(worst, 1e-5);
+  // The same code on the same shapes, so equal to the bit (Forward's promise).
+  // No rounding bound would do here: with these weights (noise 0.1) the
+  // recurrence is chaotic, and a difference of one rounding in the states
+  // grows 3,500-fold in 36 frames, where a bug could not be told from it.
+  EXPECT_EQ(worst, 0.0);
   EXPECT_THROW(net->Forward(x, s_source, s_target), c10::Error);
   EXPECT_THROW(net->Step(x.select(1, 0), s_target, net->InitialState(batch)), c10::Error);
 }
@@ -461,13 +560,15 @@ TEST_F(ResidualNetworkTest, ZeroHeadsGiveCopysRotationsVelocityAndHeight) {
   const Inputs in = RandomInputs(batch, frames);
   const NknOutput out =
       net->Forward(in.x, in.s_source, in.s_target, EncoderPass::kPerFrame, in.q);
-  // q and -q are one rotation.
+  // q and -q are one rotation. A zero correction is exactly (1, 0, 0, 0), so
+  // copy's rotation is only normalised again.
   EXPECT_LT(MaxAbsDiff((out.rotations * in.q).sum(-1).abs(), torch::ones({batch, frames, kJ})),
-            1e-5);
+            UnitBound());
   const CopyRoot copy = CopyRootOf(in);
-  EXPECT_LT(MaxAbsDiff(out.velocity.narrow(2, 0, 3), copy.velocity), 1e-4);
-  EXPECT_LT(MaxAbsDiff(out.velocity.select(2, 3), in.x.select(2, kPoseFeatureSize + 3)), 1e-6);
-  EXPECT_LT(MaxAbsDiff(out.height, copy.height), 1e-3);
+  EXPECT_LT(Scaled(out.velocity.narrow(2, 0, 3), copy.velocity), kCopyVelocityBound);
+  EXPECT_LT(Scaled(out.velocity.select(2, 3), in.x.select(2, kPoseFeatureSize + 3)),
+            kCopyVelocityBound);
+  EXPECT_LT(CopyHeightError(out.height, in), kCopyHeightBound);
 }
 
 TEST_F(ResidualNetworkTest, GradientsReachEveryParameter) {
@@ -499,8 +600,8 @@ TEST_F(ResidualNetworkTest, RootScaleFromSkeletonsIsOneFactorPairPerStream) {
   {
     auto zero = MakeNetwork();
     const NknOutput out = zero->Forward(x, s_source, s_target, EncoderPass::kPerFrame, q);
-    EXPECT_LT(MaxAbsDiff(out.velocity.narrow(2, 0, 3), v_copy), 1e-4);
-    EXPECT_LT(MaxAbsDiff(out.height, copy.height), 1e-3);
+    EXPECT_LT(Scaled(out.velocity.narrow(2, 0, 3), v_copy), kCopyVelocityBound);
+    EXPECT_LT(CopyHeightError(out.height, {x, q, s_source, s_target}), kCopyHeightBound);
   }
   auto net = MakeNetwork();
   for (auto& p : net->parameters()) p.add_(torch::randn_like(p) * 0.3);
@@ -511,11 +612,12 @@ TEST_F(ResidualNetworkTest, RootScaleFromSkeletonsIsOneFactorPairPerStream) {
     EXPECT_GE(h, 0.5);
     EXPECT_LE(h, 1.5);
     EXPECT_NE(h, 1.0);
-    EXPECT_LT((factor[b].select(1, 0) - h).abs().max().item<double>(), 1e-4);
-    EXPECT_LT((factor[b].select(1, 2) - h).abs().max().item<double>(), 1e-4);
-    EXPECT_LT((factor[b].select(1, 1) - v).abs().max().item<double>(), 1e-4);
+    EXPECT_LT((factor[b].select(1, 0) - h).abs().max().item<double>(), FactorBound(h));
+    EXPECT_LT((factor[b].select(1, 2) - h).abs().max().item<double>(), FactorBound(h));
+    EXPECT_LT((factor[b].select(1, 1) - v).abs().max().item<double>(), FactorBound(v));
   }
-  EXPECT_LT(MaxAbsDiff(out.velocity.select(2, 3), x.select(2, kPoseFeatureSize + 3)), 1e-6);
+  EXPECT_LT(Scaled(out.velocity.select(2, 3), x.select(2, kPoseFeatureSize + 3)),
+            kCopyVelocityBound);
 }
 
 // root_height_head = false: whatever the weights, the root height is copy's
@@ -535,7 +637,7 @@ TEST_F(ResidualNetworkTest, WithoutHeightHeadTheRootHeightIsCopysRule) {
     if (head) {
       EXPECT_GT(MaxAbsDiff(out.height, copy.height), 1e-2);
     } else {
-      EXPECT_LT(MaxAbsDiff(out.height, copy.height), 1e-3);
+      EXPECT_LT(CopyHeightError(out.height, {x, q, s_source, s_target}), kCopyHeightBound);
     }
   }
 }
@@ -568,11 +670,12 @@ TEST_F(ResidualNetworkTest, HeightHeadForTrainingOnlyIsLeftOutInEvalMode) {
   net->eval();
   torch::NoGradGuard no_grad;
   const NknOutput served = net->Forward(x, s_source, s_target, EncoderPass::kPerFrame, q);
-  EXPECT_LT(MaxAbsDiff(served.height, copy.height), 1e-3);
+  EXPECT_LT(CopyHeightError(served.height, {x, q, s_source, s_target}), kCopyHeightBound);
   // Frame 0 sees the same (zero) previous output in both modes; later frames
-  // are fed back a pose at the other height, so they may differ.
+  // are fed back a pose at the other height, so they may differ. One step, to
+  // the bit here; a training-mode kernel may order its GEMMs otherwise.
   EXPECT_LT(MaxAbsDiff(served.rotations.select(1, 0), trained.rotations.detach().select(1, 0)),
-            1e-5);
+            RecurrenceBound(1, config_));
 }
 
 // With corrected_joints the other joints keep copy's rotation whatever the
@@ -593,7 +696,7 @@ TEST_F(ResidualNetworkTest, OnlyCorrectedJointsLeaveCopysRotation) {
     if (corrected) {
       EXPECT_GT(worst, 1e-3) << kCanonicalNames[j];
     } else {
-      EXPECT_LT(worst, 1e-6) << kCanonicalNames[j];
+      EXPECT_LT(worst, UnitBound()) << kCanonicalNames[j];  // copy's, normalised again
     }
   }
 }
@@ -740,16 +843,26 @@ TEST_F(BodyTermsTest, BodyRatioRootScaleIsBoundedAndOneForTheSameProportions) {
     const NknOutput out = net->Forward(in.x, in.s_source, in.s_target, EncoderPass::kPerFrame, in.q);
     const torch::Tensor factor = out.velocity.narrow(2, 0, 3) / copy.velocity;  // (1, T, 3)
     const double h = factor[0][0][0].item<double>(), v = factor[0][0][1].item<double>();
-    EXPECT_LT((factor.select(2, 0) - h).abs().max().item<double>(), 1e-4);
-    EXPECT_LT((factor.select(2, 2) - h).abs().max().item<double>(), 1e-4);
-    EXPECT_LT((factor.select(2, 1) - v).abs().max().item<double>(), 1e-4);
+    EXPECT_LT((factor.select(2, 0) - h).abs().max().item<double>(), FactorBound(h));
+    EXPECT_LT((factor.select(2, 2) - h).abs().max().item<double>(), FactorBound(h));
+    EXPECT_LT((factor.select(2, 1) - v).abs().max().item<double>(), FactorBound(v));
+    // k = exp(0.1 tanh(.)) in float32: 0.1 rounded (u), the product (u), exp
+    // (an ulp, 2u), read back as a quotient (2u): 6u of k, doubled.
     for (double k : {h, v}) {
-      EXPECT_GE(k, std::exp(-0.1) - 1e-5);
-      EXPECT_LE(k, std::exp(0.1) + 1e-5);
+      EXPECT_GE(k, std::exp(-0.1) - testing::OpsBound(12, std::exp(0.1)));
+      EXPECT_LE(k, std::exp(0.1) + testing::OpsBound(12, std::exp(0.1)));
     }
-    if (target.equal(average) || BodyRatioDistance(RatiosOf(average), RatiosOf(target)) < 1e-6) {
-      EXPECT_NEAR(h, 1.0, 1e-5);
-      EXPECT_NEAR(v, 1.0, 1e-5);
+    const double distance = BodyRatioDistance(RatiosOf(average), RatiosOf(target));
+    if (target.equal(average) || distance < 1e-6) {
+      // The scaled body's ratios differ from the average's by the float32
+      // rounding of its skeleton vector (distance ~1e-8), which the saturating
+      // weights (x 1000) turn into log k = W d at most |W_row| |d| (|tanh x| <= |x|);
+      // plus k's roundings as above.
+      const double row =
+          net->named_parameters()["root_scale_head.weight"].norm(2, 1).max().item<double>();
+      const double one = std::expm1(row * distance * (1 + 1e-6)) + testing::OpsBound(12, 1.0);
+      EXPECT_NEAR(h, 1.0, one);
+      EXPECT_NEAR(v, 1.0, one);
     } else {
       EXPECT_GT(std::abs(h - 1.0), 0.05);  // saturated: near the bound
     }
@@ -767,10 +880,10 @@ TEST_F(BodyTermsTest, SameBodyWidthLeavesBodiesOfTheSameProportionsToCopy) {
   const torch::Tensor average = PresetVector("average");
   const Inputs same = BodyInputs(average, BodyVector(scaled));
   const NknOutput out = net->Forward(same.x, same.s_source, same.s_target, EncoderPass::kPerFrame, same.q);
-  EXPECT_LT(RotationsOffCopy(out, same), 1e-6);
+  EXPECT_LT(RotationsOffCopy(out, same), UnitBound());
   const CopyRoot copy = CopyRootOf(same);
-  EXPECT_LT(MaxAbsDiff(out.velocity.narrow(2, 0, 3), copy.velocity), 1e-4);
-  EXPECT_LT(MaxAbsDiff(out.height, copy.height), 1e-3);
+  EXPECT_LT(Scaled(out.velocity.narrow(2, 0, 3), copy.velocity), kCopyVelocityBound);
+  EXPECT_LT(CopyHeightError(out.height, same), kCopyHeightBound);
   const Inputs other = BodyInputs(average, PresetVector("short_legs"));
   const NknOutput moved =
       net->Forward(other.x, other.s_source, other.s_target, EncoderPass::kPerFrame, other.q);
@@ -778,7 +891,7 @@ TEST_F(BodyTermsTest, SameBodyWidthLeavesBodiesOfTheSameProportionsToCopy) {
 }
 
 // The trust region: bodies inside the span get the model unchanged (the same
-// weights without a trust region); far outside, copy within 1e-4; between, a
+// weights without a trust region); far outside, copy to rounding; between, a
 // correction between the two.
 TEST_F(BodyTermsTest, TrustRegionInsideIsTheModelAndFarOutsideIsCopy) {
   const torch::Tensor source = PresetVector("average");
@@ -806,11 +919,11 @@ TEST_F(BodyTermsTest, TrustRegionInsideIsTheModelAndFarOutsideIsCopy) {
     far.min[i] = rt[i] + 1.0;
     far.max[i] = rt[i] + 2.0;
   }
-  const NknOutput outside = with_span(far);
-  EXPECT_LT(RotationsOffCopy(outside, in), 1e-4);
+  const NknOutput outside = with_span(far);  // trust 0: every correction times an exact 0
+  EXPECT_LT(RotationsOffCopy(outside, in), UnitBound());
   const CopyRoot copy = CopyRootOf(in);
-  EXPECT_LT(MaxAbsDiff(outside.velocity.narrow(2, 0, 3), copy.velocity), 1e-4);
-  EXPECT_LT(MaxAbsDiff(outside.height, copy.height), 1e-3);
+  EXPECT_LT(Scaled(outside.velocity.narrow(2, 0, 3), copy.velocity), kCopyVelocityBound);
+  EXPECT_LT(CopyHeightError(outside.height, in), kCopyHeightBound);
   // The stream path reports the same trust.
   NetworkConfig c = config_;
   c.trust_region = NetworkConfig::TrustRule{0.05, 0.3, far};
@@ -840,8 +953,8 @@ TEST_F(BodyTermsTest, ServeRootScaleFalseServesCopysRootRule) {
   EXPECT_GT(MaxAbsDiff(trained.velocity.narrow(2, 0, 3), copy.velocity), 1e-3);
   net->eval();
   const NknOutput served = net->Forward(in.x, in.s_source, in.s_target, EncoderPass::kPerFrame, in.q);
-  EXPECT_LT(MaxAbsDiff(served.velocity.narrow(2, 0, 3), copy.velocity), 1e-4);
-  EXPECT_LT(MaxAbsDiff(served.height, copy.height), 1e-3);
+  EXPECT_LT(Scaled(served.velocity.narrow(2, 0, 3), copy.velocity), kCopyVelocityBound);
+  EXPECT_LT(CopyHeightError(served.height, in), kCopyHeightBound);
   NetworkConfig bad;
   bad.variant = kResidualVariant;
   bad.serve_root_scale = false;
