@@ -11,13 +11,52 @@
 #include "model/core/joint_map.h"
 #include "model/core/procedural.h"
 #include "model/core/transform.h"
+#include "tests/float_bounds.h"
 
 namespace retarget {
 namespace {
 
 constexpr int kJ = kCanonicalJointCount;
+constexpr double kFloat64Roundoff = 0x1p-53;
+constexpr double kU32 = testing::kFloat32Roundoff;
 
-class FkLayerTest : public testing::Test {
+// Tolerances: rounding of the FK chain, counted (u = 2^-53 in float64, 2^-24
+// in float32). A local rotation matrix from a unit quaternion has entries off
+// by at most 9u (the quaternion rounded, products, sums), 27u in Frobenius
+// norm; a world rotation W_par L adds that and 9u of its 3-term products, so
+// at depth d it is off by at most 36 d u. A position at depth d adds d offsets
+// s turned by those rotations, and d sums: off by at most (37 d + 6) u R,
+// where R = |height| + the lengths |s| along the chain (ChainBound). That is
+// the worst case, whatever the order or FMA contraction of the sums; these
+// random inputs stay 8 to 50 times inside it. Two implementations (GLM, the
+// tensor ops) each have their own: twice that.
+
+// Depth of each joint below the root (the hands: 7).
+int Depth(int c) { return c == 0 ? 0 : 1 + Depth(kCanonicalParents[c]); }
+
+// (37 d + 6) u R of joint c, for offsets (J, 3) and one height.
+double ChainBound(int c, const torch::Tensor& offsets, double height, double u) {
+  double reach = std::abs(height);
+  for (int j = c; j > 0; j = kCanonicalParents[j]) reach += offsets[j].norm().item<double>();
+  return (37 * Depth(c) + 6) * u * reach;
+}
+
+// max over entries of |got - want| / ChainBound, for (B, T, J, 3) positions.
+double WorstOverChainBound(const torch::Tensor& got, const torch::Tensor& want,
+                           const torch::Tensor& offsets, const torch::Tensor& height, double u) {
+  double worst = 0.0;
+  for (int64_t b = 0; b < got.size(0); ++b) {
+    for (int64_t t = 0; t < got.size(1); ++t) {
+      for (int c = 0; c < kJ; ++c) {
+        const double diff = (got[b][t][c] - want[b][t][c]).abs().max().item<double>();
+        worst = std::max(worst, diff / ChainBound(c, offsets[b], height[b][t].item<double>(), u));
+      }
+    }
+  }
+  return worst;
+}
+
+class FkLayerTest : public ::testing::Test {
  protected:
   void SetUp() override {
     torch::set_num_threads(1);
@@ -63,7 +102,10 @@ TEST_F(FkLayerTest, QuaternionToMatrixMatchesGlm) {
     const glm::dvec3 v(0.3, -1.2, 2.5);
     const glm::dvec3 expected = g * v;
     const torch::Tensor got = torch::matmul(m[i], torch::tensor({v.x, v.y, v.z}, torch::kFloat64));
-    for (int k = 0; k < 3; ++k) EXPECT_NEAR(got[k].item<double>(), expected[k], 1e-12);
+    // Float64: the matrix's 9u per entry and its 3-term product (3u) on one
+    // side, GLM's rotation of v (about 20 roundings) on the other, of |v|_1 = 4.
+    const double bound = (9 + 3 + 20) * kFloat64Roundoff * 4.0;
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(got[k].item<double>(), expected[k], bound);
   }
 }
 
@@ -78,8 +120,10 @@ TEST_F(FkLayerTest, RestPoseAccumulatesOffsets) {
     std::array<torch::Tensor, kJ> expected;
     expected[0] = torch::tensor({0.0, height[0][t].item<double>(), 0.0}, torch::kFloat64);
     for (int c = 1; c < kJ; ++c) expected[c] = expected[kCanonicalParents[c]] + offsets[0][c];
+    // Identity rotations: every product is by an exact 1 or 0, so the loop
+    // adds the same offsets in the same order: equal to the bit.
     for (int c = 0; c < kJ; ++c) {
-      EXPECT_LT((p[0][t][c] - expected[c]).abs().max().item<double>(), 1e-12) << c;
+      EXPECT_EQ((p[0][t][c] - expected[c]).abs().max().item<double>(), 0.0) << c;
     }
   }
 }
@@ -94,20 +138,25 @@ TEST_F(FkLayerTest, MatchesGlmReferenceOnRandomInputs) {
     for (int64_t t = 0; t < frames; ++t) {
       const auto ref = GlmReference(q[b][t], offsets[b], height[b][t].item<double>());
       for (int c = 0; c < kJ; ++c) {
+        // Both sides round (GLM composes quaternions): twice the chain's bound.
+        const double bound =
+            2 * ChainBound(c, offsets[b], height[b][t].item<double>(), kFloat64Roundoff);
         for (int k = 0; k < 3; ++k) {
-          EXPECT_NEAR(p[b][t][c][k].item<double>(), ref[c][k], 1e-9)
+          EXPECT_NEAR(p[b][t][c][k].item<double>(), ref[c][k], bound)
               << "b=" << b << " t=" << t << " joint " << kCanonicalNames[c];
         }
       }
     }
   }
-  // Float32 gives the same answer to float precision.
+  // Float32 gives the same answer to float precision: the chain's bound in
+  // float32 (the inputs' rounding is counted in it; float64's own error is a
+  // billionth of it).
   const torch::Tensor p32 = ForwardKinematicsLayer(
       q.to(torch::kFloat32), offsets.to(torch::kFloat32), height.to(torch::kFloat32));
   EXPECT_EQ(p32.scalar_type(), torch::kFloat32);
-  EXPECT_LT((p32.to(torch::kFloat64) - p).abs().max().item<double>(), 1e-3);
-  // Without autograd, float32 on CPU takes the plain-loop path: the same
-  // numbers as the tensor path to float rounding.
+  EXPECT_LT(WorstOverChainBound(p32.to(torch::kFloat64), p, offsets, height, kU32), 1.0);
+  // Without autograd float32 on the CPU runs the same plain loops (the
+  // autograd node wraps them): equal to the bit.
   torch::Tensor p32_loop;
   {
     torch::NoGradGuard no_grad;
@@ -115,8 +164,7 @@ TEST_F(FkLayerTest, MatchesGlmReferenceOnRandomInputs) {
                                       height.to(torch::kFloat32));
   }
   EXPECT_EQ(p32_loop.sizes(), p32.sizes());
-  EXPECT_LT((p32_loop - p32).abs().max().item<double>(), 1e-3);
-  EXPECT_LT((p32_loop.to(torch::kFloat64) - p).abs().max().item<double>(), 1e-3);
+  EXPECT_EQ((p32_loop - p32).abs().max().item<double>(), 0.0);
 }
 
 TEST_F(FkLayerTest, GradientsFlowAndMatchFiniteDifferences) {
@@ -150,7 +198,17 @@ TEST_F(FkLayerTest, GradientsFlowAndMatchFiniteDifferences) {
       b[which] = minus;
       const double numeric =
           (loss_of(a[0], a[1], a[2]) - loss_of(b[0], b[1], b[2])).item<double>() / (2 * eps);
-      EXPECT_NEAR(flat_grad[index].item<double>(), numeric, 1e-5 * (1 + std::abs(numeric)))
+      // Each float64 loss is off by at most (37 * 7 + 6 + 264) u of the sum of
+      // its terms' sizes |w| R (the chain, ChainBound, then a sum of 264
+      // products; R here the whole body's reach), so their difference over
+      // 2 eps by twice that over 2 eps. No truncation error: the loss is
+      // quadratic in any one entry of q and linear in one of the offsets or
+      // heights, where central differences are exact.
+      const torch::Tensor reach =
+          height.detach().abs() + offsets.detach().norm(2, -1).sum(-1).unsqueeze(1);  // (B, T)
+      const double terms = (weights.abs().sum({2, 3}) * reach).sum().item<double>();
+      const double bound = (37 * 7 + 6 + 264) * kFloat64Roundoff * terms / eps;
+      EXPECT_NEAR(flat_grad[index].item<double>(), numeric, bound)
           << "input " << which << " index " << index;
     }
   };
@@ -162,13 +220,16 @@ TEST_F(FkLayerTest, GradientsFlowAndMatchFiniteDifferences) {
 }
 
 // The CPU loops and their hand-written backward against LibTorch's own ops
-// and autograd, every entry, in float64 (agreement to rounding: 1e-9 on values
-// of up to ~1e3) and float32 (relative 1e-4: a chain of 8 rotations of float32
-// matrices, each rounding 2^-24 relative, far inside).
+// and autograd (whose matmuls may sum or fuse otherwise), every entry, in
+// float64 and float32: positions within twice the chain's bound; gradients
+// relative to the largest entry: each entry sums at most 66 products of
+// chains of at most 7 rotations, (37 * 7 + 6 + 66) = 331 roundings per side
+// (relative to the largest entry, not to its terms: an assumption that the
+// random weights' terms cancel little there; measured 200 times inside).
 TEST_F(FkLayerTest, LoopsAndTheirBackwardMatchTheTensorOps) {
   const int64_t batch = 3, frames = 5;
   for (const torch::Dtype dtype : {torch::kFloat64, torch::kFloat32}) {
-    const double tolerance = dtype == torch::kFloat64 ? 1e-9 : 1e-4;
+    const double u = dtype == torch::kFloat64 ? kFloat64Roundoff : kU32;
     torch::Tensor q = RandomUnitQuaternions({batch, frames, kJ}).to(dtype).requires_grad_(true);
     torch::Tensor offsets =
         (torch::randn({batch, kJ, 3}, torch::kFloat64) * 10).to(dtype).requires_grad_(true);
@@ -177,13 +238,14 @@ TEST_F(FkLayerTest, LoopsAndTheirBackwardMatchTheTensorOps) {
     const torch::Tensor weights = torch::randn({batch, frames, kJ, 3}, torch::kFloat64).to(dtype);
     const torch::Tensor p_loop = ForwardKinematicsLayer(q, offsets, height);
     const torch::Tensor p_ops = ForwardKinematicsTensorOps(q, offsets, height);
-    const double scale = 1.0 + p_ops.abs().max().item<double>();
-    EXPECT_LT((p_loop - p_ops).abs().max().item<double>(), tolerance * scale);
+    EXPECT_LT(WorstOverChainBound(p_loop.detach(), p_ops.detach(), offsets.detach(),
+                                  height.detach(), 2 * u),
+              1.0);
     const auto g_loop = torch::autograd::grad({(p_loop * weights).sum()}, {q, offsets, height});
     const auto g_ops = torch::autograd::grad({(p_ops * weights).sum()}, {q, offsets, height});
     for (int i = 0; i < 3; ++i) {
       const double g_scale = 1.0 + g_ops[i].abs().max().item<double>();
-      EXPECT_LT((g_loop[i] - g_ops[i]).abs().max().item<double>(), tolerance * g_scale)
+      EXPECT_LT((g_loop[i] - g_ops[i]).abs().max().item<double>(), 2 * 331 * u * g_scale)
           << "input " << i << " dtype " << dtype;
     }
   }
@@ -229,9 +291,14 @@ TEST(CopyPriorTest, FkOfCopyRotationsRebuildsTheSourceFeatures) {
     const torch::Tensor rotations =
         torch::from_blob(q->data(), {1, frames, kCanonicalJointCount, 4}, torch::kFloat).clone();
     const torch::Tensor p = ForwardKinematicsLayer(rotations, s, x.select(2, 1));
-    const double worst =
-        (p.flatten(2) - x.narrow(2, 0, kPoseFeatureSize)).abs().max().item<double>();
-    EXPECT_LT(worst, 1e-3) << kind;  // cm
+    // The float32 chain's bound (ChainBound; the features' own rounding of p,
+    // u R, is in its sixth u): copy's rotations, computed in float64, rebuild
+    // p but for their float32 rounding, which the bound counts.
+    const torch::Tensor want = x.narrow(2, 0, kPoseFeatureSize).view({1, frames, kJ, 3});
+    EXPECT_LT(WorstOverChainBound(p.to(torch::kFloat64), want.to(torch::kFloat64),
+                                  s.to(torch::kFloat64), x.select(2, 1).to(torch::kFloat64), kU32),
+              1.0)
+        << kind;
     EXPECT_GE(rotations.select(-1, 0).min().item<double>(), 0.0);  // w >= 0
   }
   EXPECT_FALSE(ClipCopyRotations(std::vector<Transform>(21), CanonicalRestTransforms(
