@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/float_bounds.h"
+
 namespace retarget {
 namespace {
 
@@ -44,6 +46,7 @@ TEST_F(DiscriminatorTest, SkeletonChangesTheScore) {
   torch::Tensor x = torch::randn({1, 59, 70});
   torch::Tensor a = d->forward(x, torch::zeros({1, 66}));
   torch::Tensor b = d->forward(x, torch::ones({1, 66}));
+  // Ignoring s would give the same numbers to the bit; it moves them by ~0.1.
   EXPECT_GT((a - b).abs().max().item<double>(), 1e-6);
 }
 
@@ -66,14 +69,20 @@ TEST_F(DiscriminatorTest, GradientReachesGeneratorOutputsAndSkeleton) {
 }
 
 TEST_F(DiscriminatorTest, AdversarialLossValues) {
-  // Logit 0 is probability 1/2 either way: log 2 per term.
+  // Logit 0 is probability 1/2 either way: log 2 per term. Float32 means of
+  // 16 terms against the double formula (SumBound: a mean in any order is
+  // within (n + 4) u of it; for the two means of 2 log 2, 1.6e-6, above the
+  // 1e-6 that was here). Measured 3.8e-9, log 2's own rounding.
   torch::Tensor zeros = torch::zeros({4, 4});
-  EXPECT_NEAR(DiscriminatorLoss(zeros, zeros).item<double>(), 2 * std::log(2.0), 1e-6);
-  EXPECT_NEAR(GeneratorAdversarialLoss(zeros).item<double>(), std::log(2.0), 1e-6);
-  // Confident and right: near 0; large logits stay finite.
+  EXPECT_NEAR(DiscriminatorLoss(zeros, zeros).item<double>(), 2 * std::log(2.0),
+              2 * testing::SumBound(16, std::log(2.0)));
+  EXPECT_NEAR(GeneratorAdversarialLoss(zeros).item<double>(), std::log(2.0),
+              testing::SumBound(16, std::log(2.0)));
+  // Confident and right: near 0; large logits stay finite. The exact loss is
+  // 2 log(1 + e^-50) = 3.9e-22, which float32 gives as that or as 0.
   torch::Tensor big = torch::full({4, 4}, 50.0);
-  EXPECT_NEAR(DiscriminatorLoss(big, -big).item<double>(), 0.0, 1e-6);
-  EXPECT_NEAR(GeneratorAdversarialLoss(-big).item<double>(), 50.0, 1e-4);
+  EXPECT_NEAR(DiscriminatorLoss(big, -big).item<double>(), 0.0, 1e-21);
+  EXPECT_NEAR(GeneratorAdversarialLoss(-big).item<double>(), 50.0, testing::SumBound(16, 50.0));
 }
 
 TEST_F(DiscriminatorTest, LearnsToSeparateTwoToyDistributions) {
@@ -99,6 +108,10 @@ TEST_F(DiscriminatorTest, LearnsToSeparateTwoToyDistributions) {
     if (step == 0) first = loss.item<double>();
     last = loss.item<double>();
   }
+  // Learning thresholds, not rounding: an untrained discriminator is near
+  // chance (its logits are small: 0.3 of loss is a logit gap of ~0.6;
+  // measured 0.02), and 30 steps separate the two drifts (measured: the loss
+  // falls 1,000-fold, the mean probabilities reach 0.9996 and 0.0002).
   EXPECT_NEAR(first, 2 * std::log(2.0), 0.3);
   EXPECT_LT(last, 0.5 * first);
   torch::NoGradGuard no_grad;
