@@ -18,6 +18,7 @@
 #include "model/core/animation.h"
 #include "retarget/v1/retarget.grpc.pb.h"
 #include "server/server.h"
+#include "tests/model/nn/stream_test_util.h"  // kCalmWeightNoise
 
 namespace retarget::testing {
 
@@ -107,7 +108,6 @@ double MaxDifferenceFromOffline(const std::vector<v1::RetargetedFrame>& frames,
 // 40 frames, measured. That holds for a contractive network only (SaveTinyModel
 // with weight_noise 0.05, kCalmWeightNoise): a chaotic one amplifies rounding
 // past any bound. A server that differed from the offline path would be far above.
-inline constexpr double kCalmWeightNoise = 0.05;
 inline constexpr double kOfflineBvhTolerance = 1e-3;
 
 // Polls grpc.health.v1 on `channel` until SERVING or `timeout`.

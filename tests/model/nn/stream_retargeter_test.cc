@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <memory>
 #include <string>
 #include <vector>
@@ -136,8 +137,13 @@ TEST_F(StreamTest, Bf16DefaultModelStaysWithinRoundingOfFloat32) {
   ASSERT_EQ(b.size(), 90u);
   double worst = 0.0;
   for (size_t f = 0; f < a.size(); ++f) worst = std::max(worst, MaxDifference(a[f], b[f]));
-  EXPECT_GT(worst, 0.0);   // it did run in bf16
-  EXPECT_LT(worst, 0.02);  // measured 2026-12-14: see docs/BENCHMARKS.md
+  // bf16 keeps 8 bits of each GEMM input (u = 2^-9 = 2e-3) and adds in float32;
+  // a trained network carries that to its outputs without growth (unit
+  // quaternion components, relative root positions: 5.8e-4 on version 4,
+  // 2.2e-3 on version 3, measured over these 90 frames), so 0.02, ten u, holds
+  // whatever the order; a wrong gate or state is O(0.1-1).
+  EXPECT_GT(worst, 0.0);  // it did run in bf16
+  EXPECT_LT(worst, 0.02);
   std::printf("bf16 vs fp32, default model, 90 frames: max difference %.5f\n", worst);
 }
 
@@ -213,6 +219,12 @@ TEST_F(StreamTest, StreamsStartedAtDifferentFramesSteppedTogetherEqualEachAlone)
                                testing::ProceduralClip("average", "walk", 1).skeleton};
   const int starts[3] = {0, 5, 11};
   const int frames = 24;
+  // A calm network: what is compared is rounding, which a chaotic one grows.
+  ASSERT_TRUE(testing::SaveTinyModel(models_dir_, "calm", 7, 1, testing::kCalmWeightNoise).ok());
+  absl::StatusOr<std::shared_ptr<const RetargetModel>> calm =
+      RetargetModel::Load(models_dir_ + "/calm", torch::kCPU);
+  ASSERT_TRUE(calm.ok()) << calm.status();
+  model_ = *calm;
   std::vector<std::unique_ptr<RetargetStream>> streams;
   std::vector<Motion> batched[3];
   for (int i = 0; i < 3; ++i) streams.push_back(MakeStream(sources[i], targets[i]));
@@ -230,13 +242,27 @@ TEST_F(StreamTest, StreamsStartedAtDifferentFramesSteppedTogetherEqualEachAlone)
       if (f >= 0 && f < frames) batched[i].push_back(streams[i]->output());
     }
   }
+  // Bound: per step a batched and a single-row GEMM of length K (<= ~200 here:
+  // features and hidden state) may round each output differently by up to
+  // K u (u = 2^-24; ~sqrt(K) u typically); a contractive recurrence keeps the
+  // difference within a small factor of that instead of adding it up over the
+  // frames (state differences decay each step); the
+  // outputs are unit quaternions and translations relative to max(1, |x|):
+  // K u = 1.2e-5, so 5e-5 with margin (it was 1e-5, under that worst case, on
+  // a chaotic network; measured 0 on a Zen 3 whose OpenBLAS takes one kernel
+  // for both). A wrong state or row is O(0.01-1).
+  constexpr double kBatchBound = 5e-5;
+  double worst = 0.0;
   for (int i = 0; i < 3; ++i) {
     const std::vector<Motion> alone = RunAlone(sources[i], targets[i], frames);
     ASSERT_EQ(alone.size(), batched[i].size());
     for (int f = 0; f < frames; ++f) {
-      EXPECT_LT(MaxDifference(alone[f], batched[i][f]), 1e-5) << "stream " << i << " frame " << f;
+      const double difference = MaxDifference(alone[f], batched[i][f]);
+      worst = std::max(worst, difference);
+      EXPECT_LT(difference, kBatchBound) << "stream " << i << " frame " << f;
     }
   }
+  std::cout << "[ batched vs alone: worst " << worst << " ]\n";
 }
 
 TEST_F(StreamTest, ResetRestartsIdentically) {

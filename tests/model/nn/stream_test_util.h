@@ -37,6 +37,12 @@ absl::StatusOr<std::string> SaveRandomModel(const std::string& models_dir, const
 absl::StatusOr<std::string> SaveTinyModel(const std::string& models_dir, const std::string& name,
                                           unsigned seed = 7, int64_t version = 1,
                                           double weight_noise = 0.3);
+// Weight noise that keeps a tiny random network contractive: a rounding
+// difference between two paths (batched and single-row GEMMs) stays at its
+// own size over a stream (2e-6 over 40 frames, measured), where at the
+// default 0.3 the recurrence is chaotic and grows it to O(1) within 30 frames,
+// so no tolerance could tell a bug from another CPU's summation order.
+inline constexpr double kCalmWeightNoise = 0.05;
 
 // A tiny "residual" network whose output heads are exactly zero (its GRUs
 // random): it must retarget exactly like copy. Saved like SaveTinyModel, with
