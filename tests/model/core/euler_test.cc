@@ -16,6 +16,25 @@ glm::dquat AxisAngle(double degrees, int axis) {
   return glm::angleAxis(glm::radians(degrees), v);
 }
 
+// Tolerances (double precision, eps = 2.2e-16):
+// - RotationDistance = 1 - |a.b| of two unit quaternions a few eps apart in
+//   each component is O(eps^2) for the angle but O(eps) from rounding of the
+//   dot product itself (four products and a sum of terms <= 1: <= 4 eps), and
+//   normalising adds a few eps: 1e-15 for three composed axis rotations,
+//   1e-14 where the angles themselves were read back (their rounding enters
+//   the rotation: a few eps of each angle in radians). A wrong order or sign
+//   is O(0.1).
+// - Angles read back (degrees): QuatToEuler takes the middle angle as
+//   atan2(sine, cosine) with the cosine a hypot of two matrix entries (no asin,
+//   so no sqrt(eps) loss at the lock), the outer ones from atan2 of entries of
+//   size cos(middle): each off by ~4 eps / cos(middle) rad, <= 57 x 4 eps at 89
+//   degrees = 5e-14 rad = 3e-12 degrees; 1e-10 with margin (it was 1e-7;
+//   measured 1.05e-12 over the 12,000 round trips). At the exact lock and for
+//   an unnormalised input, a few eps rad (measured 0 and 7e-15 degrees): 1e-10
+//   too (they were 1e-6 and 1e-9).
+// - A vector rotated by the read-back and the original rotation: components a
+//   few eps apart (measured 7.9e-16 for |v| = 0.8); 1e-12 is that with margin.
+
 // Same rotation: q and -q are equal rotations.
 double RotationDistance(const glm::dquat& a, const glm::dquat& b) {
   return 1.0 - std::abs(glm::dot(glm::normalize(a), glm::normalize(b)));
@@ -33,7 +52,8 @@ TEST(EulerTest, ComposesInFileOrderForColumnVectors) {
 TEST(EulerTest, ZxyTurnsXAxisAsBvhExpects) {
   // "Zrotation Xrotation Yrotation" = Rz * Rx * Ry: Ry acts first on the vector.
   const glm::dquat q = EulerToQuat({90.0, 0.0, 90.0}, {2, 0, 1});
-  // Ry(90) maps +X to -Z; Rz(90) leaves -Z alone.
+  // Ry(90) maps +X to -Z; Rz(90) leaves -Z alone (to a few eps: cos(pi/4) and
+  // sin(pi/4) of the half angles are rounded).
   const glm::dvec3 v = q * glm::dvec3(1, 0, 0);
   EXPECT_NEAR(v.z, -1.0, 1e-12);
 }
@@ -45,9 +65,9 @@ TEST(EulerTest, RoundTripsAnglesAwayFromGimbalLockForAllOrders) {
     for (int n = 0; n < 2000; ++n) {
       const glm::dvec3 angles(outer(rng), middle(rng), outer(rng));
       const glm::dvec3 back = QuatToEuler(EulerToQuat(angles, order), order);
-      EXPECT_NEAR(back.x, angles.x, 1e-7);
-      EXPECT_NEAR(back.y, angles.y, 1e-7);
-      EXPECT_NEAR(back.z, angles.z, 1e-7);
+      EXPECT_NEAR(back.x, angles.x, 1e-10);
+      EXPECT_NEAR(back.y, angles.y, 1e-10);
+      EXPECT_NEAR(back.z, angles.z, 1e-10);
     }
   }
 }
@@ -87,7 +107,7 @@ TEST(EulerTest, GimbalLockKeepsTheRotation) {
 TEST(EulerTest, ExactLockPinsTheFirstAngle) {
   const glm::dquat q = EulerToQuat({40.0, 90.0, 10.0}, {2, 0, 1});
   const glm::dvec3 angles = QuatToEuler(q, {2, 0, 1});
-  EXPECT_NEAR(angles.y, 90.0, 1e-6);
+  EXPECT_NEAR(angles.y, 90.0, 1e-10);
   EXPECT_LT(RotationDistance(EulerToQuat(angles, {2, 0, 1}), q), 1e-14);
 }
 
@@ -97,7 +117,7 @@ TEST(EulerTest, IdentityAndUnnormalizedInputs) {
     EXPECT_EQ(zero, glm::dvec3(0.0));
     const glm::dquat q = EulerToQuat({10, 20, 30}, order);
     const glm::dvec3 scaled = QuatToEuler(q * 3.0, order);
-    EXPECT_NEAR(scaled.z, 30.0, 1e-9);
+    EXPECT_NEAR(scaled.z, 30.0, 1e-10);
     const glm::dvec3 none = QuatToEuler(glm::dquat(0, 0, 0, 0), order);
     EXPECT_EQ(none, glm::dvec3(0.0));
   }
