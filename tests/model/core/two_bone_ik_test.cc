@@ -39,7 +39,15 @@ LegCase RandomLeg(std::mt19937* rng) {
   return leg;
 }
 
-TEST(TwoBoneIkTest, ReachesReachableTargetsWithinAThousandthOfACentimetre) {
+// Tolerances (double precision, eps = 2.2e-16, positions within ~300 cm: one
+// ulp 5.7e-14 cm): the solver's law of cosines and sin = sqrt(1 - cos^2) lose
+// up to eps / sin of an angle, large only for a leg within ~1e-8 of straight
+// or folded (sin ~ 1e-4: ~1e-10 cm for 50 cm bones), where random targets
+// almost never fall; so 1e-9 cm for reaching and for the bones' placement
+// (they were 1e-3 and 1e-6 cm; measured 8e-15 and 4e-14), 1e-12 relative for a
+// straight leg's length (a sum of two lengths; it was 1e-6; measured 0). A
+// wrong bend or bone is centimetres off.
+TEST(TwoBoneIkTest, ReachesReachableTargetsToRounding) {
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> jitter(-15.0, 15.0);
   for (int i = 0; i < 2000; ++i) {
@@ -50,12 +58,12 @@ TEST(TwoBoneIkTest, ReachesReachableTargetsWithinAThousandthOfACentimetre) {
     if (distance > thigh + shin || distance < std::abs(thigh - shin)) continue;
     const TwoBoneIkResult ik = SolveTwoBoneIk(leg.hip, leg.knee, leg.ankle, target, {0, 0, 1});
     ASSERT_TRUE(ik.reached);
-    EXPECT_LT(glm::length(ik.ankle - target), 1e-3) << i;
+    EXPECT_LT(glm::length(ik.ankle - target), 1e-9) << i;
     // The rotations put the bones where the result says, lengths kept.
     const glm::dvec3 knee = leg.hip + ik.thigh_swing * (leg.knee - leg.hip);
     const glm::dvec3 ankle = knee + ik.shin_swing * (ik.thigh_swing * (leg.ankle - leg.knee));
-    EXPECT_LT(glm::length(knee - ik.knee), 1e-6) << i;
-    EXPECT_LT(glm::length(ankle - target), 1e-3) << i;
+    EXPECT_LT(glm::length(knee - ik.knee), 1e-9) << i;
+    EXPECT_LT(glm::length(ankle - target), 1e-9) << i;
     // The knee still bends forward (+Z), as it did.
     EXPECT_GT(BendSide(leg.hip, ik.knee, ik.ankle, {0, 0, 1}), 0.0) << i;
   }
@@ -89,7 +97,7 @@ TEST(TwoBoneIkTest, UnreachableTargetsStraightenTheLegWithoutNan) {
     if (glm::length(target - hip) > reach) {
       EXPECT_FALSE(ik.reached);
       // Straight, pointing at the target.
-      EXPECT_NEAR(glm::length(ik.ankle - hip), reach, 1e-6 * reach);
+      EXPECT_NEAR(glm::length(ik.ankle - hip), reach, 1e-12 * reach);
       EXPECT_LT(glm::length(glm::normalize(ik.ankle - hip) - glm::normalize(target - hip)), 1e-9);
     }
   }
