@@ -29,6 +29,17 @@ BodyRatios RatiosOf(const HumanoidProportions& p) {
   return r.ok() ? *r : BodyRatios{};
 }
 
+// Tolerances: the ratios come from the float32 skeleton vector (u = 6e-8):
+// each coordinate (<= ~150 cm) is rounded once, so a bone length of 10-50 cm
+// is off by up to ~u * 150 / length (<= ~1e-6 relative for the shortest, a
+// few u for leg and arm), and a ratio of two such sums by about the sum of
+// their errors: 1e-6 holds that for the ratios here (measured 1.2e-8 against
+// the exact proportions, 2.8e-8 between the body and its 1.7x copy). The torso
+// ratio's 0.05 and the bounds on leg and thigh are not rounding: the ratios
+// measure along the canonical chain, which the generator's parameters only
+// approximate. The span and trust functions are double arithmetic of a few
+// operations on values <= ~2: 1e-12 (a few hundred eps).
+
 // The procedural T-pose: hips at leg_length + pelvis_height above the floor
 // (the toes touch it), the ankle's height is set by the generator's foot.
 TEST(BodyRatiosTest, MeasureTheProportionsOfAKnownBody) {
