@@ -13,6 +13,15 @@
 namespace retarget {
 namespace {
 
+// Tolerances (double precision, eps = 2.2e-16): a position is a chain of
+// forward kinematics, each level a quaternion rotation and an add, ~10 eps of
+// the magnitude per level; chains of <= ~12 levels and positions <= ~600 cm
+// (a running clip's travel) give ~2e-11 cm, so 1e-9 cm for a copy that must
+// reproduce positions exactly (self copy, a scaled body; the Mixamo self copy
+// was held to 1e-6 and measures 3.6e-13 to 7.2e-13). The 100 cm on Aj ->
+// BigVegas is no rounding bound but a sanity check of copy against the real
+// target's motion (measured 15.0 cm).
+
 using ::retarget::testing::BuildSkeleton;
 using ::retarget::testing::MixamoSpecs;
 using ::retarget::testing::RandomMotion;
@@ -136,7 +145,7 @@ TEST(CopyRetargetDataTest, MixamoSelfCopyReproducesPositions) {
     // self copy reproduces every joint of the file as read, not just the 22.
     const double err =
         MaxDistance(WorldPositions(a->skeleton, *out), WorldPositions(a->skeleton, a->motion));
-    EXPECT_LT(err, 1e-6) << character;
+    EXPECT_LT(err, 1e-9) << character;
     std::printf("self copy %s: max position error %.3g cm over %d frames, all joints\n", character,
                 err, a->motion.frame_count());
   }

@@ -15,6 +15,11 @@
 namespace retarget {
 namespace {
 
+// Tolerances (double precision): rest positions are sums of a few exactly
+// representable offsets (integers in cm), off by at most an ulp or two of
+// ~100 cm (1.4e-14): 1e-12; world transforms through a posed chain are ~10 eps
+// of their magnitude per level: 1e-9 cm for positions, 1e-12 for |q1.q2|.
+
 using ::retarget::testing::BuildSkeleton;
 using ::retarget::testing::JointSpec;
 using ::retarget::testing::MixamoSpecs;
