@@ -9,6 +9,10 @@
 namespace retarget {
 namespace {
 
+// Tolerances (double precision): a pose written and read back through a few
+// levels of the hierarchy is a few eps per level of values <= ~100 cm (and of
+// unit quaternions): 1e-12; a wrong joint or order is O(1).
+
 TEST(TargetPoseWriterTest, IdentityPoseAtRestHipsWritesTheRestPose) {
   const Skeleton s = MakeHumanoid({});
   const absl::StatusOr<JointMap> map = MapToCanonical(s);

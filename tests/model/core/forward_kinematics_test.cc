@@ -6,6 +6,10 @@
 namespace retarget {
 namespace {
 
+// Tolerances (double precision): two or three levels of exact offsets and
+// right-angle rotations (whose sines and cosines are rounded once): a few eps of
+// values <= 4: 1e-12.
+
 Skeleton Chain() {
   Skeleton s;
   s.joints.push_back({"root", -1, {{0, 1, 0}, {1, 0, 0, 0}, {1, 1, 1}}, {}, {}});

@@ -8,6 +8,11 @@
 namespace retarget {
 namespace {
 
+// Tolerances (double precision, eps = 2.2e-16): interpolated values of size
+// <= ~2 are a handful of operations, a few eps: 1e-12; the angle of a slerped
+// rotation is read back through acos of w = cos(angle / 2), conditioned by
+// 1 / sin(angle / 2) (40 at 0.05 rad): ~1e-14, so 1e-12 too (it was 1e-9).
+
 // Two joints; frame f: root x = f, joint 1 rotated f * 0.1 rad about Y.
 Motion Ramp(int frames, double fps) {
   Motion m;
@@ -59,7 +64,7 @@ TEST(ResampleTest, UpsamplingInterpolates) {
   EXPECT_NEAR(r->translation(3, 0).x, 1.5, 1e-12);
   const glm::dquat expected = glm::angleAxis(0.15, glm::dvec3(0, 1, 0));
   EXPECT_NEAR(std::abs(glm::dot(r->rotation(3, 1), expected)), 1.0, 1e-12);
-  EXPECT_NEAR(glm::angle(r->rotation(1, 1)), 0.05, 1e-9);
+  EXPECT_NEAR(glm::angle(r->rotation(1, 1)), 0.05, 1e-12);
 }
 
 TEST(ResampleTest, SameRateIsIdentityAndBadRatesFail) {
