@@ -146,6 +146,15 @@ std::string Save(const tinygltf::Model& model, const std::string& name) {
   return path;
 }
 
+// Tolerances: glTF stores float32 (u = 6e-8), so every value read back is the
+// exact one rounded once, |x| u: translations of <= 3 units within 1e-6; a
+// rotation's components within u, its angle to the exact one ~2 |dq| ~ 2 u rad
+// = 1.4e-5 degrees (the double acos below adds 2 sqrt(2 eps) = 2.4e-6 degrees
+// at worst): 1e-4 degrees. World positions after a write and a read back: the
+// float32 rounding of each level's values carried down the chain, a few u of
+// the largest magnitude: 1e-5 for the small model (<= ~5 units), 1e-4 for the
+// real characters (<= ~200 units; measured 1.2e-7 to 1.6e-5, Fox the largest). A wrong key, joint or interpolation is off
+// by far more (the keys here differ by 0.25-1 unit and 45 degrees).
 double AngleDeg(const glm::dquat& a, const glm::dquat& b) {
   return glm::degrees(2.0 * std::acos(std::min(1.0, std::abs(glm::dot(a, b)))));
 }
@@ -228,7 +237,7 @@ TEST(GltfTest, CubicSplineSampling) {
   // Rotation with zero tangents: normalised smoothstep blend of the keys.
   const glm::dquat q = m.rotation(2, 1);
   EXPECT_NEAR(glm::length(q), 1.0, 1e-9);
-  EXPECT_LT(AngleDeg(q, AboutY(45)), 1e-3);
+  EXPECT_LT(AngleDeg(q, AboutY(45)), 1e-4);  // halfway, the blend is the slerp: rounding only
 }
 
 // --------------------------------------------------------- malformed input
