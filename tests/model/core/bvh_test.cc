@@ -18,6 +18,18 @@
 namespace retarget {
 namespace {
 
+// Tolerances: parsing is exact to double rounding (values of a few digits:
+// 1e-12 .. 1e-15 for single values, 1e-9 for world positions through a chain,
+// ~10 eps of <= ~300 cm per level). Writing keeps 9 significant digits
+// (AppendNumber): each value within 5e-10 relative, angles within 5e-7 degrees
+// (1e-8 rad), so a world position read back moves by up to ~1e-8 rad x the
+// chain's reach (~200 cm) x a few levels: ~2e-5 cm for the real files (1e-4;
+// measured 4e-10 over 936 files, whose values have few digits), ~1e-7 for the
+// small dialect clip (1e-6) and the gimbal-locked vector (|v| = 7: 1e-6).
+// A file's own precision sets the 1e-3 on 120 fps (Frame Time 0.0083333 is
+// 120.0005 fps). The floor spread (0.5 cm vs 3 cm) tells Euler orders apart;
+// it is no rounding bound.
+
 using ::testing::HasSubstr;
 
 constexpr char kSimple[] = R"(HIERARCHY
