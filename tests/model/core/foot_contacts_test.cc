@@ -10,6 +10,11 @@
 namespace retarget {
 namespace {
 
+// Bounds: behaviour, not rounding: a walk's contact share between 0.3 and 0.8,
+// the same within 0.08 at 30 and 120 fps (the detector's thresholds are in
+// seconds and cm/s, so rates differ only by where frames fall), the floor
+// found within 0.5 cm (the lowest foot joint's height over the clip).
+
 std::vector<bool> Contacts(const Animation& a,
                            const FootContactOptions& options = FootContactOptions()) {
   const JointMap map = *MapToCanonical(a.skeleton);

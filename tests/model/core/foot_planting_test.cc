@@ -11,6 +11,13 @@
 namespace retarget {
 namespace {
 
+// Bounds: most are what the planter promises, not rounding: a planted foot
+// stays within 0.1 cm of its touchdown, skate under a tenth of copy's, no
+// frame's step over 1.5x copy's fastest, the floor found within 0.05 cm.
+// The one rounding bound: a clip 50 cm lower plants the same motion 50 ratio
+// cm lower, double arithmetic of positions <= ~300 cm through IK (eps /
+// sin of its angles, ~1e-10 cm away from a straight leg): 1e-6 cm.
+
 constexpr double kPi = 3.14159265358979323846;
 
 struct Retargeted {
