@@ -1,6 +1,13 @@
 #include "server/model_repository.h"
 
+#include <pthread.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -232,8 +239,17 @@ void ModelRepository::Start() {
   stop_ = false;
   watcher_ = std::thread([this] {
     // Loading runs here, off the gRPC threads; one intra-op thread keeps it
-    // from fighting the inference thread for the cores.
+    // from fighting the inference thread for the cores, and a nice value
+    // below theirs lets them go first (Linux: per thread).
     torch::set_num_threads(1);
+    pthread_setname_np(pthread_self(), "model-loader");
+    const id_t tid = static_cast<id_t>(syscall(SYS_gettid));
+    if (options_.loader_nice > getpriority(PRIO_PROCESS, tid)) {  // only ever lower
+      if (setpriority(PRIO_PROCESS, tid, options_.loader_nice) != 0) {
+        std::cerr << "retarget-server: could not set the loader's nice value "
+                  << options_.loader_nice << ": " << std::strerror(errno) << "\n";
+      }
+    }
     std::unique_lock<std::mutex> lock(watcher_mu_);
     while (!stop_) {
       lock.unlock();

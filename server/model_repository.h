@@ -48,6 +48,16 @@ struct ModelRepositoryOptions {
   std::string device = "auto";  // ParseDevice spelling
   std::string precision = "auto";  // ParsePrecision spelling, resolved for the device
   std::chrono::milliseconds poll_interval{250};
+  // The loader thread's nice value (0, or below the server's own: the
+  // server's). Loading a version
+  // (read, SHA-256, check) competes with the gRPC and inference threads for
+  // the cores; at a lower priority it takes idle time first, so a reload under
+  // load moves the streams' latency less. 5 (a third of a default thread's
+  // share when they compete) met both reload targets at 8 live streams on a
+  // 2-core Zen 3: served in 1.1-1.5 s, swap p99 1.3-1.4x steady, where 0 gave
+  // 0.6 s and 1.7-2.0x and 10 gave 2.2-2.8 s and 1.0-1.4x (docs/BENCHMARKS.md
+  // "Hot reload at a lower priority").
+  int loader_nice = 5;
 };
 
 class ModelRepository {

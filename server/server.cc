@@ -72,6 +72,9 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
   if (options.max_wait_us < 0) return absl::InvalidArgumentError("--max-wait-us: must be >= 0");
   if (options.max_joints < 1) return absl::InvalidArgumentError("--max-joints: must be >= 1");
   if (options.max_clips < 1) return absl::InvalidArgumentError("--max-clips: must be >= 1");
+  if (options.loader_nice < 0 || options.loader_nice > 19) {
+    return absl::InvalidArgumentError("--loader-nice: must be 0 to 19");
+  }
   if (!(options.answer_deadline_periods >= 0.0) || !std::isfinite(options.answer_deadline_periods)) {
     return absl::InvalidArgumentError("--answer-deadline-periods: must be >= 0 (0: never skip)");
   }
@@ -84,6 +87,7 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
   repository_options.device = options.device;
   repository_options.precision = options.precision;
   repository_options.poll_interval = options.poll_interval;
+  repository_options.loader_nice = options.loader_nice;
   absl::StatusOr<std::unique_ptr<ModelRepository>> repository =
       ModelRepository::Create(repository_options);
   if (!repository.ok()) return repository.status();

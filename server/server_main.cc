@@ -7,6 +7,7 @@
 //     [--torch-threads 1] [--blas-threads 1 (0: OPENBLAS_NUM_THREADS or one per core)]
 //     [--max-streams 256] [--max-message-bytes 16777216] [--max-clip-frames 100000]
 //     [--max-joints 512] [--max-clips 8] [--answer-deadline-periods 2.5 (0: never skip)]
+//     [--loader-nice 5]
 //     [--idle-timeout-s 60] [--write-timeout-s 10] [--grace-s 10] [--poll-ms 250]
 //     [--tls-cert FILE --tls-key FILE] [--token-file FILE]
 // SIGTERM/SIGINT (through a self-pipe): stop taking new calls, let open streams finish for
@@ -81,7 +82,7 @@ int Usage(const std::string& error) {
                " [--torch-threads N]"
                " [--blas-threads N] [--max-streams N]"
                " [--max-message-bytes N] [--max-clip-frames N] [--max-joints N] [--max-clips N]"
-               " [--answer-deadline-periods P]"
+               " [--answer-deadline-periods P] [--loader-nice N]"
                " [--idle-timeout-s S] [--write-timeout-s S]"
                " [--grace-s S] [--poll-ms MS] [--tls-cert FILE --tls-key FILE]"
                " [--token-file FILE]\n";
@@ -154,6 +155,8 @@ int main(int argc, char** argv) {
       ok = as_int(&options.max_joints);
     } else if (name == "max-clips") {
       ok = as_int(&options.max_clips);
+    } else if (name == "loader-nice") {
+      ok = as_int(&options.loader_nice);
     } else if (name == "answer-deadline-periods") {
       ok = absl::SimpleAtod(value, &options.answer_deadline_periods);
     } else if (name == "idle-timeout-s") {

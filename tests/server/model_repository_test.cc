@@ -1,0 +1,70 @@
+// The model repository on its own (the server tests drive it through the
+// server): the loader thread's priority.
+#include "server/model_repository.h"
+
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "tests/model/nn/stream_test_util.h"
+#include "tests/test_data.h"
+
+namespace retarget {
+namespace {
+
+namespace fs = std::filesystem;
+
+// The nice value of this process's thread named `name` (/proc/self/task/*:
+// comm, and field 19 of stat), or -100 when there is none.
+int NiceOfThread(const std::string& name) {
+  for (const auto& task : fs::directory_iterator("/proc/self/task")) {
+    std::ifstream comm(task.path() / "comm");
+    std::string thread_name;
+    std::getline(comm, thread_name);
+    if (thread_name != name) continue;
+    std::ifstream stat(task.path() / "stat");
+    std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
+    // After "pid (comm) ": fields 3.. ; nice is field 19.
+    std::istringstream fields(text.substr(text.rfind(')') + 2));
+    std::string field;
+    for (int i = 3; i <= 19 && fields >> field; ++i) {
+      if (i == 19) return std::stoi(field);
+    }
+  }
+  return -100;
+}
+
+TEST(ModelRepositoryTest, TheLoaderRunsAtItsNiceValueBelowTheServersThreads) {
+  const std::string dir = testing::MakeTempDir();
+  ASSERT_TRUE(testing::SaveTinyModel(dir, "tiny").ok());
+  const int own = getpriority(PRIO_PROCESS, 0);
+  for (const int nice : {10, 0}) {
+    ModelRepositoryOptions options;
+    options.models_dir = dir;
+    options.device = "cpu";
+    options.loader_nice = nice;
+    absl::StatusOr<std::unique_ptr<ModelRepository>> repository = ModelRepository::Create(options);
+    ASSERT_TRUE(repository.ok()) << repository.status();
+    (*repository)->Start();
+    int seen = -100;
+    for (int i = 0; i < 200 && seen == -100; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      seen = NiceOfThread("model-loader");
+    }
+    // Only ever lower than the process's own priority: 0 keeps it.
+    EXPECT_EQ(seen, std::max(own, nice)) << "loader_nice " << nice;
+    (*repository)->Stop();
+  }
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace retarget
