@@ -9,6 +9,12 @@
 namespace retarget {
 namespace {
 
+// Bounds: the schedule is arithmetic on steady_clock durations (nanoseconds),
+// each capture time start + i / fps rounded once to the nanosecond (1e-9 s;
+// 1e-6 s after 1.2 million frames shows nothing accumulates); the period's
+// 1e-3 us is its printing. The sending tests' bounds are time on a shared
+// machine (scheduling), not arithmetic, and are generous on purpose.
+
 using std::chrono::microseconds;
 using std::chrono::milliseconds;
 

@@ -12,6 +12,13 @@
 namespace retarget {
 namespace {
 
+// Tolerances: the wire carries float32 (u = 6e-8), each value rounded once:
+// translations of <= ~200 cm within 1.2e-5 (1e-4), the root parent's of <= 3
+// within 2e-7 (1e-6) and its 0.01 scale within 6e-10 (1e-8); unit quaternion
+// components within u, so |q1.q2| within a few u of 1 (1e-6); a decoded
+// rotation is normalised in double (1e-12). A wrong joint, order or unit is far
+// larger.
+
 using ::testing::HasSubstr;
 
 Skeleton Humanoid() { return MakeHumanoid(HumanoidProportions()); }
