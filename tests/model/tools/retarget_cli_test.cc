@@ -19,6 +19,15 @@
 namespace retarget {
 namespace {
 
+// Bounds: the tool writes BVH with 9 significant digits (positions within
+// ~2e-5 cm through a chain, see bvh_test) and glTF in float32 (6e-8 relative),
+// so a copy that must be exact scores MSEs of ~1e-10 cm2 (BVH) or ~1e-9 (glTF,
+// its units): 1e-6 and 1e-4 leave orders of magnitude and still catch a frame
+// off by one (MSEs of cm2). Unit conversions are one multiplication (1e-12
+// relative); the same retarget written to BVH and to GLB scores the same to
+// float32 storage (1e-3 relative of the MSE, far above it, far below a wrong
+// animation or frame, which change it by O(1)).
+
 namespace fs = std::filesystem;
 using ::testing::AllOf;
 using ::testing::ContainsRegex;
