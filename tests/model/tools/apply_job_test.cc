@@ -20,8 +20,8 @@ namespace {
 
 // Bounds: a copy onto its own skeleton scores 0 but for rounding: double FK
 // in memory (~1e-22 cm2) and 9 written BVH digits (~1e-10 cm2): 1e-6 cm2. The
-// written rest offsets keep 9 digits of <= ~100 cm (1e-6; 1e-4), the frame
-// rate the Frame Time's digits (1e-3 fps).
+// written rest offsets keep 9 digits of <= ~100 cm (within 1e-6 cm; bound
+// 1e-4), the frame rate the Frame Time's digits (1e-3 fps).
 
 using ::testing::AllOf;
 using ::testing::HasSubstr;
