@@ -130,6 +130,9 @@ TEST_F(ServerTest, ServerServesTheResidualVariant) {
   ASSERT_TRUE(streamed.status.ok()) << streamed.status.error_message();
   EXPECT_EQ(streamed.opened.model(), "residual");
   ASSERT_EQ(static_cast<int>(streamed.frames.size()), 30);
+  // Zero heads are copy; the path adds float32 (the network's FK, the wire):
+  // quaternion components within a few 2^-24 of copy's (1e-4 leaves a factor
+  // of ~100; a correction of any size would be above it).
   EXPECT_LT(MaxRotationOffCopy(streamed, source, target), 1e-4);
 }
 
@@ -165,13 +168,7 @@ TEST_F(ServerTest, ServerPlantsTheFeetWhenAskedStreamAndClipAlike) {
       moved = std::max(moved, QuatDistance(plain.frames[f].rotations(j), planted->rotation(f, j)));
     }
   }
-  // Bound: `apply` writes BVH, whose ZXY Euler angles come from float32
-  // quaternions; near gimbal lock the middle angle asin(v) of a float32 v is off by
-  // up to sqrt(2 * 2^-24) = 3.5e-4 rad (the other two compensate, so the rotation
-  // itself is kept, but its read-back components can move that much). A random
-  // network puts some joints there (3.1e-4 measured); 1e-3 is that bound with a
-  // factor ~3. A server that differed from the offline path would be far above.
-  EXPECT_LT(worst, 1e-3);  // float32 on the wire
+  EXPECT_LT(worst, testing::kOfflineBvhTolerance);  // apply's BVH (server_test_util.h)
   EXPECT_GT(moved, 1e-3);  // planting did change the legs
 
   v1::RetargetClipRequest clip_request;
@@ -317,13 +314,7 @@ TEST_F(ServerTest, ServerServesWithBf16GrusAndRefusesAnUnknownPrecision) {
       worst = std::max(worst, QuatDistance(streamed.frames[f].rotations(j), copy->rotation(f, j)));
     }
   }
-  // Bound: `apply` writes BVH, whose ZXY Euler angles come from float32
-  // quaternions; near gimbal lock the middle angle asin(v) of a float32 v is off by
-  // up to sqrt(2 * 2^-24) = 3.5e-4 rad (the other two compensate, so the rotation
-  // itself is kept, but its read-back components can move that much). A random
-  // network puts some joints there (3.1e-4 measured); 1e-3 is that bound with a
-  // factor ~3. A server that differed from the offline path would be far above.
-  EXPECT_LT(worst, 1e-3);
+  EXPECT_LT(worst, testing::kOfflineBvhTolerance);  // apply's BVH (server_test_util.h)
 
   ServerOptions bad;
   bad.models_dir = models_dir_;
