@@ -70,7 +70,8 @@ TEST(ChartTest, LogScaleKeepsSmallValuesVisible) {
   ASSERT_TRUE(RenderChart(*log, dir + "/log.png").ok());
   // The first group's bar is at x = 60 (left) + 9 (half a gap) + 6.
   EXPECT_LE(BarHeightAt(dir + "/linear.png", 75), 1);
-  // 2 on an axis of 1 ... 10^4: log10(2) / 4 of the 220-pixel plot, ~16 pixels.
+  // 2 on an axis of 1 ... 10^4: log10(2) / 4 of the 220-pixel plot, ~16 pixels
+  // (within 2: the bar's ends fall on whole pixels, each anti-aliased by Cairo).
   EXPECT_NEAR(BarHeightAt(dir + "/log.png", 75), 220 * std::log10(2.0) / 4, 2);
   EXPECT_THAT(std::string(ParseChartSpec(absl::StrCat(R"({"series": ["a"], "groups": [{"label": "x",
       "values": [0]}], "log_scale": true})")).status().message()),

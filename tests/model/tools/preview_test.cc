@@ -160,7 +160,9 @@ TEST_F(PreviewTest, WritesAnAnimatedWebpOfEveryFrame) {
   }
   WebPAnimDecoderDelete(decoder);
   EXPECT_EQ(frame, 60);
-  EXPECT_NEAR(last_ms, 60 * 1000.0 / 30.0, 1.0);  // each frame shown 1/30 s
+  // Each frame shown 1/30 s; WebP keeps whole milliseconds, and the encoder's
+  // timestamps are rounded once each, so the total is within 1 ms.
+  EXPECT_NEAR(last_ms, 60 * 1000.0 / 30.0, 1.0);
 }
 #endif
 
