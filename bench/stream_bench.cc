@@ -241,6 +241,32 @@ ServedRun RunStreams(const Bench& bench, int n, const StreamOptions& stream,
   return run;
 }
 
+// A stream's frames captured in a time window (StreamReport::frame_latency_ms).
+struct FrameWindow {
+  LatencyStats latency;  // answered frames
+  int answered = 0, late = 0, skipped = 0, missing = 0;
+};
+
+// Adds the frames of `r` captured in [from_s, to_s) of its schedule (seconds
+// after its schedule_start) to `w`; answered later than `late_ms` is late.
+void AddToWindow(const StreamReport& r, double from_s, double to_s, double late_ms,
+                 FrameWindow* w) {
+  for (size_t i = 0; i < r.frame_latency_ms.size(); ++i) {
+    const double t = i / kFps;
+    if (t < from_s || t >= to_s) continue;
+    const double ms = r.frame_latency_ms[i];
+    if (ms == -2.0) {
+      ++w->skipped;
+    } else if (ms < 0) {
+      ++w->missing;
+    } else {
+      ++w->answered;
+      w->latency.Add(ms);
+      if (ms > late_ms) ++w->late;
+    }
+  }
+}
+
 struct Reload {
   bool served = false;
   double write_s = 0;         // CheckpointWriter: write + rename
@@ -292,26 +318,18 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
   if (!reload.served) return reload;
   // Steady: after a quarter second of warm-up, before the write. Swap: from
   // the write to half a second after the new version was first served.
-  LatencyStats steady, swap;
+  FrameWindow steady, swap;
   const Clock::time_point swap_end = served + std::chrono::milliseconds(500);
+  const double late_ms = stream.late_periods * 1000.0 / kFps;
   for (const StreamReport& r : reload.run.reports) {
-    for (size_t i = 0; i < r.frame_latency_ms.size(); ++i) {
-      const Clock::time_point capture =
-          r.schedule_start +
-          std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(i / kFps));
-      const double ms = r.frame_latency_ms[i];
-      if (ms < 0) continue;  // counted as missing
-      if (capture >= r.schedule_start + std::chrono::milliseconds(250) && capture < write_start) {
-        steady.Add(ms);
-      } else if (capture >= write_start && capture <= swap_end) {
-        swap.Add(ms);
-      }
-    }
+    const double write_s = Seconds(write_start - r.schedule_start);
+    AddToWindow(r, 0.25, write_s, late_ms, &steady);
+    AddToWindow(r, write_s, Seconds(swap_end - r.schedule_start), late_ms, &swap);
   }
-  reload.steady_p99_ms = steady.Percentile(99);
-  reload.swap_p99_ms = swap.Percentile(99);
-  reload.steady_frames = steady.count();
-  reload.swap_frames = swap.count();
+  reload.steady_p99_ms = steady.latency.Percentile(99);
+  reload.swap_p99_ms = swap.latency.Percentile(99);
+  reload.steady_frames = steady.answered;
+  reload.swap_frames = swap.answered;
   return reload;
 }
 
@@ -322,33 +340,10 @@ struct Overload {
   bool answer_all = false;  // the sessions' queue policy (else the server's default)
   int failed = 0;
   std::string first_error;
-  struct Window {
-    LatencyStats latency;  // answered frames
-    int answered = 0, late = 0, skipped = 0, missing = 0;
-  };
   // By capture time: during the overload (every stream, after half a second of
   // opening), the second after it and from then on (the staying streams).
-  Window during, settling, after;
+  FrameWindow during, settling, after;
 };
-
-// Adds the frames of `r` captured in [from_s, to_s) of its schedule to `w`.
-void AddToWindow(const StreamReport& r, double from_s, double to_s, double late_ms,
-                 Overload::Window* w) {
-  for (size_t i = 0; i < r.frame_latency_ms.size(); ++i) {
-    const double t = i / kFps;
-    if (t < from_s || t >= to_s) continue;
-    const double ms = r.frame_latency_ms[i];
-    if (ms == -2.0) {
-      ++w->skipped;
-    } else if (ms < 0) {
-      ++w->missing;
-    } else {
-      ++w->answered;
-      w->latency.Add(ms);
-      if (ms > late_ms) ++w->late;
-    }
-  }
-}
 
 // 2 x `base` streams for `overload_s`, then `base` of them for kAfterOverloadS
 // more, all opened together (two event loops on the load generator's core).

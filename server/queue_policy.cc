@@ -18,11 +18,11 @@ std::chrono::microseconds AnswerDeadline(v1::QueuePolicy policy, double fps,
   return std::chrono::microseconds(std::max<int64_t>(1, std::llround(periods * 1e6 / fps)));
 }
 
-size_t FramesToSkip(absl::Span<const std::chrono::steady_clock::time_point> received,
+size_t FramesToSkip(size_t waiting, std::chrono::steady_clock::time_point oldest,
                     std::chrono::steady_clock::time_point now, std::chrono::microseconds deadline,
                     std::chrono::microseconds answer_time) {
-  if (deadline.count() <= 0 || received.size() < 2) return 0;
-  return now - received.front() + answer_time > deadline ? received.size() - 1 : 0;
+  if (deadline.count() <= 0 || waiting < 2) return 0;
+  return now - oldest + answer_time > deadline ? waiting - 1 : 0;
 }
 
 std::chrono::microseconds UpdateAnswerTime(std::chrono::microseconds estimate,

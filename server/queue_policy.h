@@ -16,7 +16,6 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "absl/types/span.h"
 #include "retarget/v1/retarget.pb.h"
 
 namespace retarget {
@@ -39,11 +38,11 @@ inline constexpr double kDefaultAnswerDeadlinePeriods = 2.5;
 std::chrono::microseconds AnswerDeadline(v1::QueuePolicy policy, double fps,
                                          double server_periods);
 
-// How many of a stream's waiting frames (their receipt times, oldest first) to
-// skip at its turn at `now`, when answering one takes about `answer_time`: all
-// but the newest when the oldest would be answered after `deadline`, else none;
-// none for a zero deadline.
-size_t FramesToSkip(absl::Span<const std::chrono::steady_clock::time_point> received,
+// How many of a stream's `waiting` frames, the oldest received at `oldest`,
+// to skip at its turn at `now`, when answering one takes about `answer_time`:
+// all but the newest when the oldest would be answered after `deadline`, else
+// none; none for a zero deadline.
+size_t FramesToSkip(size_t waiting, std::chrono::steady_clock::time_point oldest,
                     std::chrono::steady_clock::time_point now, std::chrono::microseconds deadline,
                     std::chrono::microseconds answer_time);
 

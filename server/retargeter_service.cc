@@ -298,13 +298,14 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
         if (waiting_.empty() && !half_closed_ && !cancelled_) return;
         if (!waiting_.empty() && !cancelled_) {
           busy_ = took = true;
-          received_scratch_.clear();
-          for (const Waiting& w : waiting_) {
-            if (w.reset || !w.error.ok()) break;
-            received_scratch_.push_back(w.received);
+          // The frames up to a reset or an error (those are never skipped over).
+          size_t frames = 0;
+          while (frames < waiting_.size() && !waiting_[frames].reset &&
+                 waiting_[frames].error.ok()) {
+            ++frames;
           }
-          const size_t skips =
-              FramesToSkip(received_scratch_, Clock::now(), answer_deadline_, answer_time_);
+          const size_t skips = FramesToSkip(frames, waiting_.front().received, Clock::now(),
+                                            answer_deadline_, answer_time_);
           for (size_t i = 0; i < skips; ++i) {
             skip.push_back(std::move(waiting_.front()));
             waiting_.pop_front();
@@ -323,12 +324,15 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
         return;
       }
       if (resume_reading) StartReading();
-      for (Waiting& w : skip) {
+      // Features on this (gRPC) thread, so the inference thread only steps;
+      // a frame that cannot be prepared ends the call naming it.
+      const auto prepare = [this](const Waiting& w) {
         const absl::Status prepared = session_.stream->Prepare(w.motion, 0);
-        if (!prepared.ok()) {
-          Fail(ToGrpc(prepared));
-          return;
-        }
+        if (!prepared.ok()) Fail(ToGrpc(prepared));
+        return prepared.ok();
+      };
+      for (Waiting& w : skip) {
+        if (!prepare(w)) return;
         session_.stream->SkipPending().IgnoreError();  // just prepared
         skipped_.push_back(w.index);
         service_->metrics_->frames_skipped.fetch_add(1);
@@ -343,13 +347,8 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
         busy_ = false;
         continue;
       }
-      // Features on this (gRPC) thread, so the inference thread only steps;
-      // the stream is the batcher's until the step completes.
-      const absl::Status prepared = session_.stream->Prepare(next.motion, 0);
-      if (!prepared.ok()) {
-        Fail(ToGrpc(prepared));
-        return;
-      }
+      if (!prepare(next)) return;
+      // The stream is the batcher's until the step completes.
       input_index_ = next.index;
       capture_time_us_ = next.capture_time_us;
       received_ = next.received;
@@ -396,7 +395,6 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
 
   std::mutex mu_;
   std::deque<Waiting> waiting_;  // guarded by mu_
-  std::vector<Clock::time_point> received_scratch_;  // guarded by mu_
   // Submit to answer written, recently (UpdateAnswerTime), guarded by mu_.
   std::chrono::microseconds answer_time_{0};
   bool busy_ = false;         // a frame (or the open) is being prepared, stepped or written

@@ -87,20 +87,23 @@ TEST(ClientCli, ClipNeedsFlags) {
   EXPECT_THAT(run.output, HasSubstr("missing required flag --"));
 }
 
-TEST(ClientCli, BadNumber) {
+// A bad stream flag value is refused (exit 2) naming the flag, before connecting.
+TEST(ClientCli, BadStreamFlagValues) {
   const Files files = WriteFiles(2);
-  const RunResult run = Client({"--server", "localhost:1", "stream", "--model", "m", "--source",
-                                files.source, "--target", files.target, "--fps", "fast"});
-  EXPECT_EQ(run.exit_code, 2);
-  EXPECT_THAT(run.output, HasSubstr("--fps expects a number"));
-}
-
-TEST(ClientCli, BadQueuePolicy) {
-  const Files files = WriteFiles(2);
-  const RunResult run = Client({"--server", "localhost:1", "stream", "--model", "m", "--source",
-                                files.source, "--target", files.target, "--queue-policy", "drop"});
-  EXPECT_EQ(run.exit_code, 2);
-  EXPECT_THAT(run.output, HasSubstr("--queue-policy must be skip-late or answer-all, not 'drop'"));
+  const struct {
+    const char* flag;
+    const char* value;
+    const char* error;
+  } cases[] = {
+      {"--fps", "fast", "--fps expects a number"},
+      {"--queue-policy", "drop", "--queue-policy must be skip-late or answer-all, not 'drop'"},
+  };
+  for (const auto& c : cases) {
+    const RunResult run = Client({"--server", "localhost:1", "stream", "--model", "m", "--source",
+                                  files.source, "--target", files.target, c.flag, c.value});
+    EXPECT_EQ(run.exit_code, 2) << c.flag;
+    EXPECT_THAT(run.output, HasSubstr(c.error));
+  }
 }
 
 // A stream the server skips frames of: the table says how many, and OUT still

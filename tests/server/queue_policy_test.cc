@@ -2,7 +2,6 @@
 
 #include <chrono>
 #include <cmath>
-#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -31,24 +30,16 @@ TEST(FramesToSkipTest, AllButTheNewestOnceTheOldestCannotBeAnsweredByItsDeadline
   const microseconds deadline(10000);
   const microseconds no_time(0), answer_time(4000);
   const auto ago = [&](int us) { return now - microseconds(us); };
-  const std::vector<Clock::time_point> young = {ago(5000), ago(1000)};
   // In time: none; the same frames when answering takes 4 ms more: all but the newest.
-  EXPECT_EQ(FramesToSkip(young, now, deadline, no_time), 0u);
-  EXPECT_EQ(FramesToSkip(std::vector<Clock::time_point>{ago(7000), ago(1000)}, now, deadline,
-                         answer_time),
-            1u);
+  EXPECT_EQ(FramesToSkip(2, ago(5000), now, deadline, no_time), 0u);
+  EXPECT_EQ(FramesToSkip(2, ago(7000), now, deadline, answer_time), 1u);
   // The oldest past it: all but the newest, even those still in time.
-  EXPECT_EQ(FramesToSkip(std::vector<Clock::time_point>{ago(20000), ago(9000), ago(1000)}, now,
-                         deadline, no_time),
-            2u);
+  EXPECT_EQ(FramesToSkip(3, ago(20000), now, deadline, no_time), 2u);
   // The newest frame is never skipped, however old.
-  EXPECT_EQ(FramesToSkip(std::vector<Clock::time_point>{ago(50000)}, now, deadline, answer_time),
-            0u);
-  EXPECT_EQ(FramesToSkip(std::vector<Clock::time_point>{}, now, deadline, no_time), 0u);
+  EXPECT_EQ(FramesToSkip(1, ago(50000), now, deadline, answer_time), 0u);
+  EXPECT_EQ(FramesToSkip(0, now, now, deadline, no_time), 0u);
   // A zero deadline never skips.
-  EXPECT_EQ(FramesToSkip(std::vector<Clock::time_point>{ago(50000), ago(1)}, now, microseconds(0),
-                         answer_time),
-            0u);
+  EXPECT_EQ(FramesToSkip(2, ago(50000), now, microseconds(0), answer_time), 0u);
 }
 
 TEST(UpdateAnswerTimeTest, FirstSampleThenAQuarterOfEachNewOne) {

@@ -325,6 +325,19 @@ TEST_F(ServerTest, ServerServesWithBf16GrusAndRefusesAnUnknownPrecision) {
   ASSERT_FALSE(refused.ok());
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(refused.status().message()), ::testing::HasSubstr("'fp16'"));
+  // The overload and loader settings are refused naming their flag.
+  bad.precision = "fp32";
+  bad.answer_deadline_periods = -1.0;
+  refused = RetargetServer::Start(bad);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(refused.status().message()),
+              ::testing::HasSubstr("--answer-deadline-periods: must be >= 0"));
+  bad.answer_deadline_periods = 2.5;
+  bad.loader_nice = 25;
+  refused = RetargetServer::Start(bad);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(refused.status().message()),
+              ::testing::HasSubstr("--loader-nice: must be 0 to 19"));
 }
 
 TEST_F(ServerTest, ServerListModelsHealthAndMetrics) {

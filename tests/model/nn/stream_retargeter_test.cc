@@ -34,15 +34,21 @@ namespace {
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 
+// The model a Save*Model helper wrote, loaded on the CPU (the save's error
+// when it failed).
+absl::StatusOr<std::shared_ptr<const RetargetModel>> LoadSaved(
+    const absl::StatusOr<std::string>& saved) {
+  if (!saved.ok()) return saved.status();
+  return RetargetModel::Load(*saved, torch::kCPU);
+}
+
 class StreamTest : public ::testing::Test {
  protected:
   void SetUp() override {
     torch::set_num_threads(1);
     models_dir_ = testing::MakeTempDir();
-    absl::StatusOr<std::string> dir = testing::SaveTinyModel(models_dir_, "tiny");
-    ASSERT_TRUE(dir.ok()) << dir.status();
     absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
-        RetargetModel::Load(models_dir_ + "/tiny", torch::kCPU);
+        LoadSaved(testing::SaveTinyModel(models_dir_, "tiny"));
     ASSERT_TRUE(model.ok()) << model.status();
     model_ = *model;
   }
@@ -220,9 +226,8 @@ TEST_F(StreamTest, StreamsStartedAtDifferentFramesSteppedTogetherEqualEachAlone)
   const int starts[3] = {0, 5, 11};
   const int frames = 24;
   // A calm network: what is compared is rounding, which a chaotic one grows.
-  ASSERT_TRUE(testing::SaveTinyModel(models_dir_, "calm", 7, 1, testing::kCalmWeightNoise).ok());
   absl::StatusOr<std::shared_ptr<const RetargetModel>> calm =
-      RetargetModel::Load(models_dir_ + "/calm", torch::kCPU);
+      LoadSaved(testing::SaveTinyModel(models_dir_, "calm", 7, 1, testing::kCalmWeightNoise));
   ASSERT_TRUE(calm.ok()) << calm.status();
   model_ = *calm;
   std::vector<std::unique_ptr<RetargetStream>> streams;
@@ -424,10 +429,8 @@ double MaxPositionError(const Skeleton& skeleton, const Motion& a, const Motion&
 TEST(ResidualVariantTest, ZeroHeadModelRetargetsExactlyLikeCopy) {
   torch::set_num_threads(1);
   const std::string models_dir = testing::MakeTempDir();
-  absl::StatusOr<std::string> dir = testing::SaveZeroHeadResidualModel(models_dir, "zero");
-  ASSERT_TRUE(dir.ok()) << dir.status();
   absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
-      RetargetModel::Load(*dir, torch::kCPU);
+      LoadSaved(testing::SaveZeroHeadResidualModel(models_dir, "zero"));
   ASSERT_TRUE(model.ok()) << model.status();
   EXPECT_TRUE((*model)->config().residual());
   EXPECT_EQ((*model)->fps(), 30.0);
@@ -476,10 +479,8 @@ TEST(TrustRegionStreamTest, FarOutsideTheTrainingBodiesTheModelIsCopyAndSaysSo) 
     config.trust_region =
         NetworkConfig::TrustRule{0.05, 0.3, outside ? far : *SpanOf({rs, rt})};
     const std::string name = outside ? "outside" : "inside";
-    absl::StatusOr<std::string> dir = testing::SaveResidualModel(models_dir, name, config);
-    ASSERT_TRUE(dir.ok()) << dir.status();
     absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
-        RetargetModel::Load(*dir, torch::kCPU);
+        LoadSaved(testing::SaveResidualModel(models_dir, name, config));
     ASSERT_TRUE(model.ok()) << model.status();
     PairTrust trust;
     absl::StatusOr<Motion> learned =
@@ -529,10 +530,8 @@ TEST(TrustRegionStreamTest, FarOutsideTheTrainingBodiesTheModelIsCopyAndSaysSo) 
 TEST(SkipPendingTest, SkippedFramesMoveTheRootAsCopySoLaterFramesEqualTheClip) {
   torch::set_num_threads(1);
   const std::string models_dir = testing::MakeTempDir();
-  absl::StatusOr<std::string> dir = testing::SaveZeroHeadResidualModel(models_dir, "zero");
-  ASSERT_TRUE(dir.ok()) << dir.status();
   absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
-      RetargetModel::Load(*dir, torch::kCPU);
+      LoadSaved(testing::SaveZeroHeadResidualModel(models_dir, "zero"));
   ASSERT_TRUE(model.ok()) << model.status();
   const Skeleton target = testing::ProceduralClip("short_legs", "walk", 1).skeleton;
   const JointMap target_map = testing::MapOrDie(target);
