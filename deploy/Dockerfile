@@ -20,8 +20,9 @@ COPY server /src/server
 # ccache: `podman build -v DIR:/ccache` keeps objects between image builds (without the
 # volume /ccache is an empty folder of the stage and costs nothing). The project's CMake
 # sets CCACHE_BASEDIR to /src and maps it away in debug info, so objects of a host build
-# of the same sources (any checkout path) hit here too: deploy/build-image.sh mounts
-# the host's own cache.
+# of the same sources (any checkout path) hit here too when the host runs this image's
+# Debian point release (the system headers are hashed: a 12.11 host and a 12.15 image
+# share nothing): deploy/build-image.sh mounts the host's own cache.
 ARG CCACHE_MAXSIZE=5.0G
 ENV CCACHE_DIR=/ccache CCACHE_MAXSIZE=$CCACHE_MAXSIZE
 RUN export CCACHE_STATSLOG=/tmp/ccache-stats.log \
@@ -38,8 +39,8 @@ FROM debian:bookworm AS models
 COPY deploy/models-README.txt model[s] /models/
 RUN rm -f /models/models-README.txt
 
-# ---- runtime stage: runtime libraries only ----------------------------------
-FROM debian:bookworm
+# ---- runtime stage: runtime libraries only (the binaries come last) ----------
+FROM debian:bookworm AS runtime
 COPY scripts/install-deps.sh /tmp/install-deps.sh
 RUN /tmp/install-deps.sh runtime && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh
 # uid and gid 10001 (runAsUser/runAsGroup/fsGroup in deploy/k8s).
@@ -47,7 +48,6 @@ RUN groupadd --system --gid 10001 retarget \
  && useradd --system --uid 10001 --gid 10001 --home-dir /nonexistent --no-create-home \
       --shell /usr/sbin/nologin retarget \
  && mkdir -p /models && chown retarget:retarget /models
-COPY --from=build /out/bin/ /usr/local/bin/
 COPY --from=models --chown=retarget:retarget /models/ /models/
 # The server steps torch with one thread (server/step_batcher.cc) and lets OpenBLAS
 # use its own: keep OpenBLAS to the CPUs the container is given (override with -e).
@@ -62,3 +62,15 @@ HEALTHCHECK --interval=10s --timeout=5s --start-period=30s --retries=3 \
 STOPSIGNAL SIGTERM
 CMD ["retarget-server", "--models", "/models", "--listen", "0.0.0.0:50051", \
      "--metrics-listen", "0.0.0.0:9464", "--grace-s", "10"]
+
+# ---- the image with binaries built outside: --target prebuilt ----------------
+# (deploy/build-image.sh --prebuilt DIR stages them in deploy/prebuilt.) CI's path:
+# its host build made these binaries minutes before, and the build stage cannot reuse
+# that build's objects when the host is on another Debian point release (the libc
+# headers differ, so every ccache hash does): compiling again costs ~20 cold minutes.
+FROM runtime AS prebuilt
+COPY deploy/prebuilt/ /usr/local/bin/
+
+# ---- the image (the default target, last): binaries of the build stage -------
+FROM runtime
+COPY --from=build /out/bin/ /usr/local/bin/

@@ -52,8 +52,18 @@ def exec_form(text):
 
 def image_facts(path):
     instructions = dockerfile(path)
-    stages = [i for i, (k, _) in enumerate(instructions) if k == "FROM"]
-    final = instructions[stages[-1]:]  # the runtime stage
+    starts = [i for i, (k, _) in enumerate(instructions) if k == "FROM"]
+    stages = [instructions[a:b] for a, b in zip(starts, starts[1:] + [len(instructions)])]
+    named = {}
+    for stage in stages:
+        words = stage[0][1].split()
+        if len(words) == 3 and words[1].upper() == "AS":
+            named[words[2]] = stage
+    # The image is the last stage, on top of the stages it is FROM (deploy/Dockerfile's
+    # last stage adds the binaries to its `runtime` stage).
+    final = stages[-1]
+    while final[0][1].split()[0] in named:
+        final = named[final[0][1].split()[0]] + final[1:]
     facts = {"expose": set(), "volume": [], "env": {}, "user": None, "cmd": None,
              "health": None, "uid": None, "gid": None, "from": final[0][1]}
     for keyword, rest in final:
