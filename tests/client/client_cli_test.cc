@@ -149,7 +149,7 @@ TEST(ClientCli, UnreachableServerFailsQuickly) {
   EXPECT_EQ(run.exit_code, 1);
   EXPECT_THAT(run.output, HasSubstr("UNAVAILABLE"));
   EXPECT_THAT(run.output, HasSubstr("cannot reach the retarget server at 127.0.0.1:1"));
-  EXPECT_LT(seconds, 4.0);
+  EXPECT_LT(seconds, 4.0);  // the 3 s --connect-timeout plus a process start
 }
 
 TEST(ClientCli, ModelsAndHealth) {
@@ -192,6 +192,8 @@ TEST(ClientCli, ClipWritesTheTargetHierarchy) {
   ASSERT_EQ(written->skeleton.size(), tall.size());
   for (int j = 0; j < tall.size(); ++j) {
     EXPECT_EQ(written->skeleton.joints[j].name, tall.joints[j].name);
+    // The skeleton may travel as float32 (rounded once: under 6e-6 cm for offsets up to
+    // ~60 cm) and is written exactly (shortest round-trip digits); 1e-4 cm is room for that.
     EXPECT_NEAR(
         glm::length(written->skeleton.joints[j].rest.translation - tall.joints[j].rest.translation),
         0.0, 1e-4);
@@ -214,6 +216,7 @@ TEST(ClientCli, StreamReportsLatencies) {
   auto written = ReadMotionFile(out);
   ASSERT_TRUE(written.ok()) << written.status();
   EXPECT_EQ(written->motion.frame_count(), 24);
+  // Frame Time is written exactly; 1 / (1 / 120) in double is within a few eps of 120.
   EXPECT_NEAR(written->motion.fps, 120.0, 1e-6);
 }
 

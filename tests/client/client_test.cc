@@ -10,6 +10,7 @@
 
 #include "model/core/procedural.h"
 #include "tests/client/fake_retargeter.h"
+#include "tests/float_bounds.h"
 
 namespace retarget {
 namespace {
@@ -46,14 +47,27 @@ Inputs MakeInputs(int frames) {
   return inputs;
 }
 
+// What the wire does to an echoed value: float32 rounding on the way to the fake, none
+// on the way back (it returns the float32 it received, exactly representable in double).
+// A root translation is then within u|x| per component, so its error's length within
+// u|x| (bounded by 2u|x|). A rotation is normalised in double on each side: its dot with
+// the sent one differs from 1 by second order in u (about 1e-14); 4u, the first-order
+// bound of its four components' rounding, is a generous bound.
+double WireTranslationBound(const glm::dvec3& sent) {
+  return testing::OpsBound(2, glm::length(sent));
+}
+constexpr double kWireRotationBound = 4 * testing::kFloat32Roundoff;
+
 // The fake copies rotations by joint name: target joint j has source joint j's.
 void ExpectEchoed(const Motion& source, const Motion& answer, const Skeleton& target) {
   ASSERT_EQ(answer.frame_count(), source.frame_count());
   ASSERT_EQ(answer.joint_count, target.size());
   for (int f = 0; f < answer.frame_count(); ++f) {
-    EXPECT_NEAR(glm::length(answer.translation(f, 0) - source.translation(f, 0)), 0.0, 1e-3);
+    EXPECT_LE(glm::length(answer.translation(f, 0) - source.translation(f, 0)),
+              WireTranslationBound(source.translation(f, 0)));
     for (int j = 0; j < target.size(); ++j) {
-      EXPECT_NEAR(std::abs(glm::dot(answer.rotation(f, j), source.rotation(f, j))), 1.0, 1e-6);
+      EXPECT_NEAR(std::abs(glm::dot(answer.rotation(f, j), source.rotation(f, j))), 1.0,
+                  kWireRotationBound);
     }
   }
 }
@@ -171,6 +185,8 @@ void ExpectEveryAnswerLate(const StreamReport& report, int frames) {
   EXPECT_EQ(report.late, frames);
   EXPECT_EQ(report.dropped(), frames);
   EXPECT_EQ(report.out_of_order, 0);
+  // sleep_for sleeps at least the fake's 40 ms; the server's figure is whole microseconds
+  // truncated (39: room for that), the client's counts from the capture slot, earlier.
   EXPECT_GE(report.latency_ms.Percentile(50), 40.0);
   EXPECT_GE(report.server_latency_ms.Percentile(50), 39.0);
   // keep_latencies: one entry per frame index, the same samples as latency_ms.
@@ -221,8 +237,8 @@ TEST(ClientEndToEnd, SkippedFramesAreCountedAndHoldThePreviousAnswer) {
     ASSERT_EQ(result.frame_count(), 12);
     for (int f = 0; f < 12; ++f) {
       const int held = f % 3 == 1 ? f - 1 : f;  // the fake echoes frame `held`
-      EXPECT_NEAR(glm::length(result.translation(f, 0) - inputs.motion.translation(held, 0)), 0.0,
-                  1e-3)
+      EXPECT_LE(glm::length(result.translation(f, 0) - inputs.motion.translation(held, 0)),
+                WireTranslationBound(inputs.motion.translation(held, 0)))
           << f;
     }
   }
@@ -331,6 +347,7 @@ TEST(ClientEndToEnd, UnreachableServer) {
   ASSERT_TRUE(client.ok());
   const auto start = std::chrono::steady_clock::now();
   const absl::Status status = (*client)->Connect();
+  // The 2 s connect timeout plus a second for a loaded machine.
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 3.0);
   EXPECT_EQ(status.code(), absl::StatusCode::kUnavailable);
   EXPECT_THAT(std::string(status.message()), HasSubstr("127.0.0.1:1"));

@@ -65,7 +65,8 @@ TEST(ClientPacing, FallingBehindDoesNotShiftTheSchedule) {
     return true;
   });
   ASSERT_EQ(sent.size(), 6u);
-  // Frames 1-3 go out back to back; frame 5 still waits for its own slot (50 ms).
+  // Frames 1-3 go out back to back (paced they would be 20 ms apart: 8 ms is room for a
+  // loaded machine); frame 5 still waits for its own slot (50 ms).
   EXPECT_LT(sent[3] - sent[1], milliseconds(8));
   EXPECT_GE(sent[5], schedule.CaptureTime(5));
 }

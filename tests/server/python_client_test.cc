@@ -127,6 +127,10 @@ TEST_F(ServerPythonClientTest, ServerPythonClientClipAndStream) {
                       AnswerDifference(result["stream"][f], reference.frames(f))});
   }
   std::cout << "[ Python clip and stream vs the C++ client: max difference " << worst << " ]\n";
+  // Both clients read the same float32 answers of one fp32 server, and Python's floats hold
+  // them exactly: measured 0. 1e-6 (absolute, on values up to a few hundred cm, i.e. below
+  // one float32 ulp there) is room for a client that prints fewer digits, not for a
+  // conversion that changes a value.
   EXPECT_LT(worst, 1e-6);
 
   // contacts=True plants the feet (the server's default is off), clip and stream alike.

@@ -48,6 +48,7 @@ TEST(UpdateAnswerTimeTest, FirstSampleThenAQuarterOfEachNewOne) {
   // A lasting change is mostly taken within a few frames: 8 ms -> 4 ms.
   microseconds estimate(8000);
   for (int i = 0; i < 8; ++i) estimate = UpdateAnswerTime(estimate, microseconds(4000));
+  // Exactly 4000 + 4000 (3/4)^8 = 4400 us, less what the whole-microsecond steps drop.
   EXPECT_LT(estimate, microseconds(4500));
   EXPECT_GE(estimate, microseconds(4000));
 }

@@ -110,7 +110,9 @@ TEST(DatasetTest, RealFeaturesLookSane) {
   for (const Clip& c : d.clips) accumulator.AddClip(c.features);
   auto n = accumulator.Finish();
   ASSERT_TRUE(n.ok()) << n.status();
-  EXPECT_DOUBLE_EQ(n->pose_std[0], 1.0);  // root x of p is always 0 (s root x is 0 too)
+  // Root x of p is always 0 (s root x is 0 too): the accumulator sees only zeros, so its
+  // std is exactly 0 and Finish gives a constant component exactly 1 (no rounding).
+  EXPECT_EQ(n->pose_std[0], 1.0);
   EXPECT_GT(n->velocity_std[2], 0.01);
 }
 

@@ -27,6 +27,8 @@ TEST(ScoreAnimationsTest, WalkAgainstItselfScoresZero) {
     EXPECT_EQ(w.global_mse, 0.0);
     EXPECT_EQ(w.local_mse, 0.0);
     ASSERT_TRUE(w.skate.has_value());
+    // Behaviour, not rounding: where the truth's foot is planted the procedural walk's
+    // own foot moves less than 10 um per frame (the identical error terms are exactly 0).
     EXPECT_LT(*w.skate, 1e-3);
   }
 }
@@ -48,11 +50,14 @@ TEST(ScoreAnimationsTest, MatchesScoringTheCanonicalSkeletonDirectly) {
     const WindowScores& a = (*mapped)[i];
     const WindowScores& b = direct->windows[i];
     EXPECT_GT(a.global_mse, 0.0);
+    // Both paths are double throughout and differ at most in the order they add frames and
+    // joints: n terms (here 130 frames x 22 canonical joints) put them within 2n * 2^-53 relatively, under 1e-12;
+    // 1e-9 would still catch a joint mapped wrong (an error of whole percent).
     EXPECT_NEAR(a.global_mse, b.global_mse, 1e-9 * b.global_mse);
     EXPECT_NEAR(a.local_mse, b.local_mse, 1e-9 * b.local_mse);
     EXPECT_EQ(a.skate.has_value(), b.skate.has_value());
     if (a.skate && b.skate) {
-      EXPECT_NEAR(*a.skate, *b.skate, 1e-9);
+      EXPECT_NEAR(*a.skate, *b.skate, 1e-9);  // cm, double: the same reasoning, absolute
     }
   }
 }
