@@ -32,6 +32,13 @@ grpc::Status ToGrpc(const absl::Status& status) {
   return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
 }
 
+// A RetargetClip between its slices: the frames decoded so far, then stepped.
+struct ClipProgress {
+  Motion source;
+  int decoded = 0;
+  int stepped = 0;
+};
+
 int64_t MicrosSince(Clock::time_point start) {
   return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - start).count();
 }
@@ -260,11 +267,33 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     const v1::Frame& frame = request_.frame();
     waiting.index = frame.index();
     waiting.capture_time_us = frame.capture_time_us();
+    waiting.motion = SpareMotion();
     waiting.motion.fps = session_.fps;
-    waiting.error = ToGrpc(FrameFromProto(frame, session_.source, &waiting.motion,
-                                          absl::StrCat("frame[index ", frame.index(), "]"),
-                                          kUnitQuaternionTolerance));
+    waiting.error = ToGrpc(FrameFromProto(
+        frame, session_.source, &waiting.motion,
+        [&frame] { return absl::StrCat("frame[index ", frame.index(), "]"); },
+        kUnitQuaternionTolerance));
     return waiting;
+  }
+
+  // An empty Motion, with the storage of a frame already stepped when there is
+  // one: a stream reads frames without allocating for each.
+  Motion SpareMotion() {
+    Motion motion;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (spare_motions_.empty()) return motion;
+      motion = std::move(spare_motions_.back());
+      spare_motions_.pop_back();
+    }
+    motion.translations.clear();
+    motion.rotations.clear();
+    motion.scales.clear();
+    return motion;
+  }
+  void KeepSpare(Motion motion) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (spare_motions_.size() < kMaxWaitingFrames) spare_motions_.push_back(std::move(motion));
   }
 
   // Queues what was read, reads on unless the queue is full or the call will
@@ -336,6 +365,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
         session_.stream->SkipPending().IgnoreError();  // just prepared
         skipped_.push_back(w.index);
         service_->metrics_->frames_skipped.fetch_add(1);
+        KeepSpare(std::move(w.motion));
       }
       if (!next.error.ok()) {
         Fail(next.error);
@@ -348,6 +378,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
         continue;
       }
       if (!prepare(next)) return;
+      KeepSpare(std::move(next.motion));  // prepared: the features hold what the step needs
       // The stream is the batcher's until the step completes.
       input_index_ = next.index;
       capture_time_us_ = next.capture_time_us;
@@ -369,9 +400,10 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       Fail(ToGrpc(status));
       return;
     }
-    response_.Clear();
+    // Into the previous answer's message (not response_.Clear(), which frees
+    // the frame of the oneof): its rotations are reused.
     v1::RetargetedFrame* out = response_.mutable_frame();
-    *out = RetargetedFrameToProto(session_.stream->output(), 0, input_index_, capture_time_us_);
+    RetargetedFrameToProto(session_.stream->output(), 0, input_index_, capture_time_us_, out);
     out->set_server_latency_us(MicrosSince(received_));
     for (int64_t index : skipped_) out->add_skipped_input_indices(index);
     skipped_.clear();
@@ -395,6 +427,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
 
   std::mutex mu_;
   std::deque<Waiting> waiting_;  // guarded by mu_
+  std::vector<Motion> spare_motions_;  // storage of frames already prepared, guarded by mu_
   // Submit to answer written, recently (UpdateAnswerTime), guarded by mu_.
   std::chrono::microseconds answer_time_{0};
   bool busy_ = false;         // a frame (or the open) is being prepared, stepped or written
@@ -583,35 +616,44 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
     return reactor;
   }
   auto session = std::make_shared<Session>(*std::move(opened));
-  auto source = std::make_shared<Motion>();
-  source->fps = session->fps;
-  for (int f = 0; f < frames; ++f) {
-    const absl::Status converted =
-        FrameFromProto(request->frames(f), session->source, source.get(),
-                       absl::StrCat("frames[", f, "]"), kUnitQuaternionTolerance);
-    if (!converted.ok()) {
-      finish(ToGrpc(converted));
-      return reactor;
-    }
-  }
-  metrics_->frames_in.fetch_add(frames);
-  // The clip runs on the inference thread through the stream path (Push =
-  // Prepare + a batch-of-one step), so it equals streaming the frames; in
-  // slices of about kClipSliceBudget, so open streams' batches run between.
-  auto next_frame = std::make_shared<int>(0);
+  // Decoding the frames and stepping them both run on the inference thread, in
+  // slices of about kClipSliceBudget: work that grows with the request must not
+  // hold this gRPC callback thread (every stream's reads and writes share those),
+  // and a cancel or the drain is seen between slices. The clip runs through the
+  // stream path (Push = Prepare + a batch-of-one step), so it equals streaming the
+  // frames; open streams' batches run between its slices.
+  auto clip = std::make_shared<ClipProgress>();
+  clip->source.fps = session->fps;
   *response->mutable_session() = session->opened;
-  response->mutable_frames()->Reserve(frames);
-  batcher_->PostSliced([this, context, finish, request, response, session, source, received,
-                        next_frame] {
+  batcher_->PostSliced([this, context, finish, request, response, session, clip, frames,
+                        received] {
     if (context->IsCancelled()) {
       finish(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
       return true;
     }
     const Clock::time_point slice_end = Clock::now() + kClipSliceBudget;
-    int& f = *next_frame;
-    for (int stepped = 0; f < source->frame_count() && (stepped == 0 || Clock::now() < slice_end);
-         ++f, ++stepped) {
-      absl::StatusOr<const Motion*> out = session->stream->Push(*source, f);
+    int done = 0;  // frames decoded or stepped in this slice (at least one)
+    auto slice_left = [&] { return done == 0 || Clock::now() < slice_end; };
+    // Every frame is decoded and checked before the first is stepped, so a bad
+    // frame anywhere costs no step.
+    if (clip->decoded < frames) {
+      for (; clip->decoded < frames && slice_left(); ++clip->decoded, ++done) {
+        const int f = clip->decoded;
+        const absl::Status converted =
+            FrameFromProto(request->frames(f), session->source, &clip->source,
+                           absl::StrCat("frames[", f, "]"), kUnitQuaternionTolerance);
+        if (!converted.ok()) {
+          finish(ToGrpc(converted));
+          return true;
+        }
+      }
+      if (clip->decoded < frames) return false;
+      metrics_->frames_in.fetch_add(frames);
+      response->mutable_frames()->Reserve(frames);
+    }
+    for (; clip->stepped < frames && slice_left(); ++clip->stepped, ++done) {
+      const int f = clip->stepped;
+      absl::StatusOr<const Motion*> out = session->stream->Push(clip->source, f);
       if (!out.ok()) {
         finish(ToGrpc(out.status()));
         return true;
@@ -619,12 +661,12 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
       *response->add_frames() = RetargetedFrameToProto(**out, 0, request->frames(f).index(),
                                                        request->frames(f).capture_time_us());
     }
-    if (f < source->frame_count()) return false;
+    if (clip->stepped < frames) return false;
     const int64_t latency = MicrosSince(received);
     for (v1::RetargetedFrame& frame : *response->mutable_frames()) {
       frame.set_server_latency_us(latency);
     }
-    metrics_->frames_out.fetch_add(source->frame_count());
+    metrics_->frames_out.fetch_add(frames);
     finish(grpc::Status::OK);
     return true;
   });

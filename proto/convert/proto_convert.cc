@@ -26,25 +26,25 @@ absl::Status Invalid(std::string_view field, const std::string& what) {
   return absl::InvalidArgumentError(absl::StrFormat("%s: %s", field, what));
 }
 
-absl::StatusOr<glm::dvec3> FromProto(const v1::Vec3& v, std::string_view field) {
+absl::StatusOr<glm::dvec3> FromProto(const v1::Vec3& v, FieldName field) {
   if (!std::isfinite(v.x()) || !std::isfinite(v.y()) || !std::isfinite(v.z())) {
-    return Invalid(field, "has a non-finite component");
+    return Invalid(field(), "has a non-finite component");
   }
   return glm::dvec3(v.x(), v.y(), v.z());
 }
 
 // unit_tolerance < 0: any non-zero length is accepted and normalised.
-absl::StatusOr<glm::dquat> FromProto(const v1::Quat& q, std::string_view field,
+absl::StatusOr<glm::dquat> FromProto(const v1::Quat& q, FieldName field,
                                      double unit_tolerance = -1.0) {
   if (!std::isfinite(q.w()) || !std::isfinite(q.x()) || !std::isfinite(q.y()) ||
       !std::isfinite(q.z())) {
-    return Invalid(field, "has a non-finite component");
+    return Invalid(field(), "has a non-finite component");
   }
   const glm::dquat out(q.w(), q.x(), q.y(), q.z());
   const double length = glm::length(out);
-  if (!(length > 1e-6)) return Invalid(field, "is a zero-length quaternion");
+  if (!(length > 1e-6)) return Invalid(field(), "is a zero-length quaternion");
   if (unit_tolerance >= 0.0 && std::abs(length - 1.0) > unit_tolerance) {
-    return Invalid(field, absl::StrFormat("is not a unit quaternion (|q| = %g)", length));
+    return Invalid(field(), absl::StrFormat("is not a unit quaternion (|q| = %g)", length));
   }
   return out / length;
 }
@@ -52,35 +52,41 @@ absl::StatusOr<glm::dquat> FromProto(const v1::Quat& q, std::string_view field,
 // Shared by Frame and RetargetedFrame.
 template <typename FrameProto>
 absl::Status AppendFrame(const FrameProto& proto, const Skeleton& skeleton, Motion* motion,
-                         std::string_view field, double unit_tolerance) {
+                         FieldName field, double unit_tolerance) {
   if (motion->joint_count == 0 && motion->rotations.empty()) {
     motion->joint_count = skeleton.size();
   }
   if (motion->joint_count != skeleton.size()) {
     return absl::InvalidArgumentError(
-        absl::StrFormat("%s: the motion has %d joints per frame but the skeleton has %d", field,
+        absl::StrFormat("%s: the motion has %d joints per frame but the skeleton has %d", field(),
                         motion->joint_count, skeleton.size()));
   }
   if (proto.rotations_size() != skeleton.size()) {
-    return Invalid(field, absl::StrFormat("rotations: %d rotations for a skeleton of %d joints",
-                                          proto.rotations_size(), skeleton.size()));
+    return Invalid(field(), absl::StrFormat("rotations: %d rotations for a skeleton of %d joints",
+                                            proto.rotations_size(), skeleton.size()));
   }
-  const std::string root_field = absl::StrFormat("%s.root_translation", field);
-  auto root = FromProto(proto.root_translation(), root_field);
+  auto root = FromProto(proto.root_translation(),
+                        [&] { return absl::StrFormat("%s.root_translation", field()); });
   if (!root.ok()) return root.status();
-  std::vector<glm::dquat> rotations;
-  rotations.reserve(skeleton.size());
+  // Appended in place (no per-frame scratch) and taken back on an error, so a
+  // bad frame leaves `motion` as it was.
+  const size_t before = motion->rotations.size();
   for (int j = 0; j < skeleton.size(); ++j) {
     auto q = FromProto(
         proto.rotations(j),
-        absl::StrFormat("%s.rotations[%d] (joint '%s')", field, j, skeleton.joints[j].name),
+        [&] {
+          return absl::StrFormat("%s.rotations[%d] (joint '%s')", field(), j,
+                                 skeleton.joints[j].name);
+        },
         unit_tolerance);
-    if (!q.ok()) return q.status();
-    rotations.push_back(*q);
+    if (!q.ok()) {
+      motion->rotations.resize(before);
+      return q.status();
+    }
+    motion->rotations.push_back(*q);
   }
   for (int j = 0; j < skeleton.size(); ++j) {
     motion->translations.push_back(j == 0 ? *root : skeleton.joints[j].rest.translation);
-    motion->rotations.push_back(rotations[j]);
   }
   return absl::OkStatus();
 }
@@ -139,16 +145,16 @@ absl::StatusOr<Skeleton> SkeletonFromProto(const v1::Skeleton& proto, std::strin
     Joint joint;
     joint.name = in.name();
     joint.parent = in.parent();
-    auto translation = FromProto(in.rest_translation(), where + ".rest_translation");
+    auto translation = FromProto(in.rest_translation(), [&] { return where + ".rest_translation"; });
     if (!translation.ok()) return translation.status();
     joint.rest.translation = *translation;
     if (in.has_rest_rotation()) {
-      auto rotation = FromProto(in.rest_rotation(), where + ".rest_rotation");
+      auto rotation = FromProto(in.rest_rotation(), [&] { return where + ".rest_rotation"; });
       if (!rotation.ok()) return rotation.status();
       joint.rest.rotation = *rotation;
     }
     if (in.has_rest_scale()) {
-      auto scale = FromProto(in.rest_scale(), where + ".rest_scale");
+      auto scale = FromProto(in.rest_scale(), [&] { return where + ".rest_scale"; });
       if (!scale.ok()) return scale.status();
       if (!(scale->x > 0.0 && scale->y > 0.0 && scale->z > 0.0)) {
         return Invalid(where + ".rest_scale", absl::StrFormat("(%g, %g, %g) is not positive",
@@ -158,13 +164,14 @@ absl::StatusOr<Skeleton> SkeletonFromProto(const v1::Skeleton& proto, std::strin
     }
     skeleton.joints.push_back(std::move(joint));
   }
-  auto root_translation =
-      FromProto(proto.root_parent_translation(), std::string(field) + ".root_parent_translation");
+  auto root_translation = FromProto(proto.root_parent_translation(), [&] {
+    return std::string(field) + ".root_parent_translation";
+  });
   if (!root_translation.ok()) return root_translation.status();
   skeleton.root_parent.translation = *root_translation;
   if (proto.has_root_parent_rotation()) {
-    auto rotation =
-        FromProto(proto.root_parent_rotation(), std::string(field) + ".root_parent_rotation");
+    auto rotation = FromProto(proto.root_parent_rotation(),
+                              [&] { return std::string(field) + ".root_parent_rotation"; });
     if (!rotation.ok()) return rotation.status();
     skeleton.root_parent.rotation = *rotation;
   }
@@ -191,20 +198,33 @@ v1::Frame FrameToProto(const Motion& motion, int frame, int64_t index, int64_t c
 v1::RetargetedFrame RetargetedFrameToProto(const Motion& motion, int frame, int64_t input_index,
                                            int64_t capture_time_us) {
   v1::RetargetedFrame out;
-  out.set_input_index(input_index);
-  out.set_capture_time_us(capture_time_us);
-  FillFrame(motion, frame, &out);
+  RetargetedFrameToProto(motion, frame, input_index, capture_time_us, &out);
   return out;
+}
+
+void RetargetedFrameToProto(const Motion& motion, int frame, int64_t input_index,
+                            int64_t capture_time_us, v1::RetargetedFrame* out) {
+  out->Clear();  // keeps the rotations' messages for add_rotations to reuse
+  out->set_input_index(input_index);
+  out->set_capture_time_us(capture_time_us);
+  FillFrame(motion, frame, out);
+}
+
+absl::Status FrameFromProto(const v1::Frame& proto, const Skeleton& skeleton, Motion* motion,
+                            FieldName field, double unit_tolerance) {
+  return AppendFrame(proto, skeleton, motion, field, unit_tolerance);
 }
 
 absl::Status FrameFromProto(const v1::Frame& proto, const Skeleton& skeleton, Motion* motion,
                             std::string_view field, double unit_tolerance) {
-  return AppendFrame(proto, skeleton, motion, field, unit_tolerance);
+  return AppendFrame(
+      proto, skeleton, motion, [field] { return std::string(field); }, unit_tolerance);
 }
 
 absl::Status FrameFromProto(const v1::RetargetedFrame& proto, const Skeleton& skeleton,
                             Motion* motion, std::string_view field) {
-  return AppendFrame(proto, skeleton, motion, field, /*unit_tolerance=*/-1.0);
+  return AppendFrame(
+      proto, skeleton, motion, [field] { return std::string(field); }, /*unit_tolerance=*/-1.0);
 }
 
 }  // namespace retarget

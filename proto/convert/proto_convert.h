@@ -11,8 +11,10 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <string_view>
 
+#include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "model/core/motion.h"
@@ -20,6 +22,11 @@
 #include "retarget/v1/retarget.pb.h"
 
 namespace retarget {
+
+// A field's name for an error message, made only when an error is: a frame's
+// per-joint names ("frames[12].rotations[3] (joint 'Spine')") cost more to
+// format than its values cost to check, and a valid frame needs none.
+using FieldName = absl::FunctionRef<std::string()>;
 
 // InvalidArgument when the skeleton cannot be expressed on the wire (a
 // non-uniform root_parent scale) or fails Skeleton::Validate().
@@ -47,6 +54,9 @@ v1::Frame FrameToProto(const Motion& motion, int frame, int64_t index, int64_t c
 // by more than it. Rotations are normalised.
 absl::Status FrameFromProto(const v1::Frame& proto, const Skeleton& skeleton, Motion* motion,
                             std::string_view field = "frame", double unit_tolerance = -1.0);
+// The same with the field's name made only for an error (a server's hot path).
+absl::Status FrameFromProto(const v1::Frame& proto, const Skeleton& skeleton, Motion* motion,
+                            FieldName field, double unit_tolerance = -1.0);
 // The same for a server's answer (rotations are on the target skeleton).
 absl::Status FrameFromProto(const v1::RetargetedFrame& proto, const Skeleton& skeleton,
                             Motion* motion, std::string_view field = "frame");
@@ -54,5 +64,9 @@ absl::Status FrameFromProto(const v1::RetargetedFrame& proto, const Skeleton& sk
 // The answer's counterpart of FrameToProto (for servers and test doubles).
 v1::RetargetedFrame RetargetedFrameToProto(const Motion& motion, int frame, int64_t input_index,
                                            int64_t capture_time_us);
+// The same into `out`, which is cleared first; its allocated rotations are
+// reused, so a stream answered into one message allocates nothing per frame.
+void RetargetedFrameToProto(const Motion& motion, int frame, int64_t input_index,
+                            int64_t capture_time_us, v1::RetargetedFrame* out);
 
 }  // namespace retarget

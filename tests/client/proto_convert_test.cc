@@ -218,6 +218,49 @@ TEST(ClientProtoConvert, RetargetedFrameRoundTrip) {
   EXPECT_EQ(back.joint_count, skeleton.size());
 }
 
+// Into a message that held another answer (more joints, skipped indices): the
+// same bytes as a fresh message, so a server may answer a stream into one message.
+TEST(ClientProtoConvert, RetargetedFrameIntoAUsedMessageEqualsAFreshOne) {
+  const Skeleton skeleton = Humanoid();
+  const Motion motion = *MakeProceduralMotion(skeleton, "walk", 3, 30.0);
+  Skeleton bigger = skeleton;
+  Joint extra;
+  extra.name = "Extra";
+  extra.parent = 0;
+  bigger.joints.push_back(extra);
+  v1::RetargetedFrame reused;
+  RetargetedFrameToProto(RestMotion(bigger, 1, 30.0), 0, 1, 2, &reused);
+  reused.add_skipped_input_indices(5);
+  reused.set_server_latency_us(77);
+  RetargetedFrameToProto(motion, 2, 7, 9, &reused);
+  EXPECT_EQ(reused.SerializeAsString(), RetargetedFrameToProto(motion, 2, 7, 9).SerializeAsString());
+  EXPECT_EQ(reused.rotations_size(), skeleton.size());
+  EXPECT_EQ(reused.skipped_input_indices_size(), 0);
+}
+
+// The field's name made only for an error says the same as the one given whole.
+TEST(ClientProtoConvert, FrameFieldNameMadeOnlyForAnError) {
+  const Skeleton skeleton = Humanoid();
+  v1::Frame frame = FrameToProto(RestMotion(skeleton, 1, 30.0), 0, 0, 0);
+  int made = 0;
+  Motion motion;
+  ASSERT_TRUE(FrameFromProto(frame, skeleton, &motion, [&] {
+                ++made;
+                return std::string("frame[index 4]");
+              }).ok());
+  EXPECT_EQ(made, 0);  // a valid frame formats no name
+  frame.mutable_rotations(3)->set_x(std::nanf(""));
+  const absl::Status lazy = FrameFromProto(frame, skeleton, &motion, [&] {
+    ++made;
+    return std::string("frame[index 4]");
+  });
+  const absl::Status whole = FrameFromProto(frame, skeleton, &motion, "frame[index 4]");
+  EXPECT_EQ(made, 1);
+  EXPECT_EQ(lazy, whole);
+  EXPECT_THAT(std::string(lazy.message()),
+              HasSubstr("frame[index 4].rotations[3] (joint '" + skeleton.joints[3].name + "')"));
+}
+
 TEST(ClientProtoConvert, FrameWrongRotationCount) {
   const Skeleton skeleton = Humanoid();
   v1::Frame frame = FrameToProto(RestMotion(skeleton, 1, 30.0), 0, 0, 0);
@@ -234,12 +277,15 @@ TEST(ClientProtoConvert, FrameZeroRotation) {
   const Skeleton skeleton = Humanoid();
   v1::Frame frame = FrameToProto(RestMotion(skeleton, 1, 30.0), 0, 0, 0);
   *frame.mutable_rotations(3) = v1::Quat();
-  Motion motion;
+  // A motion with a good frame already: the bad one leaves it as it was.
+  Motion motion = RestMotion(skeleton, 1, 30.0);
   const absl::Status status = FrameFromProto(frame, skeleton, &motion, "frames[2]");
   EXPECT_THAT(std::string(status.message()),
               HasSubstr("frames[2].rotations[3] (joint '" + skeleton.joints[3].name +
                         "'): is a zero-length quaternion"));
-  EXPECT_TRUE(motion.rotations.empty());
+  EXPECT_EQ(motion.frame_count(), 1);
+  EXPECT_EQ(motion.rotations.size(), static_cast<size_t>(skeleton.size()));
+  EXPECT_EQ(motion.translations.size(), static_cast<size_t>(skeleton.size()));
 }
 
 TEST(ClientProtoConvert, FrameNonFiniteRoot) {

@@ -5,6 +5,7 @@
 #include <iostream>
 #include <atomic>
 #include <chrono>
+#include <filesystem>
 #include <string>
 #include <thread>
 #include <vector>
@@ -12,10 +13,20 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "tests/model/nn/stream_test_util.h"
+#include <future>
+#include <limits>
+
+#include <grpcpp/grpcpp.h>
+
+#include "server/metrics.h"
+#include "server/model_repository.h"
+#include "server/retargeter_service.h"
 #include "server/session.h"
 #include "server/session_request.h"
+#include "server/step_batcher.h"
+#include "tests/model/nn/stream_test_util.h"
 #include "tests/server/server_test_util.h"
+#include "tests/test_data.h"
 
 namespace retarget {
 namespace {
@@ -158,6 +169,8 @@ TEST_F(RetargeterServiceTest, ServerRefusesAClipWhoseAnswerWouldBeTooLargeBefore
   EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
   EXPECT_THAT(status.error_message(), HasSubstr("20000 frames x 502 target joints"));
   EXPECT_THAT(status.error_message(), HasSubstr("--max-message-bytes"));
+  // The bound: refused before any frame is stepped, so a few ms here (a stepped
+  // clip of this size took 78 s); 1 s holds under ASan and on a loaded machine.
   EXPECT_LT(seconds, 1.0);
 #ifndef __SANITIZE_ADDRESS__
   // The server's and the client's copies of the request are in this process's
@@ -283,6 +296,71 @@ TEST_F(ClipWorkTest, ServerLimitsClipsInProgress) {
   EXPECT_TRUE(first.status.ok()) << first.status.error_message();
   EXPECT_EQ(first.response.frames_size(), 20000);
   EXPECT_EQ(server_->open_clips(), 0);
+}
+
+// The service on its own repository and batcher (not RetargetServer's), so the test
+// can hold the inference thread: a clip's frames are decoded there, in slices, not on
+// the gRPC callback thread that received it. A clip whose last frame is bad is
+// refused only once the inference thread is free; decoded on the callback thread, the
+// refusal came back at once.
+TEST(ClipDecodeTest, AClipIsDecodedOnTheInferenceThreadNotTheCallbackThread) {
+  const std::string models_dir = testing::MakeTempDir();
+  ASSERT_TRUE(testing::SaveTinyModel(models_dir, "tiny", 7, 1).ok());
+  ModelRepositoryOptions repository_options;
+  repository_options.models_dir = models_dir;
+  repository_options.device = "cpu";
+  repository_options.precision = "fp32";
+  absl::StatusOr<std::unique_ptr<ModelRepository>> repository =
+      ModelRepository::Create(repository_options);
+  ASSERT_TRUE(repository.ok()) << repository.status();
+  (*repository)->Start();
+  for (int i = 0; i < 500 && !(*repository)->AnyReady(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE((*repository)->AnyReady());
+  Metrics metrics;
+  StepBatcher batcher(StepBatcherOptions(), &metrics);
+  RetargeterService service(repository->get(), &batcher, &metrics, ServiceOptions());
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  ASSERT_NE(server, nullptr);
+
+  std::promise<void> release;
+  std::shared_future<void> released = release.get_future().share();
+  std::promise<void> holding;
+  batcher.PostSliced([&holding, released] {
+    holding.set_value();
+    released.wait();
+    return true;
+  });
+  holding.get_future().wait();
+
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(10);
+  v1::RetargetClipRequest request = ClipRequest(walk.open, walk.source.motion);
+  request.mutable_frames(9)->mutable_rotations(3)->set_w(std::numeric_limits<float>::quiet_NaN());
+  auto stub = v1::Retargeter::NewStub(grpc::CreateChannel(
+      "127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  std::future<grpc::Status> answered = std::async(std::launch::async, [&] {
+    grpc::ClientContext context;
+    v1::RetargetClipResponse response;
+    return stub->RetargetClip(&context, request, &response);
+  });
+  // Not answered while the inference thread is held (it cannot be, whatever the
+  // machine's speed); 300 ms is far longer than the refusal took from the callback thread.
+  EXPECT_EQ(answered.wait_for(std::chrono::milliseconds(300)), std::future_status::timeout);
+  release.set_value();
+  const grpc::Status status = answered.get();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(status.error_message(), HasSubstr("frames[9]"));
+  EXPECT_EQ(metrics.frames_in.load(), 0);  // nothing of the refused clip was counted in
+
+  server->Shutdown();
+  batcher.Stop();
+  (*repository)->Stop();
+  std::filesystem::remove_all(models_dir);
 }
 
 // While a clip of thousands of frames is stepped, an open stream's frames keep
