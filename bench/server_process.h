@@ -42,6 +42,9 @@ class ServerProcess {
   std::string address() const;
 
   absl::StatusOr<MemoryUsage> Memory() const;
+  // User + system CPU seconds of the server so far (/proc/PID/stat): read by
+  // the bench itself, so any server binary can be compared.
+  absl::StatusOr<double> CpuSeconds() const;
   // GET /metrics: every unlabelled sample ("name value") by name.
   absl::StatusOr<std::map<std::string, double>> Metrics() const;
 

@@ -1,9 +1,12 @@
 #include "server/metrics.h"
 
+#include <sys/resource.h>
+
 #include <httplib.h>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 
 namespace retarget {
 
@@ -61,6 +64,18 @@ std::string Metrics::Render() const {
   gauge("retarget_streams_stalled_total", "counter",
         "Streams cancelled because the client read no answer for --write-timeout-s.",
         streams_stalled.load());
+  auto seconds = [&out](const char* name, const char* help, double value) {
+    absl::StrAppend(&out, "# HELP ", name, " ", help, "\n# TYPE ", name, " counter\n", name, " ",
+                    absl::StrFormat("%.6f", value), "\n");
+  };
+  seconds("retarget_step_cpu_seconds_total",
+          "CPU time of the inference thread inside network steps.", step_cpu_ns.load() * 1e-9);
+  rusage usage{};
+  if (getrusage(RUSAGE_SELF, &usage) == 0) {
+    const auto to_seconds = [](const timeval& t) { return t.tv_sec + t.tv_usec * 1e-6; };
+    seconds("process_cpu_seconds_total", "User and system CPU time of the server process.",
+            to_seconds(usage.ru_utime) + to_seconds(usage.ru_stime));
+  }
   gauge("retarget_versions_loaded", "gauge", "Model versions ready.", versions_loaded.load());
   gauge("retarget_models_dir_readable", "gauge",
         "1 when the last scan could list MODELS_DIR, 0 when not (loaded versions go on serving).",

@@ -42,6 +42,11 @@ class Metrics {
   std::atomic<int64_t> streams_stalled{0};  // cancelled: answers not read (--write-timeout-s)
   std::atomic<int64_t> versions_loaded{0};
   std::atomic<int64_t> models_dir_readable{1};  // 0 while MODELS_DIR cannot be listed
+  // CPU time of the inference thread inside network steps (its thread clock;
+  // BLAS worker threads, with --blas-threads above 1, are not in it): with the
+  // process's CPU time (process_cpu_seconds_total) it says what a frame costs
+  // outside the network.
+  std::atomic<int64_t> step_cpu_ns{0};
   Histogram batch_size;
   Histogram queue_latency_us;
   Histogram compute_latency_us;

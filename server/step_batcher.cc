@@ -1,5 +1,7 @@
 #include "server/step_batcher.h"
 
+#include <time.h>
+
 #include <algorithm>
 #include <vector>
 
@@ -7,6 +9,16 @@
 #include "server/metrics.h"
 
 namespace retarget {
+namespace {
+
+// This thread's CPU time: a step's own cost, whatever else shares the core.
+int64_t ThreadCpuNanos() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<int64_t>(t.tv_sec) * 1000000000 + t.tv_nsec;
+}
+
+}  // namespace
 
 StepBatcher::StepBatcher(StepBatcherOptions options, Metrics* metrics)
     : options_(options), metrics_(metrics) {
@@ -125,11 +137,13 @@ void StepBatcher::Run() {
     lock.unlock();
 
     const Clock::time_point start = Clock::now();
+    const int64_t start_cpu_ns = ThreadCpuNanos();
     streams.clear();
     for (const Job& job : batch) streams.push_back(job.stream);
     const absl::Status status = StepStreams(*model, streams);
     const Clock::time_point end = Clock::now();
     if (metrics_ != nullptr) {
+      metrics_->step_cpu_ns.fetch_add(ThreadCpuNanos() - start_cpu_ns);
       metrics_->batch_size.Observe(static_cast<double>(streams.size()));
       metrics_->compute_latency_us.Observe(
           std::chrono::duration<double, std::micro>(end - start).count());

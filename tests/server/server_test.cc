@@ -340,6 +340,12 @@ TEST_F(ServerTest, ServerServesWithBf16GrusAndRefusesAnUnknownPrecision) {
               ::testing::HasSubstr("--loader-nice: must be 0 to 19"));
 }
 
+double MetricValue(const std::string& text, const std::string& name) {
+  const size_t at = text.find("\n" + name + " ");
+  if (at == std::string::npos) return -1.0;
+  return std::stod(text.substr(at + name.size() + 2));
+}
+
 TEST_F(ServerTest, ServerListModelsHealthAndMetrics) {
   StartServer();
   v1::ListModelsResponse list;
@@ -366,6 +372,10 @@ TEST_F(ServerTest, ServerListModelsHealthAndMetrics) {
   EXPECT_THAT(response->body, HasSubstr("retarget_batch_size_count"));
   EXPECT_THAT(response->body, HasSubstr("retarget_model_loads_total{model=\"tiny\"} 1"));
   EXPECT_THAT(response->body, HasSubstr("retarget_versions_loaded 1"));
+  // Five steps took some of the inference thread's CPU, and the process used at least that.
+  const double step_cpu = MetricValue(response->body, "retarget_step_cpu_seconds_total");
+  EXPECT_GT(step_cpu, 0.0);
+  EXPECT_GE(MetricValue(response->body, "process_cpu_seconds_total"), step_cpu);
 }
 
 TEST_F(ServerTest, ServerHealthNotServingWithoutAModel) {
@@ -603,6 +613,8 @@ TEST_F(ServerTest, ServerClientCancelMidStreamAndIdleTimeout) {
     const Clock::time_point start = Clock::now();
     v1::RetargetedFrame answer;
     EXPECT_FALSE(stream.Receive(&answer));  // the server ends the idle stream
+    // 300 ms of idle timeout plus the sweeper's 100 ms period; 2 s is room for a loaded
+    // machine, still well short of a stream that is never ended.
     EXPECT_LT(Clock::now() - start, std::chrono::seconds(2));
     const grpc::Status status = stream.Finish();
     EXPECT_EQ(status.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
@@ -612,12 +624,6 @@ TEST_F(ServerTest, ServerClientCancelMidStreamAndIdleTimeout) {
   EXPECT_TRUE(
       testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target), source.motion, 3)
           .status.ok());
-}
-
-double MetricValue(const std::string& text, const std::string& name) {
-  const size_t at = text.find("\n" + name + " ");
-  if (at == std::string::npos) return -1.0;
-  return std::stod(text.substr(at + name.size() + 2));
 }
 
 // A client that sends frames but never reads the answers: its answer's write
@@ -647,6 +653,8 @@ TEST_F(ServerTest, ServerCancelsAStreamWhoseClientDoesNotRead) {
     }
     const auto took = Clock::now() - start;
     EXPECT_GT(sent, 0);
+    // At least the 500 ms write timeout; under 10 s: the server's cancel ended the writes,
+    // not the loop's own 30 s limit.
     EXPECT_GE(took, std::chrono::milliseconds(500));
     EXPECT_LT(took, std::chrono::seconds(10)) << sent << " frames sent";
     EXPECT_NE(stream.Finish().error_code(), grpc::StatusCode::OK);
