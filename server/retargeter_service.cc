@@ -276,8 +276,8 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     return waiting;
   }
 
-  // An empty Motion, with the storage of a frame already stepped when there is
-  // one: a stream reads frames without allocating for each.
+  // An empty Motion (no frames), with the storage of a frame already prepared
+  // when there is one: a stream reads frames without allocating for each.
   Motion SpareMotion() {
     Motion motion;
     {
