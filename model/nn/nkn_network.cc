@@ -28,11 +28,49 @@ torch::Tensor ToTensor(const std::vector<double>& values) {
   return torch::tensor(values, torch::kFloat64).to(torch::kFloat32);
 }
 
+// One frame of one sequence through `gru` at float32 without autograd, with
+// matrix-vector products. Torch's GRU multiplies as matrix by matrix (sgemm),
+// which for a single row spends most of its time packing the weight (OpenBLAS's
+// sgemm_incopy); sgemv reads each weight once: on a 2-core Zen 3, one thread, a
+// 1536 x 512 weight took 0.28 ms by addmm and 0.05 ms by addmv. The gate
+// arithmetic is torch's GRU cell's, in its order: r and z from the summed
+// gates, n = tanh(i_n + r * h_n), h' = (h - n) * z + n. Only the products'
+// summation order differs from torch's (a dot product of the same terms).
+std::tuple<torch::Tensor, torch::Tensor> GruFrameOfOneSequence(torch::nn::GRU& gru,
+                                                                const torch::Tensor& input,
+                                                                const torch::Tensor& hidden) {
+  // all_weights(): per layer weight_ih, weight_hh, bias_ih, bias_hh (MakeGru: biased).
+  const std::vector<torch::Tensor> weights = gru->all_weights();
+  const int64_t layers = gru->options.num_layers();
+  torch::Tensor x = input.reshape({-1});
+  std::vector<torch::Tensor> next(layers);
+  for (int64_t l = 0; l < layers; ++l) {
+    const torch::Tensor h = hidden.select(0, l).reshape({-1});
+    const std::vector<torch::Tensor> i_gates =
+        torch::addmv(weights[4 * l + 2], weights[4 * l], x).chunk(3);
+    const std::vector<torch::Tensor> h_gates =
+        torch::addmv(weights[4 * l + 3], weights[4 * l + 1], h).chunk(3);
+    const torch::Tensor r = h_gates[0].add(i_gates[0]).sigmoid_();
+    const torch::Tensor z = h_gates[1].add(i_gates[1]).sigmoid_();
+    const torch::Tensor n = i_gates[2].add(h_gates[2].mul(r)).tanh_();
+    x = (h - n).mul_(z).add_(n);
+    next[l] = x;
+  }
+  return {x.view({1, 1, -1}), torch::stack(next).unsqueeze(1)};
+}
+
 // One GRU call in `precision`, float32 in and out (a no-op cast at float32).
 std::tuple<torch::Tensor, torch::Tensor> RunGru(torch::nn::GRU& gru, Precision precision,
                                                 const torch::Tensor& input,
                                                 const torch::Tensor& hidden) {
-  if (precision == Precision::kFloat32) return gru->forward(input, hidden);
+  if (precision == Precision::kFloat32) {
+    // A stream alone (and `retarget apply`, which steps like one): batch 1, one frame.
+    if (input.size(0) == 1 && input.size(1) == 1 && !gru->is_training() &&
+        !torch::GradMode::is_enabled()) {
+      return GruFrameOfOneSequence(gru, input, hidden);
+    }
+    return gru->forward(input, hidden);
+  }
   auto [out, h] = gru->forward(input.to(torch::kBFloat16), hidden.to(torch::kBFloat16));
   return {out.to(torch::kFloat32), h.to(torch::kFloat32)};
 }
