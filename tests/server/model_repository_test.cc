@@ -6,10 +6,12 @@
 
 #include <algorithm>
 #include <chrono>
+#include <condition_variable>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <mutex>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -63,6 +65,40 @@ TEST(ModelRepositoryTest, TheLoaderRunsAtItsNiceValueBelowTheServersThreads) {
     EXPECT_EQ(seen, std::max(own, nice)) << "loader_nice " << nice;
     (*repository)->Stop();
   }
+  fs::remove_all(dir);
+}
+
+// A shutdown does not wait for the versions still to be loaded (each a read, a
+// SHA-256 and a check): once one load has finished, Stop returns after the one in
+// progress. Before the loader looked at stop between loads, all 20 were loaded.
+TEST(ModelRepositoryTest, StopDoesNotWaitForTheLoadsStillToCome) {
+  const std::string dir = testing::MakeTempDir();
+  constexpr int kVersions = 20;
+  for (int version = 1; version <= kVersions; ++version) {
+    ASSERT_TRUE(testing::SaveTinyModel(dir, "tiny", 7, version).ok());
+  }
+  ModelRepositoryOptions options;
+  options.models_dir = dir;
+  options.device = "cpu";
+  options.precision = "fp32";
+  absl::StatusOr<std::unique_ptr<ModelRepository>> repository = ModelRepository::Create(options);
+  ASSERT_TRUE(repository.ok()) << repository.status();
+  std::mutex mu;
+  std::condition_variable loaded;
+  int attempts = 0;
+  (*repository)->set_load_listener([&](const std::string&, int64_t, bool) {
+    std::lock_guard<std::mutex> lock(mu);
+    ++attempts;
+    loaded.notify_all();
+  });
+  (*repository)->Start();
+  {
+    std::unique_lock<std::mutex> lock(mu);
+    ASSERT_TRUE(loaded.wait_for(lock, std::chrono::seconds(30), [&] { return attempts > 0; }));
+  }
+  (*repository)->Stop();
+  std::lock_guard<std::mutex> lock(mu);
+  EXPECT_LT(attempts, kVersions / 2) << "loads attempted before Stop returned";
   fs::remove_all(dir);
 }
 
