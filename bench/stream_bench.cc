@@ -85,6 +85,8 @@ constexpr int kStreamsTarget = 48;
 constexpr double kSaturationRatioTarget = 0.7;
 constexpr double kReloadTargetS = 2.0;
 constexpr double kSwapP99Factor = 2.0;
+// Overload: the answered frames' p99 target, in frame periods.
+constexpr double kOverloadP99Periods = 3.0;
 // Beyond this the new version is taken as never served (broken, not slow).
 constexpr double kReloadGiveUpS = 30.0;
 
@@ -112,6 +114,9 @@ constexpr int kAutoOverload = -1;
 constexpr double kAfterOverloadS = 3.0;
 
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+
+// The client's late mark for `stream`'s frames (late_periods of the bench's fps), ms.
+double LateMs(const StreamOptions& stream) { return stream.late_periods * 1000.0 / kFps; }
 
 // ---- in-process step rates ----
 
@@ -333,7 +338,7 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
   // the write to half a second after the new version was first served.
   FrameWindow steady, swap;
   const Clock::time_point swap_end = served + std::chrono::milliseconds(500);
-  const double late_ms = stream.late_periods * 1000.0 / kFps;
+  const double late_ms = LateMs(stream);
   for (const StreamReport& r : reload.run.reports) {
     const double write_s = Seconds(write_start - r.schedule_start);
     AddToWindow(r, 0.25, write_s, late_ms, &steady);
@@ -379,7 +384,7 @@ Overload RunOverload(const Bench& bench, int base, double overload_s, bool answe
   std::thread staying_loop([&] { stayed = RunConcurrentStreams(bench.client, staying, base); });
   left = RunConcurrentStreams(leaving_client, leaving, base);
   staying_loop.join();
-  const double late_ms = leaving.late_periods * 1000.0 / kFps;
+  const double late_ms = LateMs(leaving);
   const double end_s = overload_s + kAfterOverloadS;
   for (const std::vector<StreamReport>* group : {&stayed, &left}) {
     for (const StreamReport& r : *group) {
@@ -734,14 +739,14 @@ int Main(int argc, char** argv) {
           "\n### Overload: %d streams for %.0f s (twice %d, the most served above with <= 1 %% "
           "dropped), then %d "
           "for %.0f s more (%s)\n\n"
-          "Answered frames by capture time (late: > 3 frame periods, %.1f ms, after capture); "
+          "Answered frames by capture time (late: > %g frame periods, %.1f ms, after capture); "
           "\"skip late\" is the server's default (`--answer-deadline-periods` %g), \"answer all\" "
           "the sessions' QUEUE_POLICY_ANSWER_ALL (every frame answered in order, as before).\n\n"
           "| policy | overload p99 ms | late | skipped | answered | next 1 s p99 ms | late | "
           "skipped | from 1 s after: p99 ms | late | skipped | answered |\n"
           "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
           2 * base, options.seconds, base, base, kAfterOverloadS, Placement(options),
-          3 * 1000.0 / kFps, kDefaultAnswerDeadlinePeriods);
+          bench.stream.late_periods, LateMs(bench.stream), kDefaultAnswerDeadlinePeriods);
       for (const Overload& o : overloads) {
         out += absl::StrFormat(
             "| %s | %.2f | %d | %d | %d | %.2f | %d | %d | %.2f | %d | %d | %d |\n",
@@ -879,12 +884,13 @@ int Main(int argc, char** argv) {
   }
   for (const Overload& o : overloads) {
     if (o.answer_all) continue;
-    const bool met = o.failed == 0 && o.during.latency.Percentile(99) <= 3 * 1000.0 / kFps &&
+    const bool met = o.failed == 0 &&
+                     o.during.latency.Percentile(99) <= kOverloadP99Periods * 1000.0 / kFps &&
                      o.after.late == 0 && o.after.answered > 0;
     out += absl::StrFormat(
-        "- overload (%d streams, twice %d): p99 of answered frames <= 3 frame periods, and 0 late "
+        "- overload (%d streams, twice %d): p99 of answered frames <= %g frame periods, and 0 late "
         "from 1 s after the load falls back: %s\n",
-        2 * o.base, o.base, Verdict(met));
+        2 * o.base, o.base, kOverloadP99Periods, Verdict(met));
   }
 
   std::fputs(out.c_str(), stdout);

@@ -354,9 +354,12 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       }
       if (resume_reading) StartReading();
       // Features on this (gRPC) thread, so the inference thread only steps;
-      // a frame that cannot be prepared ends the call naming it.
-      const auto prepare = [this](const Waiting& w) {
+      // a frame that cannot be prepared ends the call naming it. Prepared, the
+      // features hold what the step needs: the frame's storage is kept for the
+      // next read.
+      const auto prepare = [this](Waiting& w) {
         const absl::Status prepared = session_.stream->Prepare(w.motion, 0);
+        KeepSpare(std::move(w.motion));
         if (!prepared.ok()) Fail(ToGrpc(prepared));
         return prepared.ok();
       };
@@ -365,7 +368,6 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
         session_.stream->SkipPending().IgnoreError();  // just prepared
         skipped_.push_back(w.index);
         service_->metrics_->frames_skipped.fetch_add(1);
-        KeepSpare(std::move(w.motion));
       }
       if (!next.error.ok()) {
         Fail(next.error);
@@ -378,7 +380,6 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
         continue;
       }
       if (!prepare(next)) return;
-      KeepSpare(std::move(next.motion));  // prepared: the features hold what the step needs
       // The stream is the batcher's until the step completes.
       input_index_ = next.index;
       capture_time_us_ = next.capture_time_us;
@@ -641,7 +642,8 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
         const int f = clip->decoded;
         const absl::Status converted =
             FrameFromProto(request->frames(f), session->source, &clip->source,
-                           absl::StrCat("frames[", f, "]"), kUnitQuaternionTolerance);
+                           [f] { return absl::StrCat("frames[", f, "]"); },
+                           kUnitQuaternionTolerance);
         if (!converted.ok()) {
           finish(ToGrpc(converted));
           return true;
@@ -658,8 +660,8 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
         finish(ToGrpc(out.status()));
         return true;
       }
-      *response->add_frames() = RetargetedFrameToProto(**out, 0, request->frames(f).index(),
-                                                       request->frames(f).capture_time_us());
+      RetargetedFrameToProto(**out, 0, request->frames(f).index(),
+                             request->frames(f).capture_time_us(), response->add_frames());
     }
     if (clip->stepped < frames) return false;
     const int64_t latency = MicrosSince(received);
