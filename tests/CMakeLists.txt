@@ -143,3 +143,9 @@ if(RETARGET_DEPLOY_PYTHON AND TARGET retarget-server AND TARGET retarget-client
             ${PROJECT_SOURCE_DIR} $<TARGET_FILE:retarget-server> $<TARGET_FILE:retarget-client>
             $<TARGET_FILE:retarget-train>)
 endif()
+
+# deploy/build-image.sh --prebuilt refuses a folder without the binaries, naming the
+# missing one, before podman runs, and leaves no deploy/prebuilt behind.
+add_test(NAME Deploy.PrebuiltImageNeedsTheBinaries
+  COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/deploy/prebuilt_refused_test.sh ${PROJECT_SOURCE_DIR}
+          ${CMAKE_CURRENT_BINARY_DIR}/no-such-bin)
