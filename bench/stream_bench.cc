@@ -1,6 +1,6 @@
 // stream_bench: the serving benchmarks (issue 6), printed as Markdown tables.
 //   stream_bench [--short] [--streams 1,8,16,32,48,64,96] [--seconds 6]
-//                [--reload-streams 48] [--hidden 512] [--layers 2]
+//                [--reload-streams 48] [--hidden 512] [--layers 2] [--model-from DIR]
 //                [--server-bin DIR/retarget-server] [--server-arg ARG]...
 //                [--torch-threads N] [--blas-threads N] [--sweep-threads N]
 //                [--precision auto|fp32|bf16 (default auto, as the server)]
@@ -10,7 +10,8 @@
 // 1. The network's batched step in-process (no server) at every batch size,
 //    and one RetargetStream stepped alone (features + step + pose, batch 1).
 // 2. A real retarget-server (default: beside this binary) on loopback over a
-//    temporary MODELS_DIR holding a random-weight model of the paper's size;
+//    temporary MODELS_DIR holding a random-weight model of the paper's size
+//    (--model-from models/NAME/V: a copy of that trained version instead);
 //    N client streams (client/ load generator, one connection each) paced at
 //    120 fps for --seconds: frames/s served, latency capture -> answer
 //    (p50/p99), late/dropped, server RSS, the server's own batch metrics.
@@ -48,6 +49,7 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <type_traits>
@@ -63,7 +65,9 @@
 #include "client/latency_stats.h"
 #include "client/load_generator.h"
 #include "client/retarget_client.h"
+#include "model/checkpoint/manifest.h"
 #include "model/core/features.h"
+#include "model/core/joint_map.h"
 #include "model/core/status_macros.h"
 #include "model/nn/cpu_threads.h"
 #include "model/nn/retarget_model.h"
@@ -96,6 +100,10 @@ struct Options {
   int reload_streams = 48;
   int hidden = 512;
   int layers = 2;
+  // A trained model's version folder (e.g. models/default/4) to serve instead
+  // of a random one of --hidden x --layers: copied into the bench's own models
+  // folder (and again as version 2 for the reload run), never written to.
+  std::string model_from;
   CpuThreads threads = DefaultServingThreads();
   // The server's --precision and the in-process model's ("auto" resolved).
   Precision precision = ParsePrecision("auto").value();
@@ -117,6 +125,37 @@ double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).coun
 
 // The client's late mark for `stream`'s frames (late_periods of the bench's fps), ms.
 double LateMs(const StreamOptions& stream) { return stream.late_periods * 1000.0 / kFps; }
+
+// Version `version` of the served model in `models_dir`: a copy of
+// --model-from, else a random network of --hidden x --layers. Its folder.
+absl::StatusOr<std::string> SaveBenchModel(const Options& options, const std::string& models_dir,
+                                           unsigned seed, int64_t version) {
+  if (options.model_from.empty()) {
+    return testing::SaveRandomModel(models_dir, kModelName, options.hidden, options.layers, seed,
+                                    version);
+  }
+  // Written beside and renamed into place, as a trainer publishes a version;
+  // the manifest names the bench's model and version (the server checks both
+  // against the folders).
+  const fs::path dir = fs::path(models_dir) / kModelName / std::to_string(version);
+  const fs::path staging = fs::path(models_dir) / absl::StrCat(".staging-", version);
+  const std::string what = "--model-from " + options.model_from;
+  std::error_code ec;
+  fs::create_directories(dir.parent_path(), ec);
+  if (!ec) fs::copy(options.model_from, staging, fs::copy_options::recursive, ec);
+  if (ec) return absl::NotFoundError(absl::StrCat(what, ": cannot copy it: ", ec.message()));
+  const fs::path manifest_path = staging / "manifest.json";
+  std::ifstream in(manifest_path);
+  std::stringstream text;
+  text << in.rdbuf();
+  ASSIGN_OR_RETURN(Manifest manifest, ManifestFromText(text.str(), what + "/manifest.json"));
+  manifest.model_name = kModelName;
+  manifest.version = version;
+  std::ofstream(manifest_path, std::ios::trunc) << ManifestToJson(manifest).dump(2) << "\n";
+  fs::rename(staging, dir, ec);
+  if (ec) return absl::InternalError(absl::StrCat(what, ": cannot publish it: ", ec.message()));
+  return dir.string();
+}
 
 // ---- in-process step rates ----
 
@@ -141,12 +180,36 @@ StepRate TimeCalls(int batch, double min_s, const std::function<void()>& step) {
   return StepRate{batch, ms[ms.size() / 2]};
 }
 
-StepRate TimeNetworkStep(const RetargetModel& model, int batch, double min_s) {
+// The skeleton vectors of the bench's source and target (1, 66): the residual
+// variant derives body ratios from them, which random numbers would not give.
+struct SkeletonRows {
+  torch::Tensor source, target;
+};
+
+SkeletonRows SkeletonRowsOf(const Skeleton& source, const Skeleton& target) {
+  auto row = [](const Skeleton& skeleton) {
+    std::vector<float> v =
+        SkeletonVector(CanonicalRestTransforms(skeleton, testing::MapOrDie(skeleton)));
+    return torch::from_blob(v.data(), {1, static_cast<int64_t>(v.size())}, torch::kFloat32)
+        .clone();
+  };
+  return {row(source), row(target)};
+}
+
+StepRate TimeNetworkStep(const RetargetModel& model, const SkeletonRows& rows, int batch,
+                         double min_s) {
   torch::NoGradGuard no_grad;
   const torch::Tensor x = torch::randn({batch, kFrameFeatureSize});
-  const torch::Tensor s = torch::randn({batch, kPoseFeatureSize});
+  const torch::Tensor s = rows.target.expand({batch, -1}).contiguous();
+  torch::Tensor s_source, copy_rotations;
+  if (model.config().residual()) {
+    s_source = rows.source.expand({batch, -1}).contiguous();
+    copy_rotations = torch::zeros({batch, kCanonicalJointCount, 4});
+    copy_rotations.select(2, 0).fill_(1.0);  // identity rotations
+  }
   RecurrentState state = model.InitialState(batch);
-  return TimeCalls(batch, min_s, [&] { state = model.Step(x, s, state).state; });
+  return TimeCalls(batch, min_s,
+                   [&] { state = model.Step(x, s, state, s_source, copy_rotations).state; });
 }
 
 // One RetargetStream through the whole per-frame path, batch 1.
@@ -308,8 +371,7 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
         std::chrono::milliseconds(static_cast<int64_t>(bench.options.seconds * 1000 / 3)));
     write_start = Clock::now();
     const absl::StatusOr<std::string> dir =
-        testing::SaveRandomModel(models_dir, kModelName, bench.options.hidden, bench.options.layers,
-                                 /*seed=*/8, /*version=*/2);
+        SaveBenchModel(bench.options, models_dir, /*seed=*/8, /*version=*/2);
     written = Clock::now();
     reload.write_s = Seconds(written - write_start);
     if (!dir.ok()) {
@@ -496,6 +558,8 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
     } else if (arg == "--reload-streams") {
       RETURN_IF_ERROR(number(&options.reload_streams));
       reload_given = true;
+    } else if (arg == "--model-from") {
+      ASSIGN_OR_RETURN(options.model_from, value());
     } else if (arg == "--hidden") {
       RETURN_IF_ERROR(number(&options.hidden));
     } else if (arg == "--layers") {
@@ -586,8 +650,8 @@ int Main(int argc, char** argv) {
   const std::string work = pattern;
   const std::string models_dir = work + "/models";
   fs::create_directories(models_dir);
-  const absl::StatusOr<std::string> version_dir = testing::SaveRandomModel(
-      models_dir, kModelName, options.hidden, options.layers, /*seed=*/7, /*version=*/1);
+  const absl::StatusOr<std::string> version_dir =
+      SaveBenchModel(options, models_dir, /*seed=*/7, /*version=*/1);
   if (!version_dir.ok()) {
     std::fprintf(stderr, "stream_bench: %s\n", version_dir.status().ToString().c_str());
     return 1;
@@ -607,8 +671,9 @@ int Main(int argc, char** argv) {
     return 1;
   }
   const double min_s = options.seconds >= 4 ? 1.0 : 0.3;
+  const SkeletonRows rows = SkeletonRowsOf(source.skeleton, target);
   {
-    for (int b : batches) raw.push_back(TimeNetworkStep(**model, b, min_s));
+    for (int b : batches) raw.push_back(TimeNetworkStep(**model, rows, b, min_s));
     absl::StatusOr<StepRate> stream_alone = TimeStreamAlone(*model, source, target, min_s);
     if (stream_alone.ok()) {
       alone = *stream_alone;
@@ -622,8 +687,12 @@ int Main(int argc, char** argv) {
     }
     return 0.0;
   };
-  out += absl::StrFormat("### Network step in-process (%d x %d GRU, %s)\n\n", options.layers,
-                         options.hidden, threads);
+  const NetworkConfig& served = (*model)->config();
+  out += absl::StrFormat("### Network step in-process (%s%d x %d GRU, %s)\n\n",
+                         options.model_from.empty()
+                             ? ""
+                             : absl::StrCat(options.model_from, ": ", served.variant, ", "),
+                         served.layers, served.hidden_size, threads);
   out += "| batch | step ms (median) | frames/s | x batch 1 |\n|---:|---:|---:|---:|\n";
   for (const StepRate& r : raw) {
     out += absl::StrFormat(
@@ -815,8 +884,8 @@ int Main(int argc, char** argv) {
       std::fprintf(stderr, "stream_bench: threads torch %d, OpenBLAS %d\n", threads.torch_threads,
                    threads.blas_threads);
       ApplyCpuThreads(threads);
-      const StepRate one = TimeNetworkStep(**model, 1, min_s);
-      const StepRate many = TimeNetworkStep(**model, n, min_s);
+      const StepRate one = TimeNetworkStep(**model, rows, 1, min_s);
+      const StepRate many = TimeNetworkStep(**model, rows, n, min_s);
       absl::StatusOr<std::unique_ptr<ServerProcess>> sweep_server =
           StartServer(options, ServerArgs(options, threads), models_dir, work + "/sweep.log");
       if (!sweep_server.ok()) {

@@ -8,17 +8,20 @@
 #                              back, with and without skipping late frames), the in-process
 #                              step, torch x OpenBLAS thread settings at 48 streams (all
 #                              with the server's default precision), the streams again
-#                              on shared cores and with fp32 GRUs, training speed;
+#                              on shared cores and with fp32 GRUs, the same streams
+#                              with the shipped model (newest models/default), training speed;
 #                              prints the tables and writes them into docs/BENCHMARKS.md
 #                              (between its bench:begin/end markers; the notes stay) and
 #                              the latency-vs-streams chart, docs/images/latency-vs-streams.png
 #   scripts/bench.sh --short   a few seconds of the streaming bench (N = 1, 8, reload
-#                              under 8) and nothing written: CI runs it so it cannot rot.
+#                              under 8; the random model, then the shipped one) and nothing
+#                              written: CI runs it so it cannot rot.
 #                              Fails when the bench breaks, never on timing.
 # Arguments after the mode go to stream_bench (e.g. --seconds 10, --server-arg --max-wait-us
 # --server-arg 1000). Environment: BENCH_BIN (build/bin), BENCH_DATA (build/data/mixamo),
 # BENCH_OUT (docs/BENCHMARKS.md), BENCH_TRAIN_STEPS (cpu config, 40),
-# BENCH_TRAIN_STEPS_PAPER (paper config, 20), BENCH_TRAIN=0 to skip training.
+# BENCH_TRAIN_STEPS_PAPER (paper config, 20), BENCH_TRAIN=0 to skip training, BENCH_MODEL
+# (models/default: the model folder whose newest version is benched as shipped).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -100,6 +103,30 @@ latency_chart() {  # stream.md out.png
 }
 if [ "$mode" = full ]; then
   latency_chart "$tmp/stream.md" "$(dirname "$out_doc")/images/latency-vs-streams.png"
+fi
+
+# The model users get (the newest version of models/default, or BENCH_MODEL), the
+# same way: a trained network of its own size instead of the random paper-size
+# one above. The short run proves the bench can serve and reload it.
+shipped_dir=${BENCH_MODEL:-models/default}
+shipped=$(find "$shipped_dir" -mindepth 1 -maxdepth 1 -type d -name '[0-9]*' -printf '%f\n' 2>/dev/null |
+  sort -n | tail -1)
+if [ -z "$shipped" ]; then
+  echo "bench: no version folder in $shipped_dir (BENCH_MODEL)" >&2
+  exit 1
+fi
+echo "bench: streaming the shipped model $shipped_dir/$shipped ($mode)" >&2
+shipped_args=(--model-from "$shipped_dir/$shipped" --streams 1,16,32,48,64,96 --seconds 10)
+[ "$mode" = short ] && shipped_args=(--short --model-from "$shipped_dir/$shipped")
+if ! "$bin/stream_bench" "${shipped_args[@]}" "${pinned[@]}" "$@" \
+    --markdown "$tmp/stream-shipped.md" > /dev/null; then
+  [ -f "$tmp/stream-shipped.md" ] && cat "$tmp/stream-shipped.md"
+  echo "bench: stream_bench --model-from $shipped_dir/$shipped FAILED" >&2
+  exit 1
+fi
+if [ "$mode" = full ]; then
+  { echo; echo "## The shipped model: $shipped_dir/$shipped (the same bench)"; echo
+    sed 's/^### /#### /' "$tmp/stream-shipped.md"; } >> "$tmp/stream.md"
 fi
 
 # The same streams unpinned: server and load generator on every core.
