@@ -200,16 +200,17 @@ StepRate TimeNetworkStep(const RetargetModel& model, const SkeletonRows& rows, i
                          double min_s) {
   torch::NoGradGuard no_grad;
   const torch::Tensor x = torch::randn({batch, kFrameFeatureSize});
-  const torch::Tensor s = rows.target.expand({batch, -1}).contiguous();
-  torch::Tensor s_source, copy_rotations;
+  // Each stream's fixed terms are computed when it opens, as served.
+  const Conditioning cond = model.Condition(rows.source.expand({batch, -1}).contiguous(),
+                                            rows.target.expand({batch, -1}).contiguous());
+  torch::Tensor copy_rotations;
   if (model.config().residual()) {
-    s_source = rows.source.expand({batch, -1}).contiguous();
     copy_rotations = torch::zeros({batch, kCanonicalJointCount, 4});
     copy_rotations.select(2, 0).fill_(1.0);  // identity rotations
   }
   RecurrentState state = model.InitialState(batch);
   return TimeCalls(batch, min_s,
-                   [&] { state = model.Step(x, s, state, s_source, copy_rotations).state; });
+                   [&] { state = model.Step(x, cond, state, copy_rotations).state; });
 }
 
 // One RetargetStream through the whole per-frame path, batch 1.

@@ -95,6 +95,25 @@ RecurrentState StackStates(const std::vector<RecurrentState>& states) {
   return {torch::cat(encoder, 1), torch::cat(decoder, 1), torch::cat(previous, 0)};
 }
 
+Conditioning StackConditionings(const std::vector<const Conditioning*>& rows) {
+  TORCH_CHECK(!rows.empty(), "StackConditionings: no rows");
+  if (rows.size() == 1) return *rows.front();
+  std::vector<torch::Tensor> parts(rows.size());
+  auto stack = [&](torch::Tensor Conditioning::*field) {
+    for (size_t i = 0; i < rows.size(); ++i) parts[i] = rows[i]->*field;
+    // Every row of one model has the same fields defined.
+    return parts.front().defined() ? torch::cat(parts, 0) : torch::Tensor();
+  };
+  Conditioning stacked;
+  for (torch::Tensor Conditioning::*field :
+       {&Conditioning::s_target_raw, &Conditioning::s_target_norm, &Conditioning::s_source_norm,
+        &Conditioning::ratio, &Conditioning::source_hips, &Conditioning::target_hips,
+        &Conditioning::root_scale, &Conditioning::correction_weight}) {
+    stacked.*field = stack(field);
+  }
+  return stacked;
+}
+
 RecurrentState SliceState(const RecurrentState& state, int64_t i) {
   return {state.encoder_hidden.narrow(1, i, 1), state.decoder_hidden.narrow(1, i, 1),
           state.previous_output.narrow(0, i, 1)};
@@ -190,7 +209,7 @@ RecurrentState NknNetwork::InitialState(int64_t batch) const {
           torch::zeros({batch, kFrameFeatureSize}, options)};
 }
 
-NknNetwork::Conditioning NknNetwork::Condition(const torch::Tensor& s_source,
+Conditioning NknNetwork::Condition(const torch::Tensor& s_source,
                                                const torch::Tensor& s_target) const {
   Conditioning cond;
   cond.s_target_raw = s_target;
@@ -434,16 +453,26 @@ NknOutput NknNetwork::Forward(const torch::Tensor& x, const torch::Tensor& s_sou
 StepResult NknNetwork::Step(const torch::Tensor& x_t, const torch::Tensor& s_target,
                             const RecurrentState& state, const torch::Tensor& s_source,
                             const torch::Tensor& copy_rotations) {
+  TORCH_CHECK(s_target.dim() == 2 && s_target.size(1) == kPoseFeatureSize,
+              "NknNetwork::Step: s_target must be (B, 66), got ", s_target.sizes());
+  if (config_.residual()) {
+    TORCH_CHECK(s_source.defined() && s_source.sizes() == s_target.sizes(),
+                "NknNetwork::Step: the residual variant needs s_source (B, 66) with B = ",
+                s_target.size(0));
+  }
+  return Step(x_t, Condition(s_source, s_target), state, copy_rotations);
+}
+
+StepResult NknNetwork::Step(const torch::Tensor& x_t, const Conditioning& cond,
+                            const RecurrentState& state, const torch::Tensor& copy_rotations) {
   TORCH_CHECK(x_t.dim() == 2 && x_t.size(1) == kFrameFeatureSize,
               "NknNetwork::Step: x_t must be (B, 70), got ", x_t.sizes());
   const int64_t batch = x_t.size(0);
-  TORCH_CHECK(
-      s_target.dim() == 2 && s_target.size(0) == batch && s_target.size(1) == kPoseFeatureSize,
-      "NknNetwork::Step: s_target must be (B, 66) with B = ", batch, ", got ", s_target.sizes());
+  TORCH_CHECK(cond.batch() == batch, "NknNetwork::Step: the conditioning holds ", cond.batch(),
+              " streams, x_t ", batch);
   if (config_.residual()) {
-    TORCH_CHECK(s_source.defined() && s_source.dim() == 2 && s_source.size(0) == batch &&
-                    s_source.size(1) == kPoseFeatureSize,
-                "NknNetwork::Step: the residual variant needs s_source (B, 66) with B = ", batch);
+    TORCH_CHECK(cond.s_source_norm.defined(),
+                "NknNetwork::Step: the residual variant's conditioning needs s_source");
     TORCH_CHECK(copy_rotations.defined() && copy_rotations.dim() == 3 &&
                     copy_rotations.size(0) == batch && copy_rotations.size(1) == kJ &&
                     copy_rotations.size(2) == 4,
@@ -463,7 +492,7 @@ StepResult NknNetwork::Step(const torch::Tensor& x_t, const torch::Tensor& s_tar
               state.previous_output.sizes());
   RecurrentState next = state;
   FrameInput in{x_t, NormalizeFrames(x_t), copy_rotations};
-  Frame f = StepFrame(in, Condition(s_source, s_target), &next);
+  Frame f = StepFrame(in, cond, &next);
   StepResult result;
   result.positions = f.positions;
   result.velocity = f.velocity;

@@ -73,6 +73,28 @@ RecurrentState StackStates(const std::vector<RecurrentState>& states);
 // Stream i of a batched state, as a batch of one (views, no copy).
 RecurrentState SliceState(const RecurrentState& state, int64_t i);
 
+// What stays fixed over a stream: the skeletons and (residual) copy's root
+// placement and body-ratio terms, one row per stream. NknNetwork::Condition
+// computes it; a stream keeps its own and a batch stacks its streams'
+// (StackConditionings), so a step does not recompute it every frame.
+struct Conditioning {
+  torch::Tensor s_target_raw, s_target_norm, s_source_norm;  // (B, 66)
+  // (B), residual only: copy's hip-height ratio and the rest hip heights.
+  torch::Tensor ratio, source_hips, target_hips;
+  // (B, 2) horizontal and vertical travel factors (root_scale_from_skeletons
+  // or root_scale_from_body_ratios).
+  torch::Tensor root_scale;
+  // (B): the factor of every correction (rotations, root scale or velocity
+  // term, height term) from same_body_width and the trust region; undefined
+  // when the config has neither. 0 = copy.
+  torch::Tensor correction_weight;
+
+  int64_t batch() const { return s_target_raw.defined() ? s_target_raw.size(0) : 0; }
+};
+
+// Concatenates conditionings along the batch (in order); one is returned as is.
+Conditioning StackConditionings(const std::vector<const Conditioning*>& rows);
+
 // Outputs of the network, raw units.
 struct NknOutput {
   torch::Tensor positions;     // p_hat (B, T, 22, 3)
@@ -122,6 +144,13 @@ class NknNetwork : public torch::nn::Module {
   StepResult Step(const torch::Tensor& x_t, const torch::Tensor& s_target,
                   const RecurrentState& state, const torch::Tensor& s_source = torch::Tensor(),
                   const torch::Tensor& copy_rotations = torch::Tensor());
+  // Step with the skeletons' terms already computed: Condition(s_source,
+  // s_target), or StackConditionings of the streams' own. The same numbers.
+  StepResult Step(const torch::Tensor& x_t, const Conditioning& cond, const RecurrentState& state,
+                  const torch::Tensor& copy_rotations = torch::Tensor());
+  // The terms Step derives from s_source and s_target (B, 66) raw (s_source
+  // unused by "nkn"); in eval mode they are what a served stream keeps.
+  Conditioning Condition(const torch::Tensor& s_source, const torch::Tensor& s_target) const;
 
   // Zeros for `batch` streams, on the module's device and dtype.
   RecurrentState InitialState(int64_t batch) const;
@@ -141,25 +170,11 @@ class NknNetwork : public torch::nn::Module {
   struct Frame {
     torch::Tensor positions, velocity, rotations, height, x_hat;
   };
-  // What stays fixed over a call: the skeletons and (residual) copy's root placement.
-  struct Conditioning {
-    torch::Tensor s_target_raw, s_target_norm, s_source_norm;  // (B, 66)
-    // (B), residual only: copy's hip-height ratio and the rest hip heights.
-    torch::Tensor ratio, source_hips, target_hips;
-    // (B, 2) horizontal and vertical travel factors (root_scale_from_skeletons
-    // or root_scale_from_body_ratios).
-    torch::Tensor root_scale;
-    // (B): the factor of every correction (rotations, root scale or velocity
-    // term, height term) from same_body_width and the trust region; undefined
-    // when the config has neither. 0 = copy.
-    torch::Tensor correction_weight;
-  };
   // One frame's inputs: raw and normalised x_t (B, 70), copy's rotations
   // (B, 22, 4; residual only).
   struct FrameInput {
     torch::Tensor x_raw, x_norm, copy_rotations;
   };
-  Conditioning Condition(const torch::Tensor& s_source, const torch::Tensor& s_target) const;
   // The body-ratio terms of `cond`: root_scale (root_scale_from_body_ratios)
   // and correction_weight.
   void ConditionOnBodies(const torch::Tensor& s_source, const torch::Tensor& s_target,

@@ -62,4 +62,17 @@ StepResult RetargetModel::Step(const torch::Tensor& x_t, const torch::Tensor& s_
   return network_->Step(x_t, s_target, state, s_source, copy_rotations);
 }
 
+StepResult RetargetModel::Step(const torch::Tensor& x_t, const Conditioning& cond,
+                               const RecurrentState& state,
+                               const torch::Tensor& copy_rotations) const {
+  torch::NoGradGuard no_grad;
+  return network_->Step(x_t, cond, state, copy_rotations);
+}
+
+Conditioning RetargetModel::Condition(const torch::Tensor& s_source,
+                                      const torch::Tensor& s_target) const {
+  torch::NoGradGuard no_grad;
+  return network_->Condition(s_source, s_target);
+}
+
 }  // namespace retarget

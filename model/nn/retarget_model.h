@@ -42,6 +42,11 @@ class RetargetModel {
   StepResult Step(const torch::Tensor& x_t, const torch::Tensor& s_target,
                   const RecurrentState& state, const torch::Tensor& s_source = torch::Tensor(),
                   const torch::Tensor& copy_rotations = torch::Tensor()) const;
+  // The same with the streams' conditioning (Condition, StackConditionings).
+  StepResult Step(const torch::Tensor& x_t, const Conditioning& cond, const RecurrentState& state,
+                  const torch::Tensor& copy_rotations = torch::Tensor()) const;
+  // The fixed terms of a stream from its skeleton vectors (1, 66) on device().
+  Conditioning Condition(const torch::Tensor& s_source, const torch::Tensor& s_target) const;
   // Zero state for `batch` streams on device().
   RecurrentState InitialState(int64_t batch) const { return network_->InitialState(batch); }
 

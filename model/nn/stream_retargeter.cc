@@ -45,6 +45,19 @@ absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
   std::unique_ptr<RetargetStream> stream(new RetargetStream(std::move(model), source, source_map,
                                                             target, target_map, effective, scale));
   stream->trust_ = trust;
+  auto skeleton_row = [&](std::vector<float> s) {
+    return torch::from_blob(s.data(), {1, kPoseFeatureSize}, torch::kFloat32)
+        .clone()
+        .to(stream->model_->device());
+  };
+  try {
+    torch::NoGradGuard no_grad;
+    stream->conditioning_ =
+        stream->model_->Condition(skeleton_row(source_vector), skeleton_row(target_vector));
+  } catch (const c10::Error& e) {
+    return absl::InvalidArgumentError(std::string("RetargetStream: the skeletons' terms: ") +
+                                      e.what_without_backtrace());
+  }
   ASSIGN_OR_RETURN(TargetPoseWriter writer,
                    TargetPoseWriter::Create(stream->target_, stream->target_map_));
   stream->writer_.emplace(std::move(writer));
@@ -70,16 +83,8 @@ RetargetStream::RetargetStream(std::shared_ptr<const RetargetModel> model, const
       scale_(scale),
       features_(FeatureOptions{options.fps, options.facing_time_constant_s}),
       same_name_(source_, target_, target_map_) {
-  auto skeleton_tensor = [this](const std::array<Transform, kCanonicalJointCount>& rest) {
-    std::vector<float> s = SkeletonVector(rest);
-    return torch::from_blob(s.data(), {1, kPoseFeatureSize}, torch::kFloat32)
-        .clone()
-        .to(model_->device());
-  };
   source_rest_ = CanonicalRestTransforms(source_, source_map_);
   if (model_->fps() > 0.0) velocity_scale_ = static_cast<float>(model_->fps() / options_.fps);
-  s_target_ = skeleton_tensor(CanonicalRestTransforms(target_, target_map_));
-  s_source_ = skeleton_tensor(source_rest_);
   state_ = model_->InitialState(1);
   output_ = RestMotion(target_, 1, options_.fps);
 }
@@ -237,28 +242,24 @@ absl::Status StepStreams(const RetargetModel& model, absl::Span<RetargetStream* 
     torch::Tensor copy_rotations;
     if (residual) copy_rotations = torch::empty({batch, kCanonicalJointCount, 4}, torch::kFloat32);
     float* x_data = x.data_ptr<float>();
-    std::vector<torch::Tensor> s, s_source;
+    std::vector<const Conditioning*> conditionings;
     std::vector<RecurrentState> states;
-    s.reserve(streams.size());
+    conditionings.reserve(streams.size());
     states.reserve(streams.size());
     for (int64_t i = 0; i < batch; ++i) {
       const RetargetStream& stream = *streams[i];
       std::memcpy(x_data + i * kFrameFeatureSize, stream.pending_->x.data(),
                   sizeof(float) * kFrameFeatureSize);
-      s.push_back(stream.s_target_);
+      conditionings.push_back(&stream.conditioning_);
       if (residual) {
         std::memcpy(copy_rotations.data_ptr<float>() + i * kCopyRotationSize,
                     stream.pending_->copy_rotations.data(), sizeof(float) * kCopyRotationSize);
-        s_source.push_back(stream.s_source_);
       }
       states.push_back(stream.state_);
     }
-    const auto join = [batch](const std::vector<torch::Tensor>& rows) {
-      return rows.empty() ? torch::Tensor() : batch == 1 ? rows.front() : torch::cat(rows, 0);
-    };
     const RecurrentState state = batch == 1 ? states.front() : StackStates(states);
     StepResult result =
-        model.Step(x.to(model.device()), join(s), state, join(s_source),
+        model.Step(x.to(model.device()), StackConditionings(conditionings), state,
                    residual ? copy_rotations.to(model.device()) : torch::Tensor());
     rotations = result.rotations.to(torch::kCPU, torch::kFloat32).contiguous();
     velocity = result.velocity.to(torch::kCPU, torch::kFloat32).contiguous();

@@ -157,8 +157,9 @@ class RetargetStream {
   SameNameJoints same_name_;
   std::optional<TargetPoseWriter> writer_;  // points at target_
   std::array<Transform, kCanonicalJointCount> source_rest_;  // canonical rest of the source
-  torch::Tensor s_target_;                  // (1, 66) on the model's device
-  torch::Tensor s_source_;                  // (1, 66) on the model's device
+  // The network's fixed terms of this pair (batch 1, on the model's device),
+  // from the two skeleton vectors: computed once, not every step.
+  Conditioning conditioning_;
   RecurrentState state_;                    // batch of one, on the model's device
   RootIntegrator root_;
   std::optional<Pending> pending_;

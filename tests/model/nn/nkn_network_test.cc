@@ -961,6 +961,49 @@ TEST_F(BodyTermsTest, ServeRootScaleFalseServesCopysRootRule) {
   EXPECT_THAT(std::string(bad.Validate().message()), HasSubstr("serve_root_scale"));
 }
 
+// A served stream computes its skeletons' terms once (Condition) and a batch
+// stacks its streams' (StackConditionings): the same step as the batched
+// skeleton vectors, with every body term on (root scale, same-body gate).
+TEST_F(BodyTermsTest, StreamsOwnConditioningsStackedStepLikeTheirSkeletons) {
+  config_.root_scale_from_body_ratios = true;
+  config_.same_body_width = 0.03;
+  auto net = RandomHeadNetwork();
+  net->eval();
+  torch::NoGradGuard no_grad;
+  HumanoidProportions scaled;
+  scaled.scale = 1.4;
+  const torch::Tensor source = torch::cat({PresetVector("average"), PresetVector("short_legs")});
+  const torch::Tensor target = torch::cat({PresetVector("short_legs"), BodyVector(scaled)});
+  torch::manual_seed(13);
+  const torch::Tensor x = RandomFrames(2, 1).squeeze(1);
+  const torch::Tensor q = RandomRotations(2, 1).squeeze(1);
+  const RecurrentState state = net->InitialState(2);
+  const StepResult batched = net->Step(x, target, state, source, q);
+  // The same conditioning, computed by Step or before it: the same code.
+  const StepResult given = net->Step(x, net->Condition(source, target), state, q);
+  EXPECT_TRUE(given.rotations.equal(batched.rotations));
+  EXPECT_TRUE(given.velocity.equal(batched.velocity));
+  EXPECT_TRUE(given.height.equal(batched.height));
+  // Each stream's own, stacked: the skeleton terms' small products (the rest
+  // heights' chain sum, the 7 -> 2 root scale) ran at batch 1 instead of 2,
+  // which may sum in another order: one step's rounding.
+  const Conditioning first = net->Condition(source.narrow(0, 0, 1), target.narrow(0, 0, 1));
+  const Conditioning second = net->Condition(source.narrow(0, 1, 1), target.narrow(0, 1, 1));
+  const StepResult stacked = net->Step(x, StackConditionings({&first, &second}), state, q);
+  const double bound = RecurrenceBound(1, config_);
+  EXPECT_LT(Scaled(stacked.rotations, batched.rotations), bound);
+  EXPECT_LT(Scaled(stacked.velocity, batched.velocity), bound);
+  EXPECT_LT(Scaled(stacked.height, batched.height), bound);
+  EXPECT_LT(Scaled(stacked.positions, batched.positions), bound);
+  // A conditioning of another batch size is an error naming both.
+  try {
+    net->Step(x, first, state, q);
+    ADD_FAILURE() << "a conditioning of 1 stream stepped a batch of 2";
+  } catch (const c10::Error& e) {
+    EXPECT_THAT(e.what_without_backtrace(), HasSubstr("the conditioning holds 1 streams, x_t 2"));
+  }
+}
+
 TEST(NetworkConfigVariantTest, BodyTermsAreCheckedAndRoundTrip) {
   NetworkConfig c;
   c.variant = kResidualVariant;
