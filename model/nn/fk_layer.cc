@@ -20,20 +20,32 @@ constexpr std::array<bool, kJ> HasChild() {
   return has;
 }
 
+// The Hamilton product's table T (16, 4): (a * b)_i = sum over j, k of
+// a_j b_k T[4 j + k][i], every entry 0 or +-1. One product of the outer
+// product a b^T with it replaces 8 selects, 28 elementwise ops and a stack
+// (a tenth of the shipped model's step in perf); the same four terms per
+// component, summed in the matrix product's order.
+const torch::Tensor& HamiltonTable() {
+  static const torch::Tensor table = [] {
+    // sign[j][k] and component[j][k] of a_j b_k in the product (w, x, y, z).
+    constexpr int kComponent[4][4] = {{0, 1, 2, 3}, {1, 0, 3, 2}, {2, 3, 0, 1}, {3, 2, 1, 0}};
+    constexpr float kSign[4][4] = {{1, 1, 1, 1}, {1, -1, 1, -1}, {1, -1, -1, 1}, {1, 1, -1, -1}};
+    std::vector<float> m(16 * 4, 0.f);
+    for (int j = 0; j < 4; ++j) {
+      for (int k = 0; k < 4; ++k) m[(4 * j + k) * 4 + kComponent[j][k]] = kSign[j][k];
+    }
+    return torch::tensor(m).view({16, 4});
+  }();
+  return table;
+}
+
 }  // namespace
 
 torch::Tensor QuaternionMultiply(const torch::Tensor& a, const torch::Tensor& b) {
   TORCH_CHECK(a.size(-1) == 4 && b.size(-1) == 4, "QuaternionMultiply: expected (..., 4), got ",
               a.sizes(), " and ", b.sizes());
-  const torch::Tensor aw = a.select(-1, 0), ax = a.select(-1, 1), ay = a.select(-1, 2),
-                      az = a.select(-1, 3);
-  const torch::Tensor bw = b.select(-1, 0), bx = b.select(-1, 1), by = b.select(-1, 2),
-                      bz = b.select(-1, 3);
-  return torch::stack({aw * bw - ax * bx - ay * by - az * bz,  //
-                       aw * bx + ax * bw + ay * bz - az * by,  //
-                       aw * by - ax * bz + ay * bw + az * bx,  //
-                       aw * bz + ax * by - ay * bx + az * bw},
-                      -1);
+  const torch::Tensor outer = (a.unsqueeze(-1) * b.unsqueeze(-2)).flatten(-2);  // (..., 16)
+  return torch::matmul(outer, HamiltonTable().to(outer.options()));
 }
 
 namespace {

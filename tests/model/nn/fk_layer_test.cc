@@ -109,6 +109,38 @@ TEST_F(FkLayerTest, QuaternionToMatrixMatchesGlm) {
   }
 }
 
+// The Hamilton product against GLM's, broadcasting a (3, 1, 4) by (1, 5, 4)
+// batch, in float64 and float32, with a gradient to every input.
+TEST_F(FkLayerTest, QuaternionMultiplyMatchesGlmAndBroadcasts) {
+  const torch::Tensor a = RandomUnitQuaternions({3, 1}).requires_grad_();
+  const torch::Tensor b = RandomUnitQuaternions({1, 5}).requires_grad_();
+  const torch::Tensor product = QuaternionMultiply(a, b);
+  ASSERT_EQ(product.sizes(), (std::vector<int64_t>{3, 5, 4}));
+  const torch::Tensor single = QuaternionMultiply(a.detach().to(torch::kFloat32),
+                                                  b.detach().to(torch::kFloat32));
+  ASSERT_EQ(single.scalar_type(), torch::kFloat32);
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 5; ++j) {
+      const glm::dquat ga(a[i][0][0].item<double>(), a[i][0][1].item<double>(),
+                          a[i][0][2].item<double>(), a[i][0][3].item<double>());
+      const glm::dquat gb(b[0][j][0].item<double>(), b[0][j][1].item<double>(),
+                          b[0][j][2].item<double>(), b[0][j][3].item<double>());
+      const glm::dquat expected = ga * gb;
+      const double want[4] = {expected.w, expected.x, expected.y, expected.z};
+      for (int k = 0; k < 4; ++k) {
+        // Four products of unit components summed (4 roundings each side,
+        // terms <= 1), and the float32 rounding of the inputs (2 per term).
+        EXPECT_NEAR(product[i][j][k].item<double>(), want[k], 8 * kFloat64Roundoff);
+        EXPECT_NEAR(single[i][j][k].item<double>(), want[k], 16 * testing::kFloat32Roundoff);
+      }
+    }
+  }
+  product.sum().backward();
+  ASSERT_TRUE(a.grad().defined() && b.grad().defined());
+  EXPECT_GT(a.grad().abs().sum().item<double>(), 0.0);
+  EXPECT_GT(b.grad().abs().sum().item<double>(), 0.0);
+}
+
 TEST_F(FkLayerTest, RestPoseAccumulatesOffsets) {
   const torch::Tensor q = torch::zeros({1, 2, kJ, 4}, torch::kFloat64);
   q.select(-1, 0).fill_(1.0);
