@@ -44,6 +44,9 @@ struct Call {
   bool writes_done = false;
   bool reads_done = false;
   bool finishing = false;
+  // The next read waits for the next write (PostDeferredRead): every frame
+  // written so far is answered.
+  bool read_deferred = false;
   int due = 0;   // frames whose capture time has come
   int sent = 0;  // frames written
   Tag start{this, Op::kStart}, write{this, Op::kWrite}, read{this, Op::kRead},
@@ -55,6 +58,16 @@ struct Call {
     request = std::move(next);
     writing = true;
     rpc->Write(request, &write);
+    PostDeferredRead();
+  }
+  // gRPC answers a posted read with a flow-control update (HTTP/2
+  // WINDOW_UPDATE) for the bytes the last message took; posted beside a
+  // write, the update goes out with that frame instead of in a packet of its
+  // own that wakes the server once more per frame (docs/BENCHMARKS.md).
+  void PostDeferredRead() {
+    if (!read_deferred) return;
+    read_deferred = false;
+    rpc->Read(&response, &read);
   }
   // Writes the next due frame (one write in flight at a time), or half-closes
   // once every frame is written.
@@ -70,6 +83,7 @@ struct Call {
       writes_done = true;
       writing = true;  // WritesDone completes on the write tag
       rpc->WritesDone(&write);
+      PostDeferredRead();
     }
   }
   // Finish once nothing is in flight but the reads, and they have ended.
@@ -136,7 +150,10 @@ std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
         break;
       case Op::kWrite:
         call.writing = false;
-        if (!ok) call.write_failed = true;
+        if (!ok) {
+          call.write_failed = true;
+          call.PostDeferredRead();  // it ends with the call's status
+        }
         call.SendDue();
         break;
       case Op::kRead: {
@@ -157,9 +174,14 @@ std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
             call.open_error = target.status();
             call.context.TryCancel();
           }
-        } else if (call.opened && call.response.has_frame() &&
-                   !call.recorder->Answer(call.response.frame(), now)) {
-          call.context.TryCancel();
+        } else if (call.opened && call.response.has_frame()) {
+          if (!call.recorder->Answer(call.response.frame(), now)) {
+            call.context.TryCancel();
+          } else if (call.response.frame().input_index() == call.sent - 1 && !call.writes_done &&
+                     !call.write_failed) {
+            call.read_deferred = true;  // nothing outstanding until the next frame
+            break;
+          }
         }
         call.rpc->Read(&call.response, &call.read);
         break;
