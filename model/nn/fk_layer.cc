@@ -27,7 +27,7 @@ constexpr std::array<bool, kJ> HasChild() {
 // component, summed in the matrix product's order.
 const torch::Tensor& HamiltonTable() {
   static const torch::Tensor table = [] {
-    // sign[j][k] and component[j][k] of a_j b_k in the product (w, x, y, z).
+    // The component of (w, x, y, z) that a_j b_k goes into, and its sign.
     constexpr int kComponent[4][4] = {{0, 1, 2, 3}, {1, 0, 3, 2}, {2, 3, 0, 1}, {3, 2, 1, 0}};
     constexpr float kSign[4][4] = {{1, 1, 1, 1}, {1, -1, 1, -1}, {1, -1, -1, 1}, {1, 1, -1, -1}};
     std::vector<float> m(16 * 4, 0.f);

@@ -210,7 +210,7 @@ RecurrentState NknNetwork::InitialState(int64_t batch) const {
 }
 
 Conditioning NknNetwork::Condition(const torch::Tensor& s_source,
-                                               const torch::Tensor& s_target) const {
+                                   const torch::Tensor& s_target) const {
   Conditioning cond;
   cond.s_target_raw = s_target;
   cond.s_target_norm = NormalizePose(s_target);
