@@ -1,6 +1,7 @@
 // stream_bench: the serving benchmarks (issue 6), printed as Markdown tables.
 //   stream_bench [--short] [--streams 1,8,16,32,48,64,96] [--seconds 6]
 //                [--reload-streams 48] [--hidden 512] [--layers 2] [--model-from DIR]
+//                [--source CLIP --target CHARACTER (motion files)]
 //                [--server-bin DIR/retarget-server] [--server-arg ARG]...
 //                [--torch-threads N] [--blas-threads N] [--sweep-threads N]
 //                [--precision auto|fp32|bf16 (default auto, as the server)]
@@ -68,6 +69,7 @@
 #include "model/checkpoint/manifest.h"
 #include "model/core/features.h"
 #include "model/core/joint_map.h"
+#include "model/core/motion_io.h"
 #include "model/core/status_macros.h"
 #include "model/nn/cpu_threads.h"
 #include "model/nn/retarget_model.h"
@@ -104,6 +106,10 @@ struct Options {
   // of a random one of --hidden x --layers: copied into the bench's own models
   // folder (and again as version 2 for the reload run), never written to.
   std::string model_from;
+  // Motion files (BVH, glTF) for the streams' source clip and the target
+  // character instead of the procedural walk and body (22 joints each): real
+  // characters carry their whole hierarchy in every frame both ways.
+  std::string source_file, target_file;
   CpuThreads threads = DefaultServingThreads();
   // The server's --precision and the in-process model's ("auto" resolved).
   Precision precision = ParsePrecision("auto").value();
@@ -277,8 +283,67 @@ void Summarize(const std::vector<StreamReport>& reports, ServedRun* run) {
   run->served_per_s = longest_s > 0 ? run->answered / longest_s : 0;
 }
 
+// The streams' source clip (cycled to any length) and target character:
+// --source / --target, else the procedural average walk onto the tall body.
+struct BenchClip {
+  Animation source;  // at its own rate; Frames() plays it at 120 fps
+  Skeleton target;
+  std::string label;
+
+  // `frames` frames of the source at 120 fps, from its first frame on, the
+  // clip starting over at its end.
+  Animation Frames(int frames) const {
+    if (source.motion.frame_count() == 0) {
+      return testing::ProceduralClip("average", "walk", frames, kFps);
+    }
+    Animation out;
+    out.skeleton = source.skeleton;
+    Motion& m = out.motion;
+    m.fps = kFps;
+    m.joint_count = source.motion.joint_count;
+    const int n = source.motion.frame_count();
+    const size_t joints = static_cast<size_t>(m.joint_count);
+    for (int f = 0; f < frames; ++f) {
+      const size_t from = static_cast<size_t>(f % n) * joints;
+      const auto copy = [&](const auto& in, auto& to) {
+        if (!in.empty()) to.insert(to.end(), in.begin() + from, in.begin() + from + joints);
+      };
+      copy(source.motion.translations, m.translations);
+      copy(source.motion.rotations, m.rotations);
+      copy(source.motion.scales, m.scales);
+    }
+    return out;
+  }
+};
+
+absl::StatusOr<BenchClip> LoadBenchClip(const Options& options) {
+  BenchClip clip;
+  if (options.source_file.empty() != options.target_file.empty()) {
+    return absl::InvalidArgumentError("--source and --target go together");
+  }
+  if (options.source_file.empty()) {
+    clip.target = testing::ProceduralClip("tall", "walk", 1, kFps).skeleton;
+    clip.label = absl::StrFormat("the procedural average walk onto the tall body (%d joints each)",
+                                 static_cast<int>(clip.target.joints.size()));
+    return clip;
+  }
+  ASSIGN_OR_RETURN(clip.source, ReadMotionFile(options.source_file));
+  if (clip.source.motion.frame_count() == 0) {
+    return absl::InvalidArgumentError("--source " + options.source_file + ": no frames");
+  }
+  ASSIGN_OR_RETURN(const Animation target, ReadMotionFile(options.target_file));
+  clip.target = target.skeleton;
+  clip.label = absl::StrFormat("%s (%d joints, %d frames, played at 120 fps) onto %s (%d joints)",
+                               options.source_file,
+                               static_cast<int>(clip.source.skeleton.joints.size()),
+                               clip.source.motion.frame_count(), options.target_file,
+                               static_cast<int>(clip.target.joints.size()));
+  return clip;
+}
+
 struct Bench {
   Options options;
+  BenchClip clip;
   ServerProcess* server = nullptr;
   ClientOptions client;
   StreamOptions stream;  // its source motion lasts options.seconds at 120 fps
@@ -435,8 +500,8 @@ Overload RunOverload(const Bench& bench, int base, double overload_s, bool answe
   StreamOptions leaving = bench.stream;
   leaving.keep_latencies = true;
   if (answer_all) leaving.skip_late = false;
-  const Animation walk = testing::ProceduralClip(
-      "average", "walk", static_cast<int>((overload_s + kAfterOverloadS) * kFps), kFps);
+  const Animation walk =
+      bench.clip.Frames(static_cast<int>((overload_s + kAfterOverloadS) * kFps));
   StreamOptions staying = leaving;
   staying.source_motion = walk.motion;
   leaving.source_motion = walk.motion;
@@ -561,6 +626,10 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
       reload_given = true;
     } else if (arg == "--model-from") {
       ASSIGN_OR_RETURN(options.model_from, value());
+    } else if (arg == "--source") {
+      ASSIGN_OR_RETURN(options.source_file, value());
+    } else if (arg == "--target") {
+      ASSIGN_OR_RETURN(options.target_file, value());
     } else if (arg == "--hidden") {
       RETURN_IF_ERROR(number(&options.hidden));
     } else if (arg == "--layers") {
@@ -657,9 +726,15 @@ int Main(int argc, char** argv) {
     std::fprintf(stderr, "stream_bench: %s\n", version_dir.status().ToString().c_str());
     return 1;
   }
+  absl::StatusOr<BenchClip> clip = LoadBenchClip(options);
+  if (!clip.ok()) {
+    std::fprintf(stderr, "stream_bench: %s\n", clip.status().ToString().c_str());
+    return 1;
+  }
+  bench.clip = *std::move(clip);
   const int frames = static_cast<int>(options.seconds * kFps);
-  const Animation source = testing::ProceduralClip("average", "walk", frames, kFps);
-  const Skeleton target = testing::ProceduralClip("tall", "walk", 1, kFps).skeleton;
+  const Animation source = bench.clip.Frames(frames);
+  const Skeleton& target = bench.clip.target;
 
   // 1. In-process rates (the server is not running yet).
   std::vector<int> batches = options.streams;
@@ -689,6 +764,7 @@ int Main(int argc, char** argv) {
     return 0.0;
   };
   const NetworkConfig& served = (*model)->config();
+  out += "Clip: " + bench.clip.label + ".\n\n";
   out += absl::StrFormat("### Network step in-process (%s%d x %d GRU, %s)\n\n",
                          options.model_from.empty()
                              ? ""
@@ -722,7 +798,7 @@ int Main(int argc, char** argv) {
   bench.stream.fps = kFps;
   bench.stream.keep_frames = false;
   bench.probe = bench.stream;
-  bench.probe.source_motion = testing::ProceduralClip("average", "walk", 2, kFps).motion;
+  bench.probe.source_motion = bench.clip.Frames(2).motion;
   const absl::StatusOr<MemoryUsage> idle_memory = bench.server->Memory();
 
   std::vector<ServedRun> runs;

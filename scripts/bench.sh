@@ -107,7 +107,8 @@ fi
 
 # The model users get (the newest version of models/default, or BENCH_MODEL), the
 # same way: a trained network of its own size instead of the random paper-size
-# one above. The short run proves the bench can serve and reload it.
+# one above, streaming a real character's clip onto another when the data is
+# there. The short run proves the bench can serve and reload it.
 shipped_dir=${BENCH_MODEL:-models/default}
 shipped=$(find "$shipped_dir" -mindepth 1 -maxdepth 1 -type d -name '[0-9]*' -printf '%f\n' 2>/dev/null |
   sort -n | tail -1)
@@ -118,6 +119,12 @@ fi
 echo "bench: streaming the shipped model $shipped_dir/$shipped ($mode)" >&2
 shipped_args=(--model-from "$shipped_dir/$shipped" --streams 1,16,32,48,64,96 --seconds 10)
 [ "$mode" = short ] && shipped_args=(--short --model-from "$shipped_dir/$shipped")
+# Real characters when the data is there (every joint of theirs in every frame, both ways).
+shipped_clip="the procedural walk"
+if [ -f "$data/Aj/Sitting Drinking.bvh" ] && [ -f "$data/Kaya/Sitting Drinking.bvh" ]; then
+  shipped_args+=(--source "$data/Aj/Sitting Drinking.bvh" --target "$data/Kaya/Sitting Drinking.bvh")
+  shipped_clip="Aj's Sitting Drinking onto Kaya"
+fi
 if ! "$bin/stream_bench" "${shipped_args[@]}" "${pinned[@]}" "$@" \
     --markdown "$tmp/stream-shipped.md" > /dev/null; then
   [ -f "$tmp/stream-shipped.md" ] && cat "$tmp/stream-shipped.md"
@@ -125,7 +132,7 @@ if ! "$bin/stream_bench" "${shipped_args[@]}" "${pinned[@]}" "$@" \
   exit 1
 fi
 if [ "$mode" = full ]; then
-  { echo; echo "## The shipped model: $shipped_dir/$shipped (the same bench)"; echo
+  { echo; echo "## The shipped model: $shipped_dir/$shipped, $shipped_clip (the same bench)"; echo
     sed 's/^### /#### /' "$tmp/stream-shipped.md"; } >> "$tmp/stream.md"
 fi
 
