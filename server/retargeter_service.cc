@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "google/protobuf/arena.h"
 #include "model/core/body_ratios.h"
 #include "model/core/motion.h"
 #include "model/nn/retarget_model.h"
@@ -26,6 +27,15 @@ namespace {
 // How long one slice of a RetargetClip may hold the inference thread before
 // the streams' waiting frames get their turn (at least one frame per slice).
 constexpr std::chrono::microseconds kClipSliceBudget{2000};
+
+// A stream's read arena: blocks of 16 to 64 KiB, so that one reset frees one
+// or two of them.
+google::protobuf::ArenaOptions ReadArenaOptions() {
+  google::protobuf::ArenaOptions options;
+  options.start_block_size = 16 << 10;
+  options.max_block_size = 64 << 10;
+  return options;
+}
 
 grpc::Status ToGrpc(const absl::Status& status) {
   if (status.ok()) return grpc::Status::OK;
@@ -81,7 +91,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       Pump();
       return;
     }
-    switch (request_.message_case()) {
+    switch (request_->message_case()) {
       case v1::StreamRequest::kOpen:
         HandleOpen();
         return;
@@ -191,7 +201,12 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       read_starting_ = true;
       last_activity_ = Clock::now();
     }
-    StartRead(&request_);
+    // No read is in flight here, so nothing points into the arena.
+    if (read_arena_.SpaceUsed() > kReadArenaBytes) {
+      read_arena_.Reset();
+      request_ = google::protobuf::Arena::CreateMessage<v1::StreamRequest>(&read_arena_);
+    }
+    StartRead(request_);
     std::lock_guard<std::mutex> lock(mu_);
     read_starting_ = false;
   }
@@ -233,7 +248,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       Enqueue(std::move(again));
       return;
     }
-    absl::StatusOr<Session> session = OpenRetargetSession(*service_->repository_, request_.open(),
+    absl::StatusOr<Session> session = OpenRetargetSession(*service_->repository_, request_->open(),
                                                           "open", service_->options_.max_joints);
     if (!session.ok()) {
       End(ToGrpc(session.status()));
@@ -264,7 +279,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       return waiting;
     }
     service_->metrics_->frames_in.fetch_add(1);
-    const v1::Frame& frame = request_.frame();
+    const v1::Frame& frame = request_->frame();
     waiting.index = frame.index();
     waiting.capture_time_us = frame.capture_time_us();
     waiting.motion = SpareMotion();
@@ -413,7 +428,15 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
 
   RetargeterService* const service_;
   grpc::CallbackServerContext* const context_;
-  v1::StreamRequest request_;
+  // Requests are parsed on an arena: each parse of a frame replaces the
+  // request's oneof member, which off an arena frees the frame and its
+  // rotation messages and allocates them again (~150 allocations a frame for
+  // a 74-joint character); on the arena they are left behind and the arena is
+  // reset once it holds kReadArenaBytes (every ~15 such frames).
+  static constexpr size_t kReadArenaBytes = 64 << 10;
+  google::protobuf::Arena read_arena_{ReadArenaOptions()};
+  v1::StreamRequest* request_ =
+      google::protobuf::Arena::CreateMessage<v1::StreamRequest>(&read_arena_);
   v1::StreamResponse response_;
   Session session_;
   std::chrono::microseconds answer_deadline_{0};  // 0: never skip
