@@ -18,6 +18,11 @@ namespace retarget {
 struct ServerOptions {
   std::string models_dir;
   std::string listen = "127.0.0.1:50051";  // port 0 picks one (see port())
+  // Whether another process may listen on the same port (SO_REUSEPORT, which
+  // gRPC turns on by default): then the kernel shares new connections between
+  // the two, a way to run one server per core; off, a port already held is an
+  // error instead of a stale server silently taking a share (--reuse-port).
+  bool reuse_port = false;
   std::string device = "auto";
   // The GRUs' arithmetic (--precision fp32|bf16|auto, model/nn/precision.h).
   std::string precision = "auto";

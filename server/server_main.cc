@@ -77,7 +77,8 @@ __attribute__((section(".preinit_array"), used)) void (*g_preinit_signal_handler
 
 int Usage(const std::string& error) {
   std::cerr << "retarget-server: " << error
-            << "\nusage: retarget-server --models DIR [--listen ADDR] [--device auto|cpu|cuda[:N]]"
+            << "\nusage: retarget-server --models DIR [--listen ADDR] [--reuse-port on|off]"
+               " [--device auto|cpu|cuda[:N]]"
                " [--precision auto|fp32|bf16] [--metrics-listen ADDR] [--max-batch N] [--max-wait-us US]"
                " [--torch-threads N]"
                " [--blas-threads N] [--max-streams N]"
@@ -128,6 +129,9 @@ int main(int argc, char** argv) {
       options.models_dir = value;
     } else if (name == "listen") {
       options.listen = value;
+    } else if (name == "reuse-port") {
+      ok = value == "on" || value == "off";
+      options.reuse_port = value == "on";
     } else if (name == "device") {
       options.device = value;
     } else if (name == "precision") {

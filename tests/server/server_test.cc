@@ -378,6 +378,34 @@ TEST_F(ServerTest, ServerListModelsHealthAndMetrics) {
   EXPECT_GE(MetricValue(response->body, "process_cpu_seconds_total"), step_cpu);
 }
 
+// A second server on a port the first holds is refused naming the address,
+// unless both ask to share it (--reuse-port on: the kernel then spreads new
+// connections between them).
+TEST_F(ServerTest, ServerRefusesAPortAnotherServerHoldsUnlessBothShareIt) {
+  StartServer();
+  ServerOptions second;
+  second.models_dir = models_dir_;
+  second.device = "cpu";
+  second.metrics_listen = "";
+  second.listen = "127.0.0.1:" + std::to_string(server_->port());
+  absl::StatusOr<std::unique_ptr<RetargetServer>> refused = RetargetServer::Start(second);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kUnavailable);
+  EXPECT_THAT(std::string(refused.status().message()),
+              ::testing::HasSubstr("cannot listen on " + second.listen));
+  EXPECT_TRUE(WaitServing(std::chrono::seconds(1)));  // the first goes on serving
+
+  ServerOptions shared = second;
+  shared.listen = "127.0.0.1:0";
+  shared.reuse_port = true;
+  absl::StatusOr<std::unique_ptr<RetargetServer>> first = RetargetServer::Start(shared);
+  ASSERT_TRUE(first.ok()) << first.status();
+  shared.listen = "127.0.0.1:" + std::to_string((*first)->port());
+  absl::StatusOr<std::unique_ptr<RetargetServer>> beside = RetargetServer::Start(shared);
+  ASSERT_TRUE(beside.ok()) << beside.status();
+  EXPECT_EQ((*beside)->port(), (*first)->port());
+}
+
 TEST_F(ServerTest, ServerHealthNotServingWithoutAModel) {
   fs::remove_all(models_dir_ + "/tiny");
   StartServer(ServerOptions(), /*wait_until_serving=*/false);
