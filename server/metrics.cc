@@ -49,7 +49,8 @@ void Metrics::RecordLoad(const std::string& model, bool ok) {
 
 std::string Metrics::Render() const {
   std::string out;
-  auto gauge = [&out](const char* name, const char* type, const char* help, int64_t value) {
+  // `value`: a count, or a number of seconds already formatted.
+  auto gauge = [&out](const char* name, const char* type, const char* help, const auto& value) {
     absl::StrAppend(&out, "# HELP ", name, " ", help, "\n# TYPE ", name, " ", type, "\n", name, " ",
                     value, "\n");
   };
@@ -64,17 +65,15 @@ std::string Metrics::Render() const {
   gauge("retarget_streams_stalled_total", "counter",
         "Streams cancelled because the client read no answer for --write-timeout-s.",
         streams_stalled.load());
-  auto seconds = [&out](const char* name, const char* help, double value) {
-    absl::StrAppend(&out, "# HELP ", name, " ", help, "\n# TYPE ", name, " counter\n", name, " ",
-                    absl::StrFormat("%.6f", value), "\n");
-  };
-  seconds("retarget_step_cpu_seconds_total",
-          "CPU time of the inference thread inside network steps.", step_cpu_ns.load() * 1e-9);
+  // Microsecond resolution: StrAppend's six significant digits would lose it.
+  const auto seconds = [](double value) { return absl::StrFormat("%.6f", value); };
+  gauge("retarget_step_cpu_seconds_total", "counter",
+        "CPU time of the inference thread inside network steps.", seconds(step_cpu_ns.load() * 1e-9));
   rusage usage{};
   if (getrusage(RUSAGE_SELF, &usage) == 0) {
     const auto to_seconds = [](const timeval& t) { return t.tv_sec + t.tv_usec * 1e-6; };
-    seconds("process_cpu_seconds_total", "User and system CPU time of the server process.",
-            to_seconds(usage.ru_utime) + to_seconds(usage.ru_stime));
+    gauge("process_cpu_seconds_total", "counter", "User and system CPU time of the server process.",
+          seconds(to_seconds(usage.ru_utime) + to_seconds(usage.ru_stime)));
   }
   gauge("retarget_versions_loaded", "gauge", "Model versions ready.", versions_loaded.load());
   gauge("retarget_models_dir_readable", "gauge",

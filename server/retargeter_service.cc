@@ -28,8 +28,8 @@ namespace {
 // the streams' waiting frames get their turn (at least one frame per slice).
 constexpr std::chrono::microseconds kClipSliceBudget{2000};
 
-// A stream's read arena: blocks of 16 to 64 KiB, so that one reset frees one
-// or two of them.
+// A stream's read arena: blocks of 16 to 64 KiB, so that filling it to
+// kReadArenaBytes takes a few blocks, not one allocation per message.
 google::protobuf::ArenaOptions ReadArenaOptions() {
   google::protobuf::ArenaOptions options;
   options.start_block_size = 16 << 10;
