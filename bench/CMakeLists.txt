@@ -16,6 +16,10 @@ if(TARGET retarget_nn AND TARGET retarget-server)
   target_link_libraries(stream_bench PRIVATE retarget_client_lib retarget_nn PkgConfig::BENCH_HTTPLIB)
   # The server binary it starts.
   add_dependencies(stream_bench retarget-server)
+  # Its bad model and clip flags are refused with clear errors (tests/bench/).
+  add_test(NAME Bench.StreamBenchRefusesBadModelsAndClips
+    COMMAND sh ${PROJECT_SOURCE_DIR}/tests/bench/stream_bench_refused_test.sh
+            $<TARGET_FILE:stream_bench> ${CMAKE_CURRENT_BINARY_DIR}/refused-scratch)
 endif()
 
 # Foot planting's cost per frame (LibTorch-free: model/core only).

@@ -12,7 +12,7 @@
 //    and one RetargetStream stepped alone (features + step + pose, batch 1).
 // 2. A real retarget-server (default: beside this binary) on loopback over a
 //    temporary MODELS_DIR holding a random-weight model of the paper's size
-//    (--model-from models/NAME/V: a copy of that trained version instead);
+//    (--model-from models/NAME[/V]: a copy of that trained version instead);
 //    N client streams (client/ load generator, one connection each) paced at
 //    120 fps for --seconds: frames/s served, latency capture -> answer
 //    (p50/p99), late/dropped, server RSS, the server's own batch metrics.
@@ -50,7 +50,6 @@
 #include <fstream>
 #include <functional>
 #include <map>
-#include <sstream>
 #include <string>
 #include <thread>
 #include <type_traits>
@@ -66,7 +65,7 @@
 #include "client/latency_stats.h"
 #include "client/load_generator.h"
 #include "client/retarget_client.h"
-#include "model/checkpoint/manifest.h"
+#include "model/checkpoint/checkpoint_store.h"
 #include "model/core/features.h"
 #include "model/core/joint_map.h"
 #include "model/core/motion_io.h"
@@ -102,9 +101,10 @@ struct Options {
   int reload_streams = 48;
   int hidden = 512;
   int layers = 2;
-  // A trained model's version folder (e.g. models/default/4) to serve instead
-  // of a random one of --hidden x --layers: copied into the bench's own models
-  // folder (and again as version 2 for the reload run), never written to.
+  // A trained model's version folder (--model-from models/default/4, or
+  // models/default for its newest) to serve instead of a random one of
+  // --hidden x --layers: copied into the bench's own models folder (and again
+  // as version 2 for the reload run), never written to.
   std::string model_from;
   // Motion files (BVH, glTF) for the streams' source clip and the target
   // character instead of the procedural walk and body (22 joints each): real
@@ -140,27 +140,25 @@ absl::StatusOr<std::string> SaveBenchModel(const Options& options, const std::st
     return testing::SaveRandomModel(models_dir, kModelName, options.hidden, options.layers, seed,
                                     version);
   }
-  // Written beside and renamed into place, as a trainer publishes a version;
-  // the manifest names the bench's model and version (the server checks both
-  // against the folders).
-  const fs::path dir = fs::path(models_dir) / kModelName / std::to_string(version);
-  const fs::path staging = fs::path(models_dir) / absl::StrCat(".staging-", version);
-  const std::string what = "--model-from " + options.model_from;
-  std::error_code ec;
-  fs::create_directories(dir.parent_path(), ec);
-  if (!ec) fs::copy(options.model_from, staging, fs::copy_options::recursive, ec);
-  if (ec) return absl::NotFoundError(absl::StrCat(what, ": cannot copy it: ", ec.message()));
-  const fs::path manifest_path = staging / "manifest.json";
-  std::ifstream in(manifest_path);
-  std::stringstream text;
-  text << in.rdbuf();
-  ASSIGN_OR_RETURN(Manifest manifest, ManifestFromText(text.str(), what + "/manifest.json"));
-  manifest.model_name = kModelName;
-  manifest.version = version;
-  std::ofstream(manifest_path, std::ios::trunc) << ManifestToJson(manifest).dump(2) << "\n";
-  fs::rename(staging, dir, ec);
-  if (ec) return absl::InternalError(absl::StrCat(what, ": cannot publish it: ", ec.message()));
-  return dir.string();
+  // Published as the trainer publishes a version (CheckpointWriter: a
+  // temporary folder renamed into place) under the bench's name, after
+  // ReadCheckpoint has checked the original (manifest, weights' checksum).
+  absl::StatusOr<LoadedCheckpoint> from = ReadCheckpoint(options.model_from);
+  if (!from.ok()) {
+    return absl::Status(from.status().code(),
+                        absl::StrCat("--model-from: ", from.status().message()));
+  }
+  return CheckpointWriter::WriteVersion(
+      models_dir, kModelName, version, from->manifest,
+      [&from](const std::string& weights_path) -> absl::Status {
+        std::error_code ec;
+        fs::copy_file(from->weights_path, weights_path, ec);
+        if (ec) {
+          return absl::InternalError(
+              absl::StrCat("--model-from: cannot copy ", from->weights_path, ": ", ec.message()));
+        }
+        return absl::OkStatus();
+      });
 }
 
 // ---- in-process step rates ----
@@ -625,7 +623,14 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
       RETURN_IF_ERROR(number(&options.reload_streams));
       reload_given = true;
     } else if (arg == "--model-from") {
-      ASSIGN_OR_RETURN(options.model_from, value());
+      // A version folder, or a model folder for its newest version.
+      ASSIGN_OR_RETURN(const std::string path, value());
+      absl::StatusOr<std::string> resolved = ResolveModelPath(path);
+      if (!resolved.ok()) {
+        return absl::Status(resolved.status().code(),
+                            absl::StrCat("--model-from: ", resolved.status().message()));
+      }
+      options.model_from = *std::move(resolved);
     } else if (arg == "--source") {
       ASSIGN_OR_RETURN(options.source_file, value());
     } else if (arg == "--target") {
@@ -712,12 +717,28 @@ int Main(int argc, char** argv) {
     out += "\nERROR: " + what + "\n";
   };
 
+  absl::StatusOr<BenchClip> clip = LoadBenchClip(options);
+  if (!clip.ok()) {
+    std::fprintf(stderr, "stream_bench: %s\n", clip.status().ToString().c_str());
+    return 1;
+  }
+  bench.clip = *std::move(clip);
+
   char pattern[] = "/tmp/stream_bench.XXXXXX";
   if (mkdtemp(pattern) == nullptr) {
     std::perror("mkdtemp");
     return 1;
   }
-  const std::string work = pattern;
+  // Removed on every way out, unless a run with errors keeps it to look at.
+  struct WorkDir {
+    std::string path;
+    bool keep = false;
+    ~WorkDir() {
+      std::error_code ignored;
+      if (!keep) fs::remove_all(path, ignored);
+    }
+  } work_dir{pattern};
+  const std::string& work = work_dir.path;
   const std::string models_dir = work + "/models";
   fs::create_directories(models_dir);
   const absl::StatusOr<std::string> version_dir =
@@ -726,12 +747,6 @@ int Main(int argc, char** argv) {
     std::fprintf(stderr, "stream_bench: %s\n", version_dir.status().ToString().c_str());
     return 1;
   }
-  absl::StatusOr<BenchClip> clip = LoadBenchClip(options);
-  if (!clip.ok()) {
-    std::fprintf(stderr, "stream_bench: %s\n", clip.status().ToString().c_str());
-    return 1;
-  }
-  bench.clip = *std::move(clip);
   const int frames = static_cast<int>(options.seconds * kFps);
   const Animation source = bench.clip.Frames(frames);
   const Skeleton& target = bench.clip.target;
@@ -1046,10 +1061,8 @@ int Main(int argc, char** argv) {
     file << out;
     if (!file) error("cannot write " + options.markdown);
   }
-  std::error_code ignored;
-  if (errors == 0) {
-    fs::remove_all(work, ignored);
-  } else {
+  work_dir.keep = errors != 0;
+  if (work_dir.keep) {
     std::fprintf(stderr, "stream_bench: %d errors; files kept in %s\n", errors, work.c_str());
   }
   return errors == 0 ? 0 : 1;

@@ -110,15 +110,9 @@ fi
 # one above, streaming a real character's clip onto another when the data is
 # there. The short run proves the bench can serve and reload it.
 shipped_dir=${BENCH_MODEL:-models/default}
-shipped=$(find "$shipped_dir" -mindepth 1 -maxdepth 1 -type d -name '[0-9]*' -printf '%f\n' 2>/dev/null |
-  sort -n | tail -1)
-if [ -z "$shipped" ]; then
-  echo "bench: no version folder in $shipped_dir (BENCH_MODEL)" >&2
-  exit 1
-fi
-echo "bench: streaming the shipped model $shipped_dir/$shipped ($mode)" >&2
-shipped_args=(--model-from "$shipped_dir/$shipped" --streams 1,16,32,48,64,96 --seconds 10)
-[ "$mode" = short ] && shipped_args=(--short --model-from "$shipped_dir/$shipped")
+echo "bench: streaming the shipped model, the newest version in $shipped_dir ($mode)" >&2
+shipped_args=(--model-from "$shipped_dir" --streams 1,16,32,48,64,96 --seconds 10)
+[ "$mode" = short ] && shipped_args=(--short --model-from "$shipped_dir")
 # Real characters when the data is there (every joint of theirs in every frame, both ways).
 shipped_clip="the procedural walk"
 if [ -f "$data/Aj/Sitting Drinking.bvh" ] && [ -f "$data/Kaya/Sitting Drinking.bvh" ]; then
@@ -128,11 +122,11 @@ fi
 if ! "$bin/stream_bench" "${shipped_args[@]}" "${pinned[@]}" "$@" \
     --markdown "$tmp/stream-shipped.md" > /dev/null; then
   [ -f "$tmp/stream-shipped.md" ] && cat "$tmp/stream-shipped.md"
-  echo "bench: stream_bench --model-from $shipped_dir/$shipped FAILED" >&2
+  echo "bench: stream_bench --model-from $shipped_dir FAILED" >&2
   exit 1
 fi
 if [ "$mode" = full ]; then
-  { echo; echo "## The shipped model: $shipped_dir/$shipped, $shipped_clip (the same bench)"; echo
+  { echo; echo "## The shipped model: the newest version in $shipped_dir, $shipped_clip (the same bench)"; echo
     sed 's/^### /#### /' "$tmp/stream-shipped.md"; } >> "$tmp/stream.md"
 fi
 
