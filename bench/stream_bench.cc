@@ -238,6 +238,44 @@ absl::StatusOr<StepRate> TimeStreamAlone(std::shared_ptr<const RetargetModel> mo
   return rate;
 }
 
+// StepStreams of `batch` streams, as the server's inference thread runs it
+// (the batch's states and conditionings gathered, the step, each stream's
+// state and pose written back); the streams' features are prepared before
+// each timed call, as the server prepares them on its gRPC threads.
+absl::StatusOr<StepRate> TimeStreamsStep(std::shared_ptr<const RetargetModel> model,
+                                         const Animation& source, const Skeleton& target,
+                                         int batch, double min_s) {
+  RetargetStreamOptions options;
+  options.fps = source.motion.fps;
+  std::vector<std::unique_ptr<RetargetStream>> owned;
+  std::vector<RetargetStream*> streams;
+  for (int i = 0; i < batch; ++i) {
+    ASSIGN_OR_RETURN(std::unique_ptr<RetargetStream> stream,
+                     RetargetStream::Create(model, source.skeleton,
+                                            testing::MapOrDie(source.skeleton), target,
+                                            testing::MapOrDie(target), options));
+    streams.push_back(stream.get());
+    owned.push_back(std::move(stream));
+  }
+  int frame = 0;
+  absl::Status status;
+  std::vector<double> ms;
+  const Clock::time_point start = Clock::now();
+  for (int call = 0; status.ok() && (call < 15 || Seconds(Clock::now() - start) < min_s); ++call) {
+    for (RetargetStream* stream : streams) {
+      status.Update(stream->Prepare(source.motion, frame));
+    }
+    frame = (frame + 1) % source.motion.frame_count();
+    if (!status.ok()) break;
+    const Clock::time_point t0 = Clock::now();
+    status.Update(StepStreams(*model, streams));
+    if (call >= 5) ms.push_back(1000.0 * Seconds(Clock::now() - t0));  // after a warm-up
+  }
+  RETURN_IF_ERROR(status);
+  std::sort(ms.begin(), ms.end());
+  return StepRate{batch, ms[ms.size() / 2]};
+}
+
 // ---- served streams ----
 
 struct ServedRun {
@@ -753,7 +791,7 @@ int Main(int argc, char** argv) {
 
   // 1. In-process rates (the server is not running yet).
   std::vector<int> batches = options.streams;
-  std::vector<StepRate> raw;
+  std::vector<StepRate> raw, streams_step;  // per batch size: the step alone, StepStreams
   StepRate alone;
   absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
       RetargetModel::Load(*version_dir, torch::kCPU, options.precision);
@@ -764,7 +802,16 @@ int Main(int argc, char** argv) {
   const double min_s = options.seconds >= 4 ? 1.0 : 0.3;
   const SkeletonRows rows = SkeletonRowsOf(source.skeleton, target);
   {
-    for (int b : batches) raw.push_back(TimeNetworkStep(**model, rows, b, min_s));
+    for (int b : batches) {
+      raw.push_back(TimeNetworkStep(**model, rows, b, min_s));
+      absl::StatusOr<StepRate> batched = TimeStreamsStep(*model, source, target, b, min_s);
+      if (batched.ok()) {
+        streams_step.push_back(*batched);
+      } else {
+        error(absl::StrCat("StepStreams at batch ", b, ": ", batched.status().ToString()));
+        streams_step.push_back(StepRate{b, 0});
+      }
+    }
     absl::StatusOr<StepRate> stream_alone = TimeStreamAlone(*model, source, target, min_s);
     if (stream_alone.ok()) {
       alone = *stream_alone;
@@ -785,12 +832,20 @@ int Main(int argc, char** argv) {
                              ? ""
                              : absl::StrCat(options.model_from, ": ", served.variant, ", "),
                          served.layers, served.hidden_size, threads);
-  out += "| batch | step ms (median) | frames/s | x batch 1 |\n|---:|---:|---:|---:|\n";
-  for (const StepRate& r : raw) {
+  out +=
+      "| batch | step ms (median) | frames/s | x batch 1 | StepStreams ms (median) | "
+      "StepStreams frames/s |\n|---:|---:|---:|---:|---:|---:|\n";
+  for (size_t i = 0; i < raw.size(); ++i) {
+    const StepRate& r = raw[i];
     out += absl::StrFormat(
-        "| %d | %.2f | %.0f | %.1f |\n", r.batch, r.median_ms, r.frames_per_s(),
-        raw.front().frames_per_s() > 0 ? r.frames_per_s() / raw.front().frames_per_s() : 0.0);
+        "| %d | %.2f | %.0f | %.1f | %.2f | %.0f |\n", r.batch, r.median_ms, r.frames_per_s(),
+        raw.front().frames_per_s() > 0 ? r.frames_per_s() / raw.front().frames_per_s() : 0.0,
+        streams_step[i].median_ms, streams_step[i].frames_per_s());
   }
+  out +=
+      "\nStep: NknNetwork's step alone on a batched state. StepStreams: the same batch as the "
+      "server's inference thread steps it (the streams' states and fixed terms gathered, the "
+      "step, each stream's state and target pose written back; features prepared untimed).\n";
   out += absl::StrFormat(
       "\nOne stream stepped alone (RetargetStream::Push: features, step, pose; batch 1): "
       "%.2f ms/frame, %.0f frames/s.\n",

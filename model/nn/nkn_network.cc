@@ -11,6 +11,7 @@
 #include "model/core/body_ratios.h"
 #include "model/core/canonical_skeleton.h"
 #include "model/core/copy_prior.h"
+#include "model/nn/batch_gather.h"
 #include "model/nn/fk_layer.h"
 
 namespace retarget {
@@ -84,33 +85,50 @@ torch::nn::GRU MakeGru(int input_size, const NetworkConfig& config) {
 
 }  // namespace
 
+namespace {
+
+// Rows along `dim`: a stream's own CPU rows (contiguous float32, size 1 in
+// `dim`, one shape) with a memcpy each (batch_gather.h: no LibTorch op per
+// stream); anything else (views, a GPU) with torch::cat. The same numbers.
+torch::Tensor StackRows(const std::vector<const torch::Tensor*>& rows, int64_t dim) {
+  const torch::Tensor& first = *rows.front();
+  bool host_rows = true;
+  for (const torch::Tensor* row : rows) {
+    host_rows = host_rows && row->device().is_cpu() && row->scalar_type() == torch::kFloat32 &&
+                row->is_contiguous() && row->dim() > dim && row->size(dim) == 1 &&
+                row->sizes() == first.sizes();
+  }
+  if (host_rows) return GatherRows(rows, dim);
+  std::vector<torch::Tensor> parts;
+  parts.reserve(rows.size());
+  for (const torch::Tensor* row : rows) parts.push_back(*row);
+  return torch::cat(parts, dim);
+}
+
+}  // namespace
+
 RecurrentState StackStates(const std::vector<RecurrentState>& states) {
   TORCH_CHECK(!states.empty(), "StackStates: no states");
-  std::vector<torch::Tensor> encoder, decoder, previous;
-  for (const RecurrentState& s : states) {
-    encoder.push_back(s.encoder_hidden);
-    decoder.push_back(s.decoder_hidden);
-    previous.push_back(s.previous_output);
-  }
-  return {torch::cat(encoder, 1), torch::cat(decoder, 1), torch::cat(previous, 0)};
+  std::vector<const torch::Tensor*> rows(states.size());
+  auto stack = [&](torch::Tensor RecurrentState::*field, int64_t dim) {
+    for (size_t i = 0; i < states.size(); ++i) rows[i] = &(states[i].*field);
+    return StackRows(rows, dim);
+  };
+  return {stack(&RecurrentState::encoder_hidden, 1), stack(&RecurrentState::decoder_hidden, 1),
+          stack(&RecurrentState::previous_output, 0)};
 }
 
 Conditioning StackConditionings(const std::vector<const Conditioning*>& rows) {
   TORCH_CHECK(!rows.empty(), "StackConditionings: no rows");
   if (rows.size() == 1) return *rows.front();
-  std::vector<torch::Tensor> parts(rows.size());
+  std::vector<const torch::Tensor*> parts(rows.size());
   auto stack = [&](torch::Tensor Conditioning::*field) {
-    for (size_t i = 0; i < rows.size(); ++i) parts[i] = rows[i]->*field;
+    for (size_t i = 0; i < rows.size(); ++i) parts[i] = &(rows[i]->*field);
     // Every row of one model has the same fields defined.
-    return parts.front().defined() ? torch::cat(parts, 0) : torch::Tensor();
+    return parts.front()->defined() ? StackRows(parts, 0) : torch::Tensor();
   };
   Conditioning stacked;
-  for (torch::Tensor Conditioning::*field :
-       {&Conditioning::s_target_raw, &Conditioning::s_target_norm, &Conditioning::s_source_norm,
-        &Conditioning::ratio, &Conditioning::source_hips, &Conditioning::target_hips,
-        &Conditioning::root_scale, &Conditioning::correction_weight}) {
-    stacked.*field = stack(field);
-  }
+  for (torch::Tensor Conditioning::*field : kConditioningFields) stacked.*field = stack(field);
   return stacked;
 }
 

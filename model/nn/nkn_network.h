@@ -48,6 +48,7 @@
 // mode only; call eval() for inference.
 #pragma once
 
+#include <array>
 #include <vector>
 
 #include <torch/nn/module.h>
@@ -69,6 +70,9 @@ struct RecurrentState {
 };
 
 // Concatenates single- or multi-stream states along the batch (in order).
+// Streams' own CPU rows (contiguous, batch of one: what RetargetStream keeps)
+// are gathered with a memcpy each, anything else with torch::cat; the same
+// numbers either way.
 RecurrentState StackStates(const std::vector<RecurrentState>& states);
 // Stream i of a batched state, as a batch of one (views, no copy).
 RecurrentState SliceState(const RecurrentState& state, int64_t i);
@@ -92,7 +96,15 @@ struct Conditioning {
   int64_t batch() const { return s_target_raw.defined() ? s_target_raw.size(0) : 0; }
 };
 
-// Concatenates conditionings along the batch (in order); one is returned as is.
+// Every field of a Conditioning, for code that treats them alike (stacking,
+// moving between devices).
+inline constexpr std::array<torch::Tensor Conditioning::*, 8> kConditioningFields = {
+    &Conditioning::s_target_raw, &Conditioning::s_target_norm, &Conditioning::s_source_norm,
+    &Conditioning::ratio,        &Conditioning::source_hips,   &Conditioning::target_hips,
+    &Conditioning::root_scale,   &Conditioning::correction_weight};
+
+// Concatenates conditionings along the batch (in order; CPU rows as StackStates's);
+// one is returned as is.
 Conditioning StackConditionings(const std::vector<const Conditioning*>& rows);
 
 // Outputs of the network, raw units.

@@ -12,8 +12,23 @@
 #include "absl/strings/str_format.h"
 #include "model/core/forward_kinematics.h"
 #include "model/core/status_macros.h"
+#include "model/nn/batch_gather.h"
 
 namespace retarget {
+namespace {
+
+// A stream's own copy on the CPU, contiguous: StepStreams gathers a batch
+// from these rows (a memcpy each) and writes the next state back into them.
+torch::Tensor HostRow(const torch::Tensor& t) {
+  return t.defined() ? t.to(torch::kCPU, torch::kFloat32).contiguous().clone() : t;
+}
+
+RecurrentState HostState(const RecurrentState& state) {
+  return {HostRow(state.encoder_hidden), HostRow(state.decoder_hidden),
+          HostRow(state.previous_output)};
+}
+
+}  // namespace
 
 absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
     std::shared_ptr<const RetargetModel> model, const Skeleton& source, const JointMap& source_map,
@@ -54,6 +69,9 @@ absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
     torch::NoGradGuard no_grad;
     stream->conditioning_ =
         stream->model_->Condition(skeleton_row(source_vector), skeleton_row(target_vector));
+    for (torch::Tensor Conditioning::*field : kConditioningFields) {
+      stream->conditioning_.*field = HostRow(stream->conditioning_.*field);
+    }
   } catch (const c10::Error& e) {
     return absl::InvalidArgumentError(std::string("RetargetStream: the skeletons' terms: ") +
                                       e.what_without_backtrace());
@@ -85,13 +103,13 @@ RetargetStream::RetargetStream(std::shared_ptr<const RetargetModel> model, const
       same_name_(source_, target_, target_map_) {
   source_rest_ = CanonicalRestTransforms(source_, source_map_);
   if (model_->fps() > 0.0) velocity_scale_ = static_cast<float>(model_->fps() / options_.fps);
-  state_ = model_->InitialState(1);
+  state_ = HostState(model_->InitialState(1));
   output_ = RestMotion(target_, 1, options_.fps);
 }
 
 void RetargetStream::Reset() {
   features_.Reset();
-  state_ = model_->InitialState(1);
+  state_ = HostState(model_->InitialState(1));
   root_.Reset(RootPose());
   if (planter_.has_value()) planter_->Reset();
   pending_.reset();
@@ -235,7 +253,6 @@ absl::Status StepStreams(const RetargetModel& model, absl::Span<RetargetStream* 
   const int64_t batch = static_cast<int64_t>(streams.size());
   const bool residual = model.config().residual();
   torch::Tensor rotations, velocity, height;
-  RecurrentState next;
   try {
     torch::NoGradGuard no_grad;
     torch::Tensor x = torch::empty({batch, kFrameFeatureSize}, torch::kFloat32);
@@ -257,14 +274,32 @@ absl::Status StepStreams(const RetargetModel& model, absl::Span<RetargetStream* 
       }
       states.push_back(stream.state_);
     }
-    const RecurrentState state = batch == 1 ? states.front() : StackStates(states);
-    StepResult result =
-        model.Step(x.to(model.device()), StackConditionings(conditionings), state,
-                   residual ? copy_rotations.to(model.device()) : torch::Tensor());
+    // The streams' rows, gathered on the CPU, then moved as a batch.
+    const torch::Device device = model.device();
+    RecurrentState state = StackStates(states);
+    for (torch::Tensor RecurrentState::*field :
+         {&RecurrentState::encoder_hidden, &RecurrentState::decoder_hidden,
+          &RecurrentState::previous_output}) {
+      state.*field = (state.*field).to(device);
+    }
+    Conditioning conditioning = StackConditionings(conditionings);
+    for (torch::Tensor Conditioning::*field : kConditioningFields) {
+      if ((conditioning.*field).defined()) conditioning.*field = (conditioning.*field).to(device);
+    }
+    StepResult result = model.Step(x.to(device), conditioning, state,
+                                   residual ? copy_rotations.to(device) : torch::Tensor());
     rotations = result.rotations.to(torch::kCPU, torch::kFloat32).contiguous();
     velocity = result.velocity.to(torch::kCPU, torch::kFloat32).contiguous();
     height = result.height.to(torch::kCPU, torch::kFloat32).contiguous();
-    next = std::move(result.state);
+    // Each stream's next state into its own rows.
+    std::vector<torch::Tensor*> rows(streams.size());
+    auto scatter = [&](torch::Tensor RecurrentState::*field, int64_t dim) {
+      for (size_t i = 0; i < streams.size(); ++i) rows[i] = &(streams[i]->state_.*field);
+      ScatterRows(result.state.*field, dim, rows);
+    };
+    scatter(&RecurrentState::encoder_hidden, 1);
+    scatter(&RecurrentState::decoder_hidden, 1);
+    scatter(&RecurrentState::previous_output, 0);
   } catch (const c10::Error& e) {
     return absl::InternalError(std::string("StepStreams: network step failed: ") +
                                e.what_without_backtrace());
@@ -274,7 +309,6 @@ absl::Status StepStreams(const RetargetModel& model, absl::Span<RetargetStream* 
   const float* hgt = height.data_ptr<float>();
   for (int64_t i = 0; i < batch; ++i) {
     RetargetStream& stream = *streams[i];
-    stream.state_ = batch == 1 ? next : SliceState(next, i);
     stream.Finish(RetargetStream::StepRow{rot + i * kCanonicalJointCount * 4,
                                           vel + i * kVelocityFeatureSize, hgt[i]});
   }

@@ -157,10 +157,12 @@ class RetargetStream {
   SameNameJoints same_name_;
   std::optional<TargetPoseWriter> writer_;  // points at target_
   std::array<Transform, kCanonicalJointCount> source_rest_;  // canonical rest of the source
-  // The network's fixed terms of this pair (batch 1, on the model's device),
-  // from the two skeleton vectors: computed once, not every step.
+  // The network's fixed terms of this pair from the two skeleton vectors,
+  // computed once, not every step, and the recurrent state: batch of one, on
+  // the CPU whatever the model's device (a batch is gathered from these rows
+  // and each stream's next state written back into its own, batch_gather.h).
   Conditioning conditioning_;
-  RecurrentState state_;                    // batch of one, on the model's device
+  RecurrentState state_;
   RootIntegrator root_;
   std::optional<Pending> pending_;
   Motion output_;

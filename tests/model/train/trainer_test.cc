@@ -211,7 +211,9 @@ TEST(TrainTrainerTest, ResidualVariantTrainsOnPairs) {
     for (const auto& [name, value] : *terms) {
       if (name == "paired") paired_sum += value;
       if (name == "trajectory") trajectory_sum += value;
-      if (name == "cycle") EXPECT_EQ(value, 0.0);  // skipped
+      if (name == "cycle") {
+        EXPECT_EQ(value, 0.0);  // skipped
+      }
     }
   }
   EXPECT_GT(paired_sum, 0.0);
