@@ -26,6 +26,8 @@
 // this process (the load generator, one event loop: client/load_generator.h,
 // and the in-process step timings) each on its own CPUs, so that neither
 // takes the other's time; without them both share every core.
+// --connections C: the load generator's streams over C connections (default 0:
+// one per stream; 1: a stage sending every performer from one machine).
 // --profile-streams N: `perf record -g` of the server while N streams run, and
 // `perf report`'s heaviest symbols (skipped with a note when perf is missing).
 // --overload-streams N|auto: 2N streams for
@@ -119,6 +121,10 @@ struct Options {
   int sweep_streams = 0;  // > 0: compare thread settings at this many streams
   std::vector<int> server_cpus, client_cpus;  // empty: not pinned
   int profile_streams = 0;  // > 0: perf profile of the server at this many streams
+  // The load generator's connections (RunConcurrentStreams): 0 = one per stream
+  // (a capture station per performer), 1 = every stream over one (a stage's
+  // performers from one machine).
+  int connections = 0;
   // > 0: the overload run at twice this many streams (kAutoOverload: twice the
   // largest run of this bench that was served clean).
   int overload_streams = 0;
@@ -394,7 +400,8 @@ ServedRun RunStreams(const Bench& bench, int n, const StreamOptions& stream,
   const auto before = bench.server->Metrics();
   const absl::StatusOr<double> cpu_before = bench.server->CpuSeconds();
   std::vector<StreamReport> reports;
-  std::thread load([&] { reports = RunConcurrentStreams(bench.client, stream, n); });
+  std::thread load(
+      [&] { reports = RunConcurrentStreams(bench.client, stream, n, bench.options.connections); });
   if (during) during();
   load.join();
   Summarize(reports, &run);
@@ -545,8 +552,10 @@ Overload RunOverload(const Bench& bench, int base, double overload_s, bool answe
   ClientOptions leaving_client = bench.client;
   leaving_client.connection_id = 1 << 16;  // connections apart from the staying ones
   std::vector<StreamReport> stayed, left;
-  std::thread staying_loop([&] { stayed = RunConcurrentStreams(bench.client, staying, base); });
-  left = RunConcurrentStreams(leaving_client, leaving, base);
+  const int connections = bench.options.connections;
+  std::thread staying_loop(
+      [&] { stayed = RunConcurrentStreams(bench.client, staying, base, connections); });
+  left = RunConcurrentStreams(leaving_client, leaving, base, connections);
   staying_loop.join();
   const double late_ms = LateMs(leaving);
   const double end_s = overload_s + kAfterOverloadS;
@@ -587,6 +596,13 @@ std::string Placement(const Options& options) {
   };
   return absl::StrFormat("pinned: server on CPU %s, load generator on CPU %s",
                          list(options.server_cpus), list(options.client_cpus));
+}
+
+std::string ConnectionsNote(const Options& options) {
+  return options.connections <= 0 ? "each stream on its own connection"
+                                  : absl::StrFormat("the streams over %d connection%s",
+                                                    options.connections,
+                                                    options.connections == 1 ? "" : "s");
 }
 
 std::vector<std::string> ServerArgs(const Options& options, const CpuThreads& threads) {
@@ -713,6 +729,8 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
       }
     } else if (arg == "--profile-streams") {
       RETURN_IF_ERROR(number(&options.profile_streams));
+    } else if (arg == "--connections") {
+      RETURN_IF_ERROR(number(&options.connections));
     } else if (arg == "--markdown") {
       ASSIGN_OR_RETURN(options.markdown, value());
     } else {
@@ -883,12 +901,13 @@ int Main(int argc, char** argv) {
     if (run.answered == 0) error(absl::StrFormat("%d streams: no frame answered", n));
   }
   out += absl::StrFormat(
-      "\n### Streams at %.0f fps for %.0f s each (server: %s; %s)\n\n"
+      "\n### Streams at %.0f fps for %.0f s each (server: %s; %s; %s)\n\n"
       "| streams | offered frames/s | served frames/s | raw step frames/s | served / raw | "
       "p50 ms | p99 ms | max ms | late | skipped | dropped | failed | mean batch | step ms | "
       "queue ms | RSS MiB | peak RSS MiB | server CPU ms/frame | outside step ms/frame |\n"
       "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
-      kFps, options.seconds, absl::StrJoin(server_args, " "), Placement(options));
+      kFps, options.seconds, absl::StrJoin(server_args, " "), Placement(options),
+      ConnectionsNote(options));
   for (const ServedRun& r : runs) {
     const double raw_n = raw_rate(r.streams);
     out += absl::StrFormat(

@@ -27,7 +27,7 @@ struct Tag {
 struct Call {
   explicit Call(StreamReport* report) : report(report) {}
 
-  std::unique_ptr<RetargetClient> client;
+  std::shared_ptr<RetargetClient> client;  // this stream's connection, maybe shared
   StreamOptions options;
   StreamReport* report;
   std::unique_ptr<StreamRecorder> recorder;
@@ -100,7 +100,8 @@ using Due = std::pair<SteadyClock::time_point, Call*>;
 }  // namespace
 
 std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
-                                               const StreamOptions& stream, int streams) {
+                                               const StreamOptions& stream, int streams,
+                                               int connections) {
   std::vector<StreamReport> reports(std::max(streams, 0));
   if (reports.empty()) return reports;
   const absl::StatusOr<v1::StreamRequest> open = StreamOpenRequest(stream);
@@ -109,20 +110,28 @@ std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
     return reports;
   }
 
+  if (connections <= 0 || connections > streams) connections = streams;
+  // One client (channel) per connection, connected before any stream starts.
+  std::vector<std::shared_ptr<RetargetClient>> clients(connections);
+  std::vector<absl::Status> connected(connections);
+  for (int c = 0; c < connections; ++c) {
+    ClientOptions own = options;
+    own.connection_id = options.connection_id * 1000 + c;
+    absl::StatusOr<std::unique_ptr<RetargetClient>> client = RetargetClient::Create(own);
+    connected[c] = client.ok() ? (*client)->Connect() : client.status();
+    if (connected[c].ok()) clients[c] = std::move(*client);
+  }
+
   grpc::CompletionQueue queue;
   std::vector<std::unique_ptr<Call>> calls;
   int live = 0;
   for (int i = 0; i < streams; ++i) {
     auto call = std::make_unique<Call>(&reports[i]);
-    ClientOptions own = options;
-    own.connection_id = options.connection_id * 1000 + i;
-    absl::StatusOr<std::unique_ptr<RetargetClient>> client = RetargetClient::Create(own);
-    absl::Status status = client.ok() ? (*client)->Connect() : client.status();
-    if (!status.ok()) {
-      reports[i].status = status;
+    if (!connected[i % connections].ok()) {
+      reports[i].status = connected[i % connections];
       continue;
     }
-    call->client = std::move(*client);
+    call->client = clients[i % connections];
     call->options = stream;
     call->options.keep_frames = stream.keep_frames && i == 0;
     call->recorder = std::make_unique<StreamRecorder>(call->options, call->report);

@@ -11,13 +11,21 @@
 
 namespace retarget {
 
-// Connects `streams` clients (connection_id * 1000 + i), then runs their
-// Stream calls together: each opens its session, then sends its frames paced
-// from its own SessionOpened (frame i at open + i / fps; a frame whose slot
-// passes while the previous write is still in flight is written right after
-// it, late). Reports in stream order, as RetargetClient::Stream's; only stream
-// 0 keeps its answers (when stream.keep_frames).
+// Connects `connections` clients (connection_id * 1000 + c; 0 or more than
+// `streams`: one per stream), then runs `streams` Stream calls together,
+// stream i on connection i % connections: each opens its session, then sends
+// its frames paced from its own SessionOpened (frame i at open + i / fps; a
+// frame whose slot passes while the previous write is still in flight is
+// written right after it, late). Reports in stream order, as
+// RetargetClient::Stream's; only stream 0 keeps its answers (when
+// stream.keep_frames).
+//
+// One connection per stream is a capture station per performer; a stage
+// whose performers all come from one machine sends them over one channel
+// (HTTP/2 multiplexes the streams), and the server then reads and writes
+// several streams' frames per system call (docs/BENCHMARKS.md).
 std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
-                                               const StreamOptions& stream, int streams);
+                                               const StreamOptions& stream, int streams,
+                                               int connections = 0);
 
 }  // namespace retarget

@@ -97,6 +97,8 @@ TEST(ClientCli, BadStreamFlagValues) {
   } cases[] = {
       {"--fps", "fast", "--fps expects a number"},
       {"--queue-policy", "drop", "--queue-policy must be skip-late or answer-all, not 'drop'"},
+      {"--connections", "0", "--connections must be from 1 to --streams (1), not 0"},
+      {"--connections", "2", "--connections must be from 1 to --streams (1), not 2"},
   };
   for (const auto& c : cases) {
     const RunResult run = Client({"--server", "localhost:1", "stream", "--model", "m", "--source",
@@ -206,8 +208,11 @@ TEST(ClientCli, StreamReportsLatencies) {
   const std::string out = files.dir + "/streamed.bvh";
   const RunResult run =
       Client({"--server", server.address(), "stream", "--model", "echo", "--source", files.source,
-              "--target", files.target, "--out", out, "--fps", "120", "--streams", "3"});
+              "--target", files.target, "--out", out, "--fps", "120", "--streams", "3",
+              "--connections", "2"});
   ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("on 3 streams over 2 connections to"));
+  EXPECT_EQ(server.service().stream_peers().size(), 2u);
   EXPECT_THAT(run.output, HasSubstr("p50_ms"));
   EXPECT_THAT(run.output, HasSubstr("p99_ms"));
   EXPECT_THAT(run.output, HasSubstr("dropped"));

@@ -268,10 +268,32 @@ TEST(ClientEndToEnd, ConcurrentStreams) {
   EXPECT_EQ(reports[0].result.motion.frame_count(), 12);
   EXPECT_EQ(reports[1].result.motion.frame_count(), 0);  // only stream 0 keeps frames
   EXPECT_EQ(server.service().streams_opened, 4);
+  EXPECT_EQ(server.service().stream_peers().size(), 4u) << "each stream on its own connection";
   const std::string table = FormatStreamTable(reports);
   EXPECT_THAT(table, HasSubstr("p95_ms"));
   EXPECT_THAT(table, HasSubstr("\nall "));
   EXPECT_THAT(table, HasSubstr("\n3 "));
+}
+
+// A stage's performers over fewer connections than streams: stream i on
+// connection i % C, every stream whole, and only C client addresses seen.
+TEST(ClientEndToEnd, ConcurrentStreamsShareConnections) {
+  for (const auto& [connections, peers] : std::vector<std::pair<int, size_t>>{{1, 1}, {2, 2}}) {
+    testing::FakeServer server;
+    ClientOptions client_options;
+    client_options.address = server.address();
+    const auto reports =
+        RunConcurrentStreams(client_options, StreamOf(MakeInputs(8), 120), 5, connections);
+    ASSERT_EQ(reports.size(), 5u);
+    for (const StreamReport& report : reports) {
+      EXPECT_TRUE(report.status.ok()) << report.status;
+      EXPECT_EQ(report.answered, 8);
+      EXPECT_EQ(report.out_of_order, 0);
+    }
+    EXPECT_EQ(reports[0].result.motion.frame_count(), 8);
+    EXPECT_EQ(server.service().streams_opened, 5);
+    EXPECT_EQ(server.service().stream_peers().size(), peers) << connections << " connections";
+  }
 }
 
 // The load generator's event loop keeps each stream's accounting apart: every

@@ -73,6 +73,10 @@ grpc::Status FakeRetargeter::Stream(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::StreamResponse, v1::StreamRequest>* stream) {
   if (grpc::Status status = CheckToken(context); !status.ok()) return status;
+  {
+    std::lock_guard<std::mutex> lock(peers_mu_);
+    stream_peers_.insert(context->peer());
+  }
   v1::StreamRequest request;
   if (!stream->Read(&request)) return grpc::Status::OK;
   if (!request.has_open()) {

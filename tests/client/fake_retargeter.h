@@ -6,6 +6,8 @@
 
 #include <atomic>
 #include <memory>
+#include <mutex>
+#include <set>
 #include <string>
 
 #include <grpcpp/grpcpp.h>
@@ -36,12 +38,19 @@ class FakeRetargeter final : public v1::Retargeter::Service {
                           v1::ListModelsResponse* response) override;
 
   std::atomic<int> streams_opened{0};
+  // The distinct client addresses (ip:port, one per TCP connection) streams came from.
+  std::set<std::string> stream_peers() const {
+    std::lock_guard<std::mutex> lock(peers_mu_);
+    return stream_peers_;
+  }
   std::atomic<int> last_auth_ok{-1};
   std::atomic<int> last_queue_policy{-1};  // OpenSession.queue_policy of the last stream
 
  private:
   grpc::Status CheckToken(grpc::ServerContext* context);
   FakeOptions options_;
+  mutable std::mutex peers_mu_;
+  std::set<std::string> stream_peers_;  // guarded by peers_mu_
 };
 
 // The fake served on a free loopback port.
