@@ -115,10 +115,12 @@ shipped_args=(--model-from "$shipped_dir" --streams 1,16,32,48,64,96 --seconds 1
 [ "$mode" = short ] && shipped_args=(--short --model-from "$shipped_dir")
 # Real characters when the data is there (every joint of theirs in every frame, both ways).
 shipped_clip="the procedural walk"
+clip_args=()
 if [ -f "$data/Aj/Sitting Drinking.bvh" ] && [ -f "$data/Kaya/Sitting Drinking.bvh" ]; then
-  shipped_args+=(--source "$data/Aj/Sitting Drinking.bvh" --target "$data/Kaya/Sitting Drinking.bvh")
+  clip_args=(--source "$data/Aj/Sitting Drinking.bvh" --target "$data/Kaya/Sitting Drinking.bvh")
   shipped_clip="Aj's Sitting Drinking onto Kaya"
 fi
+shipped_args+=("${clip_args[@]}")
 if ! "$bin/stream_bench" "${shipped_args[@]}" "${pinned[@]}" "$@" \
     --markdown "$tmp/stream-shipped.md" > /dev/null; then
   [ -f "$tmp/stream-shipped.md" ] && cat "$tmp/stream-shipped.md"
@@ -128,6 +130,18 @@ fi
 if [ "$mode" = full ]; then
   { echo; echo "## The shipped model: the newest version in $shipped_dir, $shipped_clip (the same bench)"; echo
     sed 's/^### /#### /' "$tmp/stream-shipped.md"; } >> "$tmp/stream.md"
+  # A stage whose performers all come from one machine: every stream over one
+  # connection (HTTP/2 multiplexes them), the same model and clip.
+  echo "bench: streaming the shipped model over one connection" >&2
+  if ! "$bin/stream_bench" --model-from "$shipped_dir" --streams 16,32,48,64 --seconds 10 \
+      "${clip_args[@]}" --reload-streams 0 --connections 1 "${pinned[@]}" "$@" \
+      --markdown "$tmp/stream-one-connection.md" > /dev/null; then
+    [ -f "$tmp/stream-one-connection.md" ] && cat "$tmp/stream-one-connection.md"
+    echo "bench: stream_bench --connections 1 FAILED" >&2
+    exit 1
+  fi
+  { echo; echo "## The shipped model, every stream over one connection (a stage sending its performers from one machine)"; echo
+    sed 's/^### /#### /' "$tmp/stream-one-connection.md"; } >> "$tmp/stream.md"
 fi
 
 # The same streams unpinned: server and load generator on every core.
