@@ -198,10 +198,8 @@ struct SkeletonRows {
 
 SkeletonRows SkeletonRowsOf(const Skeleton& source, const Skeleton& target) {
   auto row = [](const Skeleton& skeleton) {
-    std::vector<float> v =
-        SkeletonVector(CanonicalRestTransforms(skeleton, testing::MapOrDie(skeleton)));
-    return torch::from_blob(v.data(), {1, static_cast<int64_t>(v.size())}, torch::kFloat32)
-        .clone();
+    return SkeletonRow(
+        SkeletonVector(CanonicalRestTransforms(skeleton, testing::MapOrDie(skeleton))));
   };
   return {row(source), row(target)};
 }

@@ -132,6 +132,13 @@ Conditioning StackConditionings(const std::vector<const Conditioning*>& rows) {
   return stacked;
 }
 
+torch::Tensor SkeletonRow(const std::vector<float>& s) {
+  TORCH_CHECK(s.size() == static_cast<size_t>(kPoseFeatureSize), "SkeletonRow: ",
+              kPoseFeatureSize, " floats expected, got ", s.size());
+  return torch::from_blob(const_cast<float*>(s.data()), {1, kPoseFeatureSize}, torch::kFloat32)
+      .clone();
+}
+
 RecurrentState SliceState(const RecurrentState& state, int64_t i) {
   return {state.encoder_hidden.narrow(1, i, 1), state.decoder_hidden.narrow(1, i, 1),
           state.previous_output.narrow(0, i, 1)};

@@ -107,6 +107,10 @@ inline constexpr std::array<torch::Tensor Conditioning::*, 8> kConditioningField
 // one is returned as is.
 Conditioning StackConditionings(const std::vector<const Conditioning*>& rows);
 
+// A skeleton vector (SkeletonVector: 66 floats) as the network's (1, 66)
+// float32 CPU input row, its own copy.
+torch::Tensor SkeletonRow(const std::vector<float>& s);
+
 // Outputs of the network, raw units.
 struct NknOutput {
   torch::Tensor positions;     // p_hat (B, T, 22, 3)

@@ -60,10 +60,8 @@ absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
   std::unique_ptr<RetargetStream> stream(new RetargetStream(std::move(model), source, source_map,
                                                             target, target_map, effective, scale));
   stream->trust_ = trust;
-  auto skeleton_row = [&](std::vector<float> s) {
-    return torch::from_blob(s.data(), {1, kPoseFeatureSize}, torch::kFloat32)
-        .clone()
-        .to(stream->model_->device());
+  auto skeleton_row = [&](const std::vector<float>& s) {
+    return SkeletonRow(s).to(stream->model_->device());
   };
   try {
     torch::NoGradGuard no_grad;

@@ -784,9 +784,26 @@ torch::Tensor BodyVector(const HumanoidProportions& p) {
   const Skeleton skeleton = MakeHumanoid(p);
   const absl::StatusOr<JointMap> map = MapToCanonical(skeleton);
   EXPECT_TRUE(map.ok()) << map.status();
-  std::vector<float> s = SkeletonVector(CanonicalRestTransforms(skeleton, *map));
-  return torch::from_blob(s.data(), {1, kPoseFeatureSize}, torch::kFloat32).clone();
+  return SkeletonRow(SkeletonVector(CanonicalRestTransforms(skeleton, *map)));
 }
+TEST(SkeletonRowTest, IsItsOwnOneBy66CopyAndRefusesOtherSizes) {
+  std::vector<float> s(kPoseFeatureSize);
+  for (int i = 0; i < kPoseFeatureSize; ++i) s[i] = 0.5f * i;
+  const torch::Tensor row = SkeletonRow(s);
+  ASSERT_EQ(row.sizes(), torch::IntArrayRef({1, kPoseFeatureSize}));
+  EXPECT_EQ(row.scalar_type(), torch::kFloat32);
+  s[3] = -1.0f;  // the row is a copy
+  EXPECT_EQ(row[0][3].item<float>(), 1.5f);
+  EXPECT_EQ(row[0][65].item<float>(), 32.5f);
+  try {
+    SkeletonRow(std::vector<float>(65));
+    ADD_FAILURE() << "65 floats accepted";
+  } catch (const c10::Error& e) {
+    EXPECT_THAT(std::string(e.what_without_backtrace()),
+                ::testing::HasSubstr("66 floats expected, got 65"));
+  }
+}
+
 torch::Tensor PresetVector(const char* name) {
   const absl::StatusOr<HumanoidProportions> p = HumanoidPreset(name);
   EXPECT_TRUE(p.ok()) << p.status();
