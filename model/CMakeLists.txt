@@ -5,7 +5,7 @@ add_library(retarget_core STATIC ${RETARGET_CORE_SOURCES})
 target_include_directories(retarget_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(retarget_core
   PUBLIC absl::status absl::statusor absl::strings absl::str_format glm::glm
-  PRIVATE nlohmann_json::nlohmann_json tinygltf)
+  PRIVATE absl::flat_hash_map absl::flat_hash_set nlohmann_json::nlohmann_json tinygltf)
 
 # model/checkpoint: checkpoint folders, manifests, checksums. No LibTorch, so the
 # server's model repository and the tools can use it cheaply.

@@ -5,6 +5,7 @@
 #include <string_view>
 #include <vector>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_format.h"
 #include "model/core/canonical_pose.h"
 #include "model/core/canonical_skeleton.h"
@@ -45,15 +46,19 @@ SameNameJoints::SameNameJoints(const Skeleton& source, const Skeleton& target,
   for (const CanonicalBinding& b : target_map.bindings) {
     if (b.joint >= 0 && b.joint < target.size()) canonical[b.joint] = true;
   }
+  // The first source joint of each name (without namespace), looked up once
+  // per target joint instead of comparing every pair.
+  absl::flat_hash_map<std::string_view, int> source_joint;
+  source_joint.reserve(source.joints.size());
+  for (int s = 0; s < source.size(); ++s) {
+    source_joint.try_emplace(StripNamespace(source.joints[s].name), s);
+  }
   for (int j = 0; j < target.size(); ++j) {
     if (canonical[j]) continue;
-    const std::string_view name = StripNamespace(target.joints[j].name);
-    for (int s = 0; s < source.size(); ++s) {
-      if (StripNamespace(source.joints[s].name) == name) {
-        same_name_[j] = s;
-        any_ = true;
-        break;
-      }
+    const auto found = source_joint.find(StripNamespace(target.joints[j].name));
+    if (found != source_joint.end()) {
+      same_name_[j] = found->second;
+      any_ = true;
     }
   }
   if (any_) {

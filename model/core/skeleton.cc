@@ -1,8 +1,9 @@
 #include "model/core/skeleton.h"
 
 #include <cmath>
-#include <set>
+#include <string_view>
 
+#include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_format.h"
 
 namespace retarget {
@@ -52,7 +53,10 @@ std::vector<int> Skeleton::Children(int joint) const {
 
 absl::Status Skeleton::Validate() const {
   if (joints.empty()) return absl::InvalidArgumentError("skeleton has no joints");
-  std::set<std::string_view> names;
+  // Hashed: joint names share long prefixes ("mixamorig:"), which a sorted
+  // set compares again on every insert (a session open validates each skeleton).
+  absl::flat_hash_set<std::string_view> names;
+  names.reserve(joints.size());
   for (int i = 0; i < size(); ++i) {
     const Joint& joint = joints[i];
     if (joint.name.empty()) {

@@ -7,6 +7,8 @@
 
 #include "model/core/bvh.h"
 #include "model/core/forward_kinematics.h"
+#include "model/core/joint_map.h"
+#include "model/core/procedural.h"
 #include "tests/model/core/humanoid_fixtures.h"
 #include "tests/test_data.h"
 
@@ -114,6 +116,41 @@ TEST(CopyRetargetTest, RootParentAndGroundOffsetAreHonoured) {
   auto tgt = CanonicalPositions(target, *map, *out);
   for (glm::dvec3& p : tgt) p *= 100.0;
   EXPECT_LT(MaxDistance(CanonicalPositions(source.skeleton, *map, source.motion), tgt), 1e-9);
+}
+
+// A non-canonical target joint follows the first source joint of its name
+// without namespace; canonical joints and names the source lacks follow none.
+TEST(SameNameJointsTest, FollowsTheFirstSourceJointOfTheSameNameWithoutNamespace) {
+  Skeleton source = MakeHumanoid(HumanoidProportions());
+  Skeleton target = source;
+  auto add = [](Skeleton* skeleton, const std::string& name) {
+    Joint joint;
+    joint.name = name;
+    joint.parent = 0;
+    joint.rest.translation = glm::dvec3(0.0, 5.0, 0.0);
+    skeleton->joints.push_back(joint);
+    return skeleton->size() - 1;
+  };
+  const int first = add(&source, "a:Prop");
+  const int second = add(&source, "b:Prop");
+  const int prop = add(&target, "rig:Prop");
+  const int lone = add(&target, "Lonely");
+  ASSERT_TRUE(source.Validate().ok());
+  const absl::StatusOr<JointMap> map = MapToCanonical(target);
+  ASSERT_TRUE(map.ok()) << map.status();
+  const SameNameJoints same(source, target, *map);
+  ASSERT_TRUE(same.any());
+  // The source at rest, but the two props turned differently.
+  std::vector<Transform> world = RestWorld(source);
+  world[first].rotation = glm::angleAxis(0.5, glm::dvec3(0.0, 1.0, 0.0));
+  world[second].rotation = glm::angleAxis(1.0, glm::dvec3(0.0, 1.0, 0.0));
+  std::vector<std::optional<glm::dquat>> deltas;
+  same.Deltas(world, &deltas);
+  ASSERT_EQ(deltas.size(), static_cast<size_t>(target.size()));
+  ASSERT_TRUE(deltas[prop].has_value());
+  EXPECT_NEAR(glm::angle(*deltas[prop]), 0.5, 1e-12) << "follows a:Prop, the first";
+  EXPECT_FALSE(deltas[lone].has_value());
+  EXPECT_FALSE(deltas[0].has_value()) << "the hips are canonical";
 }
 
 TEST(CopyRetargetTest, RejectsMapsOfAnotherSkeleton) {
