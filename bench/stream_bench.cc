@@ -247,17 +247,17 @@ absl::StatusOr<StepRate> TimeStreamAlone(std::shared_ptr<const RetargetModel> mo
 // state and pose written back); the streams' features are prepared before
 // each timed call, as the server prepares them on its gRPC threads.
 absl::StatusOr<StepRate> TimeStreamsStep(std::shared_ptr<const RetargetModel> model,
-                                         const Animation& source, const Skeleton& target,
-                                         int batch, double min_s) {
+                                         const Animation& source, const Skeleton& target, int batch,
+                                         double min_s) {
   RetargetStreamOptions options;
   options.fps = source.motion.fps;
   std::vector<std::unique_ptr<RetargetStream>> owned;
   std::vector<RetargetStream*> streams;
   for (int i = 0; i < batch; ++i) {
-    ASSIGN_OR_RETURN(std::unique_ptr<RetargetStream> stream,
-                     RetargetStream::Create(model, source.skeleton,
-                                            testing::MapOrDie(source.skeleton), target,
-                                            testing::MapOrDie(target), options));
+    ASSIGN_OR_RETURN(
+        std::unique_ptr<RetargetStream> stream,
+        RetargetStream::Create(model, source.skeleton, testing::MapOrDie(source.skeleton), target,
+                               testing::MapOrDie(target), options));
     streams.push_back(stream.get());
     owned.push_back(std::move(stream));
   }
@@ -597,10 +597,10 @@ std::string Placement(const Options& options) {
 }
 
 std::string ConnectionsNote(const Options& options) {
-  return options.connections <= 0 ? "each stream on its own connection"
-                                  : absl::StrFormat("the streams over %d connection%s",
-                                                    options.connections,
-                                                    options.connections == 1 ? "" : "s");
+  return options.connections <= 0
+             ? "each stream on its own connection"
+             : absl::StrFormat("the streams over %d connection%s", options.connections,
+                               options.connections == 1 ? "" : "s");
 }
 
 std::vector<std::string> ServerArgs(const Options& options, const CpuThreads& threads) {

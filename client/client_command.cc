@@ -220,8 +220,8 @@ absl::Status RunStream(RetargetClient& client, const CommandLine& flags) {
   if (streams < 1) return absl::InvalidArgumentError("--streams must be at least 1");
   ASSIGN_OR_RETURN(const int connections, flags.GetInt("connections", streams));
   if (connections < 1 || connections > streams) {
-    return absl::InvalidArgumentError(
-        absl::StrFormat("--connections must be from 1 to --streams (%d), not %d", streams, connections));
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "--connections must be from 1 to --streams (%d), not %d", streams, connections));
   }
   ASSIGN_OR_RETURN(const double late_periods, flags.GetDouble("late-periods", 3.0));
   if (!(late_periods > 0)) return absl::InvalidArgumentError("--late-periods must be positive");

@@ -23,6 +23,7 @@ torch::Tensor GatherRows(const std::vector<const torch::Tensor*>& rows, int64_t 
 // Writes row i of `batched` (along `dim`) into *rows[i]'s own storage (no new
 // tensor: a stream keeps its buffers). `batched` may live on any device and
 // be non-contiguous; it is copied to the CPU once.
-void ScatterRows(const torch::Tensor& batched, int64_t dim, const std::vector<torch::Tensor*>& rows);
+void ScatterRows(const torch::Tensor& batched, int64_t dim,
+                 const std::vector<torch::Tensor*>& rows);
 
 }  // namespace retarget

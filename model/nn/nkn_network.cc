@@ -133,8 +133,8 @@ Conditioning StackConditionings(const std::vector<const Conditioning*>& rows) {
 }
 
 torch::Tensor SkeletonRow(const std::vector<float>& s) {
-  TORCH_CHECK(s.size() == static_cast<size_t>(kPoseFeatureSize), "SkeletonRow: ",
-              kPoseFeatureSize, " floats expected, got ", s.size());
+  TORCH_CHECK(s.size() == static_cast<size_t>(kPoseFeatureSize), "SkeletonRow: ", kPoseFeatureSize,
+              " floats expected, got ", s.size());
   return torch::from_blob(const_cast<float*>(s.data()), {1, kPoseFeatureSize}, torch::kFloat32)
       .clone();
 }

@@ -99,8 +99,8 @@ struct Conditioning {
 // Every field of a Conditioning, for code that treats them alike (stacking,
 // moving between devices).
 inline constexpr std::array<torch::Tensor Conditioning::*, 8> kConditioningFields = {
-    &Conditioning::s_target_raw, &Conditioning::s_target_norm, &Conditioning::s_source_norm,
-    &Conditioning::ratio,        &Conditioning::source_hips,   &Conditioning::target_hips,
+    &Conditioning::s_target_raw, &Conditioning::s_target_norm,    &Conditioning::s_source_norm,
+    &Conditioning::ratio,        &Conditioning::source_hips,      &Conditioning::target_hips,
     &Conditioning::root_scale,   &Conditioning::correction_weight};
 
 // Concatenates conditionings along the batch (in order; CPU rows as StackStates's);

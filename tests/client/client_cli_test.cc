@@ -206,10 +206,9 @@ TEST(ClientCli, StreamReportsLatencies) {
   testing::FakeServer server;
   const Files files = WriteFiles(24);
   const std::string out = files.dir + "/streamed.bvh";
-  const RunResult run =
-      Client({"--server", server.address(), "stream", "--model", "echo", "--source", files.source,
-              "--target", files.target, "--out", out, "--fps", "120", "--streams", "3",
-              "--connections", "2"});
+  const RunResult run = Client({"--server", server.address(), "stream", "--model", "echo",
+                                "--source", files.source, "--target", files.target, "--out", out,
+                                "--fps", "120", "--streams", "3", "--connections", "2"});
   ASSERT_EQ(run.exit_code, 0) << run.output;
   EXPECT_THAT(run.output, HasSubstr("on 3 streams over 2 connections to"));
   EXPECT_EQ(server.service().stream_peers().size(), 2u);

@@ -1,12 +1,17 @@
 #include "model/nn/batch_gather.h"
 
+#include <functional>
+#include <string>
 #include <vector>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
 namespace retarget {
 namespace {
+
+using ::testing::HasSubstr;
 
 // Distinct values in every element, so a row or block in the wrong place shows.
 std::vector<torch::Tensor> Rows(int count, std::vector<int64_t> shape) {
@@ -31,15 +36,15 @@ TEST(BatchGatherTest, GathersAsTorchCatAlongTheBatchDimension) {
       const torch::Tensor expected = torch::cat(rows, dim);
       ASSERT_EQ(gathered.sizes(), expected.sizes());
       EXPECT_TRUE(gathered.is_contiguous());
-      EXPECT_TRUE(torch::equal(gathered, expected)) << "shape " << torch::IntArrayRef(shape)
-                                                    << " dim " << dim << " rows " << count;
+      EXPECT_TRUE(torch::equal(gathered, expected))
+          << "shape " << torch::IntArrayRef(shape) << " dim " << dim << " rows " << count;
     }
   }
 }
 
 TEST(BatchGatherTest, ScatterWritesEachRowIntoItsOwnStorage) {
-  for (const auto& [shape, dim] : std::vector<std::pair<std::vector<int64_t>, int64_t>>{
-           {{1, 70}, 0}, {{2, 1, 128}, 1}}) {
+  for (const auto& [shape, dim] :
+       std::vector<std::pair<std::vector<int64_t>, int64_t>>{{{1, 70}, 0}, {{2, 1, 128}, 1}}) {
     std::vector<torch::Tensor> rows = Rows(5, shape);
     std::vector<const float*> storage;
     std::vector<torch::Tensor*> targets;
@@ -64,33 +69,37 @@ TEST(BatchGatherTest, ScatterWritesEachRowIntoItsOwnStorage) {
   }
 }
 
+// The message of the c10::Error `call` throws, or "no error".
+std::string ErrorOf(const std::function<void()>& call) {
+  try {
+    call();
+  } catch (const c10::Error& e) {
+    return e.what_without_backtrace();
+  }
+  return "no error";
+}
+
 TEST(BatchGatherTest, RefusesRowsThatAreNotOneStreamsContiguousFloatRows) {
   const torch::Tensor row = torch::zeros({1, 4});
-  auto message = [](const std::function<void()>& call) {
-    try {
-      call();
-    } catch (const c10::Error& e) {
-      return std::string(e.what_without_backtrace());
-    }
-    return std::string("no error");
-  };
   const torch::Tensor wide = torch::zeros({1, 5});
-  EXPECT_NE(message([&] { GatherRows({&row, &wide}, 0); }).find("row of shape [1, 5]"),
-            std::string::npos);
   const torch::Tensor doubles = torch::zeros({1, 4}, torch::kFloat64);
-  EXPECT_NE(message([&] { GatherRows({&row, &doubles}, 0); }).find("contiguous float32 CPU"),
-            std::string::npos);
   const torch::Tensor two = torch::zeros({2, 4});
-  EXPECT_NE(message([&] { GatherRows({&two}, 0); }).find("size 1 in dimension 0"),
-            std::string::npos);
-  EXPECT_NE(message([&] { GatherRows({}, 0); }).find("no rows"), std::string::npos);
+  EXPECT_THAT(ErrorOf([&] { GatherRows({&row, &wide}, 0); }), HasSubstr("row of shape [1, 5]"));
+  EXPECT_THAT(ErrorOf([&] {
+                GatherRows({&row, &doubles}, 0);
+              }),
+              HasSubstr("contiguous float32 CPU"));
+  EXPECT_THAT(ErrorOf([&] { GatherRows({&two}, 0); }), HasSubstr("size 1 in dimension 0"));
+  EXPECT_THAT(ErrorOf([&] { GatherRows({}, 0); }), HasSubstr("no rows"));
   torch::Tensor target = torch::zeros({1, 4});
-  EXPECT_NE(message([&] { ScatterRows(torch::zeros({3, 4}), 0, {&target}); })
-                .find("1 rows, but the batch has 3 in dimension 0"),
-            std::string::npos);
-  EXPECT_NE(message([&] { ScatterRows(torch::zeros({1, 6}), 0, {&target}); })
-                .find("rows of shape [1, 4] for a batch of [1, 6]"),
-            std::string::npos);
+  EXPECT_THAT(ErrorOf([&] {
+                ScatterRows(torch::zeros({3, 4}), 0, {&target});
+              }),
+              HasSubstr("1 rows, but the batch has 3 in dimension 0"));
+  EXPECT_THAT(ErrorOf([&] {
+                ScatterRows(torch::zeros({1, 6}), 0, {&target});
+              }),
+              HasSubstr("rows of shape [1, 4] for a batch of [1, 6]"));
 }
 
 }  // namespace
