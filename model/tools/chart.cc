@@ -85,6 +85,23 @@ absl::StatusOr<ChartSpec> ParseChartSpec(const std::string& json_text) {
   return spec;
 }
 
+std::vector<double> LinearTicks(double most) {
+  if (!(most > 0.0) || !std::isfinite(most)) most = 1.0;
+  // The smallest round step that covers `most` in at most 6 intervals.
+  const double power = std::pow(10.0, std::floor(std::log10(most / 6.0)));
+  double step = 10.0 * power;
+  for (const double factor : {1.0, 2.0, 5.0}) {
+    if (factor * power * 6.0 >= most) {
+      step = factor * power;
+      break;
+    }
+  }
+  std::vector<double> ticks = {0.0};
+  // Multiples by index (no accumulated rounding), up to the first >= most.
+  for (int i = 1; ticks.back() < most * (1.0 - 1e-12); ++i) ticks.push_back(step * i);
+  return ticks;
+}
+
 absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string& out_path) {
   if (absl::Status s = CheckPngPath(out_path, "chart"); !s.ok()) return s;
   const double bar = 14.0, gap = 18.0, left = 60.0, top = 50.0, plot_height = 220.0, bottom = 110.0;
@@ -105,11 +122,20 @@ absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string
     }
   }
   if (!(most > 0.0)) most = 1.0;
-  // Log scale: whole decades around the values; linear: 0 to 8 % above the largest.
+  // Log scale: whole decades around the values; linear: 0 to the round tick at
+  // or above the largest.
   const double low_decade = spec.log_scale ? std::floor(std::log10(least)) : 0.0;
   const double high_decade =
       spec.log_scale ? std::max(low_decade + 1.0, std::ceil(std::log10(most))) : 0.0;
-  if (!spec.log_scale) most *= 1.08;
+  std::vector<double> tick_values;
+  if (spec.log_scale) {
+    for (double d = low_decade; d <= high_decade; d += 1.0) {
+      tick_values.push_back(std::pow(10.0, d));
+    }
+  } else {
+    tick_values = LinearTicks(most);
+    most = tick_values.back();
+  }
   const Canvas canvas = TitledCanvas(report.width, report.height, spec.title, left);
   cairo_t* cr = canvas.cr();
   // Legend.
@@ -138,10 +164,7 @@ absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string
   cairo_move_to(cr, left - 4.0, base);
   cairo_line_to(cr, report.width - 10.0, base);
   cairo_stroke(cr);
-  const int ticks = spec.log_scale ? static_cast<int>(high_decade - low_decade) : 4;
-  for (int t = 0; t <= ticks; ++t) {
-    const double v =
-        spec.log_scale ? std::pow(10.0, low_decade + t) : most / 1.08 * t / 4.0;
+  for (const double v : tick_values) {
     cairo_move_to(cr, 8.0, y_of(v) + 4.0);
     cairo_show_text(cr, absl::StrFormat("%.3g", v).c_str());
     cairo_move_to(cr, left - 4.0, y_of(v));

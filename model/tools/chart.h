@@ -37,6 +37,12 @@ struct ChartReport {
   int height = 0;
 };
 
+// The linear axis's ticks for values up to `most` (> 0): 0 and multiples of a
+// round step (1, 2 or 5 times a power of ten) up to the first at or above
+// `most`, 3 to 6 intervals, so the labels read 0, 2, 4, 6 and not quarters of
+// the largest value.
+std::vector<double> LinearTicks(double most);
+
 // Draws and writes `out_path` (.png).
 absl::StatusOr<ChartReport> RenderChart(const ChartSpec& spec, const std::string& out_path);
 

@@ -18,6 +18,8 @@
 namespace retarget {
 namespace {
 
+using ::testing::DoubleNear;
+using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 
 #ifdef RETARGET_HAVE_PREVIEW
@@ -80,6 +82,25 @@ TEST(ChartTest, LogScaleKeepsSmallValuesVisible) {
                               .status().message()),
               HasSubstr("'log_scale'"));
   std::filesystem::remove_all(dir);
+}
+
+TEST(ChartTest, LinearTicksAreRoundStepsFromZeroPastTheLargestValue) {
+  EXPECT_THAT(LinearTicks(8.33), ElementsAre(0, 2, 4, 6, 8, 10));
+  EXPECT_THAT(LinearTicks(6.0), ElementsAre(0, 1, 2, 3, 4, 5, 6));
+  EXPECT_THAT(LinearTicks(13.0), ElementsAre(0, 5, 10, 15));
+  EXPECT_THAT(LinearTicks(0.37), ElementsAre(0, DoubleNear(0.1, 1e-12), DoubleNear(0.2, 1e-12),
+                                             DoubleNear(0.3, 1e-12), DoubleNear(0.4, 1e-12)));
+  EXPECT_THAT(LinearTicks(4400.0), ElementsAre(0, 1000, 2000, 3000, 4000, 5000));
+  for (const double most : {1e-3, 0.9, 1.0, 7.7, 12.1, 59.0, 61.0, 1.6e5}) {
+    const std::vector<double> ticks = LinearTicks(most);
+    EXPECT_GE(ticks.size(), 4u) << most;  // 3 to 6 intervals
+    EXPECT_LE(ticks.size(), 7u) << most;
+    EXPECT_GE(ticks.back(), most * (1 - 1e-12)) << most;
+    EXPECT_LT(ticks[ticks.size() - 2], most) << most;  // the first tick at or above it ends
+  }
+  EXPECT_THAT(LinearTicks(0.0),
+              ElementsAre(0, DoubleNear(0.2, 1e-12), DoubleNear(0.4, 1e-12), DoubleNear(0.6, 1e-12),
+                          DoubleNear(0.8, 1e-12), DoubleNear(1.0, 1e-12)));  // as for 1
 }
 
 TEST(ChartTest, BadSpecsNameTheProblem) {
