@@ -176,12 +176,18 @@ struct StepRate {
 };
 
 // Times `step` (one call = `batch` frames) for at least `min_s` and 10 calls,
-// after a warm-up; the median call.
-StepRate TimeCalls(int batch, double min_s, const std::function<void()>& step) {
-  for (int i = 0; i < 5; ++i) step();
+// after a warm-up; the median call. `prepare`, when set, runs before each call,
+// untimed.
+StepRate TimeCalls(int batch, double min_s, const std::function<void()>& step,
+                   const std::function<void()>& prepare = nullptr) {
+  for (int i = 0; i < 5; ++i) {
+    if (prepare) prepare();
+    step();
+  }
   std::vector<double> ms;
   const Clock::time_point start = Clock::now();
   while (ms.size() < 10 || Seconds(Clock::now() - start) < min_s) {
+    if (prepare) prepare();
     const Clock::time_point t0 = Clock::now();
     step();
     ms.push_back(1000.0 * Seconds(Clock::now() - t0));
@@ -263,21 +269,19 @@ absl::StatusOr<StepRate> TimeStreamsStep(std::shared_ptr<const RetargetModel> mo
   }
   int frame = 0;
   absl::Status status;
-  std::vector<double> ms;
-  const Clock::time_point start = Clock::now();
-  for (int call = 0; status.ok() && (call < 15 || Seconds(Clock::now() - start) < min_s); ++call) {
-    for (RetargetStream* stream : streams) {
-      status.Update(stream->Prepare(source.motion, frame));
-    }
-    frame = (frame + 1) % source.motion.frame_count();
-    if (!status.ok()) break;
-    const Clock::time_point t0 = Clock::now();
-    status.Update(StepStreams(*model, streams));
-    if (call >= 5) ms.push_back(1000.0 * Seconds(Clock::now() - t0));  // after a warm-up
-  }
+  StepRate rate = TimeCalls(
+      batch, min_s,
+      [&] {
+        if (status.ok()) status = StepStreams(*model, streams);
+      },
+      [&] {
+        for (RetargetStream* stream : streams) {
+          if (status.ok()) status = stream->Prepare(source.motion, frame);
+        }
+        frame = (frame + 1) % source.motion.frame_count();
+      });
   RETURN_IF_ERROR(status);
-  std::sort(ms.begin(), ms.end());
-  return StepRate{batch, ms[ms.size() / 2]};
+  return rate;
 }
 
 // ---- served streams ----

@@ -112,14 +112,17 @@ std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
 
   if (connections <= 0 || connections > streams) connections = streams;
   // One client (channel) per connection, connected before any stream starts.
-  std::vector<std::shared_ptr<RetargetClient>> clients(connections);
-  std::vector<absl::Status> connected(connections);
+  std::vector<absl::StatusOr<std::shared_ptr<RetargetClient>>> clients;
   for (int c = 0; c < connections; ++c) {
     ClientOptions own = options;
     own.connection_id = options.connection_id * 1000 + c;
     absl::StatusOr<std::unique_ptr<RetargetClient>> client = RetargetClient::Create(own);
-    connected[c] = client.ok() ? (*client)->Connect() : client.status();
-    if (connected[c].ok()) clients[c] = std::move(*client);
+    const absl::Status connected = client.ok() ? (*client)->Connect() : client.status();
+    if (connected.ok()) {
+      clients.emplace_back(std::move(*client));
+    } else {
+      clients.emplace_back(connected);
+    }
   }
 
   grpc::CompletionQueue queue;
@@ -127,11 +130,12 @@ std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
   int live = 0;
   for (int i = 0; i < streams; ++i) {
     auto call = std::make_unique<Call>(&reports[i]);
-    if (!connected[i % connections].ok()) {
-      reports[i].status = connected[i % connections];
+    const absl::StatusOr<std::shared_ptr<RetargetClient>>& client = clients[i % connections];
+    if (!client.ok()) {
+      reports[i].status = client.status();
       continue;
     }
-    call->client = clients[i % connections];
+    call->client = *client;
     call->options = stream;
     call->options.keep_frames = stream.keep_frames && i == 0;
     call->recorder = std::make_unique<StreamRecorder>(call->options, call->report);

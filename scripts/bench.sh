@@ -79,11 +79,22 @@ else
   stream_args=(--seconds 10 --sweep-threads 48 --profile-streams 48 --overload-streams auto
                "${pinned[@]}" "${stream_args[@]}")
 fi
-if ! "$bin/stream_bench" "${stream_args[@]}" --markdown "$tmp/stream.md" > /dev/null; then
-  [ -f "$tmp/stream.md" ] && cat "$tmp/stream.md"
-  echo "bench: stream_bench FAILED (the benchmark is broken, not slow)" >&2
-  exit 1
-fi
+# stream_bench ARGS... into OUT (markdown); a failure shows what it wrote and
+# stops the bench with WHAT (the benchmark is broken, not slow).
+stream_bench_to() {  # OUT WHAT ARGS...
+  local out=$1 what=$2
+  shift 2
+  if ! "$bin/stream_bench" "$@" --markdown "$out" > /dev/null; then
+    [ -f "$out" ] && cat "$out"
+    echo "bench: $what FAILED (the benchmark is broken, not slow)" >&2
+    exit 1
+  fi
+}
+# Appends FILE to the streaming tables under "## TITLE", its headings one level down.
+append_section() {  # TITLE FILE
+  { echo; echo "## $1"; echo; sed 's/^### /#### /' "$2"; } >> "$tmp/stream.md"
+}
+stream_bench_to "$tmp/stream.md" "stream_bench" "${stream_args[@]}"
 
 # The latency-vs-streams picture (docs/images/latency-vs-streams.png, full runs only): p50
 # and p99 of the first streams table, on a log axis, the 120 fps frame period dashed.
@@ -121,37 +132,26 @@ if [ -f "$data/Aj/Sitting Drinking.bvh" ] && [ -f "$data/Kaya/Sitting Drinking.b
   shipped_clip="Aj's Sitting Drinking onto Kaya"
 fi
 shipped_args+=("${clip_args[@]}")
-if ! "$bin/stream_bench" "${shipped_args[@]}" "${pinned[@]}" "$@" \
-    --markdown "$tmp/stream-shipped.md" > /dev/null; then
-  [ -f "$tmp/stream-shipped.md" ] && cat "$tmp/stream-shipped.md"
-  echo "bench: stream_bench --model-from $shipped_dir FAILED" >&2
-  exit 1
-fi
+stream_bench_to "$tmp/stream-shipped.md" "stream_bench --model-from $shipped_dir" \
+  "${shipped_args[@]}" "${pinned[@]}" "$@"
 if [ "$mode" = full ]; then
-  { echo; echo "## The shipped model: the newest version in $shipped_dir, $shipped_clip (the same bench)"; echo
-    sed 's/^### /#### /' "$tmp/stream-shipped.md"; } >> "$tmp/stream.md"
+  append_section "The shipped model: the newest version in $shipped_dir, $shipped_clip (the same bench)" \
+    "$tmp/stream-shipped.md"
   # A stage whose performers all come from one machine: every stream over one
   # connection (HTTP/2 multiplexes them), the same model and clip.
   echo "bench: streaming the shipped model over one connection" >&2
-  if ! "$bin/stream_bench" --model-from "$shipped_dir" --streams 16,32,48,64 --seconds 10 \
-      "${clip_args[@]}" --reload-streams 0 --connections 1 "${pinned[@]}" "$@" \
-      --markdown "$tmp/stream-one-connection.md" > /dev/null; then
-    [ -f "$tmp/stream-one-connection.md" ] && cat "$tmp/stream-one-connection.md"
-    echo "bench: stream_bench --connections 1 FAILED" >&2
-    exit 1
-  fi
-  { echo; echo "## The shipped model, every stream over one connection (a stage sending its performers from one machine)"; echo
-    sed 's/^### /#### /' "$tmp/stream-one-connection.md"; } >> "$tmp/stream.md"
+  stream_bench_to "$tmp/stream-one-connection.md" "stream_bench --connections 1" \
+    --model-from "$shipped_dir" --streams 16,32,48,64 --seconds 10 "${clip_args[@]}" \
+    --reload-streams 0 --connections 1 "${pinned[@]}" "$@"
+  append_section "The shipped model, every stream over one connection (a stage sending its performers from one machine)" \
+    "$tmp/stream-one-connection.md"
 fi
 
 # The same streams unpinned: server and load generator on every core.
 if [ "$mode" = full ] && [ ${#pinned[@]} -gt 0 ]; then
   echo "bench: streaming, shared cores (comparison)" >&2
-  if ! "$bin/stream_bench" --seconds 10 --reload-streams 0 "$@" \
-      --markdown "$tmp/stream-shared.md" > /dev/null; then
-    echo "bench: stream_bench (shared cores) FAILED" >&2
-    exit 1
-  fi
+  stream_bench_to "$tmp/stream-shared.md" "stream_bench (shared cores)" \
+    --seconds 10 --reload-streams 0 "$@"
   { echo; echo "## Comparison: the same streams on shared cores (nothing pinned)"; echo
     awk '/^### Streams at/ { p = 1 } p && /^Server RSS/ { exit } p' "$tmp/stream-shared.md" |
       sed 's/^### /#### /'; } >> "$tmp/stream.md"
@@ -161,13 +161,9 @@ fi
 # server's default, --precision auto: bf16 on a CPU with native bf16).
 if [ "$mode" = full ]; then
   echo "bench: streaming with --precision fp32 (comparison)" >&2
-  if ! "$bin/stream_bench" --precision fp32 --reload-streams 0 --streams 1,16,48,96 \
-      "${pinned[@]}" "$@" --markdown "$tmp/stream-fp32.md" > /dev/null; then
-    echo "bench: stream_bench --precision fp32 FAILED" >&2
-    exit 1
-  fi
-  { echo; echo "## Comparison: the same bench with --precision fp32 (float32 GRUs)"; echo
-    sed 's/^### /#### /' "$tmp/stream-fp32.md"; } >> "$tmp/stream.md"
+  stream_bench_to "$tmp/stream-fp32.md" "stream_bench --precision fp32" \
+    --precision fp32 --reload-streams 0 --streams 1,16,48,96 "${pinned[@]}" "$@"
+  append_section "Comparison: the same bench with --precision fp32 (float32 GRUs)" "$tmp/stream-fp32.md"
 fi
 
 # Foot planting's cost per frame of a stream (in-process, one core).

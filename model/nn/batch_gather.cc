@@ -1,6 +1,7 @@
 #include "model/nn/batch_gather.h"
 
 #include <cstring>
+#include <string>
 
 #include <torch/torch.h>
 
@@ -13,15 +14,25 @@ struct RowBlocks {
   int64_t inner = 1;  // floats per block (the dims after `dim`)
 };
 
+// Why `row` cannot stand beside `first` in a gather along `dim`, or "" when it can.
+std::string RowProblem(const torch::Tensor& row, const torch::Tensor& first, int64_t dim) {
+  if (!row.defined() || !row.device().is_cpu() || row.scalar_type() != torch::kFloat32 ||
+      !row.is_contiguous()) {
+    return "rows must be contiguous float32 CPU tensors";
+  }
+  if (row.sizes() != first.sizes()) {
+    return c10::str("row of shape ", row.sizes(), " beside one of ", first.sizes());
+  }
+  if (dim < 0 || dim >= row.dim() || row.size(dim) != 1) {
+    return c10::str("rows need size 1 in dimension ", dim, ", got ", row.sizes());
+  }
+  return "";
+}
+
 RowBlocks CheckRow(const torch::Tensor& row, const torch::Tensor& first, int64_t dim,
                    const char* caller) {
-  TORCH_CHECK(row.defined() && row.device().is_cpu() && row.scalar_type() == torch::kFloat32 &&
-                  row.is_contiguous(),
-              caller, ": rows must be contiguous float32 CPU tensors");
-  TORCH_CHECK(row.sizes() == first.sizes(), caller, ": row of shape ", row.sizes(),
-              " beside one of ", first.sizes());
-  TORCH_CHECK(dim >= 0 && dim < row.dim() && row.size(dim) == 1, caller,
-              ": rows need size 1 in dimension ", dim, ", got ", row.sizes());
+  const std::string problem = RowProblem(row, first, dim);
+  TORCH_CHECK(problem.empty(), caller, ": ", problem);
   RowBlocks blocks;
   for (int64_t d = 0; d < dim; ++d) blocks.outer *= row.size(d);
   for (int64_t d = dim + 1; d < row.dim(); ++d) blocks.inner *= row.size(d);
@@ -29,6 +40,14 @@ RowBlocks CheckRow(const torch::Tensor& row, const torch::Tensor& first, int64_t
 }
 
 }  // namespace
+
+bool GatherableRows(const std::vector<const torch::Tensor*>& rows, int64_t dim) {
+  if (rows.empty()) return false;
+  for (const torch::Tensor* row : rows) {
+    if (!RowProblem(*row, *rows.front(), dim).empty()) return false;
+  }
+  return true;
+}
 
 torch::Tensor GatherRows(const std::vector<const torch::Tensor*>& rows, int64_t dim) {
   TORCH_CHECK(!rows.empty(), "GatherRows: no rows");

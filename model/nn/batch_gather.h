@@ -17,6 +17,9 @@
 
 namespace retarget {
 
+// Whether GatherRows takes `rows` (non-empty, each such a row of one shape).
+bool GatherableRows(const std::vector<const torch::Tensor*>& rows, int64_t dim);
+
 // The rows stacked along `dim` (torch::cat's numbers), a new contiguous CPU tensor.
 torch::Tensor GatherRows(const std::vector<const torch::Tensor*>& rows, int64_t dim);
 

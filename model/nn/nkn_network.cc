@@ -91,14 +91,7 @@ namespace {
 // `dim`, one shape) with a memcpy each (batch_gather.h: no LibTorch op per
 // stream); anything else (views, a GPU) with torch::cat. The same numbers.
 torch::Tensor StackRows(const std::vector<const torch::Tensor*>& rows, int64_t dim) {
-  const torch::Tensor& first = *rows.front();
-  bool host_rows = true;
-  for (const torch::Tensor* row : rows) {
-    host_rows = host_rows && row->device().is_cpu() && row->scalar_type() == torch::kFloat32 &&
-                row->is_contiguous() && row->dim() > dim && row->size(dim) == 1 &&
-                row->sizes() == first.sizes();
-  }
-  if (host_rows) return GatherRows(rows, dim);
+  if (GatherableRows(rows, dim)) return GatherRows(rows, dim);
   std::vector<torch::Tensor> parts;
   parts.reserve(rows.size());
   for (const torch::Tensor* row : rows) parts.push_back(*row);
@@ -137,11 +130,6 @@ torch::Tensor SkeletonRow(const std::vector<float>& s) {
               " floats expected, got ", s.size());
   return torch::from_blob(const_cast<float*>(s.data()), {1, kPoseFeatureSize}, torch::kFloat32)
       .clone();
-}
-
-RecurrentState SliceState(const RecurrentState& state, int64_t i) {
-  return {state.encoder_hidden.narrow(1, i, 1), state.decoder_hidden.narrow(1, i, 1),
-          state.previous_output.narrow(0, i, 1)};
 }
 
 NknNetwork::NknNetwork(const NetworkConfig& config, const Normalization& normalization)

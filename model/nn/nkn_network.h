@@ -74,8 +74,6 @@ struct RecurrentState {
 // are gathered with a memcpy each, anything else with torch::cat; the same
 // numbers either way.
 RecurrentState StackStates(const std::vector<RecurrentState>& states);
-// Stream i of a batched state, as a batch of one (views, no copy).
-RecurrentState SliceState(const RecurrentState& state, int64_t i);
 
 // What stays fixed over a stream: the skeletons and (residual) copy's root
 // placement and body-ratio terms, one row per stream. NknNetwork::Condition

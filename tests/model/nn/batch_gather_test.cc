@@ -91,6 +91,13 @@ TEST(BatchGatherTest, RefusesRowsThatAreNotOneStreamsContiguousFloatRows) {
               HasSubstr("contiguous float32 CPU"));
   EXPECT_THAT(ErrorOf([&] { GatherRows({&two}, 0); }), HasSubstr("size 1 in dimension 0"));
   EXPECT_THAT(ErrorOf([&] { GatherRows({}, 0); }), HasSubstr("no rows"));
+  // GatherableRows says beforehand what GatherRows takes.
+  EXPECT_TRUE(GatherableRows({&row, &row}, 0));
+  EXPECT_FALSE(GatherableRows({&row, &wide}, 0));
+  EXPECT_FALSE(GatherableRows({&row, &doubles}, 0));
+  EXPECT_FALSE(GatherableRows({&two}, 0));
+  EXPECT_FALSE(GatherableRows({&row}, 2));
+  EXPECT_FALSE(GatherableRows({}, 0));
   torch::Tensor target = torch::zeros({1, 4});
   EXPECT_THAT(ErrorOf([&] {
                 ScatterRows(torch::zeros({3, 4}), 0, {&target});

@@ -298,6 +298,13 @@ TEST_F(NknNetworkTest, StepMatchesForwardOverSixtyFrames) {
             << worst << "\n";
 }
 
+// Stream i of a batched state, as a batch of one (views, no copy: StackStates
+// then takes its torch::cat path, where the server's own rows take a memcpy).
+RecurrentState SliceState(const RecurrentState& state, int64_t i) {
+  return {state.encoder_hidden.narrow(1, i, 1), state.decoder_hidden.narrow(1, i, 1),
+          state.previous_output.narrow(0, i, 1)};
+}
+
 TEST_F(NknNetworkTest, StackedStreamsAtDifferentTimesMatchEachAlone) {
   auto net = MakeNetwork();
   torch::NoGradGuard no_grad;
