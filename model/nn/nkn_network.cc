@@ -13,6 +13,7 @@
 #include "model/core/copy_prior.h"
 #include "model/nn/batch_gather.h"
 #include "model/nn/fk_layer.h"
+#include "model/nn/packed_linear.h"
 
 namespace retarget {
 namespace {
@@ -29,49 +30,108 @@ torch::Tensor ToTensor(const std::vector<double>& values) {
   return torch::tensor(values, torch::kFloat64).to(torch::kFloat32);
 }
 
-// One frame of one sequence through `gru` at float32 without autograd, with
-// matrix-vector products. Torch's GRU multiplies as matrix by matrix (sgemm),
-// which for a single row spends most of its time packing the weight (OpenBLAS's
-// sgemm_incopy); sgemv reads each weight once: on a 2-core Zen 3, one thread, a
-// 1536 x 512 weight took 0.28 ms by addmm and 0.05 ms by addmv. The gate
-// arithmetic is torch's GRU cell's, in its order: r and z from the summed
-// gates, n = tanh(i_n + r * h_n), h' = (h - n) * z + n. Only the products'
-// summation order differs from torch's (a dot product of the same terms).
-std::tuple<torch::Tensor, torch::Tensor> GruFrameOfOneSequence(torch::nn::GRU& gru,
-                                                                const torch::Tensor& input,
-                                                                const torch::Tensor& hidden) {
-  // all_weights(): per layer weight_ih, weight_hh, bias_ih, bias_hh (MakeGru: biased).
-  const std::vector<torch::Tensor> weights = gru->all_weights();
-  const int64_t layers = gru->options.num_layers();
-  torch::Tensor x = input.reshape({-1});
-  std::vector<torch::Tensor> next(layers);
-  for (int64_t l = 0; l < layers; ++l) {
-    const torch::Tensor h = hidden.select(0, l).reshape({-1});
-    const std::vector<torch::Tensor> i_gates =
-        torch::addmv(weights[4 * l + 2], weights[4 * l], x).chunk(3);
-    const std::vector<torch::Tensor> h_gates =
-        torch::addmv(weights[4 * l + 3], weights[4 * l + 1], h).chunk(3);
-    const torch::Tensor r = h_gates[0].add(i_gates[0]).sigmoid_();
-    const torch::Tensor z = h_gates[1].add(i_gates[1]).sigmoid_();
-    const torch::Tensor n = i_gates[2].add(h_gates[2].mul(r)).tanh_();
-    x = (h - n).mul_(z).add_(n);
-    next[l] = x;
-  }
-  return {x.view({1, 1, -1}), torch::stack(next).unsqueeze(1)};
+// One frame of a GRU at float32 on the CPU for any batch, through weights
+// packed once (packed_linear.h) instead of torch's GRU, whose addmm packs every
+// weight into OpenBLAS's layout on every call (and whose sgemm for a single row
+// did little but that: 0.28 ms for a 1536 x 512 weight where sgemv took 0.05).
+// Each row's products are summed in input order whatever the batch, so a
+// stream steps to the same numbers alone (`retarget apply`, a clip) as in any
+// batch of live streams. The gate arithmetic is torch's GRU cell's, with its
+// ops in its order: r and z from the summed gates, n = tanh(i_n + r * h_n),
+// h' = (h - n) * z + n.
+struct PackedGru {
+  std::vector<PackedLinear> input_weights, hidden_weights;  // per layer: W_ih, W_hh
+  int64_t hidden_size = 0;
+};
+
+// Whether `w` can be packed: float32, CPU, contiguous.
+bool Packable(const torch::Tensor& w) {
+  return w.device().is_cpu() && w.scalar_type() == torch::kFloat32 && w.is_contiguous();
 }
 
-// One GRU call in `precision`, float32 in and out (a no-op cast at float32).
+PackedLinear PackLinear(const torch::Tensor& weight, const torch::Tensor& bias) {
+  return PackedLinear(weight.data_ptr<float>(), bias.defined() ? bias.data_ptr<float>() : nullptr,
+                      static_cast<int>(weight.size(0)), static_cast<int>(weight.size(1)));
+}
+
+PackedGru PackGru(const torch::nn::GRU& gru) {
+  // all_weights(): per layer weight_ih, weight_hh, bias_ih, bias_hh (MakeGru: biased).
+  const std::vector<torch::Tensor> weights = gru->all_weights();
+  PackedGru packed;
+  packed.hidden_size = gru->options.hidden_size();
+  for (size_t l = 0; 4 * l + 3 < weights.size(); ++l) {
+    packed.input_weights.push_back(PackLinear(weights[4 * l], weights[4 * l + 2]));
+    packed.hidden_weights.push_back(PackLinear(weights[4 * l + 1], weights[4 * l + 3]));
+  }
+  return packed;
+}
+
+std::tuple<torch::Tensor, torch::Tensor> PackedGruFrame(const PackedGru& gru,
+                                                        const torch::Tensor& input,
+                                                        const torch::Tensor& hidden) {
+  const int64_t batch = input.size(0), hidden_size = gru.hidden_size;
+  const int64_t layers = static_cast<int64_t>(gru.input_weights.size());
+  torch::Tensor x = input.reshape({batch, -1}).contiguous();
+  const torch::Tensor h_all = hidden.contiguous();
+  const int64_t gates = 3 * hidden_size;  // r, z, n
+  torch::Tensor next = torch::empty({layers, batch, hidden_size}, input.options());
+  torch::Tensor i_gates = torch::empty({batch, gates}, input.options());
+  torch::Tensor h_gates = torch::empty_like(i_gates);
+  float* const i_data = i_gates.data_ptr<float>();
+  float* const h_data = h_gates.data_ptr<float>();
+  for (int64_t l = 0; l < layers; ++l) {
+    const torch::Tensor h = h_all.select(0, l);
+    const float* const h_in = h.data_ptr<float>();
+    torch::Tensor out = next.select(0, l);
+    float* const h_out = out.data_ptr<float>();
+    gru.input_weights[l].Apply(x.data_ptr<float>(), batch, x.size(1), i_data, gates);
+    gru.hidden_weights[l].Apply(h_in, batch, hidden_size, h_data, gates);
+    // Plain loops for the sums and products (each one rounding, as torch's
+    // ops), torch's vectorised sigmoid and tanh over whole gate blocks: two
+    // LibTorch ops a layer instead of eight.
+    for (int64_t b = 0; b < batch; ++b) {
+      for (int64_t j = 0; j < 2 * hidden_size; ++j) h_data[b * gates + j] += i_data[b * gates + j];
+    }
+    h_gates.narrow(1, 0, 2 * hidden_size).sigmoid_();  // r, z
+    for (int64_t b = 0; b < batch; ++b) {
+      const float* r = h_data + b * gates;
+      const float* h_n = h_data + b * gates + 2 * hidden_size;
+      float* i_n = i_data + b * gates + 2 * hidden_size;
+      for (int64_t j = 0; j < hidden_size; ++j) i_n[j] += h_n[j] * r[j];
+    }
+    i_gates.narrow(1, 2 * hidden_size, hidden_size).tanh_();  // n
+    for (int64_t b = 0; b < batch; ++b) {
+      const float* z = h_data + b * gates + hidden_size;
+      const float* n = i_data + b * gates + 2 * hidden_size;
+      for (int64_t j = 0; j < hidden_size; ++j) {
+        const int64_t k = b * hidden_size + j;
+        h_out[k] = (h_in[k] - n[j]) * z[j] + n[j];
+      }
+    }
+    x = out;
+  }
+  return {x.unsqueeze(1), next};
+}
+
+// `head`(h) for h (B, H): through `packed` when given, else the Linear.
+torch::Tensor ApplyHead(torch::nn::Linear& head, const PackedLinear* packed,
+                        const torch::Tensor& h) {
+  if (packed == nullptr) return head->forward(h);
+  const torch::Tensor in = h.contiguous();
+  torch::Tensor out = torch::empty({in.size(0), packed->outputs()}, in.options());
+  packed->Apply(in.data_ptr<float>(), in.size(0), in.size(1), out.data_ptr<float>(),
+                packed->outputs());
+  return out;
+}
+
+// One GRU call in `precision`, float32 in and out (a no-op cast at float32);
+// through `packed` when given (one frame, float32, CPU inference).
 std::tuple<torch::Tensor, torch::Tensor> RunGru(torch::nn::GRU& gru, Precision precision,
                                                 const torch::Tensor& input,
-                                                const torch::Tensor& hidden) {
-  if (precision == Precision::kFloat32) {
-    // A stream alone (and `retarget apply`, which steps like one): batch 1, one frame.
-    if (input.size(0) == 1 && input.size(1) == 1 && !gru->is_training() &&
-        !torch::GradMode::is_enabled()) {
-      return GruFrameOfOneSequence(gru, input, hidden);
-    }
-    return gru->forward(input, hidden);
-  }
+                                                const torch::Tensor& hidden,
+                                                const PackedGru* packed = nullptr) {
+  if (packed != nullptr) return PackedGruFrame(*packed, input, hidden);
+  if (precision == Precision::kFloat32) return gru->forward(input, hidden);
   auto [out, h] = gru->forward(input.to(torch::kBFloat16), hidden.to(torch::kBFloat16));
   return {out.to(torch::kFloat32), h.to(torch::kFloat32)};
 }
@@ -310,20 +370,58 @@ torch::Tensor NknNetwork::EncoderInput(const torch::Tensor& x_norm,
   return torch::cat({x_norm, copy_rotations.flatten(-2)}, -1);
 }
 
+struct NknNetwork::PackedWeights {
+  PackedGru encoder, decoder;
+  PackedLinear rotation_head, root_head;
+  // Each packed tensor's storage and version counter when packed: a load, an
+  // optimiser step or a move changes one of them, and the packing is redone.
+  std::vector<std::pair<const void*, int64_t>> packed_from;
+};
+
+std::shared_ptr<const NknNetwork::PackedWeights> NknNetwork::PackedFor(
+    const torch::Tensor& frame) {
+  if (is_training() || torch::GradMode::is_enabled() ||
+      recurrent_precision_ != Precision::kFloat32 || !frame.device().is_cpu() ||
+      frame.scalar_type() != torch::kFloat32 || frame.dim() != 2) {
+    return nullptr;
+  }
+  std::vector<torch::Tensor> weights = encoder_->all_weights();
+  for (const torch::Tensor& w : decoder_->all_weights()) weights.push_back(w);
+  for (const torch::nn::Linear& head : {rotation_head_, root_head_}) {
+    weights.push_back(head->weight);
+    weights.push_back(head->bias);
+  }
+  std::vector<std::pair<const void*, int64_t>> keys;
+  keys.reserve(weights.size());
+  for (const torch::Tensor& w : weights) keys.emplace_back(w.data_ptr(), w._version());
+  std::lock_guard<std::mutex> lock(packed_mutex_);
+  if (packed_ != nullptr && packed_->packed_from == keys) return packed_;
+  if (!std::all_of(weights.begin(), weights.end(), Packable)) return nullptr;
+  packed_ = std::make_shared<const PackedWeights>(
+      PackedWeights{PackGru(encoder_), PackGru(decoder_),
+                    PackLinear(rotation_head_->weight, rotation_head_->bias),
+                    PackLinear(root_head_->weight, root_head_->bias), std::move(keys)});
+  return packed_;
+}
+
 NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, const FrameInput& in,
                                           const Conditioning& cond,
                                           const torch::Tensor& previous_output,
-                                          torch::Tensor* decoder_hidden) {
+                                          torch::Tensor* decoder_hidden,
+                                          const PackedWeights* packed) {
   const int64_t batch = encoder_top.size(0);
   const bool residual = config_.residual();
   std::vector<torch::Tensor> parts = {previous_output, encoder_top, cond.s_target_norm};
   if (residual) parts.push_back(cond.s_source_norm);
   const torch::Tensor input = torch::cat(parts, -1).unsqueeze(1);
-  auto [out, hidden] = RunGru(decoder_, recurrent_precision_, input, *decoder_hidden);
+  auto [out, hidden] = RunGru(decoder_, recurrent_precision_, input, *decoder_hidden,
+                              packed != nullptr ? &packed->decoder : nullptr);
   *decoder_hidden = hidden;
   const torch::Tensor h = out.squeeze(1);  // (B, H)
   Frame f;
-  const torch::Tensor raw_q = rotation_head_->forward(h).view({batch, kJ, 4});
+  const torch::Tensor raw_q =
+      ApplyHead(rotation_head_, packed != nullptr ? &packed->rotation_head : nullptr, h)
+          .view({batch, kJ, 4});
   torch::Tensor q;
   if (residual) {
     // A bounded correction (at most ~62 degrees per joint): a pose far from the
@@ -339,7 +437,8 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
     q = raw_q / raw_q.norm(2, -1, /*keepdim=*/true).clamp_min(1e-8);
   }
   f.rotations = q;
-  const torch::Tensor root = root_head_->forward(h);  // (B, 5)
+  const torch::Tensor root =
+      ApplyHead(root_head_, packed != nullptr ? &packed->root_head : nullptr, h);  // (B, 5)
   const torch::Tensor head_velocity = root.narrow(1, 0, kVelocityFeatureSize);
   const torch::Tensor head_height = pose_std_[kRootHeightIndex] * root.select(1, kVelocityFeatureSize);
   torch::Tensor v_norm;
@@ -388,17 +487,18 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
 NknNetwork::Frame NknNetwork::StepFrame(const FrameInput& in, const Conditioning& cond,
                                         RecurrentState* state, const torch::Tensor& encoder_top) {
   torch::Tensor top = encoder_top;
+  const std::shared_ptr<const PackedWeights> packed = PackedFor(in.x_norm);
   if (!top.defined()) {
     // GRU wants contiguous hidden states; stacked or sliced states may be views.
     auto [encoder_out, encoder_hidden] =
         RunGru(encoder_, recurrent_precision_,
                EncoderInput(in.x_norm, in.copy_rotations).unsqueeze(1),
-               state->encoder_hidden.contiguous());
+               state->encoder_hidden.contiguous(), packed != nullptr ? &packed->encoder : nullptr);
     state->encoder_hidden = encoder_hidden;
     top = encoder_out.squeeze(1);
   }
   torch::Tensor decoder_hidden = state->decoder_hidden.contiguous();
-  Frame f = DecodeFrame(top, in, cond, state->previous_output, &decoder_hidden);
+  Frame f = DecodeFrame(top, in, cond, state->previous_output, &decoder_hidden, packed.get());
   state->decoder_hidden = decoder_hidden;
   state->previous_output = f.x_hat;
   return f;

@@ -49,6 +49,8 @@
 #pragma once
 
 #include <array>
+#include <memory>
+#include <mutex>
 #include <vector>
 
 #include <torch/nn/module.h>
@@ -195,10 +197,18 @@ class NknNetwork : public torch::nn::Module {
                          Conditioning* cond) const;
   // The encoder's input for x_norm (..., 70) and copy rotations (..., 22, 4).
   torch::Tensor EncoderInput(const torch::Tensor& x_norm, const torch::Tensor& copy_rotations) const;
-  // One decoder frame; advances *decoder_hidden.
+  // The GRUs' and output heads' weights packed for float32 CPU inference
+  // (packed_linear.h; defined in the .cc).
+  struct PackedWeights;
+  // The packing for stepping `frame` (B, F; its device and dtype count):
+  // built when first needed and again after any weight changed (a load, an
+  // optimiser step, a move); nullptr where torch's ops run (training,
+  // autograd, bf16 GRUs, a GPU).
+  std::shared_ptr<const PackedWeights> PackedFor(const torch::Tensor& frame);
+  // One decoder frame; advances *decoder_hidden (through `packed` when given).
   Frame DecodeFrame(const torch::Tensor& encoder_top, const FrameInput& in,
                     const Conditioning& cond, const torch::Tensor& previous_output,
-                    torch::Tensor* decoder_hidden);
+                    torch::Tensor* decoder_hidden, const PackedWeights* packed = nullptr);
   // Encoder + decoder for one frame; advances *state. With `encoder_top`
   // given (the encoder already ran), only the decoder runs.
   Frame StepFrame(const FrameInput& in, const Conditioning& cond, RecurrentState* state,
@@ -217,6 +227,10 @@ class NknNetwork : public torch::nn::Module {
   Precision recurrent_precision_ = Precision::kFloat32;
   // (22, 1): 1 for NetworkConfig::corrected_joints; undefined = all corrected.
   torch::Tensor correction_mask_;
+  // PackedFor's packing; the mutex because streams and clips step one model
+  // from several threads.
+  std::mutex packed_mutex_;
+  std::shared_ptr<const PackedWeights> packed_;
 };
 
 }  // namespace retarget

@@ -355,6 +355,58 @@ TEST_F(NknNetworkTest, StackedStreamsAtDifferentTimesMatchEachAlone) {
   }
   EXPECT_GT(stacked_steps, 10);
   EXPECT_LT(worst, relative) << "relative to each output's magnitude";
+  std::cout << "[ stacked vs alone, worst relative difference: " << worst << " ]\n";
+}
+
+// Inference (eval, no autograd, float32 CPU) steps through packed weights
+// (packed_linear.h); with autograd on the same network runs torch's GRU and
+// Linear: the same function, products summed in other orders.
+TEST_F(NknNetworkTest, PackedInferenceStepsAsTorchsOpsToRounding) {
+  auto net = MakeNetwork();
+  const int64_t batch = 5, frames = 30;
+  const torch::Tensor x = RandomFrames(batch, frames);
+  const torch::Tensor s = RandomSkeletons(batch);
+  RecurrentState packed = net->InitialState(batch), reference = packed;
+  double worst = 0.0;
+  for (int64_t t = 0; t < frames; ++t) {
+    StepResult p, r;
+    {
+      torch::NoGradGuard no_grad;
+      p = net->Step(x.select(1, t), s, packed);
+    }
+    r = net->Step(x.select(1, t), s, reference);
+    ASSERT_TRUE(r.positions.requires_grad()) << "the reference must be torch's autograd path";
+    worst = std::max({worst, Scaled(p.positions, r.positions.detach()),
+                      Scaled(p.velocity, r.velocity.detach()),
+                      Scaled(p.rotations, r.rotations.detach()),
+                      Scaled(p.height, r.height.detach())});
+    packed = p.state;
+    reference = {r.state.encoder_hidden.detach(), r.state.decoder_hidden.detach(),
+                 r.state.previous_output.detach()};
+  }
+  EXPECT_LT(worst, RecurrenceBound(frames, config_)) << "relative to each output's magnitude";
+  EXPECT_GT(worst, 0.0) << "both runs took the same path";
+  std::cout << "[ packed vs torch's ops over " << frames << " frames: " << worst << " ]\n";
+}
+
+// The packing is redone when a weight changes in place (an optimiser step, a
+// load into the module): the changed network steps as one built with those
+// weights.
+TEST_F(NknNetworkTest, PackedInferenceFollowsAWeightChange) {
+  auto net = MakeNetwork();
+  auto other = MakeNetwork();  // other random weights
+  torch::NoGradGuard no_grad;
+  const torch::Tensor x = RandomFrames(2, 1).squeeze(1);
+  const torch::Tensor s = RandomSkeletons(2);
+  const StepResult before = net->Step(x, s, net->InitialState(2));
+  const auto source = other->named_parameters();
+  for (auto& item : net->named_parameters()) item.value().copy_(source[item.key()]);
+  const StepResult after = net->Step(x, s, net->InitialState(2));
+  const StepResult want = other->Step(x, s, other->InitialState(2));
+  EXPECT_FALSE(after.rotations.equal(before.rotations));
+  EXPECT_TRUE(after.rotations.equal(want.rotations));
+  EXPECT_TRUE(after.positions.equal(want.positions));
+  EXPECT_TRUE(after.state.decoder_hidden.equal(want.state.decoder_hidden));
 }
 
 TEST_F(NknNetworkTest, WholeSequenceEncoderMatchesPerFrameToRounding) {

@@ -1,0 +1,119 @@
+#include "model/nn/packed_linear.h"
+
+#include <cmath>
+#include <iostream>
+#include <random>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "tests/float_bounds.h"
+
+namespace retarget {
+namespace {
+
+struct Case {
+  int outputs, inputs;
+  int64_t rows;
+};
+
+// Shapes around the panel (16 outputs) and block (6 rows) edges, and the
+// shipped model's layers (384 x 286 and 384 x 128 GRU weights, 88 x 128 head).
+const Case kCases[] = {{1, 1, 1},    {5, 7, 1},     {16, 3, 6},   {17, 13, 7},
+                       {33, 64, 13}, {93, 128, 48}, {384, 286, 5}, {384, 128, 20}};
+
+std::vector<float> Random(size_t n, std::mt19937* rng, float scale = 1.f) {
+  std::uniform_real_distribution<float> value(-scale, scale);
+  std::vector<float> v(n);
+  for (float& x : v) x = value(*rng);
+  return v;
+}
+
+// Apply (the CPU's path) and ApplyPortable, for tests that check both.
+class PackedLinearTest : public ::testing::TestWithParam<bool> {
+ protected:
+  static void Run(const PackedLinear& linear, const float* in, int64_t rows, int64_t in_stride,
+                  float* out, int64_t out_stride) {
+    if (GetParam()) {
+      linear.ApplyPortable(in, rows, in_stride, out, out_stride);
+    } else {
+      linear.Apply(in, rows, in_stride, out, out_stride);
+    }
+  }
+};
+
+INSTANTIATE_TEST_SUITE_P(Paths, PackedLinearTest, ::testing::Values(false, true),
+                         [](const ::testing::TestParamInfo<bool>& info) {
+                           return info.param ? "Portable" : "ThisCpus";
+                         });
+
+// Every output against the exact sum (double), within float32's bound for a
+// sum of inputs + 1 terms (each product rounded once more where not fused).
+TEST_P(PackedLinearTest, EachOutputIsTheLinearMapWithinRoundoff) {
+  std::cout << "[ this CPU's PackedLinear path: "
+            << (PackedLinearUsesAvx2() ? "AVX2 + FMA" : "portable") << " ]\n";
+  std::mt19937 rng(7);
+  for (const Case& c : kCases) {
+    const std::vector<float> w = Random(static_cast<size_t>(c.outputs) * c.inputs, &rng);
+    const std::vector<float> b = Random(c.outputs, &rng, 4.f);
+    const std::vector<float> in = Random(static_cast<size_t>(c.rows) * c.inputs, &rng, 2.f);
+    const PackedLinear linear(w.data(), b.data(), c.outputs, c.inputs);
+    EXPECT_EQ(linear.outputs(), c.outputs);
+    EXPECT_EQ(linear.inputs(), c.inputs);
+    std::vector<float> out(static_cast<size_t>(c.rows) * c.outputs);
+    Run(linear, in.data(), c.rows, c.inputs, out.data(), c.outputs);
+    for (int64_t r = 0; r < c.rows; ++r) {
+      for (int o = 0; o < c.outputs; ++o) {
+        double exact = b[o], magnitude = std::abs(b[o]);
+        for (int k = 0; k < c.inputs; ++k) {
+          const double term = static_cast<double>(in[r * c.inputs + k]) * w[o * c.inputs + k];
+          exact += term;
+          magnitude += std::abs(term);
+        }
+        ASSERT_LE(std::abs(out[r * c.outputs + o] - exact),
+                  testing::SumBound(c.inputs + 1, magnitude, 1))
+            << c.outputs << " x " << c.inputs << ", row " << r << ", output " << o;
+      }
+    }
+  }
+}
+
+// A row's outputs are the same bits alone, in any batch at any place, and with
+// strided rows; nothing past a row's outputs is written.
+TEST_P(PackedLinearTest, ARowsOutputDoesNotDependOnItsBatch) {
+  std::mt19937 rng(11);
+  for (const Case& c : kCases) {
+    const std::vector<float> w = Random(static_cast<size_t>(c.outputs) * c.inputs, &rng);
+    const std::vector<float> b = Random(c.outputs, &rng);
+    const PackedLinear linear(w.data(), b.data(), c.outputs, c.inputs);
+    const int64_t batch = 13, in_stride = c.inputs + 3, out_stride = c.outputs + 5;
+    const std::vector<float> in = Random(static_cast<size_t>(batch) * in_stride, &rng);
+    constexpr float kUntouched = -12345.f;
+    std::vector<float> batched(static_cast<size_t>(batch) * out_stride, kUntouched);
+    Run(linear, in.data(), batch, in_stride, batched.data(), out_stride);
+    for (int64_t r = 0; r < batch; ++r) {
+      std::vector<float> alone(c.outputs);
+      Run(linear, in.data() + r * in_stride, 1, in_stride, alone.data(), c.outputs);
+      for (int o = 0; o < c.outputs; ++o) {
+        ASSERT_EQ(batched[r * out_stride + o], alone[o]) << "row " << r << ", output " << o;
+      }
+      for (int64_t o = c.outputs; o < out_stride; ++o) {
+        ASSERT_EQ(batched[r * out_stride + o], kUntouched) << "row " << r << " padding " << o;
+      }
+    }
+  }
+}
+
+TEST_P(PackedLinearTest, WithoutBiasIsTheProductAlone) {
+  const std::vector<float> w = {1.f, 2.f, 3.f, -1.f, 0.5f, 4.f};  // 2 outputs x 3 inputs
+  const PackedLinear linear(w.data(), nullptr, 2, 3);
+  const std::vector<float> in = {1.f, 1.f, 2.f, 0.f, 2.f, -1.f};  // 2 rows
+  std::vector<float> out(4);
+  Run(linear, in.data(), 2, 3, out.data(), 2);
+  EXPECT_EQ(out, (std::vector<float>{9.f, 7.5f, 1.f, -3.f}));
+  // No rows: nothing written, nothing read.
+  Run(linear, nullptr, 0, 3, nullptr, 2);
+}
+
+}  // namespace
+}  // namespace retarget
