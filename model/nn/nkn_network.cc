@@ -1,6 +1,7 @@
 #include "model/nn/nkn_network.h"
 
 #include <algorithm>
+#include <cmath>
 #include <optional>
 #include <string>
 #include <tuple>
@@ -121,6 +122,106 @@ torch::Tensor ApplyHead(torch::nn::Linear& head, const PackedLinear* packed,
   torch::Tensor out = torch::empty({in.size(0), packed->outputs()}, in.options());
   packed->Apply(in.data_ptr<float>(), in.size(0), in.size(1), out.data_ptr<float>(),
                 packed->outputs());
+  return out;
+}
+
+// The residual variant's rotations, root velocity and height (and the
+// velocity normalised, for the next frame's input) from its heads' outputs:
+// DecodeFrame's LibTorch arithmetic below (what training differentiates) as
+// loops over each stream's numbers, for inference on the CPU (PackedFor's
+// conditions), where those ~35 ops on a few numbers each cost as much as the
+// GRUs' products at the server's batches. The same formulas in the same order,
+// std::tanh and std::sqrt where torch has its vectorised ones: equal to the ops
+// up to float32 rounding (NknNetworkTest, ResidualInferenceOnTheCpu...).
+struct ResidualHeadInputs {
+  const torch::Tensor& raw_q;            // (B, 22, 4) the rotation head's output
+  const torch::Tensor& root;             // (B, 5) the root head's output
+  const torch::Tensor& x_raw;            // (B, 70)
+  const torch::Tensor& copy_rotations;   // (B, 22, 4)
+  const Conditioning& cond;
+  const torch::Tensor& correction_mask;  // (22, 1) or undefined
+  const torch::Tensor& pose_std;
+  const torch::Tensor& velocity_mean;
+  const torch::Tensor& velocity_std;
+  bool height_head;  // the root head's height term is served
+};
+struct ResidualHeadOutputs {
+  torch::Tensor rotations, velocity, height, v_norm;
+};
+
+ResidualHeadOutputs ResidualHeadsOnCpu(const ResidualHeadInputs& in) {
+  const int64_t batch = in.raw_q.size(0);
+  const auto rows = [](const torch::Tensor& t) { return t.defined() ? t.contiguous() : t; };
+  const auto data = [](const torch::Tensor& t) -> const float* {
+    return t.defined() ? t.data_ptr<float>() : nullptr;
+  };
+  const torch::Tensor raw_q = rows(in.raw_q), root = rows(in.root), x = rows(in.x_raw),
+                      copy = rows(in.copy_rotations), ratio = rows(in.cond.ratio),
+                      source_hips = rows(in.cond.source_hips),
+                      target_hips = rows(in.cond.target_hips),
+                      root_scale = rows(in.cond.root_scale),
+                      weight = rows(in.cond.correction_weight), mask = rows(in.correction_mask),
+                      v_mean = rows(in.velocity_mean), v_std = rows(in.velocity_std);
+  const torch::TensorOptions options = raw_q.options();
+  ResidualHeadOutputs out{torch::empty({batch, kJ, 4}, options),
+                          torch::empty({batch, kVelocityFeatureSize}, options),
+                          torch::empty({batch}, options),
+                          torch::empty({batch, kVelocityFeatureSize}, options)};
+  const float *rq = data(raw_q), *rt = data(root), *xr = data(x), *cq = data(copy),
+              *ra = data(ratio), *sh = data(source_hips), *th = data(target_hips),
+              *rs = data(root_scale), *cw = data(weight), *mk = data(mask), *vm = data(v_mean),
+              *vs = data(v_std);
+  float *q_out = out.rotations.data_ptr<float>(), *v_out = out.velocity.data_ptr<float>(),
+        *h_out = out.height.data_ptr<float>(), *n_out = out.v_norm.data_ptr<float>();
+  const float height_std = in.pose_std[kRootHeightIndex].item<float>();
+  const float half_tangent = static_cast<float>(kMaxResidualHalfTangent);
+  const float velocity_scale = static_cast<float>(kMaxVelocityScale);
+  for (int64_t b = 0; b < batch; ++b) {
+    for (int j = 0; j < kJ; ++j) {
+      const float* r = rq + (b * kJ + j) * 4;
+      float c[4] = {1.f, 0.f, 0.f, 0.f};  // the correction (1, axis), then normalised
+      for (int k = 1; k < 4; ++k) {
+        c[k] = half_tangent * std::tanh(r[k]);
+        if (mk != nullptr) c[k] = c[k] * mk[j];
+        if (cw != nullptr) c[k] = c[k] * cw[b];
+      }
+      const float c_norm = std::sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2] + c[3] * c[3]);
+      for (float& v : c) v = v / c_norm;
+      const float* p = cq + (b * kJ + j) * 4;  // copy's rotation, times c (Hamilton)
+      const float q[4] = {p[0] * c[0] - p[1] * c[1] - p[2] * c[2] - p[3] * c[3],
+                          p[0] * c[1] + p[1] * c[0] + p[2] * c[3] - p[3] * c[2],
+                          p[0] * c[2] - p[1] * c[3] + p[2] * c[0] + p[3] * c[1],
+                          p[0] * c[3] + p[1] * c[2] - p[2] * c[1] + p[3] * c[0]};
+      const float q_norm =
+          std::max(std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]), 1e-8f);
+      for (int k = 0; k < 4; ++k) q_out[(b * kJ + j) * 4 + k] = q[k] / q_norm;
+    }
+    const float* v_source = xr + b * kFrameFeatureSize + kPoseFeatureSize;
+    const float* head = rt + b * kRootOutputs;
+    const float v_copy[4] = {v_source[0] * ra[b], v_source[1] * ra[b], v_source[2] * ra[b],
+                             v_source[3]};
+    float* velocity = v_out + b * kVelocityFeatureSize;
+    float vertical = ra[b];
+    if (rs != nullptr) {
+      const float factor[4] = {rs[2 * b], rs[2 * b + 1], rs[2 * b], 1.f};
+      for (int k = 0; k < 4; ++k) velocity[k] = v_copy[k] * factor[k];
+      vertical = vertical * rs[2 * b + 1];
+    } else {
+      for (int k = 0; k < 4; ++k) {
+        float correction = velocity_scale * std::tanh(head[k]);
+        if (cw != nullptr) correction = correction * cw[b];
+        velocity[k] = v_copy[k] * (1.f + correction);
+      }
+    }
+    float height = th[b] + vertical * (xr[b * kFrameFeatureSize + kRootHeightIndex] - sh[b]);
+    if (in.height_head) {
+      float term = height_std * head[kVelocityFeatureSize];
+      if (cw != nullptr) term = term * cw[b];
+      height = height + term;
+    }
+    h_out[b] = height;
+    for (int k = 0; k < 4; ++k) n_out[b * 4 + k] = (velocity[k] - vm[k]) / vs[k];
+  }
   return out;
 }
 
@@ -422,59 +523,69 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
   const torch::Tensor raw_q =
       ApplyHead(rotation_head_, packed != nullptr ? &packed->rotation_head : nullptr, h)
           .view({batch, kJ, 4});
-  torch::Tensor q;
-  if (residual) {
-    // A bounded correction (at most ~62 degrees per joint): a pose far from the
-    // training data (lying down, an odd facing) cannot be turned into garbage.
-    torch::Tensor axis = kMaxResidualHalfTangent * torch::tanh(raw_q.narrow(-1, 1, 3));
-    if (correction_mask_.defined()) axis = axis * correction_mask_.to(axis.options());
-    if (cond.correction_weight.defined()) axis = axis * cond.correction_weight.view({batch, 1, 1});
-    torch::Tensor correction = torch::cat({torch::ones_like(axis.narrow(-1, 0, 1)), axis}, -1);
-    correction = correction / correction.norm(2, -1, /*keepdim=*/true);
-    q = QuaternionMultiply(in.copy_rotations, correction);
-    q = q / q.norm(2, -1, /*keepdim=*/true).clamp_min(1e-8);
-  } else {
-    q = raw_q / raw_q.norm(2, -1, /*keepdim=*/true).clamp_min(1e-8);
-  }
-  f.rotations = q;
   const torch::Tensor root =
       ApplyHead(root_head_, packed != nullptr ? &packed->root_head : nullptr, h);  // (B, 5)
-  const torch::Tensor head_velocity = root.narrow(1, 0, kVelocityFeatureSize);
-  const torch::Tensor head_height = pose_std_[kRootHeightIndex] * root.select(1, kVelocityFeatureSize);
   torch::Tensor v_norm;
-  if (residual) {
-    const torch::Tensor v_source = in.x_raw.narrow(1, kPoseFeatureSize, kVelocityFeatureSize);
-    const torch::Tensor v_copy = torch::cat(
-        {v_source.narrow(1, 0, 3) * cond.ratio.unsqueeze(1), v_source.narrow(1, 3, 1)}, 1);
-    // Copy places the root height at target_hips + ratio (h - source_hips)
-    // (the same as its rule over the grounds, by the definition of ratio).
-    torch::Tensor vertical = cond.ratio;
-    if (cond.root_scale.defined()) {
-      // Copy's travel times the pair's factors: x, z horizontal; y vertical;
-      // the facing rate as it is. The vertical factor also scales the height's
-      // excursion from the rest hip height.
-      const torch::Tensor h = cond.root_scale.select(1, 0).unsqueeze(1);
-      const torch::Tensor v = cond.root_scale.select(1, 1).unsqueeze(1);
-      f.velocity = v_copy * torch::cat({h, v, h, torch::ones_like(h)}, 1);
-      vertical = vertical * cond.root_scale.select(1, 1);
-    } else {
-      // A relative correction: a standing source stays put (an additive one
-      // integrates into drift over a long clip).
-      torch::Tensor correction = kMaxVelocityScale * torch::tanh(head_velocity);
-      if (cond.correction_weight.defined()) correction = correction * cond.correction_weight.unsqueeze(1);
-      f.velocity = v_copy * (1.0 + correction);
-    }
-    f.height =
-        cond.target_hips + vertical * (in.x_raw.select(1, kRootHeightIndex) - cond.source_hips);
-    if (config_.root_height_head && (is_training() || config_.serve_root_height_head)) {
-      f.height = f.height + (cond.correction_weight.defined() ? head_height * cond.correction_weight
-                                                              : head_height);
-    }
-    v_norm = (f.velocity - velocity_mean_) / velocity_std_;
+  if (residual && packed != nullptr) {
+    ResidualHeadOutputs heads = ResidualHeadsOnCpu(
+        {raw_q, root, in.x_raw, in.copy_rotations, cond, correction_mask_, pose_std_,
+         velocity_mean_, velocity_std_, config_.root_height_head && config_.serve_root_height_head});
+    f.rotations = std::move(heads.rotations);
+    f.velocity = std::move(heads.velocity);
+    f.height = std::move(heads.height);
+    v_norm = std::move(heads.v_norm);
   } else {
-    f.velocity = velocity_mean_ + velocity_std_ * head_velocity;
-    v_norm = head_velocity;
-    f.height = cond.s_target_raw.select(1, kRootHeightIndex) + head_height;
+    torch::Tensor q;
+    if (residual) {
+      // A bounded correction (at most ~62 degrees per joint): a pose far from the
+      // training data (lying down, an odd facing) cannot be turned into garbage.
+      torch::Tensor axis = kMaxResidualHalfTangent * torch::tanh(raw_q.narrow(-1, 1, 3));
+      if (correction_mask_.defined()) axis = axis * correction_mask_.to(axis.options());
+      if (cond.correction_weight.defined()) axis = axis * cond.correction_weight.view({batch, 1, 1});
+      torch::Tensor correction = torch::cat({torch::ones_like(axis.narrow(-1, 0, 1)), axis}, -1);
+      correction = correction / correction.norm(2, -1, /*keepdim=*/true);
+      q = QuaternionMultiply(in.copy_rotations, correction);
+      q = q / q.norm(2, -1, /*keepdim=*/true).clamp_min(1e-8);
+    } else {
+      q = raw_q / raw_q.norm(2, -1, /*keepdim=*/true).clamp_min(1e-8);
+    }
+    f.rotations = q;
+    const torch::Tensor head_velocity = root.narrow(1, 0, kVelocityFeatureSize);
+    const torch::Tensor head_height = pose_std_[kRootHeightIndex] * root.select(1, kVelocityFeatureSize);
+    if (residual) {
+      const torch::Tensor v_source = in.x_raw.narrow(1, kPoseFeatureSize, kVelocityFeatureSize);
+      const torch::Tensor v_copy = torch::cat(
+          {v_source.narrow(1, 0, 3) * cond.ratio.unsqueeze(1), v_source.narrow(1, 3, 1)}, 1);
+      // Copy places the root height at target_hips + ratio (h - source_hips)
+      // (the same as its rule over the grounds, by the definition of ratio).
+      torch::Tensor vertical = cond.ratio;
+      if (cond.root_scale.defined()) {
+        // Copy's travel times the pair's factors: x, z horizontal; y vertical;
+        // the facing rate as it is. The vertical factor also scales the height's
+        // excursion from the rest hip height.
+        const torch::Tensor h = cond.root_scale.select(1, 0).unsqueeze(1);
+        const torch::Tensor v = cond.root_scale.select(1, 1).unsqueeze(1);
+        f.velocity = v_copy * torch::cat({h, v, h, torch::ones_like(h)}, 1);
+        vertical = vertical * cond.root_scale.select(1, 1);
+      } else {
+        // A relative correction: a standing source stays put (an additive one
+        // integrates into drift over a long clip).
+        torch::Tensor correction = kMaxVelocityScale * torch::tanh(head_velocity);
+        if (cond.correction_weight.defined()) correction = correction * cond.correction_weight.unsqueeze(1);
+        f.velocity = v_copy * (1.0 + correction);
+      }
+      f.height =
+          cond.target_hips + vertical * (in.x_raw.select(1, kRootHeightIndex) - cond.source_hips);
+      if (config_.root_height_head && (is_training() || config_.serve_root_height_head)) {
+        f.height = f.height + (cond.correction_weight.defined() ? head_height * cond.correction_weight
+                                                                : head_height);
+      }
+      v_norm = (f.velocity - velocity_mean_) / velocity_std_;
+    } else {
+      f.velocity = velocity_mean_ + velocity_std_ * head_velocity;
+      v_norm = head_velocity;
+      f.height = cond.s_target_raw.select(1, kRootHeightIndex) + head_height;
+    }
   }
   f.positions = ForwardKinematicsLayer(f.rotations.unsqueeze(1),
                                        cond.s_target_raw.view({batch, kJ, 3}),

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <memory>
 #include <sstream>
 #include <vector>
@@ -1077,6 +1078,78 @@ TEST_F(BodyTermsTest, StreamsOwnConditioningsStackedStepLikeTheirSkeletons) {
     ADD_FAILURE() << "a conditioning of 1 stream stepped a batch of 2";
   } catch (const c10::Error& e) {
     EXPECT_THAT(e.what_without_backtrace(), HasSubstr("the conditioning holds 1 streams, x_t 2"));
+  }
+}
+
+// Inference on the CPU (eval, no autograd) runs the residual heads'
+// arithmetic as loops (ResidualHeadsOnCpu); with autograd on, the same network
+// runs it as LibTorch ops: the same function to rounding, with each option
+// that changes the arithmetic (corrected joints, the same-body gate's
+// correction weight, served root factors, the served height term).
+TEST_F(BodyTermsTest, ResidualInferenceOnTheCpuStepsAsTorchsOpsToRounding) {
+  const std::vector<std::pair<const char*, std::function<void(NetworkConfig*)>>> variants = {
+      {"plain", [](NetworkConfig*) {}},
+      {"corrected joints, body-ratio factors (not served), same-body gate",
+       [](NetworkConfig* c) {
+         c->corrected_joints = {"LeftUpLeg", "LeftLeg", "RightUpLeg", "RightLeg"};
+         c->root_scale_from_body_ratios = true;
+         c->serve_root_scale = false;
+         c->same_body_width = 0.03;
+       }},
+      {"served skeleton factors and height term",
+       [](NetworkConfig* c) {
+         c->root_scale_from_skeletons = true;
+         c->serve_root_scale = true;
+         c->root_height_head = true;
+         c->serve_root_height_head = true;
+       }},
+      {"served height term, no factors",
+       [](NetworkConfig* c) {
+         c->root_height_head = true;
+         c->serve_root_height_head = true;
+       }},
+  };
+  HumanoidProportions scaled;
+  scaled.scale = 1.3;
+  const torch::Tensor source =
+      torch::cat({PresetVector("average"), PresetVector("short_legs"), PresetVector("average")});
+  const torch::Tensor target =
+      torch::cat({PresetVector("short_legs"), BodyVector(scaled), BodyVector(scaled)});
+  const int64_t batch = 3, frames = 12;
+  for (const auto& [name, configure] : variants) {
+    config_ = NetworkConfig();
+    SetUp();
+    configure(&config_);
+    auto net = RandomHeadNetwork();
+    torch::manual_seed(17);
+    const torch::Tensor x = RandomFrames(batch, frames);
+    const torch::Tensor q = RandomRotations(batch, frames);
+    // Every frame from the same state (the ops'): these random heads are large
+    // enough for the recurrence to amplify a rounding difference from frame to
+    // frame, so each step is compared on its own.
+    RecurrentState state = net->InitialState(batch);
+    double worst = 0.0, off_copy = 0.0;
+    for (int64_t t = 0; t < frames; ++t) {
+      StepResult l;
+      {
+        torch::NoGradGuard no_grad;
+        l = net->Step(x.select(1, t), target, state, source, q.select(1, t));
+      }
+      const StepResult o = net->Step(x.select(1, t), target, state, source, q.select(1, t));
+      ASSERT_TRUE(o.rotations.requires_grad()) << name << ": the reference must be the ops";
+      worst = std::max({worst, Scaled(l.positions, o.positions.detach()),
+                        Scaled(l.velocity, o.velocity.detach()),
+                        Scaled(l.rotations, o.rotations.detach()),
+                        Scaled(l.height, o.height.detach()),
+                        Scaled(l.state.previous_output, o.state.previous_output.detach())});
+      off_copy = std::max(off_copy, MaxAbsDiff((l.rotations * q.select(1, t)).sum(-1).abs(),
+                                               torch::ones({batch, kJ})));
+      state = {o.state.encoder_hidden.detach(), o.state.decoder_hidden.detach(),
+               o.state.previous_output.detach()};
+    }
+    EXPECT_LT(worst, RecurrenceBound(1, config_)) << name;
+    EXPECT_GT(off_copy, 1e-3) << name << ": the heads must correct copy somewhere";
+    std::cout << "[ " << name << ": loops vs ops " << worst << " ]\n";
   }
 }
 
