@@ -22,6 +22,7 @@
 #include "model/core/procedural.h"
 #include "model/nn/device.h"
 #include "model/nn/retarget_model.h"
+#include "server/background_worker.h"
 
 namespace retarget {
 
@@ -243,13 +244,7 @@ void ModelRepository::Start() {
     // below theirs lets them go first (Linux: per thread).
     torch::set_num_threads(1);
     pthread_setname_np(pthread_self(), "model-loader");
-    const id_t tid = static_cast<id_t>(syscall(SYS_gettid));
-    if (options_.loader_nice > getpriority(PRIO_PROCESS, tid)) {  // only ever lower
-      if (setpriority(PRIO_PROCESS, tid, options_.loader_nice) != 0) {
-        std::cerr << "retarget-server: could not set the loader's nice value "
-                  << options_.loader_nice << ": " << std::strerror(errno) << "\n";
-      }
-    }
+    LowerThisThreadsPriority("loader", options_.loader_nice);
     std::unique_lock<std::mutex> lock(watcher_mu_);
     while (!stop_) {
       lock.unlock();

@@ -248,6 +248,16 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
       Enqueue(std::move(again));
       return;
     }
+    // On the opener thread, below the inference and gRPC threads' priority
+    // (background_worker.h). Until Open starts the next read no read or write
+    // of this call is in flight and nothing of it is in the batcher, so
+    // neither the sweeper (it claims calls waiting in a read or a write) nor
+    // OnDone (it follows Finish) can end it meanwhile; request_ stays as read.
+    service_->opener_.Post([this] { Open(); });
+  }
+
+  // The open message in request_: the session, its answer, the first read.
+  void Open() {
     absl::StatusOr<Session> session = OpenRetargetSession(*service_->repository_, request_->open(),
                                                           "open", service_->options_.max_joints);
     if (!session.ok()) {
@@ -468,7 +478,11 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
 
 RetargeterService::RetargeterService(ModelRepository* repository, StepBatcher* batcher,
                                      Metrics* metrics, ServiceOptions options)
-    : repository_(repository), batcher_(batcher), metrics_(metrics), options_(std::move(options)) {
+    : repository_(repository),
+      batcher_(batcher),
+      metrics_(metrics),
+      options_(std::move(options)),
+      opener_("stream-opener", options_.opener_nice) {
   sweeper_ = std::thread([this] {
     std::unique_lock<std::mutex> lock(mu_);
     while (!stop_) {

@@ -15,6 +15,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include "retarget/v1/retarget.grpc.pb.h"
+#include "server/background_worker.h"
 #include "server/queue_policy.h"
 #include "server/session_request.h"
 
@@ -48,6 +49,10 @@ struct ServiceOptions {
   double answer_deadline_periods = kDefaultAnswerDeadlinePeriods;
   // When set, calls need "authorization: Bearer <token>".
   std::string token;
+  // The nice value of the thread that opens streams (BackgroundWorker): below
+  // the inference and gRPC threads, so that a burst of opens waits for the
+  // open streams' steps instead of delaying them.
+  int opener_nice = 5;
 };
 
 class RetargeterService final : public v1::Retargeter::CallbackService {
@@ -97,6 +102,9 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
   std::set<StreamReactor*> reactors_;  // guarded by mu_
   bool stop_ = false;
   std::thread sweeper_;
+  // Runs StreamReactor's opens. Every reactor is done before the service is
+  // destroyed (the server's Wait), so no job outlives its reactor.
+  BackgroundWorker opener_;
 };
 
 }  // namespace retarget

@@ -115,6 +115,7 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
   service_options.write_timeout = options.write_timeout;
   service_options.answer_deadline_periods = options.answer_deadline_periods;
   service_options.token = options.token;
+  service_options.opener_nice = options.loader_nice;
   impl->service = std::make_unique<RetargeterService>(impl->repository.get(), impl->batcher.get(),
                                                       &impl->metrics, service_options);
 

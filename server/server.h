@@ -43,7 +43,7 @@ struct ServerOptions {
   // (server/queue_policy.h); 0 = every frame is answered unless the session
   // asks for QUEUE_POLICY_SKIP_LATE.
   double answer_deadline_periods = kDefaultAnswerDeadlinePeriods;
-  int loader_nice = 5;  // the model loader thread's nice value (ModelRepositoryOptions)
+  int loader_nice = 5;  // the nice value of the model loader's and the stream opener's threads
   std::chrono::milliseconds poll_interval{250};
   std::string tls_cert_file;  // both or neither
   std::string tls_key_file;
