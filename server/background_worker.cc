@@ -17,8 +17,8 @@ namespace retarget {
 void LowerThisThreadsPriority(const std::string& what, int nice) {
   const id_t tid = static_cast<id_t>(syscall(SYS_gettid));
   if (nice > getpriority(PRIO_PROCESS, tid) && setpriority(PRIO_PROCESS, tid, nice) != 0) {
-    std::cerr << "retarget-server: could not set the " << what << "'s nice value " << nice
-              << ": " << std::strerror(errno) << "\n";
+    std::cerr << "retarget-server: could not set the " << what << "'s nice value " << nice << ": "
+              << std::strerror(errno) << "\n";
   }
 }
 

@@ -86,11 +86,12 @@ struct PackedLinear::Kernels {
 
 namespace {
 
-constexpr PackedLinear::Kernels kPortable = {{nullptr, PanelPortable<1>, PanelPortable<2>, PanelPortable<3>,
-                                     PanelPortable<4>, PanelPortable<5>, PanelPortable<6>}};
+constexpr PackedLinear::Kernels kPortable = {{nullptr, PanelPortable<1>, PanelPortable<2>,
+                                              PanelPortable<3>, PanelPortable<4>, PanelPortable<5>,
+                                              PanelPortable<6>}};
 #ifdef RETARGET_PACKED_LINEAR_AVX2
-constexpr PackedLinear::Kernels kAvx2 = {{nullptr, PanelAvx2<1>, PanelAvx2<2>, PanelAvx2<3>, PanelAvx2<4>,
-                                 PanelAvx2<5>, PanelAvx2<6>}};
+constexpr PackedLinear::Kernels kAvx2 = {
+    {nullptr, PanelAvx2<1>, PanelAvx2<2>, PanelAvx2<3>, PanelAvx2<4>, PanelAvx2<5>, PanelAvx2<6>}};
 #endif
 
 const PackedLinear::Kernels& ChosenKernels() {
@@ -121,7 +122,8 @@ PackedLinear::PackedLinear(const float* weight, const float* bias, int outputs, 
   for (int o = 0; o < outputs; ++o) {
     float* panel = panels_.data() + static_cast<size_t>(o / kWidth) * inputs * kWidth;
     for (int k = 0; k < inputs; ++k) {
-      panel[static_cast<size_t>(k) * kWidth + o % kWidth] = weight[static_cast<size_t>(o) * inputs + k];
+      panel[static_cast<size_t>(k) * kWidth + o % kWidth] =
+          weight[static_cast<size_t>(o) * inputs + k];
     }
     if (bias != nullptr) bias_[o] = bias[o];
   }

@@ -15,9 +15,7 @@
 namespace retarget {
 namespace {
 
-int ThisThreadsNice() {
-  return getpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)));
-}
+int ThisThreadsNice() { return getpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid))); }
 
 TEST(BackgroundWorkerTest, RunsJobsInOrderOnOneThreadAtItsNiceValue) {
   const int own = ThisThreadsNice();

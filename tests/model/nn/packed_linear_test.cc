@@ -19,7 +19,7 @@ struct Case {
 
 // Shapes around the panel (16 outputs) and block (6 rows) edges, and the
 // shipped model's layers (384 x 286 and 384 x 128 GRU weights, 88 x 128 head).
-const Case kCases[] = {{1, 1, 1},    {5, 7, 1},     {16, 3, 6},   {17, 13, 7},
+const Case kCases[] = {{1, 1, 1},    {5, 7, 1},     {16, 3, 6},    {17, 13, 7},
                        {33, 64, 13}, {93, 128, 48}, {384, 286, 5}, {384, 128, 20}};
 
 std::vector<float> Random(size_t n, std::mt19937* rng, float scale = 1.f) {
