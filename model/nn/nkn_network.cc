@@ -132,12 +132,12 @@ torch::Tensor ApplyHead(torch::nn::Linear& head, const PackedLinear* packed,
 // conditions), where those ~35 ops on a few numbers each cost as much as the
 // GRUs' products at the server's batches. The same formulas in the same order,
 // std::tanh and std::sqrt where torch has its vectorised ones: equal to the ops
-// up to float32 rounding (NknNetworkTest, ResidualInferenceOnTheCpu...).
+// up to float32 rounding (BodyTermsTest.ResidualInferenceOnTheCpuStepsAsTorchsOpsToRounding).
 struct ResidualHeadInputs {
-  const torch::Tensor& raw_q;            // (B, 22, 4) the rotation head's output
-  const torch::Tensor& root;             // (B, 5) the root head's output
-  const torch::Tensor& x_raw;            // (B, 70)
-  const torch::Tensor& copy_rotations;   // (B, 22, 4)
+  const torch::Tensor& raw_q;           // (B, 22, 4) the rotation head's output
+  const torch::Tensor& root;            // (B, 5) the root head's output
+  const torch::Tensor& x_raw;           // (B, 70)
+  const torch::Tensor& copy_rotations;  // (B, 22, 4)
   const Conditioning& cond;
   const torch::Tensor& correction_mask;  // (22, 1) or undefined
   const torch::Tensor& pose_std;
@@ -163,10 +163,9 @@ ResidualHeadOutputs ResidualHeadsOnCpu(const ResidualHeadInputs& in) {
                       weight = rows(in.cond.correction_weight), mask = rows(in.correction_mask),
                       v_mean = rows(in.velocity_mean), v_std = rows(in.velocity_std);
   const torch::TensorOptions options = raw_q.options();
-  ResidualHeadOutputs out{torch::empty({batch, kJ, 4}, options),
-                          torch::empty({batch, kVelocityFeatureSize}, options),
-                          torch::empty({batch}, options),
-                          torch::empty({batch, kVelocityFeatureSize}, options)};
+  ResidualHeadOutputs out{
+      torch::empty({batch, kJ, 4}, options), torch::empty({batch, kVelocityFeatureSize}, options),
+      torch::empty({batch}, options), torch::empty({batch, kVelocityFeatureSize}, options)};
   const float *rq = data(raw_q), *rt = data(root), *xr = data(x), *cq = data(copy),
               *ra = data(ratio), *sh = data(source_hips), *th = data(target_hips),
               *rs = data(root_scale), *cw = data(weight), *mk = data(mask), *vm = data(v_mean),
@@ -479,8 +478,7 @@ struct NknNetwork::PackedWeights {
   std::vector<std::pair<const void*, int64_t>> packed_from;
 };
 
-std::shared_ptr<const NknNetwork::PackedWeights> NknNetwork::PackedFor(
-    const torch::Tensor& frame) {
+std::shared_ptr<const NknNetwork::PackedWeights> NknNetwork::PackedFor(const torch::Tensor& frame) {
   if (is_training() || torch::GradMode::is_enabled() ||
       recurrent_precision_ != Precision::kFloat32 || !frame.device().is_cpu() ||
       frame.scalar_type() != torch::kFloat32 || frame.dim() != 2) {
@@ -527,9 +525,10 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
       ApplyHead(root_head_, packed != nullptr ? &packed->root_head : nullptr, h);  // (B, 5)
   torch::Tensor v_norm;
   if (residual && packed != nullptr) {
-    ResidualHeadOutputs heads = ResidualHeadsOnCpu(
-        {raw_q, root, in.x_raw, in.copy_rotations, cond, correction_mask_, pose_std_,
-         velocity_mean_, velocity_std_, config_.root_height_head && config_.serve_root_height_head});
+    ResidualHeadOutputs heads =
+        ResidualHeadsOnCpu({raw_q, root, in.x_raw, in.copy_rotations, cond, correction_mask_,
+                            pose_std_, velocity_mean_, velocity_std_,
+                            config_.root_height_head && config_.serve_root_height_head});
     f.rotations = std::move(heads.rotations);
     f.velocity = std::move(heads.velocity);
     f.height = std::move(heads.height);
@@ -541,7 +540,8 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
       // training data (lying down, an odd facing) cannot be turned into garbage.
       torch::Tensor axis = kMaxResidualHalfTangent * torch::tanh(raw_q.narrow(-1, 1, 3));
       if (correction_mask_.defined()) axis = axis * correction_mask_.to(axis.options());
-      if (cond.correction_weight.defined()) axis = axis * cond.correction_weight.view({batch, 1, 1});
+      if (cond.correction_weight.defined())
+        axis = axis * cond.correction_weight.view({batch, 1, 1});
       torch::Tensor correction = torch::cat({torch::ones_like(axis.narrow(-1, 0, 1)), axis}, -1);
       correction = correction / correction.norm(2, -1, /*keepdim=*/true);
       q = QuaternionMultiply(in.copy_rotations, correction);
@@ -551,7 +551,8 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
     }
     f.rotations = q;
     const torch::Tensor head_velocity = root.narrow(1, 0, kVelocityFeatureSize);
-    const torch::Tensor head_height = pose_std_[kRootHeightIndex] * root.select(1, kVelocityFeatureSize);
+    const torch::Tensor head_height =
+        pose_std_[kRootHeightIndex] * root.select(1, kVelocityFeatureSize);
     if (residual) {
       const torch::Tensor v_source = in.x_raw.narrow(1, kPoseFeatureSize, kVelocityFeatureSize);
       const torch::Tensor v_copy = torch::cat(
@@ -571,14 +572,16 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
         // A relative correction: a standing source stays put (an additive one
         // integrates into drift over a long clip).
         torch::Tensor correction = kMaxVelocityScale * torch::tanh(head_velocity);
-        if (cond.correction_weight.defined()) correction = correction * cond.correction_weight.unsqueeze(1);
+        if (cond.correction_weight.defined())
+          correction = correction * cond.correction_weight.unsqueeze(1);
         f.velocity = v_copy * (1.0 + correction);
       }
       f.height =
           cond.target_hips + vertical * (in.x_raw.select(1, kRootHeightIndex) - cond.source_hips);
       if (config_.root_height_head && (is_training() || config_.serve_root_height_head)) {
-        f.height = f.height + (cond.correction_weight.defined() ? head_height * cond.correction_weight
-                                                                : head_height);
+        f.height =
+            f.height +
+            (cond.correction_weight.defined() ? head_height * cond.correction_weight : head_height);
       }
       v_norm = (f.velocity - velocity_mean_) / velocity_std_;
     } else {
@@ -601,10 +604,9 @@ NknNetwork::Frame NknNetwork::StepFrame(const FrameInput& in, const Conditioning
   const std::shared_ptr<const PackedWeights> packed = PackedFor(in.x_norm);
   if (!top.defined()) {
     // GRU wants contiguous hidden states; stacked or sliced states may be views.
-    auto [encoder_out, encoder_hidden] =
-        RunGru(encoder_, recurrent_precision_,
-               EncoderInput(in.x_norm, in.copy_rotations).unsqueeze(1),
-               state->encoder_hidden.contiguous(), packed != nullptr ? &packed->encoder : nullptr);
+    auto [encoder_out, encoder_hidden] = RunGru(
+        encoder_, recurrent_precision_, EncoderInput(in.x_norm, in.copy_rotations).unsqueeze(1),
+        state->encoder_hidden.contiguous(), packed != nullptr ? &packed->encoder : nullptr);
     state->encoder_hidden = encoder_hidden;
     top = encoder_out.squeeze(1);
   }

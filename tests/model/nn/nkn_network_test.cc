@@ -377,10 +377,9 @@ TEST_F(NknNetworkTest, PackedInferenceStepsAsTorchsOpsToRounding) {
     }
     r = net->Step(x.select(1, t), s, reference);
     ASSERT_TRUE(r.positions.requires_grad()) << "the reference must be torch's autograd path";
-    worst = std::max({worst, Scaled(p.positions, r.positions.detach()),
-                      Scaled(p.velocity, r.velocity.detach()),
-                      Scaled(p.rotations, r.rotations.detach()),
-                      Scaled(p.height, r.height.detach())});
+    worst = std::max(
+        {worst, Scaled(p.positions, r.positions.detach()), Scaled(p.velocity, r.velocity.detach()),
+         Scaled(p.rotations, r.rotations.detach()), Scaled(p.height, r.height.detach())});
     packed = p.state;
     reference = {r.state.encoder_hidden.detach(), r.state.decoder_hidden.detach(),
                  r.state.previous_output.detach()};
@@ -1137,11 +1136,11 @@ TEST_F(BodyTermsTest, ResidualInferenceOnTheCpuStepsAsTorchsOpsToRounding) {
       }
       const StepResult o = net->Step(x.select(1, t), target, state, source, q.select(1, t));
       ASSERT_TRUE(o.rotations.requires_grad()) << name << ": the reference must be the ops";
-      worst = std::max({worst, Scaled(l.positions, o.positions.detach()),
-                        Scaled(l.velocity, o.velocity.detach()),
-                        Scaled(l.rotations, o.rotations.detach()),
-                        Scaled(l.height, o.height.detach()),
-                        Scaled(l.state.previous_output, o.state.previous_output.detach())});
+      worst =
+          std::max({worst, Scaled(l.positions, o.positions.detach()),
+                    Scaled(l.velocity, o.velocity.detach()),
+                    Scaled(l.rotations, o.rotations.detach()), Scaled(l.height, o.height.detach()),
+                    Scaled(l.state.previous_output, o.state.previous_output.detach())});
       off_copy = std::max(off_copy, MaxAbsDiff((l.rotations * q.select(1, t)).sum(-1).abs(),
                                                torch::ones({batch, kJ})));
       state = {o.state.encoder_hidden.detach(), o.state.decoder_hidden.detach(),
