@@ -253,6 +253,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     // of this call is in flight and nothing of it is in the batcher, so
     // neither the sweeper (it claims calls waiting in a read or a write) nor
     // OnDone (it follows Finish) can end it meanwhile; request_ stays as read.
+    // Open's own last step must then be the one that can end it (its write).
     service_->opener_.Post([this] { Open(); });
   }
 
@@ -275,8 +276,12 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1
     }
     response_.Clear();
     *response_.mutable_opened() = session_.opened;
-    Write();
+    // The read first and the write last: this runs outside any reaction, so
+    // once the write is started it may fail, finish the call and delete the
+    // reactor (the chaos test's cancelled clients did) before a later line
+    // ran. A read done meanwhile cannot end it: Pump waits while busy_.
     StartReading();
+    Write();
   }
 
   // The frame just read, decoded on this (gRPC) thread.
