@@ -28,3 +28,16 @@ if(benchmark_FOUND)
   add_executable(foot_planting_bench foot_planting_bench.cc)
   target_link_libraries(foot_planting_bench PRIVATE retarget_core benchmark::benchmark)
 endif()
+
+# The gRPC transport's floor: retarget-server's Stream protocol answered with
+# fixed frames, no model (stream_bench --server-bin build/bin/echo-server).
+if(TARGET retarget_server_lib)
+  add_executable(echo-server echo_server.cc)
+  target_link_libraries(echo-server PRIVATE retarget_server_lib)
+  if(TARGET stream_bench)
+    # It carries the bench's streams (an open, then every frame answered; a
+    # failed RPC fails the bench).
+    add_test(NAME Bench.EchoServerCarriesTheBenchsStreams
+      COMMAND stream_bench --short --reload-streams 0 --server-bin $<TARGET_FILE:echo-server>)
+  endif()
+endif()

@@ -5,6 +5,7 @@
 // network's conditioning) costs ~1.5 ms of CPU for two Mixamo characters, and
 // when 48 performers opened at once on the gRPC thread every frame the server
 // skipped (193 of 43,824) fell in those first 0.5 s (docs/BENCHMARKS.md).
+// RetargetClip's opens run here too.
 #pragma once
 
 #include <condition_variable>

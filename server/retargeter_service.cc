@@ -618,7 +618,7 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
   // From here on the clip is open work (Shutdown's drain waits for it) until
   // `finish` has run, exactly once, on every path.
   const int clips = open_clips_.fetch_add(1) + 1;
-  auto finish = [this, reactor](const grpc::Status& status) {
+  const ClipFinish finish = [this, reactor](const grpc::Status& status) {
     reactor->Finish(status);
     ClipDone();
   };
@@ -639,11 +639,28 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
                                      options_.max_clip_frames)));
     return reactor;
   }
+  // The open (the skeletons' checks, joint maps, the network's conditioning:
+  // ~1.5 ms for two Mixamo characters) runs on the opener thread, as a
+  // stream's does: on this gRPC thread it would hold every stream's reads.
+  opener_.Post([this, context, request, response, finish, frames, received] {
+    StartClip(context, request, response, finish, frames, received);
+  });
+  return reactor;
+}
+
+void RetargeterService::StartClip(grpc::CallbackServerContext* context,
+                                  const v1::RetargetClipRequest* request,
+                                  v1::RetargetClipResponse* response, const ClipFinish& finish,
+                                  int frames, Clock::time_point received) {
+  if (context->IsCancelled()) {
+    finish(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
+    return;
+  }
   absl::StatusOr<Session> opened =
       OpenRetargetSession(*repository_, request->session(), "session", options_.max_joints);
   if (!opened.ok()) {
     finish(ToGrpc(opened.status()));
-    return reactor;
+    return;
   }
   // The answer's size is known now (frames x target joints): refuse what gRPC
   // could not send before stepping a single frame.
@@ -656,20 +673,20 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
                      opened->target.size(), " target joints), more than the limit of ",
                      options_.max_response_bytes,
                      " (--max-message-bytes): send the clip in shorter pieces")));
-    return reactor;
+    return;
   }
   auto session = std::make_shared<Session>(*std::move(opened));
   // Decoding the frames and stepping them both run on the inference thread, in
   // slices of about kClipSliceBudget: work that grows with the request must not
-  // hold this gRPC callback thread (every stream's reads and writes share those),
-  // and a cancel or the drain is seen between slices. The clip runs through the
+  // hold a thread the streams need (the gRPC threads carry every stream's reads
+  // and writes, the opener their opens), and a cancel or the drain is seen
+  // between slices. The clip runs through the
   // stream path (Push = Prepare + a batch-of-one step), so it equals streaming the
   // frames; open streams' batches run between its slices.
   auto clip = std::make_shared<ClipProgress>();
   clip->source.fps = session->fps;
   *response->mutable_session() = session->opened;
-  batcher_->PostSliced([this, context, finish, request, response, session, clip, frames,
-                        received] {
+  batcher_->PostSliced([this, context, finish, request, response, session, clip, frames, received] {
     if (context->IsCancelled()) {
       finish(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
       return true;
@@ -714,7 +731,6 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
     finish(grpc::Status::OK);
     return true;
   });
-  return reactor;
 }
 
 grpc::ServerUnaryReactor* RetargeterService::ListModels(grpc::CallbackServerContext* context,

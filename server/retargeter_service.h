@@ -7,6 +7,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <functional>
 #include <mutex>
 #include <set>
 #include <string>
@@ -88,6 +89,13 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
   void SweepIdle();
   // A clip admitted by RetargetClip is finished: counted off, waiters woken.
   void ClipDone();
+  // Answers the clip and calls ClipDone, exactly once.
+  using ClipFinish = std::function<void(const grpc::Status&)>;
+  // On the opener thread: a RetargetClip's session opened, its answer bounded,
+  // then its frames decoded and stepped in slices on the inference thread.
+  void StartClip(grpc::CallbackServerContext* context, const v1::RetargetClipRequest* request,
+                 v1::RetargetClipResponse* response, const ClipFinish& finish, int frames,
+                 std::chrono::steady_clock::time_point received);
 
   ModelRepository* const repository_;
   StepBatcher* const batcher_;
@@ -102,8 +110,8 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
   std::set<StreamReactor*> reactors_;  // guarded by mu_
   bool stop_ = false;
   std::thread sweeper_;
-  // Runs StreamReactor's opens. Every reactor is done before the service is
-  // destroyed (the server's Wait), so no job outlives its reactor.
+  // Runs StreamReactor's and RetargetClip's opens. Every call is done before
+  // the service is destroyed (the server's Wait), so no job outlives its call.
   BackgroundWorker opener_;
 };
 

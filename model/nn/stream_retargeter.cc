@@ -4,11 +4,11 @@
 #include <cmath>
 #include <cstring>
 #include <string>
-#include <unordered_set>
 #include <utility>
 
 #include <torch/torch.h>
 
+#include "absl/container/inlined_vector.h"
 #include "absl/strings/str_format.h"
 #include "model/core/forward_kinematics.h"
 #include "model/core/status_macros.h"
@@ -148,7 +148,6 @@ absl::Status RetargetStream::Prepare(const Motion& source, int frame) {
   }
   pending.facing = features.facing;
   pending.root = features.root;
-  if (same_name_.any()) pending.source_world = world_scratch_;
   if (planter_.has_value()) pending.source_canonical = canonical;
   pending_ = std::move(pending);
   return absl::OkStatus();
@@ -207,7 +206,7 @@ void RetargetStream::Finish(const StepRow& row) {
   }
   const std::vector<std::optional<glm::dquat>>* others = nullptr;
   if (same_name_.any()) {
-    same_name_.Deltas(pending.source_world, &other_deltas_);
+    same_name_.Deltas(world_scratch_, &other_deltas_);  // still Prepare's frame
     others = &other_deltas_;
   }
   writer_->Write(pose, others, 0, &output_);
@@ -229,13 +228,17 @@ absl::StatusOr<const Motion*> RetargetStream::Push(const Motion& source, int fra
 
 absl::Status StepStreams(const RetargetModel& model, absl::Span<RetargetStream* const> streams) {
   if (streams.empty()) return absl::OkStatus();
-  std::unordered_set<const RetargetStream*> seen;
+  // Sorted addresses find a stream given twice; inline up to a server's batch
+  // (no allocation a step).
+  absl::InlinedVector<const RetargetStream*, 64> sorted(streams.begin(), streams.end());
+  std::sort(sorted.begin(), sorted.end());
   for (size_t i = 0; i < streams.size(); ++i) {
     const RetargetStream* stream = streams[i];
     if (stream == nullptr) {
       return absl::InvalidArgumentError(absl::StrFormat("StepStreams: stream %d is null", i));
     }
-    if (!seen.insert(stream).second) {
+    const auto same = std::equal_range(sorted.begin(), sorted.end(), stream);
+    if (same.second - same.first > 1) {
       return absl::InvalidArgumentError(
           absl::StrFormat("StepStreams: stream %d appears more than once", i));
     }

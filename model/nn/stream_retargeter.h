@@ -125,7 +125,6 @@ class RetargetStream {
     std::array<float, kCopyRotationSize> copy_rotations;  // the residual variant's input
     double facing = 0.0;
     glm::dvec3 root{0.0};
-    std::vector<Transform> source_world;  // full hierarchy, for same-name joints
     std::array<Transform, kCanonicalJointCount> source_canonical;  // for foot planting
   };
   // One row of the step outputs, on the CPU: q (22 x 4, w x y z), v_hat (4), height.
@@ -171,7 +170,8 @@ class RetargetStream {
   bool root_started_ = false;
   PairTrust trust_;
   std::optional<FootPlanter> planter_;  // when options_.plant_feet; points at target_
-  // Scratch.
+  // Scratch. world_scratch_ holds the prepared frame's world transforms (the full
+  // hierarchy) until Finish, which reads the same-name joints' from it.
   std::vector<Transform> world_scratch_;
   std::vector<std::optional<glm::dquat>> other_deltas_;
 };

@@ -204,9 +204,15 @@ v1::RetargetedFrame RetargetedFrameToProto(const Motion& motion, int frame, int6
 
 void RetargetedFrameToProto(const Motion& motion, int frame, int64_t input_index,
                             int64_t capture_time_us, v1::RetargetedFrame* out) {
-  out->Clear();  // keeps the rotations' messages for add_rotations to reuse
+  // Field by field rather than out->Clear(), which frees the root translation's
+  // message (a singular message off an arena) and so costs an allocation an
+  // answer; the rotations' messages are kept for add_rotations either way.
   out->set_input_index(input_index);
   out->set_capture_time_us(capture_time_us);
+  out->clear_server_latency_us();
+  out->clear_skipped_input_indices();
+  out->mutable_rotations()->Clear();
+  if (motion.joint_count == 0) out->clear_root_translation();
   FillFrame(motion, frame, out);
 }
 

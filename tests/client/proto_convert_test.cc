@@ -7,6 +7,9 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <google/protobuf/descriptor.h>
+#include <google/protobuf/message.h>
+
 #include "model/core/procedural.h"
 
 namespace retarget {
@@ -232,6 +235,16 @@ TEST(ClientProtoConvert, RetargetedFrameIntoAUsedMessageEqualsAFreshOne) {
   RetargetedFrameToProto(RestMotion(bigger, 1, 30.0), 0, 1, 2, &reused);
   reused.add_skipped_input_indices(5);
   reused.set_server_latency_us(77);
+  // Every field is set before the reuse, so a field added to the message later
+  // fails here until the reuse is shown to reset it too.
+  const google::protobuf::Descriptor* descriptor = reused.GetDescriptor();
+  const google::protobuf::Reflection* reflection = reused.GetReflection();
+  for (int i = 0; i < descriptor->field_count(); ++i) {
+    const google::protobuf::FieldDescriptor* field = descriptor->field(i);
+    EXPECT_TRUE(field->is_repeated() ? reflection->FieldSize(reused, field) > 0
+                                     : reflection->HasField(reused, field))
+        << field->name() << " is not set before the reuse";
+  }
   RetargetedFrameToProto(motion, 2, 7, 9, &reused);
   EXPECT_EQ(reused.SerializeAsString(), RetargetedFrameToProto(motion, 2, 7, 9).SerializeAsString());
   EXPECT_EQ(reused.rotations_size(), skeleton.size());

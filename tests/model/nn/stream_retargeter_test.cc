@@ -340,7 +340,9 @@ TEST_F(StreamTest, StepStreamsRejectsStreamsWithoutInputOrTwice) {
   EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(status.message(), HasSubstr("stream 1 has no prepared input"));
   RetargetStream* twice[] = {a.get(), a.get()};
-  EXPECT_EQ(StepStreams(*model_, twice).code(), absl::StatusCode::kInvalidArgument);
+  status = StepStreams(*model_, twice);
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(status.message(), HasSubstr("stream 0 appears more than once"));
   EXPECT_EQ(a->Prepare(source.motion, 1).code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_EQ(b->Prepare(source.motion, 3).code(), absl::StatusCode::kInvalidArgument);
   RetargetStream* one[] = {a.get()};
