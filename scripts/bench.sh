@@ -147,6 +147,24 @@ if [ "$mode" = full ]; then
     "$tmp/stream-one-connection.md"
 fi
 
+# The floor under "outside step": echo-server (bench/echo_server.cc) carries the
+# same streams, the same clip and connection, and answers every frame with a
+# fixed one of the same size: no model, no features, no step. Its CPU per frame
+# is what gRPC costs to carry a frame in and its answer out on this machine.
+if [ "$mode" = full ] && [ -x "$bin/echo-server" ]; then
+  echo "bench: the transport's floor (echo-server)" >&2
+  stream_bench_to "$tmp/stream-echo.md" "stream_bench --server-bin echo-server" \
+    --server-bin "$bin/echo-server" --model-from "$shipped_dir" --streams 16,32,48,64 \
+    --seconds 10 "${clip_args[@]}" --reload-streams 0 --connections 1 "${pinned[@]}" "$@"
+  { echo; echo "## The transport's floor: the same streams over one connection, answered by echo-server (no model)"
+    echo
+    echo "echo-server speaks the Stream protocol and answers every frame with a fixed frame of the"
+    echo "target's joints ($shipped_clip): its \"server CPU ms/frame\" is gRPC's cost to carry a frame"
+    echo "in and its answer out, the floor under retarget-server's \"outside step ms/frame\" above."
+    awk '/^### Streams at/ { p = 1 } p && /^Server RSS/ { exit } p' "$tmp/stream-echo.md" |
+      sed 's/^### /#### /'; } >> "$tmp/stream.md"
+fi
+
 # The same streams unpinned: server and load generator on every core.
 if [ "$mode" = full ] && [ ${#pinned[@]} -gt 0 ]; then
   echo "bench: streaming, shared cores (comparison)" >&2
