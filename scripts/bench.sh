@@ -9,7 +9,8 @@
 #                              step, torch x OpenBLAS thread settings at 48 streams (all
 #                              with the server's default precision), the streams again
 #                              on shared cores and with fp32 GRUs, the same streams
-#                              with the shipped model (newest models/default), training speed;
+#                              with the shipped model (newest models/default), the
+#                              transport's floor (echo-server), training speed;
 #                              prints the tables and writes them into docs/BENCHMARKS.md
 #                              (between its bench:begin/end markers; the notes stay) and
 #                              the latency-vs-streams chart, docs/images/latency-vs-streams.png
