@@ -28,6 +28,8 @@
 // takes the other's time; without them both share every core.
 // --connections C: the load generator's streams over C connections (default 0:
 // one per stream; 1: a stage sending every performer from one machine).
+// --stage: the streams as the performers of one StreamStage call (a tick of
+// every performer in one message each way) instead of a Stream call each.
 // --profile-streams N: `perf record -g` of the server while N streams run, and
 // `perf report`'s heaviest symbols (skipped with a note when perf is missing).
 // --overload-streams N|auto: 2N streams for
@@ -125,6 +127,7 @@ struct Options {
   // (a capture station per performer), 1 = every stream over one (a stage's
   // performers from one machine).
   int connections = 0;
+  bool stage = false;  // the streams as one StreamStage call's performers
   // > 0: the overload run at twice this many streams (kAutoOverload: twice the
   // largest run of this bench that was served clean).
   int overload_streams = 0;
@@ -402,8 +405,10 @@ ServedRun RunStreams(const Bench& bench, int n, const StreamOptions& stream,
   const auto before = bench.server->Metrics();
   const absl::StatusOr<double> cpu_before = bench.server->CpuSeconds();
   std::vector<StreamReport> reports;
-  std::thread load(
-      [&] { reports = RunConcurrentStreams(bench.client, stream, n, bench.options.connections); });
+  std::thread load([&] {
+    reports = RunConcurrentStreams(bench.client, stream, n, bench.options.connections,
+                                   bench.options.stage);
+  });
   if (during) during();
   load.join();
   Summarize(reports, &run);
@@ -555,9 +560,10 @@ Overload RunOverload(const Bench& bench, int base, double overload_s, bool answe
   leaving_client.connection_id = 1 << 16;  // connections apart from the staying ones
   std::vector<StreamReport> stayed, left;
   const int connections = bench.options.connections;
+  const bool stage = bench.options.stage;
   std::thread staying_loop(
-      [&] { stayed = RunConcurrentStreams(bench.client, staying, base, connections); });
-  left = RunConcurrentStreams(leaving_client, leaving, base, connections);
+      [&] { stayed = RunConcurrentStreams(bench.client, staying, base, connections, stage); });
+  left = RunConcurrentStreams(leaving_client, leaving, base, connections, stage);
   staying_loop.join();
   const double late_ms = LateMs(leaving);
   const double end_s = overload_s + kAfterOverloadS;
@@ -601,6 +607,7 @@ std::string Placement(const Options& options) {
 }
 
 std::string ConnectionsNote(const Options& options) {
+  if (options.stage) return "every stream a performer of one StreamStage call";
   return options.connections <= 0
              ? "each stream on its own connection"
              : absl::StrFormat("the streams over %d connection%s", options.connections,
@@ -733,6 +740,8 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
       RETURN_IF_ERROR(number(&options.profile_streams));
     } else if (arg == "--connections") {
       RETURN_IF_ERROR(number(&options.connections));
+    } else if (arg == "--stage") {
+      options.stage = true;
     } else if (arg == "--markdown") {
       ASSIGN_OR_RETURN(options.markdown, value());
     } else {

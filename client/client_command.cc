@@ -27,13 +27,16 @@ const char kClientUsage[] =
     "           retarget a whole clip in one call; OUT has REF's full hierarchy;\n"
     "           --contacts on plants the feet while IN's are on the ground\n"
     "  stream   --model M --source IN --target REF [--out OUT] [--version V] [--fps N]\n"
-    "           [--streams N [--connections C]] [--late-periods K] [--contacts on|off]\n"
+    "           [--streams N [--connections C | --stage]] [--late-periods K]\n"
+    "           [--contacts on|off]\n"
     "           [--queue-policy skip-late|answer-all (default: the server's)]\n"
     "           send IN's frames paced at --fps (default: IN's rate) like a live capture\n"
     "           and report frames, late/missing/dropped and latency p50/p95/p99;\n"
     "           --streams N runs N streams at once, each on its own connection, or\n"
     "           over C connections (1: a stage sending every performer from one\n"
-    "           machine; a load generator; stream 0 writes OUT). A frame answered more than\n"
+    "           machine; a load generator; stream 0 writes OUT), or with --stage as\n"
+    "           the N performers of one StreamStage call (every performer's frame of a\n"
+    "           tick in one message, their answers in one). A frame answered more than\n"
     "           K (default 3) frame periods after its capture time is late;\n"
     "           a server that falls behind skips frames that waited too long\n"
     "           (skip-late; OUT holds the answer before each); answer-all asks for\n"
@@ -81,6 +84,7 @@ absl::StatusOr<Parsed> Parse(const std::vector<std::string>& args) {
     if (parsed.command == "clip") spec.required.insert("out");
     if (parsed.command == "stream") {
       spec.value_flags.insert({"streams", "connections", "late-periods", "queue-policy"});
+      spec.switch_flags.insert("stage");
     }
   } else if (parsed.command != "models" && parsed.command != "health") {
     return absl::InvalidArgumentError(absl::StrFormat("unknown command '%s'", parsed.command));
@@ -218,7 +222,12 @@ absl::Status RunStream(RetargetClient& client, const CommandLine& flags) {
     return absl::InvalidArgumentError("--fps must be positive");
   ASSIGN_OR_RETURN(const int streams, flags.GetInt("streams", 1));
   if (streams < 1) return absl::InvalidArgumentError("--streams must be at least 1");
-  ASSIGN_OR_RETURN(const int connections, flags.GetInt("connections", streams));
+  const bool stage = flags.Switch("stage");
+  if (stage && flags.Has("connections")) {
+    return absl::InvalidArgumentError(
+        "--stage sends every performer over one call: leave --connections out");
+  }
+  ASSIGN_OR_RETURN(const int connections, flags.GetInt("connections", stage ? 1 : streams));
   if (connections < 1 || connections > streams) {
     return absl::InvalidArgumentError(absl::StrFormat(
         "--connections must be from 1 to --streams (%d), not %d", streams, connections));
@@ -243,11 +252,17 @@ absl::Status RunStream(RetargetClient& client, const CommandLine& flags) {
   options.fps = fps_flag > 0 ? fps_flag : inputs.source.motion.fps;
   options.late_periods = late_periods;
   options.keep_frames = flags.Has("out");
-  std::printf("streaming %d frames at %g fps on %d stream%s over %d connection%s to %s\n",
-              options.source_motion.frame_count(), options.fps, streams, streams == 1 ? "" : "s",
-              connections, connections == 1 ? "" : "s", client.options().address.c_str());
+  if (stage) {
+    std::printf("streaming %d frames at %g fps as a stage of %d performer%s to %s\n",
+                options.source_motion.frame_count(), options.fps, streams, streams == 1 ? "" : "s",
+                client.options().address.c_str());
+  } else {
+    std::printf("streaming %d frames at %g fps on %d stream%s over %d connection%s to %s\n",
+                options.source_motion.frame_count(), options.fps, streams, streams == 1 ? "" : "s",
+                connections, connections == 1 ? "" : "s", client.options().address.c_str());
+  }
   const std::vector<StreamReport> reports =
-      RunConcurrentStreams(client.options(), options, streams, connections);
+      RunConcurrentStreams(client.options(), options, streams, connections, stage);
   std::fputs(FormatStreamTable(reports).c_str(), stdout);
   std::fflush(stdout);
   int failed = 0;

@@ -2,7 +2,7 @@
 // completion queue, so the load generator costs one core however many streams
 // it drives. (A thread or two per stream, as before, competed with the server it
 // measured on the same cores and could not be pinned away from it.) Each stream
-// is on its own connection, as capture stations would be.
+// is on its own connection, as capture stations would be, unless asked otherwise.
 #pragma once
 
 #include <vector>
@@ -24,8 +24,13 @@ namespace retarget {
 // whose performers all come from one machine sends them over one channel
 // (HTTP/2 multiplexes the streams), and the server then reads and writes
 // several streams' frames per system call (docs/BENCHMARKS.md).
+//
+// `stage`: the streams are the performers of one StreamStage call instead
+// (one connection; every performer's frame of a tick in one message, their
+// answers in one back; `connections` is not read): a mocap system sending
+// all its subjects' poses of each frame together.
 std::vector<StreamReport> RunConcurrentStreams(const ClientOptions& options,
                                                const StreamOptions& stream, int streams,
-                                               int connections = 0);
+                                               int connections = 0, bool stage = false);
 
 }  // namespace retarget

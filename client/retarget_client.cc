@@ -339,7 +339,19 @@ absl::StatusOr<Skeleton> RetargetClient::AnswerTarget(const SessionSpec& spec,
     return absl::InternalError(absl::StrFormat(
         "%s answered OpenSession with a frame instead of SessionOpened", options_.address));
   }
-  return AnswerSkeleton(spec, first.opened(), options_.address);
+  return AnswerTarget(spec, first.opened());
+}
+
+absl::StatusOr<Skeleton> RetargetClient::AnswerTarget(const SessionSpec& spec,
+                                                      const v1::SessionOpened& opened) const {
+  return AnswerSkeleton(spec, opened, options_.address);
+}
+
+std::unique_ptr<grpc::ClientAsyncReaderWriter<v1::StageRequest, v1::StageResponse>>
+RetargetClient::PrepareAsyncStage(grpc::ClientContext* context, grpc::CompletionQueue* queue,
+                                  double timeout_s) const {
+  Prepare(context, timeout_s);
+  return stub_->PrepareAsyncStreamStage(context, queue);
 }
 
 std::string FormatStreamTable(const std::vector<StreamReport>& reports) {

@@ -137,11 +137,17 @@ class RetargetClient {
   std::unique_ptr<grpc::ClientAsyncReaderWriter<v1::StreamRequest, v1::StreamResponse>>
   PrepareAsyncStream(grpc::ClientContext* context, grpc::CompletionQueue* queue,
                      double timeout_s) const;
+  // The same for a StreamStage call (its performers' opens in one message).
+  std::unique_ptr<grpc::ClientAsyncReaderWriter<v1::StageRequest, v1::StageResponse>>
+  PrepareAsyncStage(grpc::ClientContext* context, grpc::CompletionQueue* queue,
+                    double timeout_s) const;
   // The skeleton the answers of a stream are on, from its first answer (which
   // must be SessionOpened; checked against spec.target when the server names
   // its own).
   absl::StatusOr<Skeleton> AnswerTarget(const SessionSpec& spec,
                                         const v1::StreamResponse& first) const;
+  absl::StatusOr<Skeleton> AnswerTarget(const SessionSpec& spec,
+                                        const v1::SessionOpened& opened) const;
   // "ADDR: RPC_NAME: CODE: message", with the gRPC code kept.
   absl::Status FromGrpc(const grpc::Status& status, const char* rpc) const;
 

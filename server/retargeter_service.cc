@@ -6,12 +6,12 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "google/protobuf/arena.h"
 #include "model/core/body_ratios.h"
 #include "model/core/motion.h"
 #include "model/nn/retarget_model.h"
 #include "model/nn/stream_retargeter.h"
 #include "proto/convert/proto_convert.h"
+#include "server/live_reactor.h"
 #include "server/metrics.h"
 #include "server/model_repository.h"
 #include "server/queue_policy.h"
@@ -28,19 +28,8 @@ namespace {
 // the streams' waiting frames get their turn (at least one frame per slice).
 constexpr std::chrono::microseconds kClipSliceBudget{2000};
 
-// A stream's read arena: blocks of 16 to 64 KiB, so that filling it to
-// kReadArenaBytes takes a few blocks, not one allocation per message.
-google::protobuf::ArenaOptions ReadArenaOptions() {
-  google::protobuf::ArenaOptions options;
-  options.start_block_size = 16 << 10;
-  options.max_block_size = 64 << 10;
-  return options;
-}
-
-grpc::Status ToGrpc(const absl::Status& status) {
-  if (status.ok()) return grpc::Status::OK;
-  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
-}
+using live_internal::MicrosSince;
+using live_internal::ToGrpc;
 
 // A RetargetClip between its slices: the frames decoded so far, then stepped.
 struct ClipProgress {
@@ -49,437 +38,7 @@ struct ClipProgress {
   int stepped = 0;
 };
 
-int64_t MicrosSince(Clock::time_point start) {
-  return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - start).count();
-}
-
 }  // namespace
-
-// One live stream. Frames are read ahead of their steps into `waiting_` (up to
-// kMaxWaitingFrames, then reading pauses and flow control holds the client),
-// so the stream's turn sees how long its frames have waited: the overload
-// policy (queue_policy.h) skips all but the newest when the oldest could not
-// be answered by its deadline. One frame at a time is prepared, stepped and written
-// (`busy_`); the next is taken when its answer's write is done. Errors found
-// while reading (a bad frame, a second open) queue behind the frames before
-// them, so those are answered first. Finish is only called while no step is in
-// flight (the batcher holds the stream then and OnDone would delete it).
-class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamRequest, v1::StreamResponse> {
- public:
-  StreamReactor(RetargeterService* service, grpc::CallbackServerContext* context)
-      : service_(service), context_(context) {}
-
-  // `admitted`: OK to start reading, else the call ends with it at once.
-  void Begin(const grpc::Status& admitted) {
-    if (!admitted.ok()) {
-      End(admitted);
-      return;
-    }
-    StartReading();
-  }
-
-  void OnReadDone(bool ok) override {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      reading_ = false;
-      if (finished_) return;
-      last_activity_ = Clock::now();
-      // The client half-closed (or cancelled): what waits is answered, then OK.
-      if (!ok) half_closed_ = true;
-    }
-    if (!ok) {
-      Pump();
-      return;
-    }
-    switch (request_->message_case()) {
-      case v1::StreamRequest::kOpen:
-        HandleOpen();
-        return;
-      case v1::StreamRequest::kFrame:
-        Enqueue(ReadFrame());
-        return;
-      case v1::StreamRequest::kReset: {
-        Waiting reset;
-        reset.reset = true;
-        if (session_.stream == nullptr) {
-          reset.error = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                                     "reset: sent before the open message");
-        }
-        Enqueue(std::move(reset));
-        return;
-      }
-      default: {
-        Waiting empty;
-        empty.error = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                                   "message: empty StreamRequest (set open, frame or reset)");
-        Enqueue(std::move(empty));
-        return;
-      }
-    }
-  }
-
-  void OnWriteDone(bool ok) override {
-    if (!ok) {
-      Fail(grpc::Status(grpc::StatusCode::CANCELLED, "write failed"));
-      return;
-    }
-    const bool answered = response_.has_frame();
-    if (answered) service_->metrics_->frames_out.fetch_add(1);
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      if (answered) {
-        answer_time_ = UpdateAnswerTime(
-            answer_time_,
-            std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - submitted_));
-      }
-      writing_ = false;
-      busy_ = false;
-    }
-    Pump();
-  }
-
-  void OnCancel() override { cancelled_ = true; }
-
-  void OnDone() override {
-    service_->Unregister(this);
-    if (session_.model != nullptr) service_->batcher_->RemoveStream(session_.model.get());
-    delete this;
-  }
-
-  // The sweeper's check: claims the finish of a stream idle in a read (nothing
-  // of it waiting or in flight).
-  bool ClaimIdle(Clock::time_point now, std::chrono::milliseconds timeout) {
-    std::lock_guard<std::mutex> lock(mu_);
-    if (finished_ || !reading_ || read_starting_ || busy_ || !waiting_.empty() ||
-        now - last_activity_ < timeout) {
-      return false;
-    }
-    finished_ = true;
-    return true;
-  }
-  void FinishClaimed(const grpc::Status& status) { Finish(status); }
-
-  // The sweeper's other check: claims the finish of a stream whose answer has
-  // waited in a write for `timeout` (the client does not read). No step is in
-  // flight during a write.
-  bool ClaimStalled(Clock::time_point now, std::chrono::milliseconds timeout) {
-    std::lock_guard<std::mutex> lock(mu_);
-    if (finished_ || !writing_ || now - write_started_ < timeout) return false;
-    finished_ = true;
-    return true;
-  }
-  // The write waits on flow control and the status would queue behind it, so
-  // the call is cancelled first (the write then fails; OnDone follows Finish).
-  void CancelClaimed(const grpc::Status& status) {
-    context_->TryCancel();
-    Finish(status);
-  }
-
- private:
-  // Frames read but not yet stepped: a stream may be this far ahead of its
-  // steps before reading pauses (the client's further frames then wait in
-  // flow control, as every frame did before read-ahead). At 120 fps, 32
-  // frames are 0.27 s; the skip policy keeps far fewer.
-  static constexpr size_t kMaxWaitingFrames = 32;
-
-  // A message read and waiting for its turn: a frame, a reset, or an error
-  // found while reading (the call ends with it at its turn).
-  struct Waiting {
-    Motion motion;  // one frame on the session's source
-    int64_t index = 0;
-    int64_t capture_time_us = 0;
-    Clock::time_point received;
-    bool reset = false;
-    grpc::Status error;
-  };
-
-  void StartReading() {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      if (finished_) return;
-      reading_ = true;
-      read_starting_ = true;
-      last_activity_ = Clock::now();
-    }
-    // No read is in flight here, so nothing points into the arena.
-    if (read_arena_.SpaceUsed() > kReadArenaBytes) {
-      read_arena_.Reset();
-      request_ = google::protobuf::Arena::CreateMessage<v1::StreamRequest>(&read_arena_);
-    }
-    StartRead(request_);
-    std::lock_guard<std::mutex> lock(mu_);
-    read_starting_ = false;
-  }
-
-  // Only while busy_ (the response buffer is the pipeline's).
-  void Write() {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      writing_ = true;
-      write_started_ = Clock::now();
-    }
-    StartWrite(&response_);
-  }
-
-  // Ends the call; only while not busy_ (nothing of it in the batcher).
-  void End(const grpc::Status& status) {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      if (finished_) return;
-      finished_ = true;
-    }
-    Finish(status);
-  }
-
-  // The pipeline's own end: its step or write is over.
-  void Fail(const grpc::Status& status) {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      busy_ = false;
-      writing_ = false;
-    }
-    End(status);
-  }
-
-  void HandleOpen() {
-    if (session_.stream != nullptr) {
-      Waiting again;
-      again.error = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "open: session already open");
-      Enqueue(std::move(again));
-      return;
-    }
-    // On the opener thread, below the inference and gRPC threads' priority
-    // (background_worker.h). Until Open starts the next read no read or write
-    // of this call is in flight and nothing of it is in the batcher, so
-    // neither the sweeper (it claims calls waiting in a read or a write) nor
-    // OnDone (it follows Finish) can end it meanwhile; request_ stays as read.
-    // Open's own last step must then be the one that can end it (its write).
-    service_->opener_.Post([this] { Open(); });
-  }
-
-  // The open message in request_: the session, its answer, the first read.
-  void Open() {
-    absl::StatusOr<Session> session = OpenRetargetSession(*service_->repository_, request_->open(),
-                                                          "open", service_->options_.max_joints);
-    if (!session.ok()) {
-      End(ToGrpc(session.status()));
-      return;
-    }
-    session_ = *std::move(session);
-    answer_deadline_ = AnswerDeadline(session_.queue_policy, session_.fps,
-                                      service_->options_.answer_deadline_periods);
-    session_.opened.set_answer_deadline_us(answer_deadline_.count());
-    service_->batcher_->AddStream(session_.model.get());
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      busy_ = true;  // the SessionOpened write goes first
-    }
-    response_.Clear();
-    *response_.mutable_opened() = session_.opened;
-    // The read first and the write last: this runs outside any reaction, so
-    // once the write is started it may fail, finish the call and delete the
-    // reactor (the chaos test's cancelled clients did) before a later line
-    // ran. A read done meanwhile cannot end it: Pump waits while busy_.
-    StartReading();
-    Write();
-  }
-
-  // The frame just read, decoded on this (gRPC) thread.
-  Waiting ReadFrame() {
-    Waiting waiting;
-    waiting.received = Clock::now();
-    if (session_.stream == nullptr) {
-      waiting.error = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                                   "frame: sent before the open message");
-      return waiting;
-    }
-    service_->metrics_->frames_in.fetch_add(1);
-    const v1::Frame& frame = request_->frame();
-    waiting.index = frame.index();
-    waiting.capture_time_us = frame.capture_time_us();
-    waiting.motion = SpareMotion();
-    waiting.motion.fps = session_.fps;
-    waiting.error = ToGrpc(FrameFromProto(
-        frame, session_.source, &waiting.motion,
-        [&frame] { return absl::StrCat("frame[index ", frame.index(), "]"); },
-        kUnitQuaternionTolerance));
-    return waiting;
-  }
-
-  // An empty Motion (no frames), with the storage of a frame already prepared
-  // when there is one: a stream reads frames without allocating for each.
-  Motion SpareMotion() {
-    Motion motion;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      if (spare_motions_.empty()) return motion;
-      motion = std::move(spare_motions_.back());
-      spare_motions_.pop_back();
-    }
-    motion.translations.clear();
-    motion.rotations.clear();
-    motion.scales.clear();
-    return motion;
-  }
-  void KeepSpare(Motion motion) {
-    std::lock_guard<std::mutex> lock(mu_);
-    if (spare_motions_.size() < kMaxWaitingFrames) spare_motions_.push_back(std::move(motion));
-  }
-
-  // Queues what was read, reads on unless the queue is full or the call will
-  // end at `waiting`'s error, and lets the stream take its turn.
-  void Enqueue(Waiting waiting) {
-    const bool ends = !waiting.error.ok();
-    bool read_more = false;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      if (finished_) return;
-      waiting_.push_back(std::move(waiting));
-      read_more = !ends && !ending_ && waiting_.size() < kMaxWaitingFrames;
-      read_paused_ = !read_more && !ends && !ending_;
-      ending_ = ending_ || ends;
-    }
-    if (read_more) StartReading();
-    Pump();
-  }
-
-  // The stream's turn, when nothing of it is in flight: skips per the policy,
-  // then prepares and submits the next frame (or applies a reset, or ends).
-  void Pump() {
-    for (;;) {
-      std::vector<Waiting> skip;
-      Waiting next;
-      bool took = false;  // this call holds busy_ now
-      bool resume_reading = false;
-      {
-        std::lock_guard<std::mutex> lock(mu_);
-        if (finished_ || busy_) return;
-        if (waiting_.empty() && !half_closed_ && !cancelled_) return;
-        if (!waiting_.empty() && !cancelled_) {
-          busy_ = took = true;
-          // The frames up to a reset or an error (those are never skipped over).
-          size_t frames = 0;
-          while (frames < waiting_.size() && !waiting_[frames].reset &&
-                 waiting_[frames].error.ok()) {
-            ++frames;
-          }
-          const size_t skips = FramesToSkip(frames, waiting_.front().received, Clock::now(),
-                                            answer_deadline_, answer_time_);
-          for (size_t i = 0; i < skips; ++i) {
-            skip.push_back(std::move(waiting_.front()));
-            waiting_.pop_front();
-          }
-          next = std::move(waiting_.front());
-          waiting_.pop_front();
-          if (read_paused_ && waiting_.size() < kMaxWaitingFrames) {
-            read_paused_ = false;
-            resume_reading = true;
-          }
-        }
-      }
-      if (!took) {  // nothing waits: half-closed (answered all) or cancelled
-        End(cancelled_ ? grpc::Status(grpc::StatusCode::CANCELLED, "cancelled")
-                       : grpc::Status::OK);
-        return;
-      }
-      if (resume_reading) StartReading();
-      // Features on this (gRPC) thread, so the inference thread only steps;
-      // a frame that cannot be prepared ends the call naming it. Prepared, the
-      // features hold what the step needs: the frame's storage is kept for the
-      // next read.
-      const auto prepare = [this](Waiting& w) {
-        const absl::Status prepared = session_.stream->Prepare(w.motion, 0);
-        KeepSpare(std::move(w.motion));
-        if (!prepared.ok()) Fail(ToGrpc(prepared));
-        return prepared.ok();
-      };
-      for (Waiting& w : skip) {
-        if (!prepare(w)) return;
-        session_.stream->SkipPending().IgnoreError();  // just prepared
-        skipped_.push_back(w.index);
-        service_->metrics_->frames_skipped.fetch_add(1);
-      }
-      if (!next.error.ok()) {
-        Fail(next.error);
-        return;
-      }
-      if (next.reset) {
-        session_.stream->Reset();
-        std::lock_guard<std::mutex> lock(mu_);
-        busy_ = false;
-        continue;
-      }
-      if (!prepare(next)) return;
-      // The stream is the batcher's until the step completes.
-      input_index_ = next.index;
-      capture_time_us_ = next.capture_time_us;
-      received_ = next.received;
-      submitted_ = Clock::now();
-      service_->batcher_->Submit(session_.stream.get(),
-                                 [this](absl::Status status) { OnStepped(status); });
-      return;
-    }
-  }
-
-  // On the inference thread.
-  void OnStepped(const absl::Status& status) {
-    if (cancelled_) {
-      Fail(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
-      return;
-    }
-    if (!status.ok()) {
-      Fail(ToGrpc(status));
-      return;
-    }
-    // Into the previous answer's message (not response_.Clear(), which frees
-    // the frame of the oneof): its rotations are reused.
-    v1::RetargetedFrame* out = response_.mutable_frame();
-    RetargetedFrameToProto(session_.stream->output(), 0, input_index_, capture_time_us_, out);
-    out->set_server_latency_us(MicrosSince(received_));
-    for (int64_t index : skipped_) out->add_skipped_input_indices(index);
-    skipped_.clear();
-    Write();
-  }
-
-  RetargeterService* const service_;
-  grpc::CallbackServerContext* const context_;
-  // Requests are parsed on an arena: each parse of a frame replaces the
-  // request's oneof member, which off an arena frees the frame and its
-  // rotation messages and allocates them again (~150 allocations a frame for
-  // a 74-joint character); on the arena they are left behind and the arena is
-  // reset once it holds kReadArenaBytes (every ~15 such frames).
-  static constexpr size_t kReadArenaBytes = 64 << 10;
-  google::protobuf::Arena read_arena_{ReadArenaOptions()};
-  v1::StreamRequest* request_ =
-      google::protobuf::Arena::CreateMessage<v1::StreamRequest>(&read_arena_);
-  v1::StreamResponse response_;
-  Session session_;
-  std::chrono::microseconds answer_deadline_{0};  // 0: never skip
-  Clock::time_point submitted_;  // the pipeline's frame went to the batcher
-
-  // The frame in the pipeline (owned by whoever holds busy_).
-  Clock::time_point received_;
-  int64_t input_index_ = 0;
-  int64_t capture_time_us_ = 0;
-  std::vector<int64_t> skipped_;  // since the last answer
-  std::atomic<bool> cancelled_{false};
-
-  std::mutex mu_;
-  std::deque<Waiting> waiting_;  // guarded by mu_
-  std::vector<Motion> spare_motions_;  // storage of frames already prepared, guarded by mu_
-  // Submit to answer written, recently (UpdateAnswerTime), guarded by mu_.
-  std::chrono::microseconds answer_time_{0};
-  bool busy_ = false;         // a frame (or the open) is being prepared, stepped or written
-  bool half_closed_ = false;  // the client sends no more
-  bool ending_ = false;       // an error waits in waiting_: read no more
-  bool read_paused_ = false;  // waiting_ was full: no read outstanding
-  bool finished_ = false;
-  bool reading_ = false;
-  bool read_starting_ = false;
-  bool writing_ = false;
-  Clock::time_point last_activity_ = Clock::now();
-  Clock::time_point write_started_;
-};
 
 RetargeterService::RetargeterService(ModelRepository* repository, StepBatcher* batcher,
                                      Metrics* metrics, ServiceOptions options)
@@ -533,28 +92,38 @@ grpc::Status RetargeterService::Admit(const grpc::CallbackServerContext* context
   return grpc::Status::OK;
 }
 
-void RetargeterService::Register(StreamReactor* reactor) {
+void RetargeterService::Register(LiveCall* reactor) {
   std::lock_guard<std::mutex> lock(mu_);
   reactors_.insert(reactor);
 }
 
-void RetargeterService::Unregister(StreamReactor* reactor) {
+void RetargeterService::Unregister(LiveCall* reactor, int streams) {
   {
     // Under mu_, so WaitForStreams cannot miss the wake-up.
     std::lock_guard<std::mutex> lock(mu_);
     reactors_.erase(reactor);
-    open_streams_.fetch_sub(1);
+    open_streams_.fetch_sub(streams);
   }
-  metrics_->open_streams.fetch_sub(1);
+  metrics_->open_streams.fetch_sub(streams);
   cv_.notify_all();
 }
 
+bool RetargeterService::ReserveStreams(int more) {
+  if (open_streams_.fetch_add(more) + more > options_.max_streams) {
+    open_streams_.fetch_sub(more);
+    return false;
+  }
+  metrics_->open_streams.fetch_add(more);
+  metrics_->streams_total.fetch_add(more);
+  return true;
+}
+
 void RetargeterService::SweepIdle() {
-  std::vector<StreamReactor*> idle, stalled;
+  std::vector<LiveCall*> idle, stalled;
   {
     const Clock::time_point now = Clock::now();
     std::lock_guard<std::mutex> lock(mu_);
-    for (StreamReactor* reactor : reactors_) {
+    for (LiveCall* reactor : reactors_) {
       if (reactor->ClaimIdle(now, options_.idle_timeout)) {
         idle.push_back(reactor);
       } else if (reactor->ClaimStalled(now, options_.write_timeout)) {
@@ -563,12 +132,12 @@ void RetargeterService::SweepIdle() {
     }
   }
   // A claimed reactor cannot reach OnDone before its Finish, so it is alive.
-  for (StreamReactor* reactor : idle) {
+  for (LiveCall* reactor : idle) {
     reactor->FinishClaimed(grpc::Status(
         grpc::StatusCode::DEADLINE_EXCEEDED,
         absl::StrCat("stream idle for more than ", options_.idle_timeout.count(), " ms")));
   }
-  for (StreamReactor* reactor : stalled) {
+  for (LiveCall* reactor : stalled) {
     metrics_->streams_stalled.fetch_add(1);
     reactor->CancelClaimed(
         grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
@@ -589,9 +158,9 @@ void RetargeterService::ClipDone() {
   cv_.notify_all();
 }
 
-grpc::ServerBidiReactor<v1::StreamRequest, v1::StreamResponse>* RetargeterService::Stream(
-    grpc::CallbackServerContext* context) {
-  auto* reactor = new StreamReactor(this, context);
+template <typename Wire>
+LiveReactor<Wire>* RetargeterService::StartLive(grpc::CallbackServerContext* context) {
+  auto* reactor = new LiveReactor<Wire>(this, context);
   const int open = open_streams_.fetch_add(1) + 1;
   metrics_->open_streams.fetch_add(1);
   metrics_->streams_total.fetch_add(1);
@@ -604,6 +173,16 @@ grpc::ServerBidiReactor<v1::StreamRequest, v1::StreamResponse>* RetargeterServic
   }
   reactor->Begin(admitted);
   return reactor;
+}
+
+grpc::ServerBidiReactor<v1::StreamRequest, v1::StreamResponse>* RetargeterService::Stream(
+    grpc::CallbackServerContext* context) {
+  return StartLive<StreamWire>(context);
+}
+
+grpc::ServerBidiReactor<v1::StageRequest, v1::StageResponse>* RetargeterService::StreamStage(
+    grpc::CallbackServerContext* context) {
+  return StartLive<StageWire>(context);
 }
 
 grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerContext* context,

@@ -1,7 +1,8 @@
 // The retarget.v1.Retargeter service on gRPC's callback API. One reactor per
-// Stream call owns its session and deletes itself in OnDone; nothing blocks in
-// a reaction: frames go to the StepBatcher's inference thread, whose completion
-// starts the write. One read and one write are in flight at a time per stream.
+// live call (Stream, StreamStage: server/live_reactor.h) owns its sessions and
+// deletes itself in OnDone; nothing blocks in a reaction: frames go to the
+// StepBatcher's inference thread, whose completion starts the write. One read
+// and one write are in flight at a time per call.
 #pragma once
 
 #include <atomic>
@@ -24,8 +25,10 @@ namespace retarget {
 
 class Metrics;
 class ModelRepository;
+class LiveCall;
+template <typename Wire>
+class LiveReactor;
 class StepBatcher;
-class StreamReactor;
 
 struct ServiceOptions {
   int max_streams = 256;
@@ -64,6 +67,8 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
 
   grpc::ServerBidiReactor<v1::StreamRequest, v1::StreamResponse>* Stream(
       grpc::CallbackServerContext* context) override;
+  grpc::ServerBidiReactor<v1::StageRequest, v1::StageResponse>* StreamStage(
+      grpc::CallbackServerContext* context) override;
   grpc::ServerUnaryReactor* RetargetClip(grpc::CallbackServerContext* context,
                                          const v1::RetargetClipRequest* request,
                                          v1::RetargetClipResponse* response) override;
@@ -80,12 +85,20 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
   bool WaitForStreams(std::chrono::steady_clock::time_point deadline);
 
  private:
-  friend class StreamReactor;
+  template <typename Wire>
+  friend class LiveReactor;
 
   // OK, UNAUTHENTICATED or UNAVAILABLE (shutting down).
   grpc::Status Admit(const grpc::CallbackServerContext* context) const;
-  void Register(StreamReactor* reactor);
-  void Unregister(StreamReactor* reactor);
+  // A live call of `Wire`: counted as one open stream, registered, admitted.
+  template <typename Wire>
+  LiveReactor<Wire>* StartLive(grpc::CallbackServerContext* context);
+  void Register(LiveCall* reactor);
+  // The call is done: it held `streams` of --max-streams (a stage, one per performer).
+  void Unregister(LiveCall* reactor, int streams);
+  // `more` open streams for a stage's further performers; false (nothing
+  // taken) when they would exceed --max-streams.
+  bool ReserveStreams(int more);
   void SweepIdle();
   // A clip admitted by RetargetClip is finished: counted off, waiters woken.
   void ClipDone();
@@ -107,10 +120,10 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
 
   std::mutex mu_;
   std::condition_variable cv_;
-  std::set<StreamReactor*> reactors_;  // guarded by mu_
+  std::set<LiveCall*> reactors_;  // guarded by mu_
   bool stop_ = false;
   std::thread sweeper_;
-  // Runs StreamReactor's and RetargetClip's opens. Every call is done before
+  // Runs the live calls' and RetargetClip's opens. Every call is done before
   // the service is destroyed (the server's Wait), so no job outlives its call.
   BackgroundWorker opener_;
 };

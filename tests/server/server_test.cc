@@ -1030,7 +1030,8 @@ TEST_F(ServerTest, ServerReflectionListsServicesAndDescribesRetargeter) {
       }
     }
   }
-  EXPECT_THAT(methods, ::testing::UnorderedElementsAre("Stream", "RetargetClip", "ListModels"));
+  EXPECT_THAT(methods, ::testing::UnorderedElementsAre("Stream", "StreamStage", "RetargetClip",
+                                                       "ListModels"));
   EXPECT_TRUE(has_stream_request);
   stream->WritesDone();
   EXPECT_TRUE(stream->Finish().ok());
