@@ -20,6 +20,9 @@ if(TARGET retarget_nn AND TARGET retarget-server)
   add_test(NAME Bench.StreamBenchRefusesBadModelsAndClips
     COMMAND sh ${PROJECT_SOURCE_DIR}/tests/bench/stream_bench_refused_test.sh
             $<TARGET_FILE:stream_bench> ${CMAKE_CURRENT_BINARY_DIR}/refused-scratch)
+  # The same short bench as one StreamStage call (a stage's performers, each
+  # tick in one message), the hot reload during it included.
+  add_test(NAME Bench.StreamBenchServesAStage COMMAND stream_bench --short --stage)
 endif()
 
 # Foot planting's cost per frame (LibTorch-free: model/core only).

@@ -9,8 +9,10 @@
 #                              step, torch x OpenBLAS thread settings at 48 streams (all
 #                              with the server's default precision), the streams again
 #                              on shared cores and with fp32 GRUs, the same streams
-#                              with the shipped model (newest models/default), the
-#                              transport's floor (echo-server), training speed;
+#                              with the shipped model (newest models/default), over one
+#                              connection and as one stage (StreamStage, both models up
+#                              to saturation), the transport's floor (echo-server),
+#                              training speed;
 #                              prints the tables and writes them into docs/BENCHMARKS.md
 #                              (between its bench:begin/end markers; the notes stay) and
 #                              the latency-vs-streams chart, docs/images/latency-vs-streams.png
@@ -146,6 +148,19 @@ if [ "$mode" = full ]; then
     --reload-streams 0 --connections 1 "${pinned[@]}" "$@"
   append_section "The shipped model, every stream over one connection (a stage sending its performers from one machine)" \
     "$tmp/stream-one-connection.md"
+  # The stage as one StreamStage call: every performer's frame of a tick in one
+  # message, their answers in one back, so the transport's cost is a tick's,
+  # not a frame's. The shipped model and the paper-size one, up to saturation.
+  echo "bench: the shipped and the paper-size model as one stage (StreamStage)" >&2
+  stream_bench_to "$tmp/stream-stage-shipped.md" "stream_bench --stage --model-from $shipped_dir" \
+    --model-from "$shipped_dir" --streams 16,48,96,192 --seconds 10 "${clip_args[@]}" \
+    --reload-streams 0 --stage "${pinned[@]}" "$@"
+  append_section "The shipped model as one stage (StreamStage: every performer's frame of a tick in one message each way)" \
+    "$tmp/stream-stage-shipped.md"
+  stream_bench_to "$tmp/stream-stage.md" "stream_bench --stage" \
+    --streams 16,48,96,128,192 --seconds 10 --reload-streams 0 --stage "${pinned[@]}" "$@"
+  append_section "The paper-size model as one stage (the first bench's model and walk, StreamStage)" \
+    "$tmp/stream-stage.md"
 fi
 
 # The floor under "outside step": echo-server (bench/echo_server.cc) carries the
