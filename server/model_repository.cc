@@ -209,8 +209,16 @@ void ModelRepository::ScanLocked() {
       }
     }
     if (status.ok()) {
+      std::string bf16;
+      if ((*model)->precision() == Precision::kBFloat16) {
+        const int64_t from = (*model)->bf16_from_batch();
+        bf16 = from == NknNetwork::kBf16Never
+                   ? " (GRUs in float32: bf16 measured no faster by a batch of 16 on this CPU)"
+               : from == 1 ? " (GRUs in bf16)"
+                           : absl::StrCat(" (bf16 GRUs from a batch of ", from, ")");
+      }
       std::cerr << "retarget-server: loaded model " << name << " version " << version << " on "
-                << device_name_ << "\n";
+                << device_name_ << bf16 << "\n";
     } else {
       std::cerr << "retarget-server: model " << name << " version " << version
                 << " failed to load: " << status << "\n";

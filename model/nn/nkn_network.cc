@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <ctime>
+#include <limits>
 #include <optional>
 #include <string>
 #include <tuple>
@@ -342,12 +344,21 @@ NknNetwork::NknNetwork(const NetworkConfig& config, const Normalization& normali
   }
 }
 
-void NknNetwork::SetRecurrentPrecision(Precision precision) {
-  const torch::Dtype dtype =
-      precision == Precision::kBFloat16 ? torch::kBFloat16 : torch::kFloat32;
-  encoder_->to(dtype);
-  decoder_->to(dtype);
+void NknNetwork::SetRecurrentPrecision(Precision precision, int64_t bf16_from_batch) {
   recurrent_precision_ = precision;
+  encoder_bf16_ = decoder_bf16_ = nullptr;
+  bf16_from_batch_ = kBf16Never;
+  if (precision != Precision::kBFloat16) return;
+  const auto bf16_copy = [](const torch::nn::GRU& gru) {
+    auto copy = std::dynamic_pointer_cast<torch::nn::GRUImpl>(gru->clone());
+    copy->to(torch::kBFloat16);
+    return torch::nn::GRU(copy);
+  };
+  encoder_bf16_ = bf16_copy(encoder_);
+  decoder_bf16_ = bf16_copy(decoder_);
+  bf16_from_batch_ = bf16_from_batch == kMeasureBf16FromBatch
+                         ? MeasureBf16FromBatch()
+                         : std::max<int64_t>(1, bf16_from_batch);
 }
 
 Normalization NknNetwork::normalization() const {
@@ -479,8 +490,7 @@ struct NknNetwork::PackedWeights {
 };
 
 std::shared_ptr<const NknNetwork::PackedWeights> NknNetwork::PackedFor(const torch::Tensor& frame) {
-  if (is_training() || torch::GradMode::is_enabled() ||
-      recurrent_precision_ != Precision::kFloat32 || !frame.device().is_cpu() ||
+  if (is_training() || torch::GradMode::is_enabled() || !frame.device().is_cpu() ||
       frame.scalar_type() != torch::kFloat32 || frame.dim() != 2) {
     return nullptr;
   }
@@ -503,6 +513,61 @@ std::shared_ptr<const NknNetwork::PackedWeights> NknNetwork::PackedFor(const tor
   return packed_;
 }
 
+int64_t NknNetwork::MeasureBf16FromBatch() {
+  // The step's other work is the same on both paths, so the encoder's GRU
+  // decides. One path for every batch, not a switch at the crossover: for a
+  // paper-size network switching made the steps at 48 streams 50 % slower
+  // (the packed float32 weights, 24 MB, and the bf16 copies, 12 MB, evicting
+  // each other from the cache as small and large batches alternate;
+  // docs/BENCHMARKS.md). So bf16 throughout when it pays by a batch of
+  // kServingBatch (a live server's batches are mostly larger), else never.
+  constexpr int64_t kServingBatch = 16;
+  constexpr int64_t kLargestBatch = 2 * kServingBatch;
+  constexpr int kRuns = 3;  // the fastest of three, after one to warm up
+  torch::NoGradGuard no_grad;
+  // As the inference thread runs it (--torch-threads 1, the server's default).
+  const int threads = at::get_num_threads();
+  at::set_num_threads(1);
+  const auto cpu_seconds = [](const auto& call) {
+    double best = std::numeric_limits<double>::infinity();
+    for (int run = 0; run <= kRuns; ++run) {
+      timespec start{}, end{};
+      clock_gettime(CLOCK_THREAD_CPUTIME_ID, &start);
+      call();
+      clock_gettime(CLOCK_THREAD_CPUTIME_ID, &end);
+      const double seconds = (end.tv_sec - start.tv_sec) + 1e-9 * (end.tv_nsec - start.tv_nsec);
+      if (run > 0) best = std::min(best, seconds);
+    }
+    return best;
+  };
+  const torch::TensorOptions options = pose_mean_.options();
+  const int64_t inputs = encoder_->options.input_size();
+  int64_t from = kBf16Never;
+  int wins = 0;
+  for (int64_t batch = 1; batch <= kLargestBatch && wins < 2; batch *= 2) {
+    const torch::Tensor x = torch::randn({batch, inputs}, options);
+    const torch::Tensor hidden =
+        torch::zeros({config_.layers, batch, config_.hidden_size}, options);
+    const std::shared_ptr<const PackedWeights> packed = PackedFor(x);
+    if (packed == nullptr) {  // no float32 fast path here (a GPU, training): bf16 throughout
+      from = 1;
+      break;
+    }
+    const torch::Tensor step_input = x.unsqueeze(1);
+    const double fp32 = cpu_seconds([&] { PackedGruFrame(packed->encoder, step_input, hidden); });
+    const double bf16 =
+        cpu_seconds([&] { RunGru(encoder_bf16_, Precision::kBFloat16, step_input, hidden); });
+    if (bf16 < fp32) {
+      if (wins++ == 0) from = batch;
+    } else {
+      from = kBf16Never;
+      wins = 0;
+    }
+  }
+  at::set_num_threads(threads);
+  return from <= kServingBatch ? 1 : kBf16Never;
+}
+
 NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, const FrameInput& in,
                                           const Conditioning& cond,
                                           const torch::Tensor& previous_output,
@@ -513,8 +578,10 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
   std::vector<torch::Tensor> parts = {previous_output, encoder_top, cond.s_target_norm};
   if (residual) parts.push_back(cond.s_source_norm);
   const torch::Tensor input = torch::cat(parts, -1).unsqueeze(1);
-  auto [out, hidden] = RunGru(decoder_, recurrent_precision_, input, *decoder_hidden,
-                              packed != nullptr ? &packed->decoder : nullptr);
+  const bool bf16 = Bf16At(batch);
+  auto [out, hidden] =
+      RunGru(bf16 ? decoder_bf16_ : decoder_, bf16 ? Precision::kBFloat16 : Precision::kFloat32,
+             input, *decoder_hidden, packed != nullptr ? &packed->decoder : nullptr);
   *decoder_hidden = hidden;
   const torch::Tensor h = out.squeeze(1);  // (B, H)
   Frame f;
@@ -601,12 +668,15 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
 NknNetwork::Frame NknNetwork::StepFrame(const FrameInput& in, const Conditioning& cond,
                                         RecurrentState* state, const torch::Tensor& encoder_top) {
   torch::Tensor top = encoder_top;
-  const std::shared_ptr<const PackedWeights> packed = PackedFor(in.x_norm);
+  // Float32's packed path unless this batch runs the bf16 copies.
+  const bool bf16 = Bf16At(in.x_norm.size(0));
+  const std::shared_ptr<const PackedWeights> packed = bf16 ? nullptr : PackedFor(in.x_norm);
   if (!top.defined()) {
     // GRU wants contiguous hidden states; stacked or sliced states may be views.
-    auto [encoder_out, encoder_hidden] = RunGru(
-        encoder_, recurrent_precision_, EncoderInput(in.x_norm, in.copy_rotations).unsqueeze(1),
-        state->encoder_hidden.contiguous(), packed != nullptr ? &packed->encoder : nullptr);
+    auto [encoder_out, encoder_hidden] =
+        RunGru(bf16 ? encoder_bf16_ : encoder_, bf16 ? Precision::kBFloat16 : Precision::kFloat32,
+               EncoderInput(in.x_norm, in.copy_rotations).unsqueeze(1),
+               state->encoder_hidden.contiguous(), packed != nullptr ? &packed->encoder : nullptr);
     state->encoder_hidden = encoder_hidden;
     top = encoder_out.squeeze(1);
   }
@@ -644,9 +714,10 @@ NknOutput NknNetwork::Forward(const torch::Tensor& x, const torch::Tensor& s_sou
   const Conditioning cond = Condition(s_source, s_target);
   torch::Tensor encoder_out;  // (B, T, H) for kWholeSequence
   if (encoder_pass == EncoderPass::kWholeSequence && frames > 0) {
+    const bool bf16 = Bf16At(batch);
     std::tie(encoder_out, state.encoder_hidden) =
-        RunGru(encoder_, recurrent_precision_, EncoderInput(x_norm, copy_rotations),
-               state.encoder_hidden);
+        RunGru(bf16 ? encoder_bf16_ : encoder_, bf16 ? Precision::kBFloat16 : Precision::kFloat32,
+               EncoderInput(x_norm, copy_rotations), state.encoder_hidden);
   }
   std::vector<torch::Tensor> positions, velocity, rotations, height;
   for (int64_t t = 0; t < frames; ++t) {

@@ -49,6 +49,7 @@
 #pragma once
 
 #include <array>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <vector>
@@ -171,11 +172,27 @@ class NknNetwork : public torch::nn::Module {
   // Zeros for `batch` streams, on the module's device and dtype.
   RecurrentState InitialState(int64_t batch) const;
 
-  // Inference only (training stays float32): the encoder and decoder GRUs'
-  // weights are cast to `precision` and each GRU call casts its input and
-  // state to it and its outputs back to float32 (model/nn/precision.h).
-  void SetRecurrentPrecision(Precision precision);
+  // SetRecurrentPrecision's default: measure where bf16 starts to pay.
+  static constexpr int64_t kMeasureBf16FromBatch = 0;
+  // No batch steps in bf16 (float32 was faster at every batch measured).
+  static constexpr int64_t kBf16Never = std::numeric_limits<int64_t>::max();
+
+  // Inference only (training stays float32), after the weights are loaded:
+  // for bf16, bfloat16 copies of the encoder and decoder GRUs are made, and a
+  // step of `bf16_from_batch` streams or more runs them (each call casting its
+  // input and state to bf16 and its outputs back to float32,
+  // model/nn/precision.h); smaller batches keep float32's packed path.
+  // kMeasureBf16FromBatch times both on this CPU (the encoder's GRU at
+  // batches 1, 2, 4, ... 32) and runs bf16 at every batch (1) when it is
+  // faster twice in a row by a batch of 16, else at none (kBf16Never): on a
+  // CPU without AMX a small network's float32 packed path is the faster one
+  // (a 2 x 128 network on a Zen 5: 4x at a batch of one, as fast at 48;
+  // docs/BENCHMARKS.md); on a GPU bf16 throughout. Weights changed afterwards
+  // are not seen by the copies.
+  void SetRecurrentPrecision(Precision precision, int64_t bf16_from_batch = kMeasureBf16FromBatch);
   Precision recurrent_precision() const { return recurrent_precision_; }
+  // The smallest batch stepped in bf16 (kBf16Never for float32).
+  int64_t bf16_from_batch() const { return bf16_from_batch_; }
 
   const NetworkConfig& config() const { return config_; }
   // The statistics the buffers were created from (the buffers are what
@@ -225,6 +242,16 @@ class NknNetwork : public torch::nn::Module {
   torch::nn::Linear root_scale_head_{nullptr};
   torch::Tensor pose_mean_, pose_std_, velocity_mean_, velocity_std_;
   Precision recurrent_precision_ = Precision::kFloat32;
+  // bf16: the GRUs' bfloat16 copies (not submodules: checkpoints hold the
+  // float32 weights) and the batch from which a step runs them.
+  torch::nn::GRU encoder_bf16_{nullptr};
+  torch::nn::GRU decoder_bf16_{nullptr};
+  int64_t bf16_from_batch_ = kBf16Never;
+  // Whether a step of `batch` streams runs the bf16 copies.
+  bool Bf16At(int64_t batch) const {
+    return recurrent_precision_ == Precision::kBFloat16 && batch >= bf16_from_batch_;
+  }
+  int64_t MeasureBf16FromBatch();
   // (22, 1): 1 for NetworkConfig::corrected_joints; undefined = all corrected.
   torch::Tensor correction_mask_;
   // PackedFor's packing; the mutex because streams and clips step one model

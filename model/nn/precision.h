@@ -6,7 +6,10 @@
 // batch 48 on this project's Sapphire Rapids machine, docs/BENCHMARKS.md); the
 // heads, the copy prior, the FK layer and the recurrent state between steps
 // stay float32, so rounding does not accumulate in the state's storage.
-// Training always runs float32.
+// Where bf16 does not pay (a small network on a CPU without AMX: its float32
+// packed path is faster), a model loaded for bf16 measures that and keeps its
+// GRUs in float32 (NknNetwork::SetRecurrentPrecision). Training always runs
+// float32.
 #pragma once
 
 #include <string_view>

@@ -11,13 +11,14 @@ namespace retarget {
 
 absl::StatusOr<std::shared_ptr<const RetargetModel>> RetargetModel::Load(const std::string& path,
                                                                          torch::Device device,
-                                                                         Precision precision) {
+                                                                         Precision precision,
+                                                                         int64_t bf16_from_batch) {
   ASSIGN_OR_RETURN(LoadedNetwork loaded, LoadNetworkCheckpoint(path, device));
   if (loaded.network == nullptr) {
     return absl::InternalError("checkpoint loader returned no network for '" + path + "'");
   }
   loaded.network->eval();
-  loaded.network->SetRecurrentPrecision(precision);
+  loaded.network->SetRecurrentPrecision(precision, bf16_from_batch);
   return std::shared_ptr<const RetargetModel>(
       new RetargetModel(std::move(loaded.network), std::move(loaded.checkpoint.manifest),
                         std::move(loaded.checkpoint.dir), device));

@@ -26,9 +26,11 @@ class RetargetModel {
   // config, DataLoss for a corrupt file); a model whose manifest targets a
   // fixed source or target skeleton is accepted (the caller chooses the
   // skeletons). The network runs in eval mode on `device`, its GRUs in
-  // `precision` (model/nn/precision.h).
+  // `precision` (model/nn/precision.h); for bf16, batches of `bf16_from_batch`
+  // or more (NknNetwork::SetRecurrentPrecision: by default measured here).
   static absl::StatusOr<std::shared_ptr<const RetargetModel>> Load(
-      const std::string& path, torch::Device device, Precision precision = Precision::kFloat32);
+      const std::string& path, torch::Device device, Precision precision = Precision::kFloat32,
+      int64_t bf16_from_batch = NknNetwork::kMeasureBf16FromBatch);
 
   // Wraps a network already in memory (tests, the trainer's live evaluation).
   // FailedPrecondition when the network is null. The network is put in eval
@@ -55,6 +57,8 @@ class RetargetModel {
   const std::string& dir() const { return dir_; }
   torch::Device device() const { return device_; }
   Precision precision() const { return network_->recurrent_precision(); }
+  // The smallest batch whose GRUs run in bf16 (NknNetwork::kBf16Never: none).
+  int64_t bf16_from_batch() const { return network_->bf16_from_batch(); }
   const NetworkConfig& config() const { return network_->config(); }
   // The frame rate the model was trained at (manifest data.fps), or 0 when the
   // manifest does not say.

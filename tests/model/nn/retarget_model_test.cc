@@ -5,6 +5,8 @@
 #include <fstream>
 #include <string>
 
+#include <iostream>
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <torch/torch.h>
@@ -67,7 +69,8 @@ TEST_F(RetargetModelTest, StepOfBatchOneIsDeterministic) {
 // StreamTest.Bf16DefaultModelStaysWithinRoundingOfFloat32.
 TEST_F(RetargetModelTest, Bf16GrusKeepFloat32OutputsAndState) {
   auto fp32 = RetargetModel::Load(version_dir_, torch::kCPU);
-  auto bf16 = RetargetModel::Load(version_dir_, torch::kCPU, Precision::kBFloat16);
+  // Every batch in bf16 (not where this CPU measures it pays).
+  auto bf16 = RetargetModel::Load(version_dir_, torch::kCPU, Precision::kBFloat16, 1);
   ASSERT_TRUE(fp32.ok()) << fp32.status();
   ASSERT_TRUE(bf16.ok()) << bf16.status();
   EXPECT_EQ((*fp32)->precision(), Precision::kFloat32);
@@ -90,6 +93,43 @@ TEST_F(RetargetModelTest, Bf16GrusKeepFloat32OutputsAndState) {
   EXPECT_GT(worst_rotation, 0.0);
   EXPECT_EQ(ParsePrecision("bf16").value(), Precision::kBFloat16);
   EXPECT_THAT(std::string(ParsePrecision("fp16").status().message()), ::testing::HasSubstr("'fp16'"));
+}
+
+// Below its bf16 batch a bf16 model steps float32's packed path: bit for bit
+// the float32 model's numbers; from it on, bf16's (different, close). The
+// measured choice is every batch or none.
+TEST_F(RetargetModelTest, Bf16StepsOnlyFromItsBatchOnAndFloat32BelowIt) {
+  auto fp32 = RetargetModel::Load(version_dir_, torch::kCPU);
+  auto mixed = RetargetModel::Load(version_dir_, torch::kCPU, Precision::kBFloat16, 4);
+  ASSERT_TRUE(fp32.ok() && mixed.ok());
+  EXPECT_EQ((*fp32)->bf16_from_batch(), NknNetwork::kBf16Never);
+  EXPECT_EQ((*mixed)->bf16_from_batch(), 4);
+  torch::manual_seed(9);
+  for (const int64_t batch : {1, 3, 4, 8}) {
+    const torch::Tensor s = torch::randn({batch, 66}) * 10 + 20;
+    RecurrentState a = (*fp32)->InitialState(batch), b = (*mixed)->InitialState(batch);
+    double worst = 0.0;
+    for (int t = 0; t < 10; ++t) {
+      const torch::Tensor x = torch::randn({batch, 70});
+      const StepResult ra = (*fp32)->Step(x, s, a);
+      const StepResult rb = (*mixed)->Step(x, s, b);
+      worst = std::max(worst, (ra.rotations - rb.rotations).abs().max().item<double>());
+      a = ra.state;
+      b = rb.state;
+    }
+    if (batch < 4) {
+      EXPECT_EQ(worst, 0.0) << "batch " << batch;
+    } else {
+      // How close bf16 stays: StreamTest.Bf16DefaultModelStaysWithinRoundingOfFloat32.
+      EXPECT_GT(worst, 0.0) << "batch " << batch;
+    }
+  }
+  auto measured = RetargetModel::Load(version_dir_, torch::kCPU, Precision::kBFloat16);
+  ASSERT_TRUE(measured.ok());
+  const int64_t from = (*measured)->bf16_from_batch();
+  EXPECT_TRUE(from == NknNetwork::kBf16Never || from == 1) << from;
+  std::cout << "[ bf16 measured to pay for this tiny model on this CPU: "
+            << (from == 1 ? "yes" : "no") << " ]\n";
 }
 
 TEST_F(RetargetModelTest, MissingCheckpointGivesTheLoadersError) {

@@ -128,7 +128,7 @@ TEST_F(StreamTest, Bf16DefaultModelStaysWithinRoundingOfFloat32) {
   absl::StatusOr<std::shared_ptr<const RetargetModel>> fp32 =
       RetargetModel::Load(copy, torch::kCPU);
   absl::StatusOr<std::shared_ptr<const RetargetModel>> bf16 =
-      RetargetModel::Load(copy, torch::kCPU, Precision::kBFloat16);
+      RetargetModel::Load(copy, torch::kCPU, Precision::kBFloat16, /*bf16_from_batch=*/1);
   fs::remove_all(fs::path(copy).parent_path().parent_path());
   ASSERT_TRUE(fp32.ok()) << fp32.status();
   ASSERT_TRUE(bf16.ok()) << bf16.status();
