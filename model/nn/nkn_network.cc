@@ -226,15 +226,18 @@ ResidualHeadOutputs ResidualHeadsOnCpu(const ResidualHeadInputs& in) {
   return out;
 }
 
-// One GRU call in `precision`, float32 in and out (a no-op cast at float32);
-// through `packed` when given (one frame, float32, CPU inference).
-std::tuple<torch::Tensor, torch::Tensor> RunGru(torch::nn::GRU& gru, Precision precision,
-                                                const torch::Tensor& input,
+// One call of a GRU, float32 in and out: when `bf16`, of its bfloat16 copy
+// (input and state cast to bf16, outputs back); else of `gru` itself, through
+// `packed` when given (one frame, float32, CPU inference).
+std::tuple<torch::Tensor, torch::Tensor> RunGru(torch::nn::GRU& gru, torch::nn::GRU& bf16_copy,
+                                                bool bf16, const torch::Tensor& input,
                                                 const torch::Tensor& hidden,
                                                 const PackedGru* packed = nullptr) {
-  if (packed != nullptr) return PackedGruFrame(*packed, input, hidden);
-  if (precision == Precision::kFloat32) return gru->forward(input, hidden);
-  auto [out, h] = gru->forward(input.to(torch::kBFloat16), hidden.to(torch::kBFloat16));
+  if (!bf16) {
+    if (packed != nullptr) return PackedGruFrame(*packed, input, hidden);
+    return gru->forward(input, hidden);
+  }
+  auto [out, h] = bf16_copy->forward(input.to(torch::kBFloat16), hidden.to(torch::kBFloat16));
   return {out.to(torch::kFloat32), h.to(torch::kFloat32)};
 }
 
@@ -556,7 +559,7 @@ int64_t NknNetwork::MeasureBf16FromBatch() {
     const torch::Tensor step_input = x.unsqueeze(1);
     const double fp32 = cpu_seconds([&] { PackedGruFrame(packed->encoder, step_input, hidden); });
     const double bf16 =
-        cpu_seconds([&] { RunGru(encoder_bf16_, Precision::kBFloat16, step_input, hidden); });
+        cpu_seconds([&] { RunGru(encoder_, encoder_bf16_, /*bf16=*/true, step_input, hidden); });
     if (bf16 < fp32) {
       if (wins++ == 0) from = batch;
     } else {
@@ -579,9 +582,8 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
   if (residual) parts.push_back(cond.s_source_norm);
   const torch::Tensor input = torch::cat(parts, -1).unsqueeze(1);
   const bool bf16 = Bf16At(batch);
-  auto [out, hidden] =
-      RunGru(bf16 ? decoder_bf16_ : decoder_, bf16 ? Precision::kBFloat16 : Precision::kFloat32,
-             input, *decoder_hidden, packed != nullptr ? &packed->decoder : nullptr);
+  auto [out, hidden] = RunGru(decoder_, decoder_bf16_, bf16, input, *decoder_hidden,
+                              packed != nullptr ? &packed->decoder : nullptr);
   *decoder_hidden = hidden;
   const torch::Tensor h = out.squeeze(1);  // (B, H)
   Frame f;
@@ -673,10 +675,9 @@ NknNetwork::Frame NknNetwork::StepFrame(const FrameInput& in, const Conditioning
   const std::shared_ptr<const PackedWeights> packed = bf16 ? nullptr : PackedFor(in.x_norm);
   if (!top.defined()) {
     // GRU wants contiguous hidden states; stacked or sliced states may be views.
-    auto [encoder_out, encoder_hidden] =
-        RunGru(bf16 ? encoder_bf16_ : encoder_, bf16 ? Precision::kBFloat16 : Precision::kFloat32,
-               EncoderInput(in.x_norm, in.copy_rotations).unsqueeze(1),
-               state->encoder_hidden.contiguous(), packed != nullptr ? &packed->encoder : nullptr);
+    auto [encoder_out, encoder_hidden] = RunGru(
+        encoder_, encoder_bf16_, bf16, EncoderInput(in.x_norm, in.copy_rotations).unsqueeze(1),
+        state->encoder_hidden.contiguous(), packed != nullptr ? &packed->encoder : nullptr);
     state->encoder_hidden = encoder_hidden;
     top = encoder_out.squeeze(1);
   }
@@ -715,9 +716,8 @@ NknOutput NknNetwork::Forward(const torch::Tensor& x, const torch::Tensor& s_sou
   torch::Tensor encoder_out;  // (B, T, H) for kWholeSequence
   if (encoder_pass == EncoderPass::kWholeSequence && frames > 0) {
     const bool bf16 = Bf16At(batch);
-    std::tie(encoder_out, state.encoder_hidden) =
-        RunGru(bf16 ? encoder_bf16_ : encoder_, bf16 ? Precision::kBFloat16 : Precision::kFloat32,
-               EncoderInput(x_norm, copy_rotations), state.encoder_hidden);
+    std::tie(encoder_out, state.encoder_hidden) = RunGru(
+        encoder_, encoder_bf16_, bf16, EncoderInput(x_norm, copy_rotations), state.encoder_hidden);
   }
   std::vector<torch::Tensor> positions, velocity, rotations, height;
   for (int64_t t = 0; t < frames; ++t) {

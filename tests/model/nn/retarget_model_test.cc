@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <string>
 
 #include <iostream>
@@ -64,6 +65,27 @@ TEST_F(RetargetModelTest, StepOfBatchOneIsDeterministic) {
   EXPECT_EQ(a.rotations.sizes(), (std::vector<int64_t>{1, 22, 4}));
 }
 
+// Steps `a` and `b` from zero state on the same random skeletons and frames
+// (`batch` streams, `steps` frames): the largest difference of their
+// rotations. `check`, when given, sees each of b's results.
+double MaxRotationDifference(const RetargetModel& a, const RetargetModel& b, int64_t batch,
+                             int steps,
+                             const std::function<void(const StepResult&)>& check = nullptr) {
+  const torch::Tensor s = torch::randn({batch, 66}) * 10 + 20;
+  RecurrentState state_a = a.InitialState(batch), state_b = b.InitialState(batch);
+  double worst = 0.0;
+  for (int t = 0; t < steps; ++t) {
+    const torch::Tensor x = torch::randn({batch, 70});
+    const StepResult ra = a.Step(x, s, state_a);
+    const StepResult rb = b.Step(x, s, state_b);
+    if (check) check(rb);
+    worst = std::max(worst, (ra.rotations - rb.rotations).abs().max().item<double>());
+    state_a = ra.state;
+    state_b = rb.state;
+  }
+  return worst;
+}
+
 // bf16 GRUs do run in bf16 (the outputs differ from float32) while outputs and
 // state stay float32. How close they stay on a trained model:
 // StreamTest.Bf16DefaultModelStaysWithinRoundingOfFloat32.
@@ -76,20 +98,11 @@ TEST_F(RetargetModelTest, Bf16GrusKeepFloat32OutputsAndState) {
   EXPECT_EQ((*fp32)->precision(), Precision::kFloat32);
   EXPECT_EQ((*bf16)->precision(), Precision::kBFloat16);
   torch::manual_seed(5);
-  const int64_t batch = 3;
-  const torch::Tensor s = torch::randn({batch, 66}) * 10 + 20;
-  RecurrentState a = (*fp32)->InitialState(batch), b = (*bf16)->InitialState(batch);
-  double worst_rotation = 0.0;
-  for (int t = 0; t < 30; ++t) {
-    const torch::Tensor x = torch::randn({batch, 70});
-    const StepResult ra = (*fp32)->Step(x, s, a);
-    const StepResult rb = (*bf16)->Step(x, s, b);
-    EXPECT_EQ(rb.rotations.scalar_type(), torch::kFloat32);
-    EXPECT_EQ(rb.state.encoder_hidden.scalar_type(), torch::kFloat32);
-    worst_rotation = std::max(worst_rotation, (ra.rotations - rb.rotations).abs().max().item<double>());
-    a = ra.state;
-    b = rb.state;
-  }
+  const double worst_rotation =
+      MaxRotationDifference(**fp32, **bf16, /*batch=*/3, /*steps=*/30, [](const StepResult& rb) {
+        EXPECT_EQ(rb.rotations.scalar_type(), torch::kFloat32);
+        EXPECT_EQ(rb.state.encoder_hidden.scalar_type(), torch::kFloat32);
+      });
   EXPECT_GT(worst_rotation, 0.0);
   EXPECT_EQ(ParsePrecision("bf16").value(), Precision::kBFloat16);
   EXPECT_THAT(std::string(ParsePrecision("fp16").status().message()), ::testing::HasSubstr("'fp16'"));
@@ -106,17 +119,7 @@ TEST_F(RetargetModelTest, Bf16StepsOnlyFromItsBatchOnAndFloat32BelowIt) {
   EXPECT_EQ((*mixed)->bf16_from_batch(), 4);
   torch::manual_seed(9);
   for (const int64_t batch : {1, 3, 4, 8}) {
-    const torch::Tensor s = torch::randn({batch, 66}) * 10 + 20;
-    RecurrentState a = (*fp32)->InitialState(batch), b = (*mixed)->InitialState(batch);
-    double worst = 0.0;
-    for (int t = 0; t < 10; ++t) {
-      const torch::Tensor x = torch::randn({batch, 70});
-      const StepResult ra = (*fp32)->Step(x, s, a);
-      const StepResult rb = (*mixed)->Step(x, s, b);
-      worst = std::max(worst, (ra.rotations - rb.rotations).abs().max().item<double>());
-      a = ra.state;
-      b = rb.state;
-    }
+    const double worst = MaxRotationDifference(**fp32, **mixed, batch, /*steps=*/10);
     if (batch < 4) {
       EXPECT_EQ(worst, 0.0) << "batch " << batch;
     } else {
