@@ -855,12 +855,17 @@ int Main(int argc, char** argv) {
     return 0.0;
   };
   const NetworkConfig& served = (*model)->config();
+  // bf16 asked for, a model that measured it no faster keeps float32
+  // (NknNetwork::SetRecurrentPrecision): say what ran, not only what was asked.
+  const bool ran_float32 = (*model)->precision() == Precision::kBFloat16 &&
+                           (*model)->bf16_from_batch() == NknNetwork::kBf16Never;
   out += "Clip: " + bench.clip.label + ".\n\n";
-  out += absl::StrFormat("### Network step in-process (%s%d x %d GRU, %s)\n\n",
-                         options.model_from.empty()
-                             ? ""
-                             : absl::StrCat(options.model_from, ": ", served.variant, ", "),
-                         served.layers, served.hidden_size, threads);
+  out += absl::StrFormat(
+      "### Network step in-process (%s%d x %d GRU, %s%s)\n\n",
+      options.model_from.empty() ? ""
+                                 : absl::StrCat(options.model_from, ": ", served.variant, ", "),
+      served.layers, served.hidden_size, threads,
+      ran_float32 ? " (run in float32: bf16 measured no faster on this CPU)" : "");
   out +=
       "| batch | step ms (median) | frames/s | x batch 1 | StepStreams ms (median) | "
       "StepStreams frames/s |\n|---:|---:|---:|---:|---:|---:|\n";
