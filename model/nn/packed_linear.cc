@@ -1,6 +1,8 @@
 #include "model/nn/packed_linear.h"
 
 #include <algorithm>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 
 #if defined(__x86_64__) && defined(__GNUC__)
@@ -74,44 +76,151 @@ __attribute__((target("avx2,fma"))) void PanelAvx2(const float* in, int64_t in_s
 }
 #endif
 
+#ifdef RETARGET_PACKED_LINEAR_AVX2
+// Two panels at once, one AVX-512 register each per row: 6 rows x 2
+// accumulators (12 independent chains, enough to cover the multiply-add's
+// latency), and twice AVX2's floats per instruction. Each output is still
+// bias + the in-order fused sum over the inputs, so this path gives AVX2's
+// bits exactly. `columns` (1..32) outputs are stored; `second` (the next
+// panel) is read only when columns > 16.
+template <int Rows>
+__attribute__((target("avx512f"))) void PanelPairAvx512(const float* in, int64_t in_stride,
+                                                        const float* panel, int inputs,
+                                                        const float* bias, float* out,
+                                                        int64_t out_stride, int columns) {
+  const float* second = panel + static_cast<int64_t>(inputs) * kWidth;
+  const bool pair = columns > kWidth;
+  __m512 acc[Rows][2];
+#pragma GCC unroll 8
+  for (int r = 0; r < Rows; ++r) acc[r][0] = acc[r][1] = _mm512_setzero_ps();
+  if (pair) {
+    for (int k = 0; k < inputs; ++k) {
+      const __m512 w0 = _mm512_loadu_ps(panel + k * kWidth);
+      const __m512 w1 = _mm512_loadu_ps(second + k * kWidth);
+#pragma GCC unroll 8
+      for (int r = 0; r < Rows; ++r) {
+        const __m512 a = _mm512_set1_ps(in[r * in_stride + k]);
+        acc[r][0] = _mm512_fmadd_ps(a, w0, acc[r][0]);
+        acc[r][1] = _mm512_fmadd_ps(a, w1, acc[r][1]);
+      }
+    }
+  } else {
+    for (int k = 0; k < inputs; ++k) {
+      const __m512 w0 = _mm512_loadu_ps(panel + k * kWidth);
+#pragma GCC unroll 8
+      for (int r = 0; r < Rows; ++r) {
+        acc[r][0] = _mm512_fmadd_ps(_mm512_set1_ps(in[r * in_stride + k]), w0, acc[r][0]);
+      }
+    }
+  }
+  const __mmask16 mask0 = columns >= kWidth ? static_cast<__mmask16>(0xFFFF)
+                                            : static_cast<__mmask16>((1u << columns) - 1);
+  const __mmask16 mask1 = !pair ? static_cast<__mmask16>(0)
+                          : columns >= 2 * kWidth
+                              ? static_cast<__mmask16>(0xFFFF)
+                              : static_cast<__mmask16>((1u << (columns - kWidth)) - 1);
+  const __m512 b0 = _mm512_loadu_ps(bias);
+  const __m512 b1 = pair ? _mm512_loadu_ps(bias + kWidth) : _mm512_setzero_ps();
+#pragma GCC unroll 8
+  for (int r = 0; r < Rows; ++r) {
+    float* o = out + r * out_stride;
+    _mm512_mask_storeu_ps(o, mask0, _mm512_add_ps(acc[r][0], b0));
+    if (pair) _mm512_mask_storeu_ps(o + kWidth, mask1, _mm512_add_ps(acc[r][1], b1));
+  }
+}
+#endif
+
 using PanelFn = void (*)(const float*, int64_t, const float*, int, const float*, float*, int64_t,
                          int);
 
 }  // namespace
 
-// The kernel for 1..6 rows of one path.
+// The kernel for 1..6 rows of one path, and how many panels (16 outputs
+// each) one call covers.
 struct PackedLinear::Kernels {
   PanelFn by_rows[kBlockRows + 1];
+  int panels_per_call;
 };
 
 namespace {
 
-constexpr PackedLinear::Kernels kPortable = {{nullptr, PanelPortable<1>, PanelPortable<2>,
-                                              PanelPortable<3>, PanelPortable<4>, PanelPortable<5>,
-                                              PanelPortable<6>}};
+constexpr PackedLinear::Kernels kPortable = {
+    {nullptr, PanelPortable<1>, PanelPortable<2>, PanelPortable<3>, PanelPortable<4>,
+     PanelPortable<5>, PanelPortable<6>},
+    1};
 #ifdef RETARGET_PACKED_LINEAR_AVX2
 constexpr PackedLinear::Kernels kAvx2 = {
-    {nullptr, PanelAvx2<1>, PanelAvx2<2>, PanelAvx2<3>, PanelAvx2<4>, PanelAvx2<5>, PanelAvx2<6>}};
+    {nullptr, PanelAvx2<1>, PanelAvx2<2>, PanelAvx2<3>, PanelAvx2<4>, PanelAvx2<5>, PanelAvx2<6>},
+    1};
+constexpr PackedLinear::Kernels kAvx512 = {
+    {nullptr, PanelPairAvx512<1>, PanelPairAvx512<2>, PanelPairAvx512<3>, PanelPairAvx512<4>,
+     PanelPairAvx512<5>, PanelPairAvx512<6>},
+    2};
 #endif
 
-const PackedLinear::Kernels& ChosenKernels() {
+const PackedLinear::Kernels* KernelsOf(PackedLinearPath path) {
+  switch (path) {
+    case PackedLinearPath::kPortable:
+      return &kPortable;
 #ifdef RETARGET_PACKED_LINEAR_AVX2
-  static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  if (avx2) return kAvx2;
+    case PackedLinearPath::kAvx2:
+      return &kAvx2;
+    case PackedLinearPath::kAvx512:
+      return &kAvx512;
+#else
+    case PackedLinearPath::kAvx2:
+    case PackedLinearPath::kAvx512:
+      return nullptr;
 #endif
-  return kPortable;
+  }
+  return nullptr;
+}
+
+const PackedLinear::Kernels& ChosenKernels() {
+  static const PackedLinear::Kernels* const chosen = KernelsOf(PackedLinearBestPath());
+  return *chosen;
 }
 
 int Panels(int outputs) { return (outputs + kWidth - 1) / kWidth; }
 
 }  // namespace
 
-bool PackedLinearUsesAvx2() {
+bool PackedLinearSupports(PackedLinearPath path) {
+  switch (path) {
+    case PackedLinearPath::kPortable:
+      return true;
 #ifdef RETARGET_PACKED_LINEAR_AVX2
-  return &ChosenKernels() == &kAvx2;
+    case PackedLinearPath::kAvx2:
+      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    case PackedLinearPath::kAvx512:
+      // avx512f implies FMA; libgcc checks that the OS saves the zmm state.
+      return __builtin_cpu_supports("avx512f");
 #else
-  return false;
+    case PackedLinearPath::kAvx2:
+    case PackedLinearPath::kAvx512:
+      return false;
 #endif
+  }
+  return false;
+}
+
+PackedLinearPath PackedLinearBestPath() {
+  for (const PackedLinearPath path : {PackedLinearPath::kAvx512, PackedLinearPath::kAvx2}) {
+    if (PackedLinearSupports(path)) return path;
+  }
+  return PackedLinearPath::kPortable;
+}
+
+const char* PackedLinearPathName(PackedLinearPath path) {
+  switch (path) {
+    case PackedLinearPath::kPortable:
+      return "portable";
+    case PackedLinearPath::kAvx2:
+      return "AVX2 + FMA";
+    case PackedLinearPath::kAvx512:
+      return "AVX-512";
+  }
+  return "unknown";
 }
 
 PackedLinear::PackedLinear(const float* weight, const float* bias, int outputs, int inputs)
@@ -131,23 +240,30 @@ PackedLinear::PackedLinear(const float* weight, const float* bias, int outputs, 
 
 void PackedLinear::Apply(const float* in, int64_t rows, int64_t in_stride, float* out,
                          int64_t out_stride) const {
-  ApplyWith(ChosenKernels(), in, rows, in_stride, out, out_stride);
+  ApplyKernels(ChosenKernels(), in, rows, in_stride, out, out_stride);
 }
 
-void PackedLinear::ApplyPortable(const float* in, int64_t rows, int64_t in_stride, float* out,
-                                 int64_t out_stride) const {
-  ApplyWith(kPortable, in, rows, in_stride, out, out_stride);
-}
-
-void PackedLinear::ApplyWith(const Kernels& kernels, const float* in, int64_t rows,
+void PackedLinear::ApplyWith(PackedLinearPath path, const float* in, int64_t rows,
                              int64_t in_stride, float* out, int64_t out_stride) const {
+  const Kernels* kernels = PackedLinearSupports(path) ? KernelsOf(path) : nullptr;
+  if (kernels == nullptr) {
+    std::fprintf(stderr, "PackedLinear::ApplyWith: this CPU has no %s path\n",
+                 PackedLinearPathName(path));
+    std::abort();
+  }
+  ApplyKernels(*kernels, in, rows, in_stride, out, out_stride);
+}
+
+void PackedLinear::ApplyKernels(const Kernels& kernels, const float* in, int64_t rows,
+                                int64_t in_stride, float* out, int64_t out_stride) const {
   const int panels = Panels(outputs_);
   // Panels outside, row blocks inside: a panel (inputs x 16 floats, 18 KiB for
-  // a 286-input layer) stays in L1 while the rows stream past it, so the
-  // weights are read from memory once per call whatever the batch.
-  for (int p = 0; p < panels; ++p) {
+  // a 286-input layer; two for AVX-512) stays in L1 while the rows stream
+  // past it, so the weights are read from memory once per call whatever the
+  // batch.
+  for (int p = 0; p < panels; p += kernels.panels_per_call) {
     const float* panel = panels_.data() + static_cast<size_t>(p) * inputs_ * kWidth;
-    const int columns = std::min(kWidth, outputs_ - p * kWidth);
+    const int columns = std::min(kWidth * kernels.panels_per_call, outputs_ - p * kWidth);
     for (int64_t r = 0; r < rows; r += kBlockRows) {
       const int block = static_cast<int>(std::min<int64_t>(kBlockRows, rows - r));
       kernels.by_rows[block](in + r * in_stride, in_stride, panel, inputs_,

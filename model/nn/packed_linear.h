@@ -10,8 +10,9 @@
 // Each output is bias + the in-order sum over the inputs (k = 0, 1, ...) of
 // in[k] W[o][k], whatever the number of rows: a stream's numbers do not depend
 // on the streams it is batched with, nor on how many there are. (The AVX2
-// path fuses each multiply-add; the portable path for CPUs without AVX2 and
-// FMA rounds each product: within float32's roundoff of each other.)
+// and AVX-512 paths fuse each multiply-add in that order, so they give the
+// same bits; the portable path for CPUs without AVX2 and FMA rounds each
+// product: within float32's roundoff of them.)
 // No LibTorch here: it is plain arrays.
 #pragma once
 
@@ -20,9 +21,15 @@
 
 namespace retarget {
 
+// The kernels Apply can run; it runs the fastest this CPU has.
+enum class PackedLinearPath { kPortable, kAvx2, kAvx512 };
+bool PackedLinearSupports(PackedLinearPath path);
+PackedLinearPath PackedLinearBestPath();
+const char* PackedLinearPathName(PackedLinearPath path);
+
 class PackedLinear {
  public:
-  // Outputs per panel: two AVX2 registers of eight floats.
+  // Outputs per panel: two AVX2 registers of eight floats, one of AVX-512's.
   static constexpr int kPanelWidth = 16;
 
   // One path's kernel for each block of rows (defined in the .cc).
@@ -40,10 +47,10 @@ class PackedLinear {
   // o in [0, outputs), k in [0, inputs). `in` and `out` must not overlap.
   void Apply(const float* in, int64_t rows, int64_t in_stride, float* out,
              int64_t out_stride) const;
-  // Apply through the portable path whatever the CPU (what a CPU without AVX2
-  // and FMA runs; the tests check both).
-  void ApplyPortable(const float* in, int64_t rows, int64_t in_stride, float* out,
-                     int64_t out_stride) const;
+  // Apply through `path` (the tests check every path this CPU has; a path it
+  // lacks aborts, PackedLinearSupports says which it has).
+  void ApplyWith(PackedLinearPath path, const float* in, int64_t rows, int64_t in_stride,
+                 float* out, int64_t out_stride) const;
 
  private:
   int inputs_ = 0, outputs_ = 0;
@@ -52,11 +59,8 @@ class PackedLinear {
   std::vector<float> panels_;
   std::vector<float> bias_;  // padded with zeros to a whole panel
 
-  void ApplyWith(const Kernels& kernels, const float* in, int64_t rows, int64_t in_stride,
-                 float* out, int64_t out_stride) const;
+  void ApplyKernels(const Kernels& kernels, const float* in, int64_t rows, int64_t in_stride,
+                    float* out, int64_t out_stride) const;
 };
-
-// Whether Apply runs its AVX2 + FMA path on this CPU.
-bool PackedLinearUsesAvx2();
 
 }  // namespace retarget

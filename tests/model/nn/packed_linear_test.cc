@@ -29,29 +29,41 @@ std::vector<float> Random(size_t n, std::mt19937* rng, float scale = 1.f) {
   return v;
 }
 
-// Apply (the CPU's path) and ApplyPortable, for tests that check both.
-class PackedLinearTest : public ::testing::TestWithParam<bool> {
+// Every path: Apply (this CPU's best) and each kernel the CPU has.
+class PackedLinearTest : public ::testing::TestWithParam<PackedLinearPath> {
  protected:
+  void SetUp() override {
+    if (!PackedLinearSupports(GetParam())) {
+      GTEST_SKIP() << "this CPU has no " << PackedLinearPathName(GetParam()) << " path (Apply runs "
+                   << PackedLinearPathName(PackedLinearBestPath()) << ")";
+    }
+  }
   static void Run(const PackedLinear& linear, const float* in, int64_t rows, int64_t in_stride,
                   float* out, int64_t out_stride) {
-    if (GetParam()) {
-      linear.ApplyPortable(in, rows, in_stride, out, out_stride);
-    } else {
-      linear.Apply(in, rows, in_stride, out, out_stride);
-    }
+    linear.ApplyWith(GetParam(), in, rows, in_stride, out, out_stride);
   }
 };
 
-INSTANTIATE_TEST_SUITE_P(Paths, PackedLinearTest, ::testing::Values(false, true),
-                         [](const ::testing::TestParamInfo<bool>& info) {
-                           return info.param ? "Portable" : "ThisCpus";
+INSTANTIATE_TEST_SUITE_P(Paths, PackedLinearTest,
+                         ::testing::Values(PackedLinearPath::kPortable, PackedLinearPath::kAvx2,
+                                           PackedLinearPath::kAvx512),
+                         [](const ::testing::TestParamInfo<PackedLinearPath>& info) {
+                           switch (info.param) {
+                             case PackedLinearPath::kPortable:
+                               return "Portable";
+                             case PackedLinearPath::kAvx2:
+                               return "Avx2";
+                             case PackedLinearPath::kAvx512:
+                               return "Avx512";
+                           }
+                           return "Unknown";
                          });
 
 // Every output against the exact sum (double), within float32's bound for a
 // sum of inputs + 1 terms (each product rounded once more where not fused).
 TEST_P(PackedLinearTest, EachOutputIsTheLinearMapWithinRoundoff) {
-  std::cout << "[ this CPU's PackedLinear path: "
-            << (PackedLinearUsesAvx2() ? "AVX2 + FMA" : "portable") << " ]\n";
+  std::cout << "[ this CPU's PackedLinear path: " << PackedLinearPathName(PackedLinearBestPath())
+            << " ]\n";
   std::mt19937 rng(7);
   for (const Case& c : kCases) {
     const std::vector<float> w = Random(static_cast<size_t>(c.outputs) * c.inputs, &rng);
@@ -113,6 +125,35 @@ TEST_P(PackedLinearTest, WithoutBiasIsTheProductAlone) {
   EXPECT_EQ(out, (std::vector<float>{9.f, 7.5f, 1.f, -3.f}));
   // No rows: nothing written, nothing read.
   Run(linear, nullptr, 0, 3, nullptr, 2);
+}
+
+// The fused paths sum each output in the same order, so they agree bit for
+// bit (a model serves the same numbers on an AVX2 and an AVX-512 machine),
+// and Apply is the best path.
+TEST(PackedLinearPathsTest, Avx2AndAvx512GiveTheSameBits) {
+  if (!PackedLinearSupports(PackedLinearPath::kAvx2) ||
+      !PackedLinearSupports(PackedLinearPath::kAvx512)) {
+    GTEST_SKIP() << "needs a CPU with both AVX2 and AVX-512 (this one runs "
+                 << PackedLinearPathName(PackedLinearBestPath()) << ")";
+  }
+  EXPECT_EQ(PackedLinearBestPath(), PackedLinearPath::kAvx512);
+  std::mt19937 rng(13);
+  for (const Case& c : kCases) {
+    for (const int64_t rows : {c.rows, int64_t{1}, int64_t{64}}) {
+      const std::vector<float> w = Random(static_cast<size_t>(c.outputs) * c.inputs, &rng);
+      const std::vector<float> b = Random(c.outputs, &rng);
+      const std::vector<float> in = Random(static_cast<size_t>(rows) * c.inputs, &rng, 3.f);
+      const PackedLinear linear(w.data(), b.data(), c.outputs, c.inputs);
+      std::vector<float> avx2(static_cast<size_t>(rows) * c.outputs);
+      std::vector<float> avx512(avx2.size()), best(avx2.size());
+      linear.ApplyWith(PackedLinearPath::kAvx2, in.data(), rows, c.inputs, avx2.data(), c.outputs);
+      linear.ApplyWith(PackedLinearPath::kAvx512, in.data(), rows, c.inputs, avx512.data(),
+                       c.outputs);
+      linear.Apply(in.data(), rows, c.inputs, best.data(), c.outputs);
+      ASSERT_EQ(avx2, avx512) << c.outputs << " x " << c.inputs << ", " << rows << " rows";
+      ASSERT_EQ(best, avx512) << c.outputs << " x " << c.inputs << ", " << rows << " rows";
+    }
+  }
 }
 
 }  // namespace
