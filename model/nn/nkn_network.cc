@@ -17,6 +17,7 @@
 #include "model/nn/batch_gather.h"
 #include "model/nn/fk_layer.h"
 #include "model/nn/packed_linear.h"
+#include "model/nn/packed_linear_bf16.h"
 
 namespace retarget {
 namespace {
@@ -42,34 +43,43 @@ torch::Tensor ToTensor(const std::vector<double>& values) {
 // batch of live streams. The gate arithmetic is torch's GRU cell's, with its
 // ops in its order: r and z from the summed gates, n = tanh(i_n + r * h_n),
 // h' = (h - n) * z + n.
-struct PackedGru {
-  std::vector<PackedLinear> input_weights, hidden_weights;  // per layer: W_ih, W_hh
+// With bf16 GRUs where the CPU has AVX512-BF16, the same frame runs through
+// weights packed in bfloat16 (packed_linear_bf16.h): only the products'
+// operands rounded, the gates and state float32.
+template <typename Linear>
+struct PackedGruOf {
+  std::vector<Linear> input_weights, hidden_weights;  // per layer: W_ih, W_hh
   int64_t hidden_size = 0;
 };
+using PackedGru = PackedGruOf<PackedLinear>;
+using PackedGruBf16 = PackedGruOf<PackedLinearBf16>;
 
 // Whether `w` can be packed: float32, CPU, contiguous.
 bool Packable(const torch::Tensor& w) {
   return w.device().is_cpu() && w.scalar_type() == torch::kFloat32 && w.is_contiguous();
 }
 
-PackedLinear PackLinear(const torch::Tensor& weight, const torch::Tensor& bias) {
-  return PackedLinear(weight.data_ptr<float>(), bias.defined() ? bias.data_ptr<float>() : nullptr,
-                      static_cast<int>(weight.size(0)), static_cast<int>(weight.size(1)));
+template <typename Linear = PackedLinear>
+Linear PackLinear(const torch::Tensor& weight, const torch::Tensor& bias) {
+  return Linear(weight.data_ptr<float>(), bias.defined() ? bias.data_ptr<float>() : nullptr,
+                static_cast<int>(weight.size(0)), static_cast<int>(weight.size(1)));
 }
 
-PackedGru PackGru(const torch::nn::GRU& gru) {
+template <typename Linear>
+PackedGruOf<Linear> PackGru(const torch::nn::GRU& gru) {
   // all_weights(): per layer weight_ih, weight_hh, bias_ih, bias_hh (MakeGru: biased).
   const std::vector<torch::Tensor> weights = gru->all_weights();
-  PackedGru packed;
+  PackedGruOf<Linear> packed;
   packed.hidden_size = gru->options.hidden_size();
   for (size_t l = 0; 4 * l + 3 < weights.size(); ++l) {
-    packed.input_weights.push_back(PackLinear(weights[4 * l], weights[4 * l + 2]));
-    packed.hidden_weights.push_back(PackLinear(weights[4 * l + 1], weights[4 * l + 3]));
+    packed.input_weights.push_back(PackLinear<Linear>(weights[4 * l], weights[4 * l + 2]));
+    packed.hidden_weights.push_back(PackLinear<Linear>(weights[4 * l + 1], weights[4 * l + 3]));
   }
   return packed;
 }
 
-std::tuple<torch::Tensor, torch::Tensor> PackedGruFrame(const PackedGru& gru,
+template <typename Linear>
+std::tuple<torch::Tensor, torch::Tensor> PackedGruFrame(const PackedGruOf<Linear>& gru,
                                                         const torch::Tensor& input,
                                                         const torch::Tensor& hidden) {
   const int64_t batch = input.size(0), hidden_size = gru.hidden_size;
@@ -226,17 +236,20 @@ ResidualHeadOutputs ResidualHeadsOnCpu(const ResidualHeadInputs& in) {
   return out;
 }
 
-// One call of a GRU, float32 in and out: when `bf16`, of its bfloat16 copy
-// (input and state cast to bf16, outputs back); else of `gru` itself, through
-// `packed` when given (one frame, float32, CPU inference).
+// One call of a GRU, float32 in and out: when `bf16`, through `packed_bf16`
+// when given (one frame, CPU inference), else of its bfloat16 copy (input and
+// state cast to bf16, outputs back); else of `gru` itself, through `packed`
+// when given (one frame, float32, CPU inference).
 std::tuple<torch::Tensor, torch::Tensor> RunGru(torch::nn::GRU& gru, torch::nn::GRU& bf16_copy,
                                                 bool bf16, const torch::Tensor& input,
                                                 const torch::Tensor& hidden,
-                                                const PackedGru* packed = nullptr) {
+                                                const PackedGru* packed = nullptr,
+                                                const PackedGruBf16* packed_bf16 = nullptr) {
   if (!bf16) {
     if (packed != nullptr) return PackedGruFrame(*packed, input, hidden);
     return gru->forward(input, hidden);
   }
+  if (packed_bf16 != nullptr) return PackedGruFrame(*packed_bf16, input, hidden);
   auto [out, h] = bf16_copy->forward(input.to(torch::kBFloat16), hidden.to(torch::kBFloat16));
   return {out.to(torch::kFloat32), h.to(torch::kFloat32)};
 }
@@ -351,6 +364,12 @@ void NknNetwork::SetRecurrentPrecision(Precision precision, int64_t bf16_from_ba
   recurrent_precision_ = precision;
   encoder_bf16_ = decoder_bf16_ = nullptr;
   bf16_from_batch_ = kBf16Never;
+  {
+    // The packing holds bf16 GRUs or not by the precision: pack again.
+    std::lock_guard<std::mutex> lock(packed_mutex_);
+    packed_ = nullptr;
+    bf16_kernel_ = PackedLinearBf16::Supported();
+  }
   if (precision != Precision::kBFloat16) return;
   const auto bf16_copy = [](const torch::nn::GRU& gru) {
     auto copy = std::dynamic_pointer_cast<torch::nn::GRUImpl>(gru->clone());
@@ -487,6 +506,8 @@ torch::Tensor NknNetwork::EncoderInput(const torch::Tensor& x_norm,
 struct NknNetwork::PackedWeights {
   PackedGru encoder, decoder;
   PackedLinear rotation_head, root_head;
+  // The GRUs in bfloat16 where they run so (bf16 precision, an AVX512-BF16 CPU).
+  std::optional<PackedGruBf16> encoder_bf16, decoder_bf16;
   // Each packed tensor's storage and version counter when packed: a load, an
   // optimiser step or a move changes one of them, and the packing is redone.
   std::vector<std::pair<const void*, int64_t>> packed_from;
@@ -509,10 +530,16 @@ std::shared_ptr<const NknNetwork::PackedWeights> NknNetwork::PackedFor(const tor
   std::lock_guard<std::mutex> lock(packed_mutex_);
   if (packed_ != nullptr && packed_->packed_from == keys) return packed_;
   if (!std::all_of(weights.begin(), weights.end(), Packable)) return nullptr;
-  packed_ = std::make_shared<const PackedWeights>(
-      PackedWeights{PackGru(encoder_), PackGru(decoder_),
+  auto packed = std::make_shared<PackedWeights>(
+      PackedWeights{PackGru<PackedLinear>(encoder_), PackGru<PackedLinear>(decoder_),
                     PackLinear(rotation_head_->weight, rotation_head_->bias),
-                    PackLinear(root_head_->weight, root_head_->bias), std::move(keys)});
+                    PackLinear(root_head_->weight, root_head_->bias), std::nullopt, std::nullopt,
+                    std::move(keys)});
+  if (recurrent_precision_ == Precision::kBFloat16 && bf16_kernel_) {
+    packed->encoder_bf16 = PackGru<PackedLinearBf16>(encoder_);
+    packed->decoder_bf16 = PackGru<PackedLinearBf16>(decoder_);
+  }
+  packed_ = std::move(packed);
   return packed_;
 }
 
@@ -545,12 +572,32 @@ int64_t NknNetwork::MeasureBf16FromBatch() {
   };
   const torch::TensorOptions options = pose_mean_.options();
   const int64_t inputs = encoder_->options.input_size();
+  const auto frame_of = [&](int64_t batch) {
+    return std::make_pair(torch::randn({batch, inputs}, options),
+                          torch::zeros({config_.layers, batch, config_.hidden_size}, options));
+  };
+  {
+    // Which bf16: the packed kernel unless LibTorch's GRU (oneDNN, AMX where
+    // the CPU has it) is faster at the serving batch.
+    const auto [x, hidden] = frame_of(kServingBatch);
+    const std::shared_ptr<const PackedWeights> packed = PackedFor(x);
+    if (packed != nullptr && packed->encoder_bf16) {
+      const torch::Tensor step_input = x.unsqueeze(1);
+      const double kernel =
+          cpu_seconds([&] { PackedGruFrame(*packed->encoder_bf16, step_input, hidden); });
+      const double libtorch =
+          cpu_seconds([&] { RunGru(encoder_, encoder_bf16_, /*bf16=*/true, step_input, hidden); });
+      if (libtorch < kernel) {
+        std::lock_guard<std::mutex> lock(packed_mutex_);
+        bf16_kernel_ = false;
+        packed_ = nullptr;  // packed again without it
+      }
+    }
+  }
   int64_t from = kBf16Never;
   int wins = 0;
   for (int64_t batch = 1; batch <= kLargestBatch && wins < 2; batch *= 2) {
-    const torch::Tensor x = torch::randn({batch, inputs}, options);
-    const torch::Tensor hidden =
-        torch::zeros({config_.layers, batch, config_.hidden_size}, options);
+    const auto [x, hidden] = frame_of(batch);
     const std::shared_ptr<const PackedWeights> packed = PackedFor(x);
     if (packed == nullptr) {  // no float32 fast path here (a GPU, training): bf16 throughout
       from = 1;
@@ -558,8 +605,10 @@ int64_t NknNetwork::MeasureBf16FromBatch() {
     }
     const torch::Tensor step_input = x.unsqueeze(1);
     const double fp32 = cpu_seconds([&] { PackedGruFrame(packed->encoder, step_input, hidden); });
-    const double bf16 =
-        cpu_seconds([&] { RunGru(encoder_, encoder_bf16_, /*bf16=*/true, step_input, hidden); });
+    const PackedGruBf16* packed_bf16 = packed->encoder_bf16 ? &*packed->encoder_bf16 : nullptr;
+    const double bf16 = cpu_seconds([&] {
+      RunGru(encoder_, encoder_bf16_, /*bf16=*/true, step_input, hidden, nullptr, packed_bf16);
+    });
     if (bf16 < fp32) {
       if (wins++ == 0) from = batch;
     } else {
@@ -582,8 +631,10 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
   if (residual) parts.push_back(cond.s_source_norm);
   const torch::Tensor input = torch::cat(parts, -1).unsqueeze(1);
   const bool bf16 = Bf16At(batch);
-  auto [out, hidden] = RunGru(decoder_, decoder_bf16_, bf16, input, *decoder_hidden,
-                              packed != nullptr ? &packed->decoder : nullptr);
+  auto [out, hidden] =
+      RunGru(decoder_, decoder_bf16_, bf16, input, *decoder_hidden,
+             packed != nullptr ? &packed->decoder : nullptr,
+             packed != nullptr && packed->decoder_bf16 ? &*packed->decoder_bf16 : nullptr);
   *decoder_hidden = hidden;
   const torch::Tensor h = out.squeeze(1);  // (B, H)
   Frame f;
@@ -670,14 +721,17 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
 NknNetwork::Frame NknNetwork::StepFrame(const FrameInput& in, const Conditioning& cond,
                                         RecurrentState* state, const torch::Tensor& encoder_top) {
   torch::Tensor top = encoder_top;
-  // Float32's packed path unless this batch runs the bf16 copies.
+  // The packed path, float32 or bf16 by the batch; none where a bf16 batch
+  // has no bf16 kernel (LibTorch's bf16 copies run, and torch's heads).
   const bool bf16 = Bf16At(in.x_norm.size(0));
-  const std::shared_ptr<const PackedWeights> packed = bf16 ? nullptr : PackedFor(in.x_norm);
+  std::shared_ptr<const PackedWeights> packed = PackedFor(in.x_norm);
+  if (bf16 && packed != nullptr && !packed->encoder_bf16) packed = nullptr;
   if (!top.defined()) {
     // GRU wants contiguous hidden states; stacked or sliced states may be views.
     auto [encoder_out, encoder_hidden] = RunGru(
         encoder_, encoder_bf16_, bf16, EncoderInput(in.x_norm, in.copy_rotations).unsqueeze(1),
-        state->encoder_hidden.contiguous(), packed != nullptr ? &packed->encoder : nullptr);
+        state->encoder_hidden.contiguous(), packed != nullptr ? &packed->encoder : nullptr,
+        packed != nullptr && packed->encoder_bf16 ? &*packed->encoder_bf16 : nullptr);
     state->encoder_hidden = encoder_hidden;
     top = encoder_out.squeeze(1);
   }

@@ -178,17 +178,21 @@ class NknNetwork : public torch::nn::Module {
   static constexpr int64_t kBf16Never = std::numeric_limits<int64_t>::max();
 
   // Inference only (training stays float32), after the weights are loaded:
-  // for bf16, bfloat16 copies of the encoder and decoder GRUs are made, and a
-  // step of `bf16_from_batch` streams or more runs them (each call casting its
-  // input and state to bf16 and its outputs back to float32,
-  // model/nn/precision.h); smaller batches keep float32's packed path.
+  // for bf16, a step of `bf16_from_batch` streams or more runs the encoder's
+  // and decoder's GRUs in bfloat16 (model/nn/precision.h): on a CPU with
+  // AVX512-BF16 through their weights packed in bf16 (packed_linear_bf16.h;
+  // the gates and state float32), elsewhere through bfloat16 copies of the
+  // GRUs (each call casting its input and state to bf16 and its outputs back
+  // to float32); smaller batches keep float32's packed path.
   // kMeasureBf16FromBatch times both on this CPU (the encoder's GRU at
-  // batches 1, 2, 4, ... 32) and runs bf16 at every batch (1) when it is
-  // faster twice in a row by a batch of 16, else at none (kBf16Never): on a
-  // CPU without AMX a small network's float32 packed path is the faster one
-  // (a 2 x 128 network on a Zen 5: 4x at a batch of one, as fast at 48;
-  // docs/BENCHMARKS.md); on a GPU bf16 throughout. Weights changed afterwards
-  // are not seen by the copies.
+  // batches 1, 2, 4, ... 32; for bf16 the kernel, or LibTorch's GRU where
+  // that was faster at a batch of 16) and runs bf16 at every batch (1) when it is
+  // faster twice in a row by a batch of 16, else at none (kBf16Never): where
+  // only LibTorch's bf16 GRU runs it, a small network's float32 packed path
+  // can be the faster one (a 2 x 128 network on a Zen 5 before the bf16
+  // kernel: 4x at a batch of one, as fast at 48; docs/BENCHMARKS.md); on a
+  // GPU bf16 throughout. Weights changed afterwards are not seen by the
+  // copies.
   void SetRecurrentPrecision(Precision precision, int64_t bf16_from_batch = kMeasureBf16FromBatch);
   Precision recurrent_precision() const { return recurrent_precision_; }
   // The smallest batch stepped in bf16 (kBf16Never for float32).
@@ -219,8 +223,9 @@ class NknNetwork : public torch::nn::Module {
   struct PackedWeights;
   // The packing for stepping `frame` (B, F; its device and dtype count):
   // built when first needed and again after any weight changed (a load, an
-  // optimiser step, a move); nullptr where torch's ops run (training,
-  // autograd, bf16 GRUs, a GPU).
+  // optimiser step, a move) or the precision; with bf16 GRUs on an
+  // AVX512-BF16 CPU it holds them in bf16 too. nullptr where torch's ops run
+  // (training, autograd, a GPU).
   std::shared_ptr<const PackedWeights> PackedFor(const torch::Tensor& frame);
   // One decoder frame; advances *decoder_hidden (through `packed` when given).
   Frame DecodeFrame(const torch::Tensor& encoder_top, const FrameInput& in,
@@ -243,7 +248,8 @@ class NknNetwork : public torch::nn::Module {
   torch::Tensor pose_mean_, pose_std_, velocity_mean_, velocity_std_;
   Precision recurrent_precision_ = Precision::kFloat32;
   // bf16: the GRUs' bfloat16 copies (not submodules: checkpoints hold the
-  // float32 weights) and the batch from which a step runs them.
+  // float32 weights; stepped where no bf16 kernel is, and for a whole-sequence
+  // encoder pass) and the batch from which a step runs bf16.
   torch::nn::GRU encoder_bf16_{nullptr};
   torch::nn::GRU decoder_bf16_{nullptr};
   int64_t bf16_from_batch_ = kBf16Never;
@@ -257,6 +263,9 @@ class NknNetwork : public torch::nn::Module {
   // PackedFor's packing; the mutex because streams and clips step one model
   // from several threads.
   std::mutex packed_mutex_;
+  // Whether bf16 GRUs run through the packed bf16 kernel (an AVX512-BF16 CPU
+  // where it measured no slower than LibTorch's bf16 GRU) or LibTorch's.
+  bool bf16_kernel_ = false;
   std::shared_ptr<const PackedWeights> packed_;
 };
 

@@ -1,15 +1,16 @@
 // The arithmetic the network's recurrent layers run in at inference. Plain
 // data, no LibTorch: the server's flags and the CLI parse it.
 //
-// bf16 runs the encoder and decoder GRUs (nearly all of a step's FLOPs) in
-// bfloat16 on oneDNN (AMX / AVX512-BF16 where the CPU has them; 3x faster at
-// batch 48 on this project's Sapphire Rapids machine, docs/BENCHMARKS.md); the
-// heads, the copy prior, the FK layer and the recurrent state between steps
-// stay float32, so rounding does not accumulate in the state's storage.
-// Where bf16 does not pay (a small network on a CPU without AMX: its float32
-// packed path is faster), a model loaded for bf16 measures that and keeps its
-// GRUs in float32 (NknNetwork::SetRecurrentPrecision). Training always runs
-// float32.
+// bf16 runs the products of the encoder and decoder GRUs (nearly all of a
+// step's FLOPs) in bfloat16: on a CPU with AVX512-BF16 through weights packed
+// in bf16 with float32 sums, gates and state (packed_linear_bf16.h; on a Zen 5
+// 1.4-2.2x as fast as float32's step, docs/BENCHMARKS.md), elsewhere through LibTorch's
+// bf16 GRU on oneDNN (AMX where the CPU has it; 3x faster at batch 48 on this
+// project's Sapphire Rapids machine); the heads, the copy prior, the FK layer
+// and the recurrent state between steps stay float32, so rounding does not
+// accumulate in the state's storage. Where bf16 does not pay, a model loaded
+// for bf16 measures that and keeps its GRUs in float32
+// (NknNetwork::SetRecurrentPrecision). Training always runs float32.
 #pragma once
 
 #include <string_view>
