@@ -4,6 +4,8 @@
 #include <sys/wait.h>
 
 #include <chrono>
+#include <cstdint>
+#include <fstream>
 #include <string>
 #include <thread>
 
@@ -28,6 +30,20 @@ std::string DescribeExit(int status) {
   if (WIFEXITED(status)) return "exited " + std::to_string(WEXITSTATUS(status));
   if (WIFSIGNALED(status)) return "killed by signal " + std::to_string(WTERMSIG(status));
   return "status " + std::to_string(status);
+}
+
+// Whether `pid` holds SIGTERM off (blocked, or caught by a handler), from the
+// SigBlk and SigCgt masks of /proc/PID/status; false when unreadable.
+bool HoldsSigterm(pid_t pid) {
+  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
+  const uint64_t sigterm = uint64_t{1} << (SIGTERM - 1);
+  uint64_t held = 0;
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("SigBlk:", 0) == 0 || line.rfind("SigCgt:", 0) == 0) {
+      held |= std::stoull(line.substr(7), nullptr, 16);
+    }
+  }
+  return (held & sigterm) != 0;
 }
 
 // A bad --precision is refused with its name before anything starts.
@@ -86,13 +102,23 @@ TEST_F(ServerMainTest, ServerProcessDrainsOnSigtermAndExitsZero) {
 // SIGTERM while the process is still starting (the dynamic loader relocating
 // LibTorch, its static initialisers, flag parsing, the first model load) must
 // not kill it with 143: the launcher blocks the signal across the exec, the
-// handler goes in from .preinit_array, and main drains once it is up. (Only
-// the launcher's own first instant, well under a millisecond after its exec,
-// is left uncovered, hence 2 ms as the earliest here.)
+// handler goes in from .preinit_array, and main drains once it is up. Only
+// the launcher's own first instant is left uncovered (libc's start-up to its
+// first call, well under a millisecond after its exec on an idle machine, but
+// as long as the scheduler keeps it waiting on a busy one: a fixed 2 ms failed
+// under ctest -j2), so each signal goes once the process holds SIGTERM
+// (/proc: blocked or caught) and no earlier than its delay after the exec.
 TEST_F(ServerMainTest, ServerProcessExitsZeroOnAVeryEarlySigterm) {
-  for (const int delay_ms : {2, 10, 30, 100, 200}) {
+  for (const int delay_ms : {0, 2, 10, 30, 100, 200}) {
     testing::ServerProcess process(models_dir_, {"--grace-s", "5"});
     const Clock::time_point started = Clock::now();  // retarget-server was exec'd
+    const Clock::time_point give_up = started + std::chrono::seconds(10);
+    while (!HoldsSigterm(process.pid()) && Clock::now() < give_up) {
+      std::this_thread::sleep_for(std::chrono::microseconds(50));
+    }
+    ASSERT_TRUE(HoldsSigterm(process.pid()))
+        << "retarget-server never blocked or caught SIGTERM within 10 s of its exec";
+    const double held_s = std::chrono::duration<double>(Clock::now() - started).count();
     std::this_thread::sleep_until(started + std::chrono::milliseconds(delay_ms));
     ASSERT_TRUE(process.Signal(SIGTERM)) << delay_ms << " ms";
     const int status = process.WaitExit(std::chrono::seconds(30));
@@ -101,8 +127,8 @@ TEST_F(ServerMainTest, ServerProcessExitsZeroOnAVeryEarlySigterm) {
         << "SIGTERM " << delay_ms << " ms after the exec; log:\n"
         << process.Log();
     EXPECT_THAT(process.Log(), HasSubstr("stopped (0 streams cancelled"));
-    std::cout << "[ SIGTERM " << delay_ms << " ms after the exec: exited after " << exit_s
-              << " s ]\n";
+    std::cout << "[ SIGTERM " << delay_ms << " ms after the exec (held from " << held_s * 1e3
+              << " ms): exited after " << exit_s << " s ]\n";
   }
   // And while the first model is loading: just after "listening" is logged
   // (the load runs on the repository's thread from then on).
