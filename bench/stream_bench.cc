@@ -859,13 +859,16 @@ int Main(int argc, char** argv) {
   // (NknNetwork::SetRecurrentPrecision): say what ran, not only what was asked.
   const bool ran_float32 = (*model)->precision() == Precision::kBFloat16 &&
                            (*model)->bf16_from_batch() == NknNetwork::kBf16Never;
+  const char* bf16_path = (*model)->precision() != Precision::kBFloat16 || ran_float32 ? ""
+                          : (*model)->bf16_through_kernel() ? " through the AVX512-BF16 kernel"
+                                                            : " through LibTorch's GRU";
   out += "Clip: " + bench.clip.label + ".\n\n";
   out += absl::StrFormat(
-      "### Network step in-process (%s%d x %d GRU, %s%s)\n\n",
+      "### Network step in-process (%s%d x %d GRU, %s%s%s)\n\n",
       options.model_from.empty() ? ""
                                  : absl::StrCat(options.model_from, ": ", served.variant, ", "),
       served.layers, served.hidden_size, threads,
-      ran_float32 ? " (run in float32: bf16 measured no faster on this CPU)" : "");
+      ran_float32 ? " (run in float32: bf16 measured no faster on this CPU)" : "", bf16_path);
   out +=
       "| batch | step ms (median) | frames/s | x batch 1 | StepStreams ms (median) | "
       "StepStreams frames/s |\n|---:|---:|---:|---:|---:|---:|\n";

@@ -83,6 +83,19 @@ std::string FolderStamp(const std::string& path) {
   return stamp;
 }
 
+// What a model loaded for bf16 runs its GRUs in (the load measured it), for
+// the load's log line; empty for float32.
+std::string Bf16Note(const RetargetModel& model) {
+  if (model.precision() != Precision::kBFloat16) return "";
+  const int64_t from = model.bf16_from_batch();
+  if (from == NknNetwork::kBf16Never) {
+    return " (GRUs in float32: bf16 measured no faster by a batch of 16 on this CPU)";
+  }
+  const char* path = model.bf16_through_kernel() ? "the AVX512-BF16 kernel" : "LibTorch's GRU";
+  return from == 1 ? absl::StrCat(" (GRUs in bf16: ", path, ")")
+                   : absl::StrCat(" (bf16 GRUs from a batch of ", from, ": ", path, ")");
+}
+
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<ModelRepository>> ModelRepository::Create(
@@ -209,16 +222,8 @@ void ModelRepository::ScanLocked() {
       }
     }
     if (status.ok()) {
-      std::string bf16;
-      if ((*model)->precision() == Precision::kBFloat16) {
-        const int64_t from = (*model)->bf16_from_batch();
-        bf16 = from == NknNetwork::kBf16Never
-                   ? " (GRUs in float32: bf16 measured no faster by a batch of 16 on this CPU)"
-               : from == 1 ? " (GRUs in bf16)"
-                           : absl::StrCat(" (bf16 GRUs from a batch of ", from, ")");
-      }
       std::cerr << "retarget-server: loaded model " << name << " version " << version << " on "
-                << device_name_ << bf16 << "\n";
+                << device_name_ << Bf16Note(**model) << "\n";
     } else {
       std::cerr << "retarget-server: model " << name << " version " << version
                 << " failed to load: " << status << "\n";

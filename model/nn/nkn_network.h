@@ -197,6 +197,11 @@ class NknNetwork : public torch::nn::Module {
   Precision recurrent_precision() const { return recurrent_precision_; }
   // The smallest batch stepped in bf16 (kBf16Never for float32).
   int64_t bf16_from_batch() const { return bf16_from_batch_; }
+  // Whether bf16 steps run through the packed AVX512-BF16 kernel, not
+  // LibTorch's bf16 GRU copies (set at load, before the network is shared).
+  bool bf16_through_kernel() const {
+    return recurrent_precision_ == Precision::kBFloat16 && bf16_kernel_;
+  }
 
   const NetworkConfig& config() const { return config_; }
   // The statistics the buffers were created from (the buffers are what

@@ -59,6 +59,7 @@ class RetargetModel {
   Precision precision() const { return network_->recurrent_precision(); }
   // The smallest batch whose GRUs run in bf16 (NknNetwork::kBf16Never: none).
   int64_t bf16_from_batch() const { return network_->bf16_from_batch(); }
+  bool bf16_through_kernel() const { return network_->bf16_through_kernel(); }
   const NetworkConfig& config() const { return network_->config(); }
   // The frame rate the model was trained at (manifest data.fps), or 0 when the
   // manifest does not say.

@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "model/nn/checkpoint_io.h"
+#include "model/nn/packed_linear_bf16.h"
 #include "tests/model/nn/stream_test_util.h"
 #include "tests/test_data.h"
 
@@ -117,6 +118,10 @@ TEST_F(RetargetModelTest, Bf16StepsOnlyFromItsBatchOnAndFloat32BelowIt) {
   ASSERT_TRUE(fp32.ok() && mixed.ok());
   EXPECT_EQ((*fp32)->bf16_from_batch(), NknNetwork::kBf16Never);
   EXPECT_EQ((*mixed)->bf16_from_batch(), 4);
+  // bf16 through the packed kernel exactly where the CPU has AVX512-BF16 (the
+  // batch given, nothing measured against LibTorch's GRU).
+  EXPECT_FALSE((*fp32)->bf16_through_kernel());
+  EXPECT_EQ((*mixed)->bf16_through_kernel(), PackedLinearBf16::Supported());
   torch::manual_seed(9);
   for (const int64_t batch : {1, 3, 4, 8}) {
     const double worst = MaxRotationDifference(**fp32, **mixed, batch, /*steps=*/10);
