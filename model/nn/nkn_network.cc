@@ -721,11 +721,12 @@ NknNetwork::Frame NknNetwork::DecodeFrame(const torch::Tensor& encoder_top, cons
 NknNetwork::Frame NknNetwork::StepFrame(const FrameInput& in, const Conditioning& cond,
                                         RecurrentState* state, const torch::Tensor& encoder_top) {
   torch::Tensor top = encoder_top;
-  // The packed path, float32 or bf16 by the batch; none where a bf16 batch
-  // has no bf16 kernel (LibTorch's bf16 copies run, and torch's heads).
+  // The packed path, float32 or bf16 by the batch; none (not even looked
+  // up) where a bf16 batch has no bf16 kernel: LibTorch's bf16 copies run,
+  // and torch's heads.
   const bool bf16 = Bf16At(in.x_norm.size(0));
-  std::shared_ptr<const PackedWeights> packed = PackedFor(in.x_norm);
-  if (bf16 && packed != nullptr && !packed->encoder_bf16) packed = nullptr;
+  const std::shared_ptr<const PackedWeights> packed =
+      bf16 && !bf16_through_kernel() ? nullptr : PackedFor(in.x_norm);
   if (!top.defined()) {
     // GRU wants contiguous hidden states; stacked or sliced states may be views.
     auto [encoder_out, encoder_hidden] = RunGru(

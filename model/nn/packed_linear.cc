@@ -5,18 +5,18 @@
 #include <cstdlib>
 #include <cstring>
 
-#if defined(__x86_64__) && defined(__GNUC__)
-#include <immintrin.h>
+#include "model/nn/packed_panels.h"
+
+#ifdef RETARGET_PACKED_PANELS_X86
 #define RETARGET_PACKED_LINEAR_AVX2 1
 #endif
 
 namespace retarget {
 namespace {
 
-constexpr int kWidth = PackedLinear::kPanelWidth;
-// Rows per block: 6 rows x 2 registers of accumulators + 2 of weights + 1
-// broadcast fill 15 of AVX2's 16 registers.
-constexpr int kBlockRows = 6;
+using packed_panels::kBlockRows;
+using packed_panels::kWidth;
+using packed_panels::Panels;
 
 // One block of `Rows` rows times one panel: the sums over every input, then
 // the bias, the first `columns` (<= 16) of them stored.
@@ -113,20 +113,7 @@ __attribute__((target("avx512f"))) void PanelPairAvx512(const float* in, int64_t
       }
     }
   }
-  const __mmask16 mask0 = columns >= kWidth ? static_cast<__mmask16>(0xFFFF)
-                                            : static_cast<__mmask16>((1u << columns) - 1);
-  const __mmask16 mask1 = !pair ? static_cast<__mmask16>(0)
-                          : columns >= 2 * kWidth
-                              ? static_cast<__mmask16>(0xFFFF)
-                              : static_cast<__mmask16>((1u << (columns - kWidth)) - 1);
-  const __m512 b0 = _mm512_loadu_ps(bias);
-  const __m512 b1 = pair ? _mm512_loadu_ps(bias + kWidth) : _mm512_setzero_ps();
-#pragma GCC unroll 8
-  for (int r = 0; r < Rows; ++r) {
-    float* o = out + r * out_stride;
-    _mm512_mask_storeu_ps(o, mask0, _mm512_add_ps(acc[r][0], b0));
-    if (pair) _mm512_mask_storeu_ps(o + kWidth, mask1, _mm512_add_ps(acc[r][1], b1));
-  }
+  packed_panels::StorePairAvx512<Rows>(acc, bias, out, out_stride, columns);
 }
 #endif
 
@@ -180,8 +167,6 @@ const PackedLinear::Kernels& ChosenKernels() {
   static const PackedLinear::Kernels* const chosen = KernelsOf(PackedLinearBestPath());
   return *chosen;
 }
-
-int Panels(int outputs) { return (outputs + kWidth - 1) / kWidth; }
 
 }  // namespace
 
@@ -256,21 +241,13 @@ void PackedLinear::ApplyWith(PackedLinearPath path, const float* in, int64_t row
 
 void PackedLinear::ApplyKernels(const Kernels& kernels, const float* in, int64_t rows,
                                 int64_t in_stride, float* out, int64_t out_stride) const {
-  const int panels = Panels(outputs_);
-  // Panels outside, row blocks inside: a panel (inputs x 16 floats, 18 KiB for
-  // a 286-input layer; two for AVX-512) stays in L1 while the rows stream
-  // past it, so the weights are read from memory once per call whatever the
-  // batch.
-  for (int p = 0; p < panels; p += kernels.panels_per_call) {
-    const float* panel = panels_.data() + static_cast<size_t>(p) * inputs_ * kWidth;
-    const int columns = std::min(kWidth * kernels.panels_per_call, outputs_ - p * kWidth);
-    for (int64_t r = 0; r < rows; r += kBlockRows) {
-      const int block = static_cast<int>(std::min<int64_t>(kBlockRows, rows - r));
-      kernels.by_rows[block](in + r * in_stride, in_stride, panel, inputs_,
-                             bias_.data() + p * kWidth, out + r * out_stride + p * kWidth,
-                             out_stride, columns);
-    }
-  }
+  packed_panels::ForEachBlock(
+      outputs_, kernels.panels_per_call, rows, [&](int p, int columns, int64_t r, int block) {
+        kernels.by_rows[block](in + r * in_stride, in_stride,
+                               panels_.data() + static_cast<size_t>(p) * inputs_ * kWidth, inputs_,
+                               bias_.data() + p * kWidth, out + r * out_stride + p * kWidth,
+                               out_stride, columns);
+      });
 }
 
 }  // namespace retarget

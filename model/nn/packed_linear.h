@@ -29,9 +29,6 @@ const char* PackedLinearPathName(PackedLinearPath path);
 
 class PackedLinear {
  public:
-  // Outputs per panel: two AVX2 registers of eight floats, one of AVX-512's.
-  static constexpr int kPanelWidth = 16;
-
   // One path's kernel for each block of rows (defined in the .cc).
   struct Kernels;
 

@@ -5,18 +5,19 @@
 #include <cstring>
 #include <limits>
 
-#if defined(__x86_64__) && defined(__GNUC__)
-#include <immintrin.h>
+#include "model/nn/packed_panels.h"
+
+#ifdef RETARGET_PACKED_PANELS_X86
 #define RETARGET_PACKED_LINEAR_BF16 1
 #endif
 
 namespace retarget {
 namespace {
 
-constexpr int kWidth = 16;     // outputs per panel: one AVX-512 register of floats
-constexpr int kBlockRows = 6;  // rows per block: 6 x 2 accumulators, as PackedLinear's AVX-512
+using packed_panels::kBlockRows;
+using packed_panels::kWidth;
+using packed_panels::Panels;
 
-int Panels(int outputs) { return (outputs + kWidth - 1) / kWidth; }
 int Pairs(int inputs) { return (inputs + 1) / 2; }
 
 float FromBf16(uint32_t bits16) {
@@ -92,19 +93,7 @@ __attribute__((target("avx512f,avx512bf16"))) void PanelsAvx512Bf16(
       }
     }
   }
-  const auto mask = [](int n) {
-    return n >= kWidth ? static_cast<__mmask16>(0xFFFF)
-                       : static_cast<__mmask16>(n <= 0 ? 0u : (1u << n) - 1);
-  };
-  const __mmask16 mask0 = mask(columns), mask1 = mask(columns - kWidth);
-  const __m512 b0 = _mm512_loadu_ps(bias);
-  const __m512 b1 = pair ? _mm512_loadu_ps(bias + kWidth) : _mm512_setzero_ps();
-#pragma GCC unroll 8
-  for (int r = 0; r < Rows; ++r) {
-    float* o = out + r * out_stride;
-    _mm512_mask_storeu_ps(o, mask0, _mm512_add_ps(acc[r][0], b0));
-    if (pair) _mm512_mask_storeu_ps(o + kWidth, mask1, _mm512_add_ps(acc[r][1], b1));
-  }
+  packed_panels::StorePairAvx512<Rows>(acc, bias, out, out_stride, columns);
 }
 
 using PanelFn = void (*)(const uint32_t*, int64_t, const uint32_t*, int, const float*, float*,
@@ -175,25 +164,20 @@ void PackedLinearBf16::Run(bool portable, const float* in, int64_t rows, int64_t
   for (int64_t r = 0; r < rows; ++r) {
     PackRow(in + r * in_stride, inputs_, packed_rows.data() + r * pairs);
   }
-  const int panels = Panels(outputs_);
-  for (int p = 0; p < panels; p += 2) {
+  // Two panels a call on both paths.
+  packed_panels::ForEachBlock(outputs_, 2, rows, [&](int p, int columns, int64_t r, int block) {
     const uint32_t* panel = panels_.data() + static_cast<size_t>(p) * pairs * kWidth;
-    const int columns = std::min(2 * kWidth, outputs_ - p * kWidth);
-    for (int64_t r = 0; r < rows; r += kBlockRows) {
-      const int block = static_cast<int>(std::min<int64_t>(kBlockRows, rows - r));
-      const uint32_t* block_in = packed_rows.data() + r * pairs;
-      const float* bias = bias_.data() + p * kWidth;
-      float* block_out = out + r * out_stride + p * kWidth;
+    const uint32_t* block_in = packed_rows.data() + r * pairs;
+    const float* bias = bias_.data() + p * kWidth;
+    float* block_out = out + r * out_stride + p * kWidth;
 #ifdef RETARGET_PACKED_LINEAR_BF16
-      if (!portable) {
-        kAvx512Bf16ByRows[block](block_in, pairs, panel, pairs, bias, block_out, out_stride,
-                                 columns);
-        continue;
-      }
-#endif
-      PanelsPortable(block_in, pairs, panel, pairs, bias, block_out, out_stride, block, columns);
+    if (!portable) {
+      kAvx512Bf16ByRows[block](block_in, pairs, panel, pairs, bias, block_out, out_stride, columns);
+      return;
     }
-  }
+#endif
+    PanelsPortable(block_in, pairs, panel, pairs, bias, block_out, out_stride, block, columns);
+  });
 }
 
 }  // namespace retarget

@@ -10,14 +10,13 @@
 #include <gtest/gtest.h>
 
 #include "tests/float_bounds.h"
+#include "tests/model/nn/packed_test_util.h"
 
 namespace retarget {
 namespace {
 
-struct Case {
-  int outputs, inputs;
-  int64_t rows;
-};
+using Case = testing::PackedCase;
+using testing::RandomValues;
 
 // Shapes around the panel pair (32 outputs), an odd input count (a half
 // pair), the block (6 rows), and the paper-size network's layers (1536 x 512
@@ -26,11 +25,10 @@ const Case kCases[] = {{1, 1, 1},      {5, 7, 1},     {16, 3, 6},    {17, 13, 7}
                        {33, 64, 13},   {93, 127, 48}, {384, 286, 5}, {384, 128, 20},
                        {1536, 512, 3}, {1536, 352, 9}};
 
-std::vector<float> Random(size_t n, std::mt19937* rng, float scale = 1.f) {
-  std::uniform_real_distribution<float> value(-scale, scale);
-  std::vector<float> v(n);
-  for (float& x : v) x = value(*rng);
-  return v;
+// The shared checks' way in: the CPU's path.
+void Apply(const PackedLinearBf16& linear, const float* in, int64_t rows, int64_t in_stride,
+           float* out, int64_t out_stride) {
+  linear.Apply(in, rows, in_stride, out, out_stride);
 }
 
 float Bf16Value(float value) {
@@ -64,9 +62,9 @@ TEST(PackedLinearBf16Test, EachOutputIsTheSumOfRoundedProductsWithinRoundoff) {
             << (PackedLinearBf16::Supported() ? "AVX512-BF16" : "none (portable only)") << " ]\n";
   std::mt19937 rng(17);
   for (const Case& c : kCases) {
-    const std::vector<float> w = Random(static_cast<size_t>(c.outputs) * c.inputs, &rng);
-    const std::vector<float> b = Random(c.outputs, &rng, 4.f);
-    const std::vector<float> in = Random(static_cast<size_t>(c.rows) * c.inputs, &rng, 2.f);
+    const std::vector<float> w = RandomValues(static_cast<size_t>(c.outputs) * c.inputs, &rng);
+    const std::vector<float> b = RandomValues(c.outputs, &rng, 4.f);
+    const std::vector<float> in = RandomValues(static_cast<size_t>(c.rows) * c.inputs, &rng, 2.f);
     const PackedLinearBf16 linear(w.data(), b.data(), c.outputs, c.inputs);
     EXPECT_EQ(linear.outputs(), c.outputs);
     EXPECT_EQ(linear.inputs(), c.inputs);
@@ -97,9 +95,9 @@ TEST(PackedLinearBf16Test, TheKernelGivesThePortableBits) {
   std::mt19937 rng(19);
   for (const Case& c : kCases) {
     for (const int64_t rows : {c.rows, int64_t{1}, int64_t{64}}) {
-      const std::vector<float> w = Random(static_cast<size_t>(c.outputs) * c.inputs, &rng);
-      const std::vector<float> b = Random(c.outputs, &rng);
-      const std::vector<float> in = Random(static_cast<size_t>(rows) * c.inputs, &rng, 3.f);
+      const std::vector<float> w = RandomValues(static_cast<size_t>(c.outputs) * c.inputs, &rng);
+      const std::vector<float> b = RandomValues(c.outputs, &rng);
+      const std::vector<float> in = RandomValues(static_cast<size_t>(rows) * c.inputs, &rng, 3.f);
       const PackedLinearBf16 linear(w.data(), b.data(), c.outputs, c.inputs);
       std::vector<float> kernel(static_cast<size_t>(rows) * c.outputs), portable(kernel.size());
       linear.Apply(in.data(), rows, c.inputs, kernel.data(), c.outputs);
@@ -109,41 +107,17 @@ TEST(PackedLinearBf16Test, TheKernelGivesThePortableBits) {
   }
 }
 
-// A row's outputs are the same bits alone, in any batch at any place, and with
-// strided rows; nothing past a row's outputs is written.
+// testing::ExpectARowsOutputDoesNotDependOnItsBatch through Apply.
 TEST(PackedLinearBf16Test, ARowsOutputDoesNotDependOnItsBatch) {
   std::mt19937 rng(23);
   for (const Case& c : kCases) {
-    const std::vector<float> w = Random(static_cast<size_t>(c.outputs) * c.inputs, &rng);
-    const std::vector<float> b = Random(c.outputs, &rng);
-    const PackedLinearBf16 linear(w.data(), b.data(), c.outputs, c.inputs);
-    const int64_t batch = 13, in_stride = c.inputs + 3, out_stride = c.outputs + 5;
-    const std::vector<float> in = Random(static_cast<size_t>(batch) * in_stride, &rng);
-    constexpr float kUntouched = -12345.f;
-    std::vector<float> batched(static_cast<size_t>(batch) * out_stride, kUntouched);
-    linear.Apply(in.data(), batch, in_stride, batched.data(), out_stride);
-    for (int64_t r = 0; r < batch; ++r) {
-      std::vector<float> alone(c.outputs);
-      linear.Apply(in.data() + r * in_stride, 1, in_stride, alone.data(), c.outputs);
-      for (int o = 0; o < c.outputs; ++o) {
-        ASSERT_EQ(batched[r * out_stride + o], alone[o]) << "row " << r << ", output " << o;
-      }
-      for (int64_t o = c.outputs; o < out_stride; ++o) {
-        ASSERT_EQ(batched[r * out_stride + o], kUntouched) << "row " << r << " padding " << o;
-      }
-    }
+    testing::ExpectARowsOutputDoesNotDependOnItsBatch<PackedLinearBf16>(c, &rng, Apply);
+    if (::testing::Test::HasFatalFailure()) return;
   }
 }
 
 TEST(PackedLinearBf16Test, WithoutBiasIsTheProductAlone) {
-  // Values bf16 holds exactly: the products and sums are exact too.
-  const std::vector<float> w = {1.f, 2.f, 3.f, -1.f, 0.5f, 4.f};  // 2 outputs x 3 inputs
-  const PackedLinearBf16 linear(w.data(), nullptr, 2, 3);
-  const std::vector<float> in = {1.f, 1.f, 2.f, 0.f, 2.f, -1.f};  // 2 rows
-  std::vector<float> out(4);
-  linear.Apply(in.data(), 2, 3, out.data(), 2);
-  EXPECT_EQ(out, (std::vector<float>{9.f, 7.5f, 1.f, -3.f}));
-  linear.Apply(nullptr, 0, 3, nullptr, 2);  // no rows: nothing written, nothing read
+  testing::ExpectWithoutBiasIsTheProductAlone<PackedLinearBf16>(Apply);
 }
 
 }  // namespace

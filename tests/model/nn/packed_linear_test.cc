@@ -8,26 +8,18 @@
 #include <gtest/gtest.h>
 
 #include "tests/float_bounds.h"
+#include "tests/model/nn/packed_test_util.h"
 
 namespace retarget {
 namespace {
 
-struct Case {
-  int outputs, inputs;
-  int64_t rows;
-};
+using Case = testing::PackedCase;
+using testing::RandomValues;
 
 // Shapes around the panel (16 outputs) and block (6 rows) edges, and the
 // shipped model's layers (384 x 286 and 384 x 128 GRU weights, 88 x 128 head).
 const Case kCases[] = {{1, 1, 1},    {5, 7, 1},     {16, 3, 6},    {17, 13, 7},
                        {33, 64, 13}, {93, 128, 48}, {384, 286, 5}, {384, 128, 20}};
-
-std::vector<float> Random(size_t n, std::mt19937* rng, float scale = 1.f) {
-  std::uniform_real_distribution<float> value(-scale, scale);
-  std::vector<float> v(n);
-  for (float& x : v) x = value(*rng);
-  return v;
-}
 
 // Every path: Apply (this CPU's best) and each kernel the CPU has.
 class PackedLinearTest : public ::testing::TestWithParam<PackedLinearPath> {
@@ -66,9 +58,9 @@ TEST_P(PackedLinearTest, EachOutputIsTheLinearMapWithinRoundoff) {
             << " ]\n";
   std::mt19937 rng(7);
   for (const Case& c : kCases) {
-    const std::vector<float> w = Random(static_cast<size_t>(c.outputs) * c.inputs, &rng);
-    const std::vector<float> b = Random(c.outputs, &rng, 4.f);
-    const std::vector<float> in = Random(static_cast<size_t>(c.rows) * c.inputs, &rng, 2.f);
+    const std::vector<float> w = RandomValues(static_cast<size_t>(c.outputs) * c.inputs, &rng);
+    const std::vector<float> b = RandomValues(c.outputs, &rng, 4.f);
+    const std::vector<float> in = RandomValues(static_cast<size_t>(c.rows) * c.inputs, &rng, 2.f);
     const PackedLinear linear(w.data(), b.data(), c.outputs, c.inputs);
     EXPECT_EQ(linear.outputs(), c.outputs);
     EXPECT_EQ(linear.inputs(), c.inputs);
@@ -90,41 +82,17 @@ TEST_P(PackedLinearTest, EachOutputIsTheLinearMapWithinRoundoff) {
   }
 }
 
-// A row's outputs are the same bits alone, in any batch at any place, and with
-// strided rows; nothing past a row's outputs is written.
+// testing::ExpectARowsOutputDoesNotDependOnItsBatch on every path.
 TEST_P(PackedLinearTest, ARowsOutputDoesNotDependOnItsBatch) {
   std::mt19937 rng(11);
   for (const Case& c : kCases) {
-    const std::vector<float> w = Random(static_cast<size_t>(c.outputs) * c.inputs, &rng);
-    const std::vector<float> b = Random(c.outputs, &rng);
-    const PackedLinear linear(w.data(), b.data(), c.outputs, c.inputs);
-    const int64_t batch = 13, in_stride = c.inputs + 3, out_stride = c.outputs + 5;
-    const std::vector<float> in = Random(static_cast<size_t>(batch) * in_stride, &rng);
-    constexpr float kUntouched = -12345.f;
-    std::vector<float> batched(static_cast<size_t>(batch) * out_stride, kUntouched);
-    Run(linear, in.data(), batch, in_stride, batched.data(), out_stride);
-    for (int64_t r = 0; r < batch; ++r) {
-      std::vector<float> alone(c.outputs);
-      Run(linear, in.data() + r * in_stride, 1, in_stride, alone.data(), c.outputs);
-      for (int o = 0; o < c.outputs; ++o) {
-        ASSERT_EQ(batched[r * out_stride + o], alone[o]) << "row " << r << ", output " << o;
-      }
-      for (int64_t o = c.outputs; o < out_stride; ++o) {
-        ASSERT_EQ(batched[r * out_stride + o], kUntouched) << "row " << r << " padding " << o;
-      }
-    }
+    testing::ExpectARowsOutputDoesNotDependOnItsBatch<PackedLinear>(c, &rng, Run);
+    if (HasFatalFailure()) return;
   }
 }
 
 TEST_P(PackedLinearTest, WithoutBiasIsTheProductAlone) {
-  const std::vector<float> w = {1.f, 2.f, 3.f, -1.f, 0.5f, 4.f};  // 2 outputs x 3 inputs
-  const PackedLinear linear(w.data(), nullptr, 2, 3);
-  const std::vector<float> in = {1.f, 1.f, 2.f, 0.f, 2.f, -1.f};  // 2 rows
-  std::vector<float> out(4);
-  Run(linear, in.data(), 2, 3, out.data(), 2);
-  EXPECT_EQ(out, (std::vector<float>{9.f, 7.5f, 1.f, -3.f}));
-  // No rows: nothing written, nothing read.
-  Run(linear, nullptr, 0, 3, nullptr, 2);
+  testing::ExpectWithoutBiasIsTheProductAlone<PackedLinear>(Run);
 }
 
 // The fused paths sum each output in the same order, so they agree bit for
@@ -140,9 +108,9 @@ TEST(PackedLinearPathsTest, Avx2AndAvx512GiveTheSameBits) {
   std::mt19937 rng(13);
   for (const Case& c : kCases) {
     for (const int64_t rows : {c.rows, int64_t{1}, int64_t{64}}) {
-      const std::vector<float> w = Random(static_cast<size_t>(c.outputs) * c.inputs, &rng);
-      const std::vector<float> b = Random(c.outputs, &rng);
-      const std::vector<float> in = Random(static_cast<size_t>(rows) * c.inputs, &rng, 3.f);
+      const std::vector<float> w = RandomValues(static_cast<size_t>(c.outputs) * c.inputs, &rng);
+      const std::vector<float> b = RandomValues(c.outputs, &rng);
+      const std::vector<float> in = RandomValues(static_cast<size_t>(rows) * c.inputs, &rng, 3.f);
       const PackedLinear linear(w.data(), b.data(), c.outputs, c.inputs);
       std::vector<float> avx2(static_cast<size_t>(rows) * c.outputs);
       std::vector<float> avx512(avx2.size()), best(avx2.size());
