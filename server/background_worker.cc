@@ -1,26 +1,14 @@
 #include "server/background_worker.h"
 
 #include <pthread.h>
-#include <sys/resource.h>
-#include <sys/syscall.h>
-#include <unistd.h>
 
-#include <cerrno>
-#include <cstring>
-#include <iostream>
 #include <utility>
 
 #include <torch/torch.h>
 
-namespace retarget {
+#include "server/thread_policy.h"
 
-void LowerThisThreadsPriority(const std::string& what, int nice) {
-  const id_t tid = static_cast<id_t>(syscall(SYS_gettid));
-  if (nice > getpriority(PRIO_PROCESS, tid) && setpriority(PRIO_PROCESS, tid, nice) != 0) {
-    std::cerr << "retarget-server: could not set the " << what << "'s nice value " << nice << ": "
-              << std::strerror(errno) << "\n";
-  }
-}
+namespace retarget {
 
 BackgroundWorker::BackgroundWorker(const std::string& name, int nice) {
   thread_ = std::thread([this, name, nice] {

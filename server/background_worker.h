@@ -17,10 +17,6 @@
 
 namespace retarget {
 
-// Lowers the calling thread's priority to nice `nice` (never raises it; Linux
-// sets it per thread); a failure is reported on stderr naming `what`.
-void LowerThisThreadsPriority(const std::string& what, int nice);
-
 class BackgroundWorker {
  public:
   // `nice`: 0 to 19, the thread's nice value (only ever lowered below the

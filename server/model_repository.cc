@@ -17,7 +17,7 @@
 #include "model/core/procedural.h"
 #include "model/nn/device.h"
 #include "model/nn/retarget_model.h"
-#include "server/background_worker.h"
+#include "server/thread_policy.h"
 
 namespace retarget {
 

@@ -7,7 +7,7 @@
 //     [--torch-threads 1] [--blas-threads 1 (0: OPENBLAS_NUM_THREADS or one per core)]
 //     [--max-streams 256] [--max-message-bytes 16777216] [--max-clip-frames 100000]
 //     [--max-joints 512] [--max-clips 8] [--answer-deadline-periods 2.5 (0: never skip)]
-//     [--loader-nice 5]
+//     [--loader-nice 5] [--transport-policy batch|other]
 //     [--idle-timeout-s 60] [--write-timeout-s 10] [--grace-s 10] [--poll-ms 250]
 //     [--tls-cert FILE --tls-key FILE] [--token-file FILE]
 // SIGTERM/SIGINT (through a self-pipe): stop taking new calls, let open streams finish for
@@ -33,6 +33,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "server/server.h"
+#include "server/thread_policy.h"
 
 namespace {
 
@@ -76,17 +77,18 @@ __attribute__((section(".preinit_array"), used)) void (*g_preinit_signal_handler
     int, char**, char**) = PreinitInstallSignalHandlers;
 
 int Usage(const std::string& error) {
-  std::cerr << "retarget-server: " << error
-            << "\nusage: retarget-server --models DIR [--listen ADDR] [--reuse-port on|off]"
-               " [--device auto|cpu|cuda[:N]]"
-               " [--precision auto|fp32|bf16] [--metrics-listen ADDR] [--max-batch N] [--max-wait-us US]"
-               " [--torch-threads N]"
-               " [--blas-threads N] [--max-streams N]"
-               " [--max-message-bytes N] [--max-clip-frames N] [--max-joints N] [--max-clips N]"
-               " [--answer-deadline-periods P] [--loader-nice N]"
-               " [--idle-timeout-s S] [--write-timeout-s S]"
-               " [--grace-s S] [--poll-ms MS] [--tls-cert FILE --tls-key FILE]"
-               " [--token-file FILE]\n";
+  std::cerr
+      << "retarget-server: " << error
+      << "\nusage: retarget-server --models DIR [--listen ADDR] [--reuse-port on|off]"
+         " [--device auto|cpu|cuda[:N]]"
+         " [--precision auto|fp32|bf16] [--metrics-listen ADDR] [--max-batch N] [--max-wait-us US]"
+         " [--torch-threads N]"
+         " [--blas-threads N] [--max-streams N]"
+         " [--max-message-bytes N] [--max-clip-frames N] [--max-joints N] [--max-clips N]"
+         " [--answer-deadline-periods P] [--loader-nice N] [--transport-policy batch|other]"
+         " [--idle-timeout-s S] [--write-timeout-s S]"
+         " [--grace-s S] [--poll-ms MS] [--tls-cert FILE --tls-key FILE]"
+         " [--token-file FILE]\n";
   return 2;
 }
 
@@ -109,6 +111,7 @@ int main(int argc, char** argv) {
   }
   retarget::ServerOptions options;
   double grace_s = 10.0;
+  retarget::ThreadPolicy transport_policy = retarget::ThreadPolicy::kBatch;
   for (const auto& [name, value] : flags) {
     auto as_int = [&](auto* out) {
       int64_t v = 0;
@@ -161,6 +164,11 @@ int main(int argc, char** argv) {
       ok = as_int(&options.max_clips);
     } else if (name == "loader-nice") {
       ok = as_int(&options.loader_nice);
+    } else if (name == "transport-policy") {
+      absl::StatusOr<retarget::ThreadPolicy> policy = retarget::ParseThreadPolicy(value);
+      if (!policy.ok())
+        return Usage("--transport-policy: " + std::string(policy.status().message()));
+      transport_policy = *policy;
     } else if (name == "answer-deadline-periods") {
       ok = absl::SimpleAtod(value, &options.answer_deadline_periods);
     } else if (name == "idle-timeout-s") {
@@ -196,6 +204,13 @@ int main(int argc, char** argv) {
     return 1;
   }
 
+  // Before the server starts a thread: gRPC's, the opener's and the loader's
+  // inherit it; the inference thread sets its own (thread_policy.h).
+  if (absl::Status status = retarget::SetThisThreadsPolicy(transport_policy); !status.ok()) {
+    std::cerr << "retarget-server: --transport-policy "
+              << retarget::ThreadPolicyName(transport_policy) << ": " << status.message()
+              << "; the transport runs under the policy it has" << std::endl;
+  }
   absl::StatusOr<std::unique_ptr<retarget::RetargetServer>> server =
       retarget::RetargetServer::Start(options);
   if (!server.ok()) {
@@ -211,7 +226,9 @@ int main(int argc, char** argv) {
             << ", OpenBLAS "
             << (options.threads.blas_threads > 0 ? std::to_string(options.threads.blas_threads)
                                                  : std::string("as configured"))
-            << std::endl;
+            << "; transport threads SCHED_"
+            << absl::AsciiStrToUpper(retarget::ThreadPolicyName(transport_policy))
+            << ", the inference thread SCHED_OTHER" << std::endl;
 
   unsigned char signal_number = 0;
   while (read(g_signal_pipe[0], &signal_number, 1) < 0 && errno == EINTR) {

@@ -1,12 +1,15 @@
 #include "server/step_batcher.h"
 
+#include <pthread.h>
 #include <time.h>
 
 #include <algorithm>
+#include <iostream>
 #include <vector>
 
 #include "model/nn/stream_retargeter.h"
 #include "server/metrics.h"
+#include "server/thread_policy.h"
 
 namespace retarget {
 namespace {
@@ -98,6 +101,12 @@ void StepBatcher::Run() {
   // This thread owns the cores for inference (cpu_threads.h: torch's OpenMP
   // setting is per thread, OpenBLAS's per process).
   ApplyCpuThreads(options_.threads);
+  pthread_setname_np(pthread_self(), "inference");
+  // The step preempts the transport's wake-ups (thread_policy.h), whatever
+  // policy the thread that started the server runs under.
+  if (absl::Status status = SetThisThreadsPolicy(ThreadPolicy::kOther); !status.ok()) {
+    std::cerr << "retarget-server: the inference thread: " << status.message() << "\n";
+  }
   const auto max_wait = std::chrono::microseconds(options_.max_wait_us);
   std::vector<RetargetStream*> streams;  // reused
   std::unique_lock<std::mutex> lock(mu_);

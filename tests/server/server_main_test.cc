@@ -1,17 +1,21 @@
 // The retarget-server process (server_main.cc): SIGTERM drains and exits 0,
-// however early it comes.
+// however early it comes; its threads' scheduling policies.
 #include <signal.h>
 #include <sys/wait.h>
 
 #include <chrono>
 #include <cstdint>
+#include <filesystem>
 #include <fstream>
+#include <map>
+#include <set>
 #include <string>
 #include <thread>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "server/thread_policy.h"
 #include "tests/model/nn/stream_test_util.h"
 #include "tests/run_binary.h"
 #include "tests/server/server_test_util.h"
@@ -44,6 +48,56 @@ bool HoldsSigterm(pid_t pid) {
     }
   }
   return (held & sigterm) != 0;
+}
+
+// The policies of `pid`'s threads by thread name ("other", "batch", or the
+// error /proc gave).
+std::map<std::string, std::set<std::string>> PoliciesByThreadName(pid_t pid) {
+  std::map<std::string, std::set<std::string>> policies;
+  const std::filesystem::path tasks = "/proc/" + std::to_string(pid) + "/task";
+  for (const auto& task : std::filesystem::directory_iterator(tasks)) {
+    std::string name;
+    std::getline(std::ifstream(task.path() / "comm"), name);
+    const absl::StatusOr<ThreadPolicy> policy =
+        ThreadPolicyOf(std::stoi(task.path().filename().string()));
+    policies[name].insert(policy.ok() ? ThreadPolicyName(*policy)
+                                      : std::string(policy.status().message()));
+  }
+  return policies;
+}
+
+// By default gRPC's threads (and the opener's and the loader's) run
+// SCHED_BATCH, so a frame's arrival does not preempt the step, and the
+// inference thread SCHED_OTHER; --transport-policy other leaves every thread
+// SCHED_OTHER; anything else is refused naming the value.
+TEST_F(ServerMainTest, ServerProcessRunsItsTransportUnderTheChosenPolicyAndItsStepUnderOther) {
+  // Threads the server's own code or gRPC's start; libraries' threads from
+  // before main keep the policy they started with.
+  const std::set<std::string> transport = {"default-executo", "event_engine", "stream-opener",
+                                           "model-loader"};
+  for (const std::string policy : {"batch", "other"}) {
+    testing::ServerProcess process(
+        models_dir_, policy == "batch" ? std::vector<std::string>{}
+                                       : std::vector<std::string>{"--transport-policy", policy});
+    channel_ = grpc::CreateChannel(process.address(), grpc::InsecureChannelCredentials());
+    stub_ = v1::Retargeter::NewStub(channel_);
+    ASSERT_TRUE(WaitServing(std::chrono::seconds(20))) << process.Log();
+    const std::map<std::string, std::set<std::string>> policies =
+        PoliciesByThreadName(process.pid());
+    ASSERT_TRUE(policies.count("inference")) << "no thread named 'inference'";
+    EXPECT_EQ(policies.at("inference"), std::set<std::string>{"other"});
+    for (const std::string& name : transport) {
+      ASSERT_TRUE(policies.count(name)) << "no thread named '" << name << "'";
+      EXPECT_EQ(policies.at(name), std::set<std::string>{policy}) << name;
+    }
+    EXPECT_THAT(process.Log(), HasSubstr("transport threads SCHED_" +
+                                         std::string(policy == "batch" ? "BATCH" : "OTHER")));
+  }
+  const testing::RunResult run =
+      testing::RunBinary("retarget-server", {"--models", models_dir_, "--transport-policy", "fifo",
+                                             "--listen", "127.0.0.1:0", "--metrics-listen", ""});
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_THAT(run.output, HasSubstr("--transport-policy: 'fifo' is not a thread policy"));
 }
 
 // A bad --precision is refused with its name before anything starts.
