@@ -3,7 +3,7 @@
 // and SIGINT blocked.
 //   retarget-server --models DIR [--listen 127.0.0.1:50051] [--device auto|cpu|cuda[:N]]
 //     [--precision auto|fp32|bf16 (auto: bf16 on a CPU with native bf16)]
-//     [--metrics-listen 127.0.0.1:9464 | ""] [--max-batch 64] [--max-wait-us 2000]
+//     [--metrics-listen 127.0.0.1:9464 | ""] [--max-batch 64] [--max-wait-us 1000]
 //     [--torch-threads 1] [--blas-threads 1 (0: OPENBLAS_NUM_THREADS or one per core)]
 //     [--max-streams 256] [--max-message-bytes 16777216] [--max-clip-frames 100000]
 //     [--max-joints 512] [--max-clips 8] [--answer-deadline-periods 2.5 (0: never skip)]

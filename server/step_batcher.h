@@ -34,7 +34,7 @@ class RetargetStream;
 
 struct StepBatcherOptions {
   int max_batch = 64;
-  int64_t max_wait_us = 2000;
+  int64_t max_wait_us = 1000;
   CpuThreads threads = DefaultServingThreads();
 };
 
