@@ -579,7 +579,10 @@ int64_t NknNetwork::MeasureBf16FromBatch() {
   {
     // Which bf16: the packed kernel unless LibTorch's GRU (oneDNN, AMX where
     // the CPU has it) is faster at the serving batch.
-    const auto [x, hidden] = frame_of(kServingBatch);
+    // Named references, not a structured binding: C++17 lambdas cannot capture one (clang).
+    const auto frame = frame_of(kServingBatch);
+    const torch::Tensor& x = frame.first;
+    const torch::Tensor& hidden = frame.second;
     const std::shared_ptr<const PackedWeights> packed = PackedFor(x);
     if (packed != nullptr && packed->encoder_bf16) {
       const torch::Tensor step_input = x.unsqueeze(1);
@@ -597,7 +600,9 @@ int64_t NknNetwork::MeasureBf16FromBatch() {
   int64_t from = kBf16Never;
   int wins = 0;
   for (int64_t batch = 1; batch <= kLargestBatch && wins < 2; batch *= 2) {
-    const auto [x, hidden] = frame_of(batch);
+    const auto frame = frame_of(batch);
+    const torch::Tensor& x = frame.first;
+    const torch::Tensor& hidden = frame.second;
     const std::shared_ptr<const PackedWeights> packed = PackedFor(x);
     if (packed == nullptr) {  // no float32 fast path here (a GPU, training): bf16 throughout
       from = 1;
