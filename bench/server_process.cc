@@ -8,6 +8,7 @@
 
 #include <chrono>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <thread>
@@ -132,6 +133,23 @@ absl::StatusOr<double> ServerProcess::CpuSeconds() const {
     return absl::NotFoundError(absl::StrCat("/proc/", pid_, "/stat has no utime/stime"));
   }
   return (utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+absl::StatusOr<int64_t> ServerProcess::ContextSwitches() const {
+  const std::string tasks = absl::StrCat("/proc/", pid_, "/task");
+  std::error_code error;
+  int64_t switches = 0;
+  int threads = 0;
+  for (const auto& task : std::filesystem::directory_iterator(tasks, error)) {
+    const std::string status = ReadFile((task.path() / "status").string());
+    switches += NumberAfter(status, "\nvoluntary_ctxt_switches:") +
+                NumberAfter(status, "nonvoluntary_ctxt_switches:");
+    ++threads;
+  }
+  if (error || threads == 0) {
+    return absl::NotFoundError(absl::StrCat("cannot list ", tasks, ": ", error.message()));
+  }
+  return switches;
 }
 
 absl::StatusOr<std::map<std::string, double>> ServerProcess::Metrics() const {

@@ -45,6 +45,10 @@ class ServerProcess {
   // User + system CPU seconds of the server so far (/proc/PID/stat): read by
   // the bench itself, so any server binary can be compared.
   absl::StatusOr<double> CpuSeconds() const;
+  // Context switches of all the server's threads so far, voluntary and not
+  // (/proc/PID/task/*/status): what a frame's thread hand-offs cost, counted
+  // in a unit the host's speed does not change.
+  absl::StatusOr<int64_t> ContextSwitches() const;
   // GET /metrics: every unlabelled sample ("name value") by name.
   absl::StatusOr<std::map<std::string, double>> Metrics() const;
 

@@ -300,6 +300,8 @@ struct ServedRun {
   // network steps' (/metrics: retarget_step_cpu_seconds_total; 0 from a
   // server without that metric, so the column then is the whole CPU).
   double cpu_ms_per_frame = 0, outside_step_ms_per_frame = 0;
+  // The server's threads' context switches per frame it received.
+  double switches_per_frame = 0;
   std::string first_error;
   std::vector<StreamReport> reports;
   double offered_per_s() const { return streams * kFps; }
@@ -404,6 +406,7 @@ ServedRun RunStreams(const Bench& bench, int n, const StreamOptions& stream,
   run.streams = n;
   const auto before = bench.server->Metrics();
   const absl::StatusOr<double> cpu_before = bench.server->CpuSeconds();
+  const absl::StatusOr<int64_t> switches_before = bench.server->ContextSwitches();
   std::vector<StreamReport> reports;
   std::thread load([&] {
     reports = RunConcurrentStreams(bench.client, stream, n, bench.options.connections,
@@ -415,6 +418,7 @@ ServedRun RunStreams(const Bench& bench, int n, const StreamOptions& stream,
   if (auto memory = bench.server->Memory(); memory.ok()) run.memory = *memory;
   const auto after = bench.server->Metrics();
   const absl::StatusOr<double> cpu_after = bench.server->CpuSeconds();
+  const absl::StatusOr<int64_t> switches_after = bench.server->ContextSwitches();
   if (before.ok() && after.ok()) {
     const double batches = Delta(*before, *after, "retarget_batch_size_count");
     const double frames = Delta(*before, *after, "retarget_queue_latency_us_count");
@@ -432,6 +436,9 @@ ServedRun RunStreams(const Bench& bench, int n, const StreamOptions& stream,
       const double step_s = Delta(*before, *after, "retarget_step_cpu_seconds_total");
       run.cpu_ms_per_frame = cpu_s / received * 1e3;
       run.outside_step_ms_per_frame = (cpu_s - step_s) / received * 1e3;
+    }
+    if (received > 0 && switches_before.ok() && switches_after.ok()) {
+      run.switches_per_frame = static_cast<double>(*switches_after - *switches_before) / received;
     }
   }
   run.reports = std::move(reports);
@@ -923,20 +930,22 @@ int Main(int argc, char** argv) {
       "\n### Streams at %.0f fps for %.0f s each (server: %s; %s; %s)\n\n"
       "| streams | offered frames/s | served frames/s | raw step frames/s | served / raw | "
       "p50 ms | p99 ms | max ms | late | skipped | dropped | failed | mean batch | step ms | "
-      "queue ms | RSS MiB | peak RSS MiB | server CPU ms/frame | outside step ms/frame |\n"
-      "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+      "queue ms | RSS MiB | peak RSS MiB | server CPU ms/frame | outside step ms/frame | "
+      "server switches/frame |\n"
+      "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|-"
+      "--:|---:|\n",
       kFps, options.seconds, absl::StrJoin(server_args, " "), Placement(options),
       ConnectionsNote(options));
   for (const ServedRun& r : runs) {
     const double raw_n = raw_rate(r.streams);
     out += absl::StrFormat(
         "| %d | %.0f | %.0f | %.0f | %.2f | %.2f | %.2f | %.2f | %d | %d | %d | %d | %.1f | %.2f "
-        "| %.2f | %.0f | %.0f | %.3f | %.3f |\n",
+        "| %.2f | %.0f | %.0f | %.3f | %.3f | %.2f |\n",
         r.streams, r.offered_per_s(), r.served_per_s, raw_n, raw_n > 0 ? r.served_per_s / raw_n : 0,
         r.latency.Percentile(50), r.latency.Percentile(99), r.latency.Max(), r.late, r.skipped,
-        r.dropped(),
-        r.failed, r.mean_batch, r.mean_compute_ms, r.mean_queue_ms, r.memory.rss_kb / 1024.0,
-        r.memory.hwm_kb / 1024.0, r.cpu_ms_per_frame, r.outside_step_ms_per_frame);
+        r.dropped(), r.failed, r.mean_batch, r.mean_compute_ms, r.mean_queue_ms,
+        r.memory.rss_kb / 1024.0, r.memory.hwm_kb / 1024.0, r.cpu_ms_per_frame,
+        r.outside_step_ms_per_frame, r.switches_per_frame);
   }
   if (idle_memory.ok()) {
     out += absl::StrFormat("\nServer RSS with the model loaded, before any stream: %.0f MiB.\n",
