@@ -226,9 +226,9 @@ int main(int argc, char** argv) {
             << ", OpenBLAS "
             << (options.threads.blas_threads > 0 ? std::to_string(options.threads.blas_threads)
                                                  : std::string("as configured"))
-            << "; transport threads SCHED_"
-            << absl::AsciiStrToUpper(retarget::ThreadPolicyName(transport_policy))
-            << ", the inference thread SCHED_OTHER" << std::endl;
+            << "; transport threads " << retarget::ThreadPolicyLinuxName(transport_policy)
+            << ", the inference thread "
+            << retarget::ThreadPolicyLinuxName(retarget::ThreadPolicy::kOther) << std::endl;
 
   unsigned char signal_number = 0;
   while (read(g_signal_pipe[0], &signal_number, 1) < 0 && errno == EINTR) {

@@ -31,14 +31,18 @@ const char* ThreadPolicyName(ThreadPolicy policy) {
   return policy == ThreadPolicy::kBatch ? "batch" : "other";
 }
 
+const char* ThreadPolicyLinuxName(ThreadPolicy policy) {
+  return policy == ThreadPolicy::kBatch ? "SCHED_BATCH" : "SCHED_OTHER";
+}
+
 absl::Status SetThisThreadsPolicy(ThreadPolicy policy) {
   const sched_param param{};  // priority 0: the only one these policies take
   const int linux_policy = policy == ThreadPolicy::kBatch ? SCHED_BATCH : SCHED_OTHER;
   // pid 0 is the calling thread (Linux schedules threads, not processes).
   if (sched_setscheduler(0, linux_policy, &param) != 0) {
-    return absl::PermissionDeniedError(absl::StrCat(
-        "cannot run thread ", ThisThreadsId(), " under SCHED_",
-        policy == ThreadPolicy::kBatch ? "BATCH" : "OTHER", ": ", std::strerror(errno)));
+    return absl::PermissionDeniedError(absl::StrCat("cannot run thread ", ThisThreadsId(),
+                                                    " under ", ThreadPolicyLinuxName(policy), ": ",
+                                                    std::strerror(errno)));
   }
   return absl::OkStatus();
 }
@@ -55,15 +59,15 @@ absl::StatusOr<ThreadPolicy> ThreadPolicyOf(int tid) {
   const size_t close = stat.rfind(')');
   if (close == std::string::npos) return absl::DataLossError(absl::StrCat(path, ": no name field"));
   std::istringstream fields(stat.substr(close + 1));
-  std::string field;
-  for (int n = 3; n <= 41 && fields >> field; ++n) {
-    if (n < 41) continue;
-    if (field == std::to_string(SCHED_OTHER)) return ThreadPolicy::kOther;
-    if (field == std::to_string(SCHED_BATCH)) return ThreadPolicy::kBatch;
-    return absl::FailedPreconditionError(
-        absl::StrCat("thread ", tid, " runs under Linux policy ", field, ", not OTHER or BATCH"));
+  std::string skipped;
+  for (int n = 3; n < 41 && fields >> skipped; ++n) {
   }
-  return absl::DataLossError(absl::StrCat(path, ": fewer than 41 fields"));
+  int policy = -1;
+  if (!(fields >> policy)) return absl::DataLossError(absl::StrCat(path, ": no field 41"));
+  if (policy == SCHED_OTHER) return ThreadPolicy::kOther;
+  if (policy == SCHED_BATCH) return ThreadPolicy::kBatch;
+  return absl::FailedPreconditionError(
+      absl::StrCat("thread ", tid, " runs under Linux policy ", policy, ", not OTHER or BATCH"));
 }
 
 void LowerThisThreadsPriority(const std::string& what, int nice) {

@@ -25,7 +25,8 @@ enum class ThreadPolicy { kOther, kBatch };
 
 // "other" | "batch".
 absl::StatusOr<ThreadPolicy> ParseThreadPolicy(absl::string_view text);
-const char* ThreadPolicyName(ThreadPolicy policy);  // "other" | "batch"
+const char* ThreadPolicyName(ThreadPolicy policy);       // "other" | "batch"
+const char* ThreadPolicyLinuxName(ThreadPolicy policy);  // "SCHED_OTHER" | "SCHED_BATCH"
 
 // Sets the calling thread's policy at its nice value; the threads it creates
 // afterwards inherit it. An unprivileged thread may switch between these two.
