@@ -10,7 +10,7 @@ target_include_directories(retarget_session_request PUBLIC ${PROJECT_SOURCE_DIR}
 target_link_libraries(retarget_session_request PUBLIC retarget_proto_convert retarget_checkpoint)
 
 add_library(retarget_server_lib STATIC
-  background_worker.cc live_wire.cc metrics.cc model_repository.cc queue_policy.cc
+  arrival_estimate.cc background_worker.cc live_wire.cc metrics.cc model_repository.cc queue_policy.cc
   retargeter_service.cc
   server.cc session.cc
   step_batcher.cc thread_policy.cc)

@@ -33,6 +33,7 @@
 #include "model/core/motion.h"
 #include "model/nn/stream_retargeter.h"
 #include "proto/convert/proto_convert.h"
+#include "server/arrival_estimate.h"
 #include "server/live_wire.h"
 #include "server/metrics.h"
 #include "server/queue_policy.h"
@@ -213,6 +214,9 @@ class LiveReactor final
   struct Waiting {
     Frames frames;
     Clock::time_point received;
+    // When it arrived, for the overload policy: the read less the wait before
+    // it, estimated from the capture times (arrival_estimate.h).
+    Clock::time_point arrived;
     bool reset = false;
     grpc::Status error;
   };
@@ -310,6 +314,9 @@ class LiveReactor final
     sessions_ = *std::move(sessions);
     answer_deadline_ = AnswerDeadline(sessions_.front().queue_policy, sessions_.front().fps,
                                       options.answer_deadline_periods);
+    // A frame looks at most one deadline older than its read: one a wrong
+    // client clock calls late is still answered when it is the newest.
+    arrival_ = ArrivalEstimate(answer_deadline_);
     for (Session& session : sessions_) {
       session.opened.set_answer_deadline_us(answer_deadline_.count());
       service_->batcher_->AddStream(session.model.get());
@@ -334,7 +341,7 @@ class LiveReactor final
   // The frame message just read, decoded on this (gRPC) thread.
   Waiting ReadFrame() {
     Waiting waiting;
-    waiting.received = Clock::now();
+    waiting.received = waiting.arrived = Clock::now();
     if (sessions_.empty()) {
       waiting.error =
           grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "frame: sent before the open message");
@@ -361,6 +368,11 @@ class LiveReactor final
           frame, sessions_[p].source, &into.motion,
           [&frame, p] { return Wire::FrameField(frame, p); }, kUnitQuaternionTolerance));
       if (!waiting.error.ok()) break;
+    }
+    // A stage's performers are captured at one tick: the first one's time.
+    if (waiting.error.ok()) {
+      waiting.arrived =
+          arrival_.Arrived(waiting.received, Wire::FrameAt(*request_, 0).capture_time_us());
     }
     return waiting;
   }
@@ -455,7 +467,7 @@ class LiveReactor final
                  waiting_[frames].error.ok()) {
             ++frames;
           }
-          const size_t skips = FramesToSkip(frames, waiting_.front().received, Clock::now(),
+          const size_t skips = FramesToSkip(frames, waiting_.front().arrived, Clock::now(),
                                             answer_deadline_, answer_time_);
           for (size_t i = 0; i < skips; ++i) {
             skip.push_back(std::move(waiting_.front()));
@@ -561,6 +573,7 @@ class LiveReactor final
   std::vector<RetargetStream*> streams_;          // sessions_[p].stream
   int reserved_performers_ = 0;                   // --max-streams slots beyond the call's own
   std::chrono::microseconds answer_deadline_{0};  // 0: never skip
+  ArrivalEstimate arrival_{answer_deadline_};     // frames' arrivals; only ReadFrame's
   Clock::time_point submitted_;                   // the pipeline's message went to the batcher
 
   // The message in the pipeline (owned by whoever holds busy_).

@@ -4,8 +4,9 @@
 // a server that answers every frame in order never catches up once behind.
 // So each frame has an answer deadline (a few of the stream's frame periods
 // after it arrived): at a stream's turn, when its oldest waiting frame could
-// not be answered by its deadline (its wait so far plus the stream's recent
-// time from submit to answer written), every waiting frame but the newest is
+// not be answered by its deadline (its wait so far, from its arrival as
+// ArrivalEstimate puts it, plus the stream's recent time from submit to
+// answer written), every waiting frame but the newest is
 // skipped (its features are still computed and its root travel integrated,
 // as copy's: RetargetStream::SkipPending) and the newest is stepped. Answered
 // frames then stay near the deadline however large the overload, and a stream

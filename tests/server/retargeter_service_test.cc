@@ -586,6 +586,63 @@ TEST_F(QueuePolicyTest, AnAnswerAllSessionGetsEveryFrameHoweverLate) {
             1e-6);
 }
 
+// Frames that waited before the server read them (in a network's buffers, or
+// behind a transport that fell behind) are as old as their capture times say
+// (server/arrival_estimate.h): after ten frames one at a time, stamped as they
+// are sent, a burst of twenty read at once is skipped as late when its
+// capture times say it was held a second on the way, and answered whole when
+// they say it was just sent.
+TEST_F(QueuePolicyTest, FramesWhoseCaptureTimesSayTheyWaitedBeforeTheReadAreSkippedAsLate) {
+  ServerOptions options;
+  // 333 ms at 30 fps: far longer than a burst of twenty takes (even under
+  // ASan), far shorter than the second the held one waited.
+  options.answer_deadline_periods = 10.0;
+  StartServer(options);
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(30);
+  const v1::OpenSession open = testing::MakeOpen("copy", walk.source, walk.target);
+  const auto now_us = [] {
+    return std::chrono::duration_cast<std::chrono::microseconds>(
+               std::chrono::steady_clock::now().time_since_epoch())
+        .count();
+  };
+  // The skipped frames of the burst; its answers in *answers.
+  const auto run = [&](bool held, std::vector<v1::RetargetedFrame>* answers) {
+    testing::ClientStream stream(stub_.get(), open);
+    EXPECT_TRUE(stream.is_open());
+    for (int f = 0; f < 10; ++f) {
+      v1::Frame frame = testing::MakeFrame(walk.source.motion, f);
+      frame.set_capture_time_us(now_us());
+      v1::RetargetedFrame answer;
+      EXPECT_TRUE(stream.Send(testing::FrameRequest(frame)) && stream.Receive(&answer));
+    }
+    const int64_t captured_us = now_us();
+    std::this_thread::sleep_for(std::chrono::seconds(1));
+    for (int f = 10; f < 30; ++f) {
+      v1::Frame frame = testing::MakeFrame(walk.source.motion, f);
+      frame.set_capture_time_us(held ? captured_us + f : now_us());
+      // Held by gRPC until the last: the server reads the twenty together.
+      grpc::WriteOptions write;
+      if (f < 29) write.set_buffer_hint();
+      EXPECT_TRUE(stream.Send(testing::FrameRequest(frame), write));
+    }
+    const grpc::Status status = stream.Finish(answers);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    int skipped = 0;
+    for (const v1::RetargetedFrame& answer : *answers)
+      skipped += answer.skipped_input_indices_size();
+    return skipped;
+  };
+  std::vector<v1::RetargetedFrame> sent_now, held;
+  EXPECT_EQ(run(/*held=*/false, &sent_now), 0);
+  EXPECT_EQ(sent_now.size(), 20u);
+  const int skipped = run(/*held=*/true, &held);
+  std::cout << "[ " << skipped << " of the held burst's 20 frames skipped ]\n";
+  EXPECT_GT(skipped, 0);
+  ASSERT_FALSE(held.empty());
+  EXPECT_EQ(held.back().input_index(), 29) << "the newest frame is never skipped";
+  EXPECT_EQ(held.size() + skipped, 20u);
+}
+
 // A server that does not skip by default (--answer-deadline-periods 0) still
 // skips for a session that asks to.
 TEST_F(QueuePolicyTest, ASkipLateSessionSkipsOnAServerThatDoesNotByDefault) {

@@ -88,6 +88,9 @@ ClientStream::~ClientStream() {
 }
 
 bool ClientStream::Send(const v1::StreamRequest& request) { return stream_->Write(request); }
+bool ClientStream::Send(const v1::StreamRequest& request, grpc::WriteOptions options) {
+  return stream_->Write(request, options);
+}
 
 bool ClientStream::Send(const Motion& motion, int frame) {
   return Send(FrameRequest(MakeFrame(motion, frame)));

@@ -60,6 +60,8 @@ class ClientStream {
   // Sends frame `frame` of `motion` (index `frame`) without waiting.
   bool Send(const Motion& motion, int frame);
   bool Send(const v1::StreamRequest& request);
+  // With `options` (set_buffer_hint(): gRPC may hold it to send with the next).
+  bool Send(const v1::StreamRequest& request, grpc::WriteOptions options);
   // Reads the next answer; false when the stream ended.
   bool Receive(v1::RetargetedFrame* frame);
   // Sends frames [first, last) of `motion`, each after the answer to the one
