@@ -1,6 +1,7 @@
 // stream_bench: the serving benchmarks (issue 6), printed as Markdown tables.
 //   stream_bench [--short] [--streams 1,8,16,32,48,64,96] [--seconds 6]
-//                [--reload-streams 48] [--hidden 512] [--layers 2] [--model-from DIR]
+//                [--reload-streams 48] [--reload-write before|during] [--hidden 512] [--layers 2]
+//                [--model-from DIR]
 //                [--source CLIP --target CHARACTER (motion files)]
 //                [--server-bin DIR/retarget-server] [--server-arg ARG]...
 //                [--torch-threads N] [--blas-threads N] [--sweep-threads N]
@@ -17,9 +18,10 @@
 //    120 fps for --seconds: frames/s served, latency capture -> answer
 //    (p50/p99), late/dropped, server RSS, the server's own batch metrics.
 // 3. Hot reload: during the --reload-streams run a version 2 lands in the
-//    models folder (CheckpointWriter, as the trainer writes it); new streams
-//    are opened until one gets it. Time to served, failed RPCs, p99 during
-//    the swap vs before it.
+//    models folder (CheckpointWriter, as the trainer writes it; written before
+//    the run and renamed in, or with --reload-write during written then by
+//    this process); new streams are opened until one gets it. Time to
+//    served, failed RPCs, p99 during the swap vs before it.
 // 4. --sweep-threads N: for torch x OpenBLAS threads in {1, 2}^2, the step
 //    in-process and N served streams, each setting on a fresh server.
 // --server-cpus / --client-cpus (lists, e.g. 0 or 0,1): the server child and
@@ -103,6 +105,13 @@ struct Options {
   std::vector<int> streams = {1, 8, 16, 32, 48, 64, 96};
   double seconds = 6.0;
   int reload_streams = 48;
+  // Where version 2 is written: false = during the run, by this process (on
+  // the load generator's cores), true = before it, into a folder beside the
+  // models folder, then published into it by a rename a third of the way in,
+  // as a trainer on another machine publishes a finished version: the swap
+  // then measures only the server's share (load, hash, check, the first
+  // steps of the new version), not the writer's on the load generator's core.
+  bool reload_write_before = true;
   int hidden = 512;
   int layers = 2;
   // A trained model's version folder (--model-from models/default/4, or
@@ -447,7 +456,8 @@ ServedRun RunStreams(const Bench& bench, int n, const StreamOptions& stream,
 
 // A stream's frames captured in a time window (StreamReport::frame_latency_ms).
 struct FrameWindow {
-  LatencyStats latency;  // answered frames
+  LatencyStats latency;         // answered frames, capture to answer on the client
+  LatencyStats server_latency;  // the same frames' receipt to send on the server
   int answered = 0, late = 0, skipped = 0, missing = 0;
 };
 
@@ -466,6 +476,7 @@ void AddToWindow(const StreamReport& r, double from_s, double to_s, double late_
     } else {
       ++w->answered;
       w->latency.Add(ms);
+      if (i < r.frame_server_latency_ms.size()) w->server_latency.Add(r.frame_server_latency_ms[i]);
       if (ms > late_ms) ++w->late;
     }
   }
@@ -473,19 +484,45 @@ void AddToWindow(const StreamReport& r, double from_s, double to_s, double late_
 
 struct Reload {
   bool served = false;
-  double write_s = 0;         // CheckpointWriter: write + rename
+  bool written_before = false;  // Options::reload_write_before
+  double write_s = 0;           // CheckpointWriter: write + rename (before the run or during it)
+  double publish_s = 0;         // written before: the rename into the models folder
   double served_after_s = 0;  // version folder complete -> a new stream opened on it
   int probes = 0;
   int failed_probes = 0;
   std::string write_error;
   double steady_p99_ms = 0, swap_p99_ms = 0;
+  // The same frames' receipt to send on the server.
+  double steady_server_p99_ms = 0, swap_server_p99_ms = 0;
   int steady_frames = 0, swap_frames = 0;
   ServedRun run;
 };
 
-// The n-stream run with version 2 landing a third of the way in.
-Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
+// The n-stream run with version 2 landing a third of the way in (written then,
+// or written before the run into `staging_dir` and renamed into place then).
+Reload RunReload(const Bench& bench, const std::string& models_dir, const std::string& staging_dir,
+                 int n) {
   Reload reload;
+  reload.written_before = bench.options.reload_write_before;
+  // Version 2 written now (into `dir`): its path, or the error in reload.
+  auto write = [&](const std::string& dir) -> std::string {
+    const Clock::time_point start = Clock::now();
+    absl::StatusOr<std::string> path =
+        SaveBenchModel(bench.options, dir, /*seed=*/8, /*version=*/2);
+    reload.write_s = Seconds(Clock::now() - start);
+    if (!path.ok()) {
+      reload.write_error = std::string(path.status().ToString());
+      return "";
+    }
+    return *path;
+  };
+  std::string staged;
+  if (reload.written_before) {
+    std::error_code ec;
+    fs::create_directories(staging_dir, ec);  // an error shows in the write's
+    staged = write(staging_dir);
+    if (staged.empty()) return reload;
+  }
   StreamOptions stream = bench.stream;
   stream.keep_latencies = true;
   Clock::time_point write_start, written, served;
@@ -493,13 +530,19 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
     std::this_thread::sleep_for(
         std::chrono::milliseconds(static_cast<int64_t>(bench.options.seconds * 1000 / 3)));
     write_start = Clock::now();
-    const absl::StatusOr<std::string> dir =
-        SaveBenchModel(bench.options, models_dir, /*seed=*/8, /*version=*/2);
-    written = Clock::now();
-    reload.write_s = Seconds(written - write_start);
-    if (!dir.ok()) {
-      reload.write_error = std::string(dir.status().ToString());
-      return;
+    if (reload.written_before) {
+      // One rename: the version folder appears complete, as CheckpointWriter's own does.
+      std::error_code ec;
+      fs::rename(staged, fs::path(models_dir) / kModelName / fs::path(staged).filename(), ec);
+      if (ec) {
+        reload.write_error = "publishing " + staged + ": " + ec.message();
+        return;
+      }
+      written = Clock::now();
+      reload.publish_s = Seconds(written - write_start);
+    } else {
+      if (write(models_dir).empty()) return;
+      written = Clock::now();
     }
     ClientOptions options = bench.client;
     options.connection_id = 1 << 20;
@@ -531,6 +574,8 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, int n) {
   }
   reload.steady_p99_ms = steady.latency.Percentile(99);
   reload.swap_p99_ms = swap.latency.Percentile(99);
+  reload.steady_server_p99_ms = steady.server_latency.Percentile(99);
+  reload.swap_server_p99_ms = swap.server_latency.Percentile(99);
   reload.steady_frames = steady.answered;
   reload.swap_frames = swap.answered;
   return reload;
@@ -692,6 +737,12 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
     } else if (arg == "--reload-streams") {
       RETURN_IF_ERROR(number(&options.reload_streams));
       reload_given = true;
+    } else if (arg == "--reload-write") {
+      ASSIGN_OR_RETURN(const std::string when, value());
+      if (when != "before" && when != "during") {
+        return absl::InvalidArgumentError("--reload-write: before or during, not '" + when + "'");
+      }
+      options.reload_write_before = when == "before";
     } else if (arg == "--model-from") {
       // A version folder, or a model folder for its newest version.
       ASSIGN_OR_RETURN(const std::string path, value());
@@ -956,7 +1007,7 @@ int Main(int argc, char** argv) {
   Reload reload;
   if (options.reload_streams > 0) {
     std::fprintf(stderr, "stream_bench: hot reload during %d streams\n", options.reload_streams);
-    reload = RunReload(bench, models_dir, options.reload_streams);
+    reload = RunReload(bench, models_dir, work + "/staging", options.reload_streams);
     const int failed = reload.run.failed + reload.failed_probes;
     if (!reload.write_error.empty()) error("writing version 2: " + reload.write_error);
     if (!reload.served) {
@@ -965,15 +1016,26 @@ int Main(int argc, char** argv) {
     if (failed > 0) {
       error(absl::StrFormat("hot reload: %d failed RPCs (%s)", failed, reload.run.first_error));
     }
+    const std::string written =
+        reload.written_before
+            ? absl::StrFormat("%.2f before the run, published by a rename (%.3f s) a third in",
+                              reload.write_s, reload.publish_s)
+            : absl::StrFormat("%.2f a third in, by the load generator's process", reload.write_s);
     out += absl::StrFormat(
         "\n### Hot reload during %d streams\n\n"
+        "\"On the server\": the same frames' receipt-to-send time. `--reload-write before` "
+        "(the default) writes version 2 before the run and renames it into the models folder, as "
+        "a trainer elsewhere publishes one; `during` writes it on the load generator's core "
+        "during the run.\n\n"
         "| write version (s) | served to a new stream after (s) | probe streams | failed RPCs | "
-        "p99 steady ms (frames) | p99 swap ms (frames) | swap / steady | dropped |\n"
-        "|---:|---:|---:|---:|---:|---:|---:|---:|\n"
-        "| %.2f | %s | %d | %d | %.2f (%d) | %.2f (%d) | %.2f | %d |\n",
-        options.reload_streams, reload.write_s,
+        "p99 steady ms (frames) | on the server | p99 swap ms (frames) | on the server | "
+        "swap / steady | dropped |\n"
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
+        "| %s | %s | %d | %d | %.2f (%d) | %.2f | %.2f (%d) | %.2f | %.2f | %d |\n",
+        options.reload_streams, written,
         reload.served ? absl::StrFormat("%.2f", reload.served_after_s) : "never", reload.probes,
-        failed, reload.steady_p99_ms, reload.steady_frames, reload.swap_p99_ms, reload.swap_frames,
+        failed, reload.steady_p99_ms, reload.steady_frames, reload.steady_server_p99_ms,
+        reload.swap_p99_ms, reload.swap_frames, reload.swap_server_p99_ms,
         reload.steady_p99_ms > 0 ? reload.swap_p99_ms / reload.steady_p99_ms : 0.0,
         reload.run.dropped());
   }
@@ -1004,19 +1066,24 @@ int Main(int argc, char** argv) {
           "for %.0f s more (%s)\n\n"
           "Answered frames by capture time (late: > %g frame periods, %.1f ms, after capture); "
           "\"skip late\" is the server's default (`--answer-deadline-periods` %g), \"answer all\" "
-          "the sessions' QUEUE_POLICY_ANSWER_ALL (every frame answered in order, as before).\n\n"
-          "| policy | overload p99 ms | late | skipped | answered | next 1 s p99 ms | late | "
-          "skipped | from 1 s after: p99 ms | late | skipped | answered |\n"
-          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+          "the sessions' QUEUE_POLICY_ANSWER_ALL (every frame answered in order, as before). "
+          "\"On the server\": the same frames' receipt-to-send time "
+          "(RetargetedFrame.server_latency_us); the rest of a frame's latency is spent before the "
+          "server read it or after it sent the answer.\n\n"
+          "| policy | overload p99 ms | on the server p99 ms | late | skipped | answered | "
+          "next 1 s p99 ms | late | skipped | from 1 s after: p99 ms | late | skipped | "
+          "answered |\n"
+          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
           2 * base, options.seconds, base, base, kAfterOverloadS, Placement(options),
           bench.stream.late_periods, LateMs(bench.stream), kDefaultAnswerDeadlinePeriods);
       for (const Overload& o : overloads) {
         out += absl::StrFormat(
-            "| %s | %.2f | %d | %d | %d | %.2f | %d | %d | %.2f | %d | %d | %d |\n",
+            "| %s | %.2f | %.2f | %d | %d | %d | %.2f | %d | %d | %.2f | %d | %d | %d |\n",
             o.answer_all ? "answer all" : "skip late", o.during.latency.Percentile(99),
-            o.during.late, o.during.skipped, o.during.answered, o.settling.latency.Percentile(99),
-            o.settling.late, o.settling.skipped, o.after.latency.Percentile(99), o.after.late,
-            o.after.skipped, o.after.answered);
+            o.during.server_latency.Percentile(99), o.during.late, o.during.skipped,
+            o.during.answered, o.settling.latency.Percentile(99), o.settling.late,
+            o.settling.skipped, o.after.latency.Percentile(99), o.after.late, o.after.skipped,
+            o.after.answered);
       }
     } else {
       out += "\n### Overload\n\nNot run: no stream count above was served with <= 1 % "

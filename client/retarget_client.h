@@ -109,6 +109,11 @@ struct StreamReport {
   // When keep_latencies: capture-to-answer ms per input index, -1 = no answer
   // (-2: skipped).
   std::vector<double> frame_latency_ms;
+  // When keep_latencies: the answer's server_latency_us in ms per input index
+  // (receipt to send on the server), -1 = no answer. Beside frame_latency_ms it
+  // splits a frame's time into the server's and the rest (network, the
+  // client's own lateness, the wait before the server read it).
+  std::vector<double> frame_server_latency_ms;
   RetargetResult result;  // when keep_frames
 };
 

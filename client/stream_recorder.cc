@@ -38,7 +38,10 @@ StreamRecorder::StreamRecorder(const StreamOptions& options, StreamReport* repor
       report_(report),
       schedule_(SteadyClock::now(), options.fps, options.late_periods),
       answered_(options.source_motion.frame_count(), 0) {
-  if (options.keep_latencies) report->frame_latency_ms.assign(answered_.size(), -1.0);
+  if (options.keep_latencies) {
+    report->frame_latency_ms.assign(answered_.size(), -1.0);
+    report->frame_server_latency_ms.assign(answered_.size(), -1.0);
+  }
 }
 
 void StreamRecorder::Opened(const v1::SessionOpened& opened, const Skeleton& target,
@@ -72,8 +75,12 @@ bool StreamRecorder::Answer(const v1::RetargetedFrame& frame, SteadyClock::time_
   ++report_->answered;
   const double latency_ms = MillisBetween(schedule_.CaptureTime(index), now);
   report_->latency_ms.Add(latency_ms);
-  if (options_.keep_latencies) report_->frame_latency_ms[index] = latency_ms;
-  report_->server_latency_ms.Add(frame.server_latency_us() / 1000.0);
+  const double server_ms = frame.server_latency_us() / 1000.0;
+  if (options_.keep_latencies) {
+    report_->frame_latency_ms[index] = latency_ms;
+    report_->frame_server_latency_ms[index] = server_ms;
+  }
+  report_->server_latency_ms.Add(server_ms);
   if (schedule_.IsLate(index, now)) ++report_->late;
   if (options_.keep_frames && answer_error_.ok()) {
     // A skipped frame holds the answer before it (skipped first frames hold
