@@ -7,6 +7,8 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdint>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -30,9 +32,10 @@ std::string ReadFile(const std::string& path) {
 }
 
 // The number after `key` in `text`, 0 when absent.
-int NumberAfter(const std::string& text, const std::string& key) {
+// 64-bit: a long-lived thread's context switches pass 2^31.
+int64_t NumberAfter(const std::string& text, const std::string& key) {
   const size_t at = text.find(key);
-  return at == std::string::npos ? 0 : std::atoi(text.c_str() + at + key.size());
+  return at == std::string::npos ? 0 : std::strtoll(text.c_str() + at + key.size(), nullptr, 10);
 }
 
 }  // namespace
@@ -89,8 +92,8 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
                         std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000));
   while (std::chrono::steady_clock::now() < deadline) {
     const std::string log = ReadFile(log_path);
-    server->port_ = NumberAfter(log, "listening on port ");
-    server->metrics_port_ = NumberAfter(log, "metrics on port ");
+    server->port_ = static_cast<int>(NumberAfter(log, "listening on port "));
+    server->metrics_port_ = static_cast<int>(NumberAfter(log, "metrics on port "));
     if (server->port_ > 0 && server->metrics_port_ > 0) return server;
     int status = 0;
     if (waitpid(pid, &status, WNOHANG) == pid) {
