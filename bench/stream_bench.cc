@@ -484,9 +484,8 @@ void AddToWindow(const StreamReport& r, double from_s, double to_s, double late_
 
 struct Reload {
   bool served = false;
-  bool written_before = false;  // Options::reload_write_before
-  double write_s = 0;           // CheckpointWriter: write + rename (before the run or during it)
-  double publish_s = 0;         // written before: the rename into the models folder
+  double write_s = 0;         // CheckpointWriter: write + rename (before the run or during it)
+  double publish_s = 0;       // --reload-write before: the rename into the models folder
   double served_after_s = 0;  // version folder complete -> a new stream opened on it
   int probes = 0;
   int failed_probes = 0;
@@ -503,7 +502,7 @@ struct Reload {
 Reload RunReload(const Bench& bench, const std::string& models_dir, const std::string& staging_dir,
                  int n) {
   Reload reload;
-  reload.written_before = bench.options.reload_write_before;
+  const bool written_before = bench.options.reload_write_before;
   // Version 2 written now (into `dir`): its path, or the error in reload.
   auto write = [&](const std::string& dir) -> std::string {
     const Clock::time_point start = Clock::now();
@@ -517,7 +516,7 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, const std::s
     return *path;
   };
   std::string staged;
-  if (reload.written_before) {
+  if (written_before) {
     std::error_code ec;
     fs::create_directories(staging_dir, ec);  // an error shows in the write's
     staged = write(staging_dir);
@@ -530,7 +529,7 @@ Reload RunReload(const Bench& bench, const std::string& models_dir, const std::s
     std::this_thread::sleep_for(
         std::chrono::milliseconds(static_cast<int64_t>(bench.options.seconds * 1000 / 3)));
     write_start = Clock::now();
-    if (reload.written_before) {
+    if (written_before) {
       // One rename: the version folder appears complete, as CheckpointWriter's own does.
       std::error_code ec;
       fs::rename(staged, fs::path(models_dir) / kModelName / fs::path(staged).filename(), ec);
@@ -1017,7 +1016,7 @@ int Main(int argc, char** argv) {
       error(absl::StrFormat("hot reload: %d failed RPCs (%s)", failed, reload.run.first_error));
     }
     const std::string written =
-        reload.written_before
+        options.reload_write_before
             ? absl::StrFormat("%.2f before the run, published by a rename (%.3f s) a third in",
                               reload.write_s, reload.publish_s)
             : absl::StrFormat("%.2f a third in, by the load generator's process", reload.write_s);

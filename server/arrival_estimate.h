@@ -12,9 +12,10 @@
 // frame's delay beyond that least one was spent before its read, so its
 // arrival is its read minus that excess. The window is finite so that the
 // estimate follows a client clock that drifts from ours (tens of ppm: about
-// a millisecond over the window) or jumps. Capture times that do not increase
-// (absent, zero, a client that stamps nothing or restarted its clock) give no
-// estimate: the frame arrived at its read, as before. The excess is clamped to
+// a millisecond over the window) or jumps. Absent, zero or repeated capture
+// times give no estimate: the frame arrived at its read, as before; a capture
+// time below the last one (a client that restarted its clock) forgets the
+// delays remembered and starts afresh from that frame. The excess is clamped to
 // `max_before_read` so a wrong clock makes a frame look at most that much
 // older: a stream whose frames all look late still has its newest frame
 // answered at each turn (FramesToSkip never skips the newest).

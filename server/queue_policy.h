@@ -8,9 +8,12 @@
 // ArrivalEstimate puts it, plus the stream's recent time from submit to
 // answer written), every waiting frame but the newest is
 // skipped (its features are still computed and its root travel integrated,
-// as copy's: RetargetStream::SkipPending) and the newest is stepped. Answered
-// frames then stay near the deadline however large the overload, and a stream
-// is on time again the moment the load drops.
+// as copy's: RetargetStream::SkipPending) and the newest is stepped, so a
+// stream is on time again the moment the load drops. The newest is never
+// skipped (a client that waits for each answer must get one), so an answered
+// frame waits up to a period for its stream's turn and then a round of every
+// stream's step and write: about three periods at twice the load a core
+// carries (docs/BENCHMARKS.md, "Where a frame's time goes under overload").
 #pragma once
 
 #include <chrono>

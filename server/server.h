@@ -12,6 +12,7 @@
 #include "model/nn/precision.h"
 #include "server/queue_policy.h"
 #include "server/session_request.h"
+#include "server/step_batcher.h"
 
 namespace retarget {
 
@@ -27,13 +28,9 @@ struct ServerOptions {
   // The GRUs' arithmetic (--precision fp32|bf16|auto, model/nn/precision.h).
   std::string precision = "auto";
   std::string metrics_listen = "127.0.0.1:9464";  // empty: no metrics endpoint
-  int max_batch = 64;
-  // The longest a frame waits for company (step_batcher.h). 1,000 since the
-  // transport runs SCHED_BATCH (thread_policy.h): the frames that arrive during
-  // a step are read together once it ends, so under load this wait, counted
-  // from their read, set the whole cycle; 2,000 added ~1-1.7 ms to p50 at 48
-  // streams (docs/BENCHMARKS.md, "The transport's threads under SCHED_BATCH").
-  int64_t max_wait_us = 1000;
+  // The batcher's (step_batcher.h: why the wait is 1,000 us).
+  int max_batch = StepBatcherOptions{}.max_batch;
+  int64_t max_wait_us = StepBatcherOptions{}.max_wait_us;
   // Threads of the inference thread's network steps (--torch-threads, --blas-threads).
   CpuThreads threads = DefaultServingThreads();
   int max_streams = 256;

@@ -34,6 +34,11 @@ class RetargetStream;
 
 struct StepBatcherOptions {
   int max_batch = 64;
+  // The longest a frame waits for company. 1,000 since the transport runs
+  // SCHED_BATCH (thread_policy.h): the frames that arrive during a step are
+  // read together once it ends, so under load this wait, counted from their
+  // read, set the whole cycle; 2,000 added ~1-1.7 ms to p50 at 48 streams
+  // (docs/BENCHMARKS.md, "The transport's threads under SCHED_BATCH").
   int64_t max_wait_us = 1000;
   CpuThreads threads = DefaultServingThreads();
 };

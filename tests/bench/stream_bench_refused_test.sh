@@ -1,7 +1,8 @@
 #!/bin/sh
-# stream_bench's model, clip and connection flags: a model folder without a
-# version, a --source without --target, a negative --connections and a missing
-# clip file each exit non-zero naming the problem, before any server starts,
+# stream_bench's model, clip, connection and reload flags: a model folder
+# without a version, a --source without --target, a negative --connections, a
+# --reload-write that is neither before nor during and a missing clip file
+# each exit non-zero naming the problem, before any server starts,
 # and leave no work folder behind.
 #   stream_bench_refused_test.sh STREAM_BENCH SCRATCH_DIR
 bench=$1 scratch=$2
@@ -20,6 +21,7 @@ expect() {  # message, then the flags
 expect "--model-from: $scratch/models/empty: no complete checkpoint version" --model-from "$scratch/models/empty"
 expect "--source and --target go together" --source "$scratch/walk.bvh"
 expect "--connections: bad value '-1'" --connections -1
+expect "--reload-write: before or during, not 'sometimes'" --reload-write sometimes
 expect "cannot open BVH file '$scratch/walk.bvh'" --source "$scratch/walk.bvh" \
   --target "$scratch/body.bvh"
 after=$(ls -d /tmp/stream_bench.* 2>/dev/null | wc -l)
