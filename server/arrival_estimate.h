@@ -17,8 +17,9 @@
 // time below the last one (a client that restarted its clock) forgets the
 // delays remembered and starts afresh from that frame. The excess is clamped to
 // `max_before_read` so a wrong clock makes a frame look at most that much
-// older: a stream whose frames all look late still has its newest frame
-// answered at each turn (FramesToSkip never skips the newest).
+// older: a stream whose frames all look late still has at least every other
+// frame answered (PlanTurn holds a late newest frame at most every other turn
+// and never skips it without a successor).
 #pragma once
 
 #include <chrono>

@@ -9,23 +9,29 @@
 // kMaxWaitingFrames, then reading pauses and flow control holds the client),
 // so the call's turn sees how long its frames have waited: the overload
 // policy (queue_policy.h) skips all but the newest when the oldest could not
-// be answered by its deadline (a stage skips whole ticks). One message at a
+// be answered by its deadline (a stage skips whole ticks), and holds a late
+// newest frame of a client that sends ahead for its successor, a grpc::Alarm
+// stepping it when none comes within a period. One message at a
 // time is prepared, stepped (a stage's performers in the same batch) and
 // written (`busy_`); the next is taken when its answer's write is done. Errors
 // found while reading (a bad frame, a second open) queue behind the messages
 // before them, so those are answered first. Finish is only called while no
 // step is in flight (the batcher holds the streams then and OnDone would
-// delete them). Only server/retargeter_service.cc includes this.
+// delete them); the reactor is deleted by the last of OnDone and a pending
+// alarm's callback. Only server/retargeter_service.cc includes this.
 #pragma once
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdint>
 #include <deque>
 #include <mutex>
 #include <utility>
 #include <vector>
 
+#include <grpc/support/time.h>
+#include <grpcpp/alarm.h>
 #include <grpcpp/grpcpp.h>
 
 #include "absl/strings/str_cat.h"
@@ -166,7 +172,9 @@ class LiveReactor final
   void OnDone() override {
     service_->Unregister(this, 1 + reserved_performers_);
     for (const Session& session : sessions_) service_->batcher_->RemoveStream(session.model.get());
-    delete this;
+    // A pending hold alarm runs its callback (cancelled) soon; unset, no-op.
+    hold_alarm_.Cancel();
+    Release();
   }
 
   bool ClaimIdle(Clock::time_point now, std::chrono::milliseconds timeout) override {
@@ -195,6 +203,11 @@ class LiveReactor final
   }
 
  private:
+  // The reactor's own reference and a pending hold alarm's: the last deletes it.
+  void Release() {
+    if (references_.fetch_sub(1) == 1) delete this;
+  }
+
   // Messages read but not yet stepped: a call may be this far ahead of its
   // steps before reading pauses (the client's further messages then wait in
   // flow control). At 120 fps, 32 frames are 0.27 s; the skip policy keeps
@@ -317,6 +330,9 @@ class LiveReactor final
     // A frame looks at most one deadline older than its read: one a wrong
     // client clock calls late is still answered when it is the newest.
     arrival_ = ArrivalEstimate(answer_deadline_);
+    if (sessions_.front().fps > 0.0) {
+      frame_period_ = std::chrono::microseconds(std::llround(1e6 / sessions_.front().fps));
+    }
     for (Session& session : sessions_) {
       session.opened.set_answer_deadline_us(answer_deadline_.count());
       service_->batcher_->AddStream(session.model.get());
@@ -410,6 +426,12 @@ class LiveReactor final
     {
       std::lock_guard<std::mutex> lock(mu_);
       if (finished_) return;
+      // A frame read before the answer to the one before it was started: the
+      // client does not wait for answers (a client that does never sends
+      // before the write, so never looks like this).
+      if (!waiting.frames.empty() && (!waiting_.empty() || (busy_ && !writing_))) {
+        sends_ahead_ = true;
+      }
       waiting_.push_back(std::move(waiting));
       read_more = !ends && !ending_ && waiting_.size() < kMaxWaitingFrames;
       read_paused_ = !read_more && !ends && !ending_;
@@ -454,27 +476,42 @@ class LiveReactor final
       std::vector<Waiting> skip;
       Waiting next;
       bool took = false;  // this call holds busy_ now
+      bool hold = false;  // the newest waits for its successor; nothing is stepped
       bool resume_reading = false;
       {
         std::lock_guard<std::mutex> lock(mu_);
         if (finished_ || busy_) return;
         if (waiting_.empty() && !half_closed_ && !cancelled_) return;
         if (!waiting_.empty() && !cancelled_) {
-          busy_ = took = true;
           // The messages up to a reset or an error (those are never skipped over).
           size_t frames = 0;
           while (frames < waiting_.size() && !waiting_[frames].reset &&
                  waiting_[frames].error.ok()) {
             ++frames;
           }
-          const size_t skips = FramesToSkip(frames, waiting_.front().arrived, Clock::now(),
-                                            answer_deadline_, answer_time_);
-          for (size_t i = 0; i < skips; ++i) {
+          // Only frames follow, and more may come.
+          const bool open_ended = frames == waiting_.size() && !half_closed_;
+          // The held frame waits on while nothing came after it.
+          if (holding_ && !hold_expired_ && open_ended && frames == 1) return;
+          busy_ = took = true;
+          const TurnPlan plan =
+              frames == 0 ? TurnPlan{}
+                          : PlanTurn(frames, waiting_.front().arrived, waiting_[frames - 1].arrived,
+                                     Clock::now(), answer_deadline_, answer_time_,
+                                     sends_ahead_ && open_ended && !holding_ && !alarm_set_ &&
+                                         frame_period_.count() > 0);
+          for (size_t i = 0; i < plan.skip; ++i) {
             skip.push_back(std::move(waiting_.front()));
             waiting_.pop_front();
           }
-          next = std::move(waiting_.front());
-          waiting_.pop_front();
+          hold = plan.hold;
+          if (hold) {
+            holding_ = alarm_set_ = true;
+          } else {
+            holding_ = hold_expired_ = false;
+            next = std::move(waiting_.front());
+            waiting_.pop_front();
+          }
           if (read_paused_ && waiting_.size() < kMaxWaitingFrames) {
             read_paused_ = false;
             resume_reading = true;
@@ -488,6 +525,16 @@ class LiveReactor final
       if (resume_reading) StartReading();
       for (Waiting& w : skip) {
         if (!PrepareFrames(w, /*skip=*/true)) return;
+      }
+      if (hold) {
+        service_->metrics_->frames_held.fetch_add(sessions_.size());
+        references_.fetch_add(1);  // the alarm's, released by its callback
+        hold_alarm_.Set(gpr_time_add(gpr_now(GPR_CLOCK_MONOTONIC),
+                                     gpr_time_from_micros(frame_period_.count(), GPR_TIMESPAN)),
+                        [this](bool fired) { OnHoldAlarm(fired); });
+        std::lock_guard<std::mutex> lock(mu_);
+        busy_ = false;
+        continue;  // what came meanwhile takes its turn
       }
       if (!next.error.ok()) {
         Fail(next.error);
@@ -515,6 +562,23 @@ class LiveReactor final
       }
       return;
     }
+  }
+
+  // On gRPC's executor: a period after a hold (`fired`) or cancelled by
+  // OnDone. Steps the held frame if nothing replaced it meanwhile.
+  void OnHoldAlarm(bool fired) {
+    if (fired) {
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        if (holding_) hold_expired_ = true;
+      }
+      Pump();  // returns at once once the call is finished
+    }
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      alarm_set_ = false;
+    }
+    Release();
   }
 
   // On the inference thread: one performer's step is done; the last one's
@@ -575,6 +639,9 @@ class LiveReactor final
   std::chrono::microseconds answer_deadline_{0};  // 0: never skip
   ArrivalEstimate arrival_{answer_deadline_};     // frames' arrivals; only ReadFrame's
   Clock::time_point submitted_;                   // the pipeline's message went to the batcher
+  std::chrono::microseconds frame_period_{0};     // 1 / fps; 0: never hold
+  grpc::Alarm hold_alarm_;                        // Set only while !alarm_set_
+  std::atomic<int> references_{1};                // see Release
 
   // The message in the pipeline (owned by whoever holds busy_).
   Clock::time_point received_;
@@ -590,6 +657,10 @@ class LiveReactor final
   // Submit to answer written, recently (UpdateAnswerTime), guarded by mu_.
   std::chrono::microseconds answer_time_{0};
   bool busy_ = false;         // a message (or the open) is being prepared, stepped or written
+  bool sends_ahead_ = false;  // the client sent a frame before the last one's answer
+  bool holding_ = false;      // waiting_'s newest frame is held for its successor
+  bool hold_expired_ = false;  // the hold's period passed: step the held frame
+  bool alarm_set_ = false;     // hold_alarm_'s callback has not run yet
   bool half_closed_ = false;  // the client sends no more
   bool ending_ = false;       // an error waits in waiting_: read no more
   bool read_paused_ = false;  // waiting_ was full: no read outstanding

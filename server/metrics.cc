@@ -62,6 +62,10 @@ std::string Metrics::Render() const {
         "Stream frames skipped: they could not be answered by their stream's deadline "
         "(--answer-deadline-periods) while a newer frame waited.",
         frames_skipped.load());
+  gauge("retarget_frames_held_total", "counter",
+        "Late newest stream frames held for the next frame of their stream (stepped in "
+        "their place when it came within a period, else they were stepped).",
+        frames_held.load());
   gauge("retarget_streams_stalled_total", "counter",
         "Streams cancelled because the client read no answer for --write-timeout-s.",
         streams_stalled.load());

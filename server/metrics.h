@@ -39,6 +39,7 @@ class Metrics {
   std::atomic<int64_t> frames_in{0};
   std::atomic<int64_t> frames_out{0};
   std::atomic<int64_t> frames_skipped{0};  // waited past their stream's queue-delay bound
+  std::atomic<int64_t> frames_held{0};     // late newest frames held for their successor
   std::atomic<int64_t> streams_stalled{0};  // cancelled: answers not read (--write-timeout-s)
   std::atomic<int64_t> versions_loaded{0};
   std::atomic<int64_t> models_dir_readable{1};  // 0 while MODELS_DIR cannot be listed

@@ -18,11 +18,21 @@ std::chrono::microseconds AnswerDeadline(v1::QueuePolicy policy, double fps,
   return std::chrono::microseconds(std::max<int64_t>(1, std::llround(periods * 1e6 / fps)));
 }
 
-size_t FramesToSkip(size_t waiting, std::chrono::steady_clock::time_point oldest,
-                    std::chrono::steady_clock::time_point now, std::chrono::microseconds deadline,
-                    std::chrono::microseconds answer_time) {
-  if (deadline.count() <= 0 || waiting < 2) return 0;
-  return now - oldest + answer_time > deadline ? waiting - 1 : 0;
+bool AnsweredLate(std::chrono::steady_clock::time_point arrived,
+                  std::chrono::steady_clock::time_point now, std::chrono::microseconds deadline,
+                  std::chrono::microseconds answer_time) {
+  return deadline.count() > 0 && now - arrived + answer_time > deadline;
+}
+
+TurnPlan PlanTurn(size_t waiting, std::chrono::steady_clock::time_point oldest,
+                  std::chrono::steady_clock::time_point newest,
+                  std::chrono::steady_clock::time_point now, std::chrono::microseconds deadline,
+                  std::chrono::microseconds answer_time, bool may_hold) {
+  TurnPlan plan;
+  if (waiting == 0) return plan;
+  if (waiting > 1 && AnsweredLate(oldest, now, deadline, answer_time)) plan.skip = waiting - 1;
+  plan.hold = may_hold && AnsweredLate(newest, now, deadline, answer_time);
+  return plan;
 }
 
 std::chrono::microseconds UpdateAnswerTime(std::chrono::microseconds estimate,

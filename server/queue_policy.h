@@ -3,17 +3,23 @@
 // frames wait; for live capture a frame several periods old is worthless, and
 // a server that answers every frame in order never catches up once behind.
 // So each frame has an answer deadline (a few of the stream's frame periods
-// after it arrived): at a stream's turn, when its oldest waiting frame could
-// not be answered by its deadline (its wait so far, from its arrival as
-// ArrivalEstimate puts it, plus the stream's recent time from submit to
-// answer written), every waiting frame but the newest is
-// skipped (its features are still computed and its root travel integrated,
-// as copy's: RetargetStream::SkipPending) and the newest is stepped, so a
-// stream is on time again the moment the load drops. The newest is never
-// skipped (a client that waits for each answer must get one), so an answered
-// frame waits up to a period for its stream's turn and then a round of every
-// stream's step and write: about three periods at twice the load a core
-// carries (docs/BENCHMARKS.md, "Where a frame's time goes under overload").
+// after it arrived, from its arrival as ArrivalEstimate puts it). At a
+// stream's turn (PlanTurn), a frame is late when its wait so far plus the
+// stream's recent time from submit to answer written passes its deadline.
+// When the oldest waiting frame is late, every waiting frame but the newest
+// is skipped (its features are still computed and its root travel
+// integrated, as copy's: RetargetStream::SkipPending), so a stream is on time
+// again the moment the load drops. When the newest is late too and the
+// client sends ahead of its answers (a live source paced by its clock, not by
+// the server), the newest is held for the next frame, which comes within a
+// period: that one is then stepped in its place, whatever its own wait, and
+// the held one skipped. A held frame is stepped when no frame follows within
+// a period, the client half-closes or a reset follows it, and a client that
+// waits for each answer never has a frame held, so every client still gets
+// an answer. Without the hold an answered frame waited up to a period for its
+// stream's turn and then a round of every stream's step and write: about
+// three periods at twice the load a core carries (docs/BENCHMARKS.md, "Where
+// a frame's time goes under overload").
 #pragma once
 
 #include <chrono>
@@ -42,13 +48,28 @@ inline constexpr double kDefaultAnswerDeadlinePeriods = 2.5;
 std::chrono::microseconds AnswerDeadline(v1::QueuePolicy policy, double fps,
                                          double server_periods);
 
-// How many of a stream's `waiting` frames, the oldest received at `oldest`,
-// to skip at its turn at `now`, when answering one takes about `answer_time`:
-// all but the newest when the oldest would be answered after `deadline`, else
-// none; none for a zero deadline.
-size_t FramesToSkip(size_t waiting, std::chrono::steady_clock::time_point oldest,
-                    std::chrono::steady_clock::time_point now, std::chrono::microseconds deadline,
-                    std::chrono::microseconds answer_time);
+// Whether a frame that arrived at `arrived` would be answered after
+// `deadline` when its turn is at `now` and answering takes about
+// `answer_time`; never for a zero deadline.
+bool AnsweredLate(std::chrono::steady_clock::time_point arrived,
+                  std::chrono::steady_clock::time_point now, std::chrono::microseconds deadline,
+                  std::chrono::microseconds answer_time);
+
+// What a stream's turn does with the frames waiting for it.
+struct TurnPlan {
+  size_t skip = 0;    // the oldest this many are skipped
+  bool hold = false;  // the next (the newest) waits for its successor instead of a step
+};
+
+// The turn at `now` of a stream with `waiting` (>= 1) frames up to the first
+// reset or error, the oldest arrived at `oldest` and the newest at `newest`:
+// all but the newest skipped when the oldest is AnsweredLate; the newest held
+// when it is late too and `may_hold` (the client sends ahead of its answers,
+// nothing but frames follows, and the stream did not hold at its last turn).
+TurnPlan PlanTurn(size_t waiting, std::chrono::steady_clock::time_point oldest,
+                  std::chrono::steady_clock::time_point newest,
+                  std::chrono::steady_clock::time_point now, std::chrono::microseconds deadline,
+                  std::chrono::microseconds answer_time, bool may_hold);
 
 // The stream's answer time estimate after one more measured `sample`: an
 // exponential average over the last few frames (weight 1/4), so one slow

@@ -25,21 +25,53 @@ TEST(AnswerDeadlineTest, PeriodsOfTheSessionsRateByPolicy) {
   EXPECT_EQ(AnswerDeadline(v1::QUEUE_POLICY_DEFAULT, 1000.0, 1e-9), microseconds(1));
 }
 
-TEST(FramesToSkipTest, AllButTheNewestOnceTheOldestCannotBeAnsweredByItsDeadline) {
+TEST(PlanTurnTest, AllButTheNewestSkippedOnceTheOldestCannotBeAnsweredByItsDeadline) {
   const Clock::time_point now = Clock::now();
   const microseconds deadline(10000);
   const microseconds no_time(0), answer_time(4000);
   const auto ago = [&](int us) { return now - microseconds(us); };
+  const auto skips = [&](size_t waiting, int oldest_us, microseconds answer) {
+    return PlanTurn(waiting, ago(oldest_us), now, now, deadline, answer, /*may_hold=*/false).skip;
+  };
   // In time: none; the same frames when answering takes 4 ms more: all but the newest.
-  EXPECT_EQ(FramesToSkip(2, ago(5000), now, deadline, no_time), 0u);
-  EXPECT_EQ(FramesToSkip(2, ago(7000), now, deadline, answer_time), 1u);
+  EXPECT_EQ(skips(2, 5000, no_time), 0u);
+  EXPECT_EQ(skips(2, 7000, answer_time), 1u);
   // The oldest past it: all but the newest, even those still in time.
-  EXPECT_EQ(FramesToSkip(3, ago(20000), now, deadline, no_time), 2u);
+  EXPECT_EQ(skips(3, 20000, no_time), 2u);
   // The newest frame is never skipped, however old.
-  EXPECT_EQ(FramesToSkip(1, ago(50000), now, deadline, answer_time), 0u);
-  EXPECT_EQ(FramesToSkip(0, now, now, deadline, no_time), 0u);
+  EXPECT_EQ(skips(1, 50000, answer_time), 0u);
+  EXPECT_EQ(skips(0, 0, no_time), 0u);
   // A zero deadline never skips.
-  EXPECT_EQ(FramesToSkip(2, ago(50000), now, microseconds(0), answer_time), 0u);
+  EXPECT_EQ(PlanTurn(2, ago(50000), now, now, microseconds(0), answer_time, false).skip, 0u);
+}
+
+TEST(PlanTurnTest, ALateNewestIsHeldOnlyWhenTheStreamMayHold) {
+  const Clock::time_point now = Clock::now();
+  const microseconds deadline(10000), answer_time(4000);
+  const auto ago = [&](int us) { return now - microseconds(us); };
+  // The newest waited 7 ms and answering takes 4: late, held when allowed.
+  TurnPlan plan = PlanTurn(3, ago(20000), ago(7000), now, deadline, answer_time, true);
+  EXPECT_EQ(plan.skip, 2u);
+  EXPECT_TRUE(plan.hold);
+  EXPECT_FALSE(PlanTurn(3, ago(20000), ago(7000), now, deadline, answer_time, false).hold);
+  // Alone and late: held (nothing skipped) when allowed.
+  plan = PlanTurn(1, ago(7000), ago(7000), now, deadline, answer_time, true);
+  EXPECT_EQ(plan.skip, 0u);
+  EXPECT_TRUE(plan.hold);
+  // A newest in time is stepped even when the oldest is skipped.
+  plan = PlanTurn(2, ago(20000), ago(5000), now, deadline, answer_time, true);
+  EXPECT_EQ(plan.skip, 1u);
+  EXPECT_FALSE(plan.hold);
+  // A zero deadline never holds.
+  EXPECT_FALSE(PlanTurn(1, ago(50000), ago(50000), now, microseconds(0), answer_time, true).hold);
+}
+
+TEST(AnsweredLateTest, WaitPlusAnswerTimePastTheDeadline) {
+  const Clock::time_point now = Clock::now();
+  EXPECT_FALSE(
+      AnsweredLate(now - microseconds(6000), now, microseconds(10000), microseconds(4000)));
+  EXPECT_TRUE(AnsweredLate(now - microseconds(6001), now, microseconds(10000), microseconds(4000)));
+  EXPECT_FALSE(AnsweredLate(now - microseconds(60000), now, microseconds(0), microseconds(4000)));
 }
 
 TEST(UpdateAnswerTimeTest, FirstSampleThenAQuarterOfEachNewOne) {

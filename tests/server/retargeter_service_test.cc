@@ -557,7 +557,7 @@ TEST_F(QueuePolicyTest, FramesThatMissTheirDeadlineAreSkippedNamedAndTheNewestAn
   }
   EXPECT_EQ(std::count(seen.begin(), seen.end(), 1), 120);
   ASSERT_FALSE(burst.answers.empty());
-  EXPECT_EQ(burst.answers.back().input_index(), 119) << "the newest frame is never skipped";
+  EXPECT_EQ(burst.answers.back().input_index(), 119) << "the last frame is answered";
   EXPECT_GT(skipped, 0) << "120 frames at once onto a 33 us deadline";
   std::cout << "[ " << skipped << " of 120 frames skipped ]\n";
 
@@ -639,8 +639,91 @@ TEST_F(QueuePolicyTest, FramesWhoseCaptureTimesSayTheyWaitedBeforeTheReadAreSkip
   std::cout << "[ " << skipped << " of the held burst's 20 frames skipped ]\n";
   EXPECT_GT(skipped, 0);
   ASSERT_FALSE(held.empty());
-  EXPECT_EQ(held.back().input_index(), 29) << "the newest frame is never skipped";
+  EXPECT_EQ(held.back().input_index(), 29) << "the last frame is answered";
   EXPECT_EQ(held.size() + skipped, 20u);
+}
+
+// A late newest frame of a client that sends ahead of its answers is held for
+// the next frame: that one is answered in its place and the held one named as
+// skipped; with nothing after it, the held frame is answered a period later.
+// A client that waits for each answer never has a frame held. Frames are made
+// late by their capture times (stamped before a pause longer than the deadline,
+// still increasing), so no load is needed.
+TEST_F(QueuePolicyTest, ALateNewestFrameOfAClientThatSendsAheadIsHeldForTheNextOne) {
+  ServerOptions options;
+  options.answer_deadline_periods = 1.0;  // 100 ms at 10 fps; a hold lasts a period too
+  StartServer(options);
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(40);
+  v1::OpenSession open = testing::MakeOpen("copy", walk.source, walk.target);
+  open.set_fps(10.0);
+  const auto now_us = [] {
+    return std::chrono::duration_cast<std::chrono::microseconds>(
+               std::chrono::steady_clock::now().time_since_epoch())
+        .count();
+  };
+  const auto frame_at = [&](int f, int64_t capture_us) {
+    v1::Frame frame = testing::MakeFrame(walk.source.motion, f);
+    frame.set_capture_time_us(capture_us);
+    return testing::FrameRequest(frame);
+  };
+  const auto held = [&] {
+    return testing::ScrapeMetric(server_->metrics_port(), "retarget_frames_held_total");
+  };
+  // A capture time 150 ms (past the deadline) older than the send that follows.
+  const auto stamp_then_pause = [&] {
+    const int64_t stamp = now_us();
+    std::this_thread::sleep_for(std::chrono::milliseconds(150));
+    return stamp;
+  };
+  testing::ClientStream stream(stub_.get(), open);
+  ASSERT_TRUE(stream.is_open());
+  v1::RetargetedFrame answer;
+  // Waiting for each answer: in time, then late; every frame answered, none held.
+  for (int f = 0; f < 10; ++f) {
+    ASSERT_TRUE(stream.Send(frame_at(f, now_us())) && stream.Receive(&answer));
+  }
+  for (int f = 10; f < 13; ++f) {
+    ASSERT_TRUE(stream.Send(frame_at(f, stamp_then_pause())) && stream.Receive(&answer));
+    EXPECT_EQ(answer.input_index(), f);
+    EXPECT_EQ(answer.skipped_input_indices_size(), 0);
+  }
+  EXPECT_EQ(held(), 0.0);
+  // Sending ahead: a burst the server reads before answering its first.
+  for (int f = 13; f < 23; ++f) {
+    grpc::WriteOptions write;
+    if (f < 22) write.set_buffer_hint();
+    ASSERT_TRUE(stream.Send(frame_at(f, now_us()), write));
+  }
+  for (int f = 13; f < 23; ++f) ASSERT_TRUE(stream.Receive(&answer));
+  EXPECT_EQ(answer.input_index(), 22);
+  // A late frame, then (well within the period) one in time: the late one is
+  // skipped, named in the next one's answer.
+  ASSERT_TRUE(stream.Send(frame_at(23, stamp_then_pause())));
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ASSERT_TRUE(stream.Send(frame_at(24, now_us())));
+  ASSERT_TRUE(stream.Receive(&answer));
+  EXPECT_EQ(answer.input_index(), 24);
+  ASSERT_EQ(answer.skipped_input_indices_size(), 1);
+  EXPECT_EQ(answer.skipped_input_indices(0), 23);
+  // A late frame and nothing after it: held a period, then answered.
+  const int64_t stamp = stamp_then_pause();
+  const Clock::time_point sent = Clock::now();
+  ASSERT_TRUE(stream.Send(frame_at(25, stamp)));
+  ASSERT_TRUE(stream.Receive(&answer));
+  const auto waited = std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - sent);
+  EXPECT_EQ(answer.input_index(), 25);
+  EXPECT_EQ(answer.skipped_input_indices_size(), 0);
+  EXPECT_GE(waited.count(), 100) << "held for the stream's period (100 ms at 10 fps)";
+  EXPECT_GE(held(), 2.0);  // frame 25, and 23 unless 24 came before its turn
+  std::cout << "[ held " << held() << " frames; frame 25 answered after " << waited.count()
+            << " ms ]\n";
+  // A late frame just before the half-close is answered.
+  ASSERT_TRUE(stream.Send(frame_at(26, stamp_then_pause())));
+  std::vector<v1::RetargetedFrame> rest;
+  const grpc::Status status = stream.Finish(&rest);
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  ASSERT_EQ(rest.size(), 1u);
+  EXPECT_EQ(rest[0].input_index(), 26);
 }
 
 // A server that does not skip by default (--answer-deadline-periods 0) still

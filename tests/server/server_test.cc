@@ -340,12 +340,6 @@ TEST_F(ServerTest, ServerServesWithBf16GrusAndRefusesAnUnknownPrecision) {
               ::testing::HasSubstr("--loader-nice: must be 0 to 19"));
 }
 
-double MetricValue(const std::string& text, const std::string& name) {
-  const size_t at = text.find("\n" + name + " ");
-  if (at == std::string::npos) return -1.0;
-  return std::stod(text.substr(at + name.size() + 2));
-}
-
 TEST_F(ServerTest, ServerListModelsHealthAndMetrics) {
   StartServer();
   v1::ListModelsResponse list;
@@ -373,9 +367,9 @@ TEST_F(ServerTest, ServerListModelsHealthAndMetrics) {
   EXPECT_THAT(response->body, HasSubstr("retarget_model_loads_total{model=\"tiny\"} 1"));
   EXPECT_THAT(response->body, HasSubstr("retarget_versions_loaded 1"));
   // Five steps took some of the inference thread's CPU, and the process used at least that.
-  const double step_cpu = MetricValue(response->body, "retarget_step_cpu_seconds_total");
+  const double step_cpu = testing::MetricValue(response->body, "retarget_step_cpu_seconds_total");
   EXPECT_GT(step_cpu, 0.0);
-  EXPECT_GE(MetricValue(response->body, "process_cpu_seconds_total"), step_cpu);
+  EXPECT_GE(testing::MetricValue(response->body, "process_cpu_seconds_total"), step_cpu);
 }
 
 // A second server on a port the first holds is refused naming the address,
@@ -691,7 +685,7 @@ TEST_F(ServerTest, ServerCancelsAStreamWhoseClientDoesNotRead) {
   httplib::Client http("127.0.0.1", server_->metrics_port());
   const auto metrics = http.Get("/metrics");
   ASSERT_TRUE(metrics);
-  EXPECT_EQ(MetricValue(metrics->body, "retarget_streams_stalled_total"), 1.0);
+  EXPECT_EQ(testing::MetricValue(metrics->body, "retarget_streams_stalled_total"), 1.0);
   EXPECT_TRUE(testing::RunStream(stub_.get(), walk.open, walk.source.motion, 3).status.ok());
 }
 
@@ -741,10 +735,10 @@ TEST_F(ServerTest, ServerBatchesConcurrentStreamsAndBoundsTheWait) {
   EXPECT_EQ(failures, 0);
   auto after = http.Get("/metrics");
   ASSERT_TRUE(after);
-  const double frames = MetricValue(after->body, "retarget_batch_size_sum") -
-                        MetricValue(before->body, "retarget_batch_size_sum");
-  const double batches = MetricValue(after->body, "retarget_batch_size_count") -
-                         MetricValue(before->body, "retarget_batch_size_count");
+  const double frames = testing::MetricValue(after->body, "retarget_batch_size_sum") -
+                        testing::MetricValue(before->body, "retarget_batch_size_sum");
+  const double batches = testing::MetricValue(after->body, "retarget_batch_size_count") -
+                         testing::MetricValue(before->body, "retarget_batch_size_count");
   EXPECT_EQ(frames, 160);
   std::cout << "[ alone: max latency " << alone_max << " us; beside a silent stream: " << waited_min
             << ".." << waited_max << " us; 8 streams: " << frames / batches

@@ -17,12 +17,27 @@
 #include <iterator>
 #include <thread>
 
+#include <httplib.h>
+
 #include "health.grpc.pb.h"
 #include "proto/convert/proto_convert.h"
 #include "tests/model/nn/stream_test_util.h"
 #include "tests/test_data.h"
 
 namespace retarget::testing {
+
+double MetricValue(const std::string& text, const std::string& name) {
+  const size_t at = text.find("\n" + name + " ");
+  if (at == std::string::npos) return -1.0;
+  return std::stod(text.substr(at + name.size() + 2));
+}
+
+double ScrapeMetric(int port, const std::string& name) {
+  httplib::Client http("127.0.0.1", port);
+  const auto page = http.Get("/metrics");
+  if (!page || page->status != 200) return -1.0;
+  return MetricValue(page->body, name);
+}
 
 long ResidentKb() {
   std::ifstream status("/proc/self/status");

@@ -40,6 +40,12 @@ v1::StreamRequest FrameRequest(const v1::Frame& frame);
 // This process's resident set (VmRSS, kB): the in-process server's memory.
 long ResidentKb();
 
+// The value of metric `name` in a /metrics page `text`; -1 when absent.
+double MetricValue(const std::string& text, const std::string& name);
+// Metric `name` as the server's /metrics on loopback `port` says now; -1 when
+// the page or the metric is missing.
+double ScrapeMetric(int port, const std::string& name);
+
 // One synchronous client stream, opened on construction: the open message is
 // sent and the SessionOpened answer read (is_open() says whether both went
 // through). Then frames, one at a time or many. The destructor cancels a
