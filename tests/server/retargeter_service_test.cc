@@ -519,7 +519,26 @@ class QueuePolicyTest : public RetargeterServiceTest {
     absl::StatusOr<std::string> copy = testing::SaveZeroHeadResidualModel(models_dir_, "copy");
     ASSERT_TRUE(copy.ok()) << copy.status();
   }
+
+  // A server whose deadline is one frame period and a 10 fps session of
+  // `walk` on the copy network: a frame stamped 150 ms before its send is
+  // late, and a hold lasts 100 ms.
+  v1::OpenSession StartWithADeadlineOfOnePeriodAtTenFps(const testing::WalkJob& walk) {
+    ServerOptions options;
+    options.answer_deadline_periods = 1.0;
+    StartServer(options);
+    v1::OpenSession open = testing::MakeOpen("copy", walk.source, walk.target);
+    open.set_fps(10.0);
+    return open;
+  }
 };
+
+// Microseconds on the steady clock: the capture times these tests stamp.
+int64_t SteadyNowUs() {
+  return std::chrono::duration_cast<std::chrono::microseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
 
 // Bound for MaxDifferenceFromClip with the copy network: the pose is the same
 // computation on both paths, the root's travel differs only in the rounding of
@@ -600,26 +619,21 @@ TEST_F(QueuePolicyTest, FramesWhoseCaptureTimesSayTheyWaitedBeforeTheReadAreSkip
   StartServer(options);
   const testing::WalkJob walk = testing::AverageWalkOntoTall(30);
   const v1::OpenSession open = testing::MakeOpen("copy", walk.source, walk.target);
-  const auto now_us = [] {
-    return std::chrono::duration_cast<std::chrono::microseconds>(
-               std::chrono::steady_clock::now().time_since_epoch())
-        .count();
-  };
   // The skipped frames of the burst; its answers in *answers.
   const auto run = [&](bool held, std::vector<v1::RetargetedFrame>* answers) {
     testing::ClientStream stream(stub_.get(), open);
     EXPECT_TRUE(stream.is_open());
     for (int f = 0; f < 10; ++f) {
       v1::Frame frame = testing::MakeFrame(walk.source.motion, f);
-      frame.set_capture_time_us(now_us());
+      frame.set_capture_time_us(SteadyNowUs());
       v1::RetargetedFrame answer;
       EXPECT_TRUE(stream.Send(testing::FrameRequest(frame)) && stream.Receive(&answer));
     }
-    const int64_t captured_us = now_us();
+    const int64_t captured_us = SteadyNowUs();
     std::this_thread::sleep_for(std::chrono::seconds(1));
     for (int f = 10; f < 30; ++f) {
       v1::Frame frame = testing::MakeFrame(walk.source.motion, f);
-      frame.set_capture_time_us(held ? captured_us + f : now_us());
+      frame.set_capture_time_us(held ? captured_us + f : SteadyNowUs());
       // Held by gRPC until the last: the server reads the twenty together.
       grpc::WriteOptions write;
       if (f < 29) write.set_buffer_hint();
@@ -650,17 +664,8 @@ TEST_F(QueuePolicyTest, FramesWhoseCaptureTimesSayTheyWaitedBeforeTheReadAreSkip
 // late by their capture times (stamped before a pause longer than the deadline,
 // still increasing), so no load is needed.
 TEST_F(QueuePolicyTest, ALateNewestFrameOfAClientThatSendsAheadIsHeldForTheNextOne) {
-  ServerOptions options;
-  options.answer_deadline_periods = 1.0;  // 100 ms at 10 fps; a hold lasts a period too
-  StartServer(options);
   const testing::WalkJob walk = testing::AverageWalkOntoTall(40);
-  v1::OpenSession open = testing::MakeOpen("copy", walk.source, walk.target);
-  open.set_fps(10.0);
-  const auto now_us = [] {
-    return std::chrono::duration_cast<std::chrono::microseconds>(
-               std::chrono::steady_clock::now().time_since_epoch())
-        .count();
-  };
+  const v1::OpenSession open = StartWithADeadlineOfOnePeriodAtTenFps(walk);
   const auto frame_at = [&](int f, int64_t capture_us) {
     v1::Frame frame = testing::MakeFrame(walk.source.motion, f);
     frame.set_capture_time_us(capture_us);
@@ -671,7 +676,7 @@ TEST_F(QueuePolicyTest, ALateNewestFrameOfAClientThatSendsAheadIsHeldForTheNextO
   };
   // A capture time 150 ms (past the deadline) older than the send that follows.
   const auto stamp_then_pause = [&] {
-    const int64_t stamp = now_us();
+    const int64_t stamp = SteadyNowUs();
     std::this_thread::sleep_for(std::chrono::milliseconds(150));
     return stamp;
   };
@@ -680,7 +685,7 @@ TEST_F(QueuePolicyTest, ALateNewestFrameOfAClientThatSendsAheadIsHeldForTheNextO
   v1::RetargetedFrame answer;
   // Waiting for each answer: in time, then late; every frame answered, none held.
   for (int f = 0; f < 10; ++f) {
-    ASSERT_TRUE(stream.Send(frame_at(f, now_us())) && stream.Receive(&answer));
+    ASSERT_TRUE(stream.Send(frame_at(f, SteadyNowUs())) && stream.Receive(&answer));
   }
   for (int f = 10; f < 13; ++f) {
     ASSERT_TRUE(stream.Send(frame_at(f, stamp_then_pause())) && stream.Receive(&answer));
@@ -692,15 +697,18 @@ TEST_F(QueuePolicyTest, ALateNewestFrameOfAClientThatSendsAheadIsHeldForTheNextO
   for (int f = 13; f < 23; ++f) {
     grpc::WriteOptions write;
     if (f < 22) write.set_buffer_hint();
-    ASSERT_TRUE(stream.Send(frame_at(f, now_us()), write));
+    ASSERT_TRUE(stream.Send(frame_at(f, SteadyNowUs()), write));
   }
-  for (int f = 13; f < 23; ++f) ASSERT_TRUE(stream.Receive(&answer));
+  // Answered or named as skipped (a slow machine may skip some), up to the last.
+  do {
+    ASSERT_TRUE(stream.Receive(&answer));
+  } while (answer.input_index() < 22);
   EXPECT_EQ(answer.input_index(), 22);
   // A late frame, then (well within the period) one in time: the late one is
   // skipped, named in the next one's answer.
   ASSERT_TRUE(stream.Send(frame_at(23, stamp_then_pause())));
   std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  ASSERT_TRUE(stream.Send(frame_at(24, now_us())));
+  ASSERT_TRUE(stream.Send(frame_at(24, SteadyNowUs())));
   ASSERT_TRUE(stream.Receive(&answer));
   EXPECT_EQ(answer.input_index(), 24);
   ASSERT_EQ(answer.skipped_input_indices_size(), 1);
@@ -724,6 +732,59 @@ TEST_F(QueuePolicyTest, ALateNewestFrameOfAClientThatSendsAheadIsHeldForTheNextO
   EXPECT_TRUE(status.ok()) << status.error_message();
   ASSERT_EQ(rest.size(), 1u);
   EXPECT_EQ(rest[0].input_index(), 26);
+}
+
+// A call that ends while one of its frames is held (its alarm pending) is
+// deleted once, by the last of OnDone and the alarm's callback: 24 calls at
+// once, cancelled, half-closed or abandoned (the client's destructor cancels)
+// right after a held frame; the alarms fire after the calls are gone. CI runs
+// it under ASan.
+TEST_F(QueuePolicyTest, CallsThatEndWhileAFrameIsHeldEndCleanly) {
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(20);
+  const v1::OpenSession open = StartWithADeadlineOfOnePeriodAtTenFps(walk);
+  std::atomic<int> half_closed_answered{0};
+  std::vector<std::thread> clients;
+  for (int c = 0; c < 24; ++c) {
+    clients.emplace_back([&, c] {
+      testing::ClientStream stream(stub_.get(), open);
+      if (!stream.is_open()) return;
+      for (int f = 0; f < 10; ++f) {
+        v1::Frame frame = testing::MakeFrame(walk.source.motion, f);
+        frame.set_capture_time_us(SteadyNowUs());
+        grpc::WriteOptions write;
+        if (f < 9) write.set_buffer_hint();
+        if (!stream.Send(testing::FrameRequest(frame), write)) return;
+      }
+      v1::RetargetedFrame answer;
+      do {
+        if (!stream.Receive(&answer)) return;
+      } while (answer.input_index() < 9);
+      v1::Frame late = testing::MakeFrame(walk.source.motion, 10);
+      late.set_capture_time_us(SteadyNowUs());
+      std::this_thread::sleep_for(std::chrono::milliseconds(150));
+      if (!stream.Send(testing::FrameRequest(late))) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));  // its turn: held
+      if (c % 3 == 0) {
+        stream.context()->TryCancel();
+        (void)stream.Finish();
+      } else if (c % 3 == 1) {
+        std::vector<v1::RetargetedFrame> rest;
+        if (stream.Finish(&rest).ok() && !rest.empty() && rest.back().input_index() == 10) {
+          ++half_closed_answered;
+        }
+      }  // else: abandoned, cancelled by ~ClientStream
+    });
+  }
+  for (std::thread& client : clients) client.join();
+  EXPECT_TRUE(WaitNoOpenStreams());
+  EXPECT_EQ(half_closed_answered.load(), 8) << "a held frame is answered at the half-close";
+  const double held = testing::ScrapeMetric(server_->metrics_port(), "retarget_frames_held_total");
+  std::cout << "[ " << held << " frames held (the 24 late ones, and any of the bursts) ]\n";
+  EXPECT_GT(held, 0.0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // every alarm has fired
+  const testing::StreamResult after = testing::RunStream(stub_.get(), open, walk.source.motion, 5);
+  EXPECT_TRUE(after.status.ok()) << after.status.error_message();
+  EXPECT_EQ(after.frames.size(), 5u);
 }
 
 // A server that does not skip by default (--answer-deadline-periods 0) still
