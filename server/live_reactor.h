@@ -328,7 +328,8 @@ class LiveReactor final
     answer_deadline_ = AnswerDeadline(sessions_.front().queue_policy, sessions_.front().fps,
                                       options.answer_deadline_periods);
     // A frame looks at most one deadline older than its read: one a wrong
-    // client clock calls late is still answered when it is the newest.
+    // client clock calls late is still answered when it is the newest, or
+    // held once and replaced by the next (PlanTurn).
     arrival_ = ArrivalEstimate(answer_deadline_);
     if (sessions_.front().fps > 0.0) {
       frame_period_ = std::chrono::microseconds(std::llround(1e6 / sessions_.front().fps));

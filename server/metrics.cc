@@ -63,8 +63,8 @@ std::string Metrics::Render() const {
         "(--answer-deadline-periods) while a newer frame waited.",
         frames_skipped.load());
   gauge("retarget_frames_held_total", "counter",
-        "Late newest stream frames held for the next frame of their stream (stepped in "
-        "their place when it came within a period, else they were stepped).",
+        "Late newest stream frames held for the next frame of their stream (which was "
+        "stepped in their place when it came within a period; else they were stepped).",
         frames_held.load());
   gauge("retarget_streams_stalled_total", "counter",
         "Streams cancelled because the client read no answer for --write-timeout-s.",

@@ -65,7 +65,8 @@ struct TurnPlan {
 // reset or error, the oldest arrived at `oldest` and the newest at `newest`:
 // all but the newest skipped when the oldest is AnsweredLate; the newest held
 // when it is late too and `may_hold` (the client sends ahead of its answers,
-// nothing but frames follows, and the stream did not hold at its last turn).
+// nothing but frames follows, and the stream holds no frame now and has no
+// hold's alarm pending: at most one hold a period, never two turns running).
 TurnPlan PlanTurn(size_t waiting, std::chrono::steady_clock::time_point oldest,
                   std::chrono::steady_clock::time_point newest,
                   std::chrono::steady_clock::time_point now, std::chrono::microseconds deadline,

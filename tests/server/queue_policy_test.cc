@@ -38,7 +38,8 @@ TEST(PlanTurnTest, AllButTheNewestSkippedOnceTheOldestCannotBeAnsweredByItsDeadl
   EXPECT_EQ(skips(2, 7000, answer_time), 1u);
   // The oldest past it: all but the newest, even those still in time.
   EXPECT_EQ(skips(3, 20000, no_time), 2u);
-  // The newest frame is never skipped, however old.
+  // The newest frame is never among the skipped, however old (holding it is
+  // the caller's choice: may_hold).
   EXPECT_EQ(skips(1, 50000, answer_time), 0u);
   EXPECT_EQ(skips(0, 0, no_time), 0u);
   // A zero deadline never skips.
