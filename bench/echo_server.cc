@@ -24,6 +24,7 @@
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
 
+#include "proto/grpc_runtime.h"
 #include "retarget/v1/retarget.grpc.pb.h"
 #include "server/metrics.h"
 
@@ -174,6 +175,7 @@ class EchoService final : public v1::Retargeter::CallbackService {
 }  // namespace retarget
 
 int main(int argc, char** argv) {
+  retarget::SetMutexDeadlockDetectionForBuild();
   std::map<std::string, std::string> flags = {{"listen", "127.0.0.1:0"},
                                               {"metrics-listen", "127.0.0.1:0"}};
   for (int i = 1; i < argc; ++i) {

@@ -79,6 +79,7 @@
 #include "model/nn/cpu_threads.h"
 #include "model/nn/retarget_model.h"
 #include "model/nn/stream_retargeter.h"
+#include "proto/grpc_runtime.h"
 #include "server/queue_policy.h"  // the server's default deadline, for the tables
 #include "tests/model/nn/stream_test_util.h"
 
@@ -817,6 +818,7 @@ absl::StatusOr<Options> ParseOptions(int argc, char** argv) {
 }
 
 int Main(int argc, char** argv) {
+  SetMutexDeadlockDetectionForBuild();
   absl::StatusOr<Options> parsed = ParseOptions(argc, argv);
   if (!parsed.ok()) {
     std::fprintf(stderr, "stream_bench: %s\n", std::string(parsed.status().message()).c_str());

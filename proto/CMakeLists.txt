@@ -23,3 +23,8 @@ target_include_directories(retarget_proto SYSTEM PUBLIC "${generated_dir}")
 target_link_libraries(retarget_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 target_compile_options(retarget_proto PRIVATE -w)
 add_subdirectory(convert)
+
+# What every binary that speaks gRPC sets first in main (grpc_runtime.h).
+add_library(retarget_grpc_runtime STATIC grpc_runtime.cc)
+target_include_directories(retarget_grpc_runtime PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(retarget_grpc_runtime PUBLIC absl::synchronization)

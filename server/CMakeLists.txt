@@ -16,7 +16,7 @@ add_library(retarget_server_lib STATIC
   step_batcher.cc thread_policy.cc)
 target_include_directories(retarget_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(retarget_server_lib PUBLIC retarget_nn retarget_proto retarget_proto_convert
-  retarget_session_request gRPC::grpc++
+  retarget_session_request retarget_grpc_runtime gRPC::grpc++
   gRPC::grpc++_reflection)
 # Debian's cpp-httplib is a compiled library; the tests use its client too.
 target_link_libraries(retarget_server_lib PUBLIC PkgConfig::CPP_HTTPLIB)

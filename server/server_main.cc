@@ -32,6 +32,7 @@
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
+#include "proto/grpc_runtime.h"
 #include "server/server.h"
 #include "server/thread_policy.h"
 
@@ -95,6 +96,7 @@ int Usage(const std::string& error) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  retarget::SetMutexDeadlockDetectionForBuild();
   std::map<std::string, std::string> flags;
   for (int i = 1; i < argc; ++i) {
     std::string arg = argv[i];
