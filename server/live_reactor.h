@@ -170,7 +170,8 @@ class LiveReactor final
   void OnCancel() override { cancelled_ = true; }
 
   void OnDone() override {
-    service_->Unregister(this, 1 + reserved_performers_);
+    service_->Unregister(this);
+    FreeStreams();  // where the call ended without a Finish of its own
     for (const Session& session : sessions_) service_->batcher_->RemoveStream(session.model.get());
     // A pending hold alarm runs its callback (cancelled) soon; unset, no-op.
     hold_alarm_.Cancel();
@@ -186,7 +187,7 @@ class LiveReactor final
     finished_ = true;
     return true;
   }
-  void FinishClaimed(const grpc::Status& status) override { this->Finish(status); }
+  void FinishClaimed(const grpc::Status& status) override { FinishWith(status); }
 
   // No step is in flight during a write.
   bool ClaimStalled(Clock::time_point now, std::chrono::milliseconds timeout) override {
@@ -199,10 +200,21 @@ class LiveReactor final
   // the call is cancelled first (the write then fails; OnDone follows Finish).
   void CancelClaimed(const grpc::Status& status) override {
     context_->TryCancel();
-    this->Finish(status);
+    FinishWith(status);
   }
 
  private:
+  // The streams of --max-streams this call holds, given back once: before
+  // its status goes out (a client that read it may open another call at
+  // once), else in OnDone.
+  void FreeStreams() {
+    if (!streams_freed_.exchange(true)) service_->FreeStreams(1 + reserved_performers_);
+  }
+  void FinishWith(const grpc::Status& status) {
+    FreeStreams();
+    this->Finish(status);
+  }
+
   // The reactor's own reference and a pending hold alarm's: the last deletes it.
   void Release() {
     if (references_.fetch_sub(1) == 1) delete this;
@@ -275,7 +287,7 @@ class LiveReactor final
       if (finished_) return;
       finished_ = true;
     }
-    this->Finish(status);
+    FinishWith(status);
   }
 
   // The pipeline's own end: its step or write is over.
@@ -637,6 +649,7 @@ class LiveReactor final
   std::vector<Session> sessions_;
   std::vector<RetargetStream*> streams_;          // sessions_[p].stream
   int reserved_performers_ = 0;                   // --max-streams slots beyond the call's own
+  std::atomic<bool> streams_freed_{false};        // FreeStreams has run
   std::chrono::microseconds answer_deadline_{0};  // 0: never skip
   ArrivalEstimate arrival_{answer_deadline_};     // frames' arrivals; only ReadFrame's
   Clock::time_point submitted_;                   // the pipeline's message went to the batcher

@@ -97,11 +97,15 @@ void RetargeterService::Register(LiveCall* reactor) {
   reactors_.insert(reactor);
 }
 
-void RetargeterService::Unregister(LiveCall* reactor, int streams) {
+void RetargeterService::Unregister(LiveCall* reactor) {
+  std::lock_guard<std::mutex> lock(mu_);
+  reactors_.erase(reactor);
+}
+
+void RetargeterService::FreeStreams(int streams) {
   {
     // Under mu_, so WaitForStreams cannot miss the wake-up.
     std::lock_guard<std::mutex> lock(mu_);
-    reactors_.erase(reactor);
     open_streams_.fetch_sub(streams);
   }
   metrics_->open_streams.fetch_sub(streams);

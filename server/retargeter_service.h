@@ -94,8 +94,12 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
   template <typename Wire>
   LiveReactor<Wire>* StartLive(grpc::CallbackServerContext* context);
   void Register(LiveCall* reactor);
-  // The call is done: it held `streams` of --max-streams (a stage, one per performer).
-  void Unregister(LiveCall* reactor, int streams);
+  // The call is done (OnDone): the sweeper no longer sees it.
+  void Unregister(LiveCall* reactor);
+  // A call gives back the `streams` of --max-streams it held (a stage, one per
+  // performer) just before its status goes out, so a client that has read the
+  // status of one call can open the next in its place.
+  void FreeStreams(int streams);
   // `more` open streams for a stage's further performers; false (nothing
   // taken) when they would exceed --max-streams.
   bool ReserveStreams(int more);

@@ -82,6 +82,28 @@ TEST_F(RetargeterServiceTest, ServerMaxStreamsGivesResourceExhaustedAndOthersGoO
   EXPECT_TRUE(second.Finish().ok());
 }
 
+// A client that has read one call's status may open the next in its place at
+// once: the server gives a call's streams back before its status goes out, not
+// in OnDone after it (a retry at the limit was refused now and then).
+TEST_F(RetargeterServiceTest, ServerFreesACallsStreamBeforeItsStatusGoesOut) {
+  ServerOptions options;
+  options.max_streams = 1;
+  StartServer(options);
+  const testing::WalkJob walk = testing::AverageWalkOntoTall(2);
+  for (int call = 0; call < 100; ++call) {
+    testing::ClientStream stream(stub_.get(), walk.open);
+    ASSERT_TRUE(stream.is_open()) << "call " << call << ": " << stream.Finish().error_message();
+    if (call % 2 == 0) {  // answered, then half-closed: OK
+      ASSERT_TRUE(stream.SendAndReceive(walk.source.motion, 0, 1)) << "call " << call;
+      ASSERT_TRUE(stream.Finish().ok()) << "call " << call;
+    } else {  // ended by the server: an empty message
+      ASSERT_TRUE(stream.Send(v1::StreamRequest()));
+      ASSERT_EQ(stream.Finish().error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+          << "call " << call;
+    }
+  }
+}
+
 TEST_F(RetargeterServiceTest, ServerRefusesAMessageOverMaxMessageBytesAndKeepsServing) {
   ServerOptions options;
   options.max_message_bytes = 64 * 1024;
