@@ -13,7 +13,8 @@ if(TARGET retarget_nn AND TARGET retarget-server)
   pkg_check_modules(BENCH_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
   add_executable(stream_bench stream_bench.cc server_process.cc
     ${PROJECT_SOURCE_DIR}/tests/model/nn/stream_test_util.cc)
-  target_link_libraries(stream_bench PRIVATE retarget_client_lib retarget_nn PkgConfig::BENCH_HTTPLIB)
+  target_link_libraries(stream_bench PRIVATE retarget_client_lib retarget_nn retarget_proc_stat
+    PkgConfig::BENCH_HTTPLIB)
   # The server binary it starts.
   add_dependencies(stream_bench retarget-server)
   # Its bad model and clip flags are refused with clear errors (tests/bench/).

@@ -20,6 +20,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "server/proc_stat.h"
 
 namespace retarget::bench {
 namespace {
@@ -121,21 +122,14 @@ absl::StatusOr<MemoryUsage> ServerProcess::Memory() const {
 }
 
 absl::StatusOr<double> ServerProcess::CpuSeconds() const {
-  const std::string stat = ReadFile(absl::StrCat("/proc/", pid_, "/stat"));
-  // After "pid (comm) ": the comm may hold spaces, so count from its ')'.
-  const size_t comm_end = stat.rfind(')');
-  if (comm_end == std::string::npos) {
-    return absl::NotFoundError(absl::StrCat("no /proc/", pid_, "/stat"));
-  }
-  const std::vector<absl::string_view> fields =
-      absl::StrSplit(absl::string_view(stat).substr(comm_end + 2), ' ');
-  // Fields 14 and 15 of stat(5), utime and stime in clock ticks: here 11 and 12 after state (3).
-  double utime = 0, stime = 0;
-  if (fields.size() < 13 || !absl::SimpleAtod(fields[11], &utime) ||
-      !absl::SimpleAtod(fields[12], &stime)) {
-    return absl::NotFoundError(absl::StrCat("/proc/", pid_, "/stat has no utime/stime"));
-  }
-  return (utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+  absl::StatusOr<ProcStat> stat = ProcStat::Read(absl::StrCat("/proc/", pid_, "/stat"));
+  if (!stat.ok()) return stat.status();
+  // Fields 14 and 15 of stat(5): utime and stime, in clock ticks.
+  absl::StatusOr<long long> utime = stat->Number(14);
+  absl::StatusOr<long long> stime = stat->Number(15);
+  if (!utime.ok()) return utime.status();
+  if (!stime.ok()) return stime.status();
+  return static_cast<double>(*utime + *stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
 
 absl::StatusOr<int64_t> ServerProcess::ContextSwitches() const {

@@ -9,6 +9,11 @@ add_library(retarget_session_request STATIC session_request.cc)
 target_include_directories(retarget_session_request PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(retarget_session_request PUBLIC retarget_proto_convert retarget_checkpoint)
 
+# /proc/PID/stat's fields, for the server's threads and the bench's view of the server.
+add_library(retarget_proc_stat STATIC proc_stat.cc)
+target_include_directories(retarget_proc_stat PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(retarget_proc_stat PUBLIC absl::status absl::statusor absl::strings)
+
 add_library(retarget_server_lib STATIC
   arrival_estimate.cc background_worker.cc live_wire.cc metrics.cc model_repository.cc queue_policy.cc
   retargeter_service.cc
@@ -16,7 +21,7 @@ add_library(retarget_server_lib STATIC
   step_batcher.cc thread_policy.cc)
 target_include_directories(retarget_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(retarget_server_lib PUBLIC retarget_nn retarget_proto retarget_proto_convert
-  retarget_session_request retarget_grpc_runtime gRPC::grpc++
+  retarget_session_request retarget_grpc_runtime retarget_proc_stat gRPC::grpc++
   gRPC::grpc++_reflection)
 # Debian's cpp-httplib is a compiled library; the tests use its client too.
 target_link_libraries(retarget_server_lib PUBLIC PkgConfig::CPP_HTTPLIB)

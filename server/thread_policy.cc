@@ -7,11 +7,10 @@
 
 #include <cerrno>
 #include <cstring>
-#include <fstream>
 #include <iostream>
-#include <sstream>
 
 #include "absl/strings/str_cat.h"
+#include "server/proc_stat.h"
 
 namespace retarget {
 namespace {
@@ -48,26 +47,15 @@ absl::Status SetThisThreadsPolicy(ThreadPolicy policy) {
 }
 
 absl::StatusOr<ThreadPolicy> ThreadPolicyOf(int tid) {
-  const std::string path = absl::StrCat("/proc/", tid, "/stat");
-  std::ifstream in(path);
-  std::string stat;
-  if (!in || !std::getline(in, stat)) {
-    return absl::NotFoundError(absl::StrCat("cannot read ", path));
-  }
-  // Field 2 (the name) is in parentheses and may hold spaces: count from the
-  // last ')'; the policy is field 41.
-  const size_t close = stat.rfind(')');
-  if (close == std::string::npos) return absl::DataLossError(absl::StrCat(path, ": no name field"));
-  std::istringstream fields(stat.substr(close + 1));
-  std::string skipped;
-  for (int n = 3; n < 41 && fields >> skipped; ++n) {
-  }
-  int policy = -1;
-  if (!(fields >> policy)) return absl::DataLossError(absl::StrCat(path, ": no field 41"));
-  if (policy == SCHED_OTHER) return ThreadPolicy::kOther;
-  if (policy == SCHED_BATCH) return ThreadPolicy::kBatch;
+  absl::StatusOr<ProcStat> stat = ProcStat::Read(absl::StrCat("/proc/", tid, "/stat"));
+  if (!stat.ok()) return stat.status();
+  constexpr int kPolicyField = 41;
+  absl::StatusOr<long long> policy = stat->Number(kPolicyField);
+  if (!policy.ok()) return policy.status();
+  if (*policy == SCHED_OTHER) return ThreadPolicy::kOther;
+  if (*policy == SCHED_BATCH) return ThreadPolicy::kBatch;
   return absl::FailedPreconditionError(
-      absl::StrCat("thread ", tid, " runs under Linux policy ", policy, ", not OTHER or BATCH"));
+      absl::StrCat("thread ", tid, " runs under Linux policy ", *policy, ", not OTHER or BATCH"));
 }
 
 void LowerThisThreadsPriority(const std::string& what, int nice) {
