@@ -170,8 +170,7 @@ class LiveReactor final
   void OnCancel() override { cancelled_ = true; }
 
   void OnDone() override {
-    service_->Unregister(this);
-    FreeStreams();  // where the call ended without a Finish of its own
+    service_->Unregister(this);  // its streams were given back by FinishWith
     for (const Session& session : sessions_) service_->batcher_->RemoveStream(session.model.get());
     // A pending hold alarm runs its callback (cancelled) soon; unset, no-op.
     hold_alarm_.Cancel();
@@ -204,14 +203,12 @@ class LiveReactor final
   }
 
  private:
-  // The streams of --max-streams this call holds, given back once: before
-  // its status goes out (a client that read it may open another call at
-  // once), else in OnDone.
-  void FreeStreams() {
-    if (!streams_freed_.exchange(true)) service_->FreeStreams(1 + reserved_performers_);
-  }
+  // Every Finish of the call, run once (End and the sweeper's claims each
+  // own it through finished_): the streams of --max-streams it holds are
+  // given back before its status goes out, so a client that read the status
+  // may open another call at once.
   void FinishWith(const grpc::Status& status) {
-    FreeStreams();
+    service_->FreeStreams(1 + reserved_performers_);
     this->Finish(status);
   }
 
@@ -649,7 +646,6 @@ class LiveReactor final
   std::vector<Session> sessions_;
   std::vector<RetargetStream*> streams_;          // sessions_[p].stream
   int reserved_performers_ = 0;                   // --max-streams slots beyond the call's own
-  std::atomic<bool> streams_freed_{false};        // FreeStreams has run
   std::chrono::microseconds answer_deadline_{0};  // 0: never skip
   ArrivalEstimate arrival_{answer_deadline_};     // frames' arrivals; only ReadFrame's
   Clock::time_point submitted_;                   // the pipeline's message went to the batcher
