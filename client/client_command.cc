@@ -189,6 +189,10 @@ absl::StatusOr<Inputs> ReadInputs(const CommandLine& flags, double fps) {
   }
   inputs.spec.source = inputs.source.skeleton;
   inputs.spec.target = inputs.target.skeleton;
+  ASSIGN_OR_RETURN(const int source_frame, flags.GetInt("source-reference-frame", -1));
+  ASSIGN_OR_RETURN(const int target_frame, flags.GetInt("target-reference-frame", -1));
+  ReferencePosesOf(inputs.source.motion, &inputs.target.motion, source_frame, target_frame,
+                   &inputs.spec);
   return inputs;
 }
 

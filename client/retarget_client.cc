@@ -11,6 +11,7 @@
 #include <grpcpp/generic/generic_stub.h>
 
 #include "absl/strings/str_format.h"
+#include "model/core/reference_pose.h"
 #include "absl/strings/strip.h"
 #include "client/pacing.h"
 #include "client/stream_recorder.h"
@@ -219,7 +220,40 @@ absl::StatusOr<v1::OpenSession> MakeOpenSession(const SessionSpec& spec, double 
   if (spec.plant_feet.has_value()) {
     open.set_contacts(*spec.plant_feet ? v1::FOOT_CONTACTS_ON : v1::FOOT_CONTACTS_OFF);
   }
+  if (spec.source_reference_pose) {
+    *open.mutable_source_reference_pose() =
+        FrameToProto(*spec.source_reference_pose, 0, 0, 0, &spec.source);
+  }
+  if (spec.target_reference_pose && spec.target) {
+    *open.mutable_target_reference_pose() =
+        FrameToProto(*spec.target_reference_pose, 0, 0, 0, &*spec.target);
+  }
   return open;
+}
+
+void ReferencePosesOf(const Motion& source, const Motion* target, int source_frame,
+                      int target_frame, SessionSpec* spec) {
+  auto pose_of = [](const Skeleton& skeleton, const UserJointMap& user_map, const Motion& motion,
+                    int frame) -> std::optional<Motion> {
+    absl::StatusOr<JointMap> map = MapToCanonical(skeleton, user_map);
+    if (!map.ok()) return std::nullopt;
+    absl::StatusOr<ReferencePose> reference =
+        FindReferencePose(skeleton, *map, &motion, ReferenceOptions{frame});
+    if (!reference.ok() || reference->frame < 0) return std::nullopt;
+    Motion pose;
+    pose.fps = motion.fps;
+    pose.joint_count = motion.joint_count;
+    for (int j = 0; j < motion.joint_count; ++j) {
+      pose.rotations.push_back(motion.rotation(reference->frame, j));
+      pose.translations.push_back(motion.translation(reference->frame, j));
+    }
+    return pose;
+  };
+  spec->source_reference_pose = pose_of(spec->source, spec->source_joint_map, source, source_frame);
+  if (target != nullptr && spec->target) {
+    spec->target_reference_pose =
+        pose_of(*spec->target, spec->target_joint_map, *target, target_frame);
+  }
 }
 
 namespace {
@@ -260,7 +294,7 @@ absl::StatusOr<RetargetResult> RetargetClient::Clip(const SessionSpec& spec, con
   v1::RetargetClipRequest request;
   ASSIGN_OR_RETURN(*request.mutable_session(), MakeOpenSession(spec, fps));
   for (int f = 0; f < motion.frame_count(); ++f) {
-    *request.add_frames() = FrameToProto(motion, f, f, 0);
+    *request.add_frames() = FrameToProto(motion, f, f, 0, &spec.source);
   }
   grpc::ClientContext context;
   Prepare(&context, options_.rpc_timeout_s);
@@ -317,7 +351,8 @@ absl::StatusOr<StreamReport> RetargetClient::Stream(const StreamOptions& options
   const int sent =
       RunPaced(recorder.schedule(), frames, [&](int f, SteadyClock::time_point capture) {
         v1::StreamRequest request;
-        *request.mutable_frame() = FrameToProto(options.source_motion, f, f, SteadyMicros(capture));
+        *request.mutable_frame() = FrameToProto(options.source_motion, f, f, SteadyMicros(capture),
+                                                &options.session.source);
         return rpc->Write(request);
       });
   rpc->WritesDone();

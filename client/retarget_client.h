@@ -56,7 +56,20 @@ struct SessionSpec {
   // not recognise (OpenSession.source_joint_map / target_joint_map).
   UserJointMap source_joint_map;
   UserJointMap target_joint_map;
+  // One-frame motions on source / target to take each reference pose from
+  // (OpenSession.source_reference_pose); see ReferencePosesOf.
+  std::optional<Motion> source_reference_pose;
+  std::optional<Motion> target_reference_pose;
 };
+
+// Sets spec->source_reference_pose (and target_reference_pose when `target`
+// is given) to the frame of each file that `retarget apply` takes its
+// reference pose from (reference_pose.h), so the server's session uses the
+// same reference as the offline tool. A side whose reference is its zero pose,
+// or whose skeleton does not map here, is left unset (the server then
+// decides, or names the mapping problem). `*_frame` >= 0 names the frame.
+void ReferencePosesOf(const Motion& source, const Motion* target, int source_frame,
+                      int target_frame, SessionSpec* spec);
 
 struct RetargetResult {
   v1::SessionOpened session;

@@ -623,7 +623,7 @@ class LiveReactor final
       // the frame of the oneof): its rotations are reused.
       v1::RetargetedFrame* out = Wire::AnswerAt(&response_, p, performers);
       RetargetedFrameToProto(sessions_[p].stream->output(), 0, stepping_[p].index,
-                             stepping_[p].capture_time_us, out);
+                             stepping_[p].capture_time_us, out, &sessions_[p].stream->target());
       out->set_server_latency_us(latency);
       for (int64_t index : skipped_[p]) out->add_skipped_input_indices(index);
       skipped_[p].clear();

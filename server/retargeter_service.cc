@@ -303,7 +303,8 @@ void RetargeterService::StartClip(grpc::CallbackServerContext* context,
         return true;
       }
       RetargetedFrameToProto(**out, 0, request->frames(f).index(),
-                             request->frames(f).capture_time_us(), response->add_frames());
+                             request->frames(f).capture_time_us(), response->add_frames(),
+                             &session->stream->target());
     }
     if (clip->stepped < frames) return false;
     const int64_t latency = MicrosSince(received);

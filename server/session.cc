@@ -1,5 +1,7 @@
 #include "server/session.h"
 
+#include <optional>
+#include <tuple>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -101,6 +103,29 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
   RetargetStreamOptions options;
   options.fps = session.fps;
   options.plant_feet = request->plant_feet;
+  // Reference poses from the poses the client sent (else the stream finds
+  // them from the zero poses).
+  const std::tuple<const char*, bool, const v1::Frame*, const Skeleton*, const JointMap*,
+                   std::optional<ReferencePose>*>
+      sides[] = {{".source_reference_pose", open.has_source_reference_pose(),
+                  &open.source_reference_pose(), &session.source, &*source_map,
+                  &options.source_reference},
+                 {".target_reference_pose", open.has_target_reference_pose(),
+                  &open.target_reference_pose(), &session.target, &*target_map,
+                  &options.target_reference}};
+  for (const auto& [name, given, pose, skeleton, map, reference] : sides) {
+    if (!given) continue;
+    Motion motion;
+    if (absl::Status s = FrameFromProto(*pose, *skeleton, &motion, field + name); !s.ok()) {
+      return s;
+    }
+    absl::StatusOr<ReferencePose> found =
+        FindReferencePose(*skeleton, *map, &motion, ReferenceOptions{0});
+    if (!found.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(field, name, ": ", found.status().message()));
+    }
+    *reference = *std::move(found);
+  }
   absl::StatusOr<std::unique_ptr<RetargetStream>> stream = RetargetStream::Create(
       session.model, session.source, *source_map, session.target, *target_map, options);
   if (!stream.ok()) {
@@ -117,6 +142,12 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
   *session.opened.mutable_target() = *std::move(target_proto);
   session.opened.set_device(session.model->device().str());
   session.opened.set_feet_planted(options.plant_feet);
+  if (!session.stream->source_side().identity()) {
+    session.opened.set_source_reference(session.stream->source_side().reference().description);
+  }
+  if (!session.stream->target_side().identity()) {
+    session.opened.set_target_reference(session.stream->target_side().reference().description);
+  }
   if (session.model->config().trust()) {
     session.opened.set_correction_trust(static_cast<float>(session.stream->trust().trust));
     session.opened.set_correction_note(session.stream->trust().outside);

@@ -2,8 +2,10 @@
 
 #include <filesystem>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_replace.h"
+#include "model/core/conformed_skeleton.h"
 #include "model/core/copy_retarget.h"
 #include "model/core/status_macros.h"
 
@@ -65,25 +67,45 @@ absl::StatusOr<Animation> ApplyJob::Run() const {
       const JointMap target_map,
       MapSkeleton(target.skeleton, target_joint_map_path,
                   absl::StrFormat("target file '%s'", target_path), "--target-joint-map"));
-  Animation result;
-  result.skeleton = target.skeleton;
-  result.source = source_path;
+  // Every method works in the project's conventions: both sides conformed to
+  // their reference poses, the result restored onto the target's own rest.
+  const std::string source_label = absl::StrFormat("source file '%s'", source_path);
+  const std::string target_label = absl::StrFormat("target file '%s'", target_path);
+  ASSIGN_OR_RETURN(const ConformedSkeleton source_conformed,
+                   ConformSkeleton(source.skeleton, source_map, &source.motion,
+                                   {source_reference_frame}, source_label));
+  ASSIGN_OR_RETURN(const ConformedSkeleton target_conformed,
+                   ConformSkeleton(target.skeleton, target_map, &target.motion,
+                                   {target_reference_frame}, target_label));
+  for (const auto& [label, side] : {std::pair{&source_label, &source_conformed},
+                                    std::pair{&target_label, &target_conformed}}) {
+    if (note && !side->identity()) note(absl::StrCat(*label, ": reference pose ", side->reference().description));
+  }
+  Animation conformed;
+  conformed.skeleton = source_conformed.skeleton();
+  conformed.motion = source_conformed.Conform(source.motion);
+  conformed.source = source_path;
+  const Skeleton& to = target_conformed.skeleton();
+  const JointMap& to_map = target_conformed.map();
+  Motion motion;
   switch (method) {
     case RetargetMethod::kCopy: {
-      ASSIGN_OR_RETURN(result.motion,
-                       CopyRetarget(source, source_map, target.skeleton, target_map));
+      ASSIGN_OR_RETURN(motion, CopyRetarget(conformed, source_conformed.map(), to, to_map));
       break;
     }
     case RetargetMethod::kModel: {
-      ASSIGN_OR_RETURN(result.motion,
-                       model_retargeter(source, source_map, target.skeleton, target_map));
+      ASSIGN_OR_RETURN(motion, model_retargeter(conformed, source_conformed.map(), to, to_map));
       break;
     }
   }
   if (plant_feet) {
     RETURN_IF_ERROR(
-        PlantFeet(source, source_map, target.skeleton, target_map, planting, &result.motion));
+        PlantFeet(conformed, source_conformed.map(), to, to_map, planting, &motion));
   }
+  Animation result;
+  result.skeleton = target.skeleton;
+  result.source = source_path;
+  result.motion = target_conformed.Restore(motion);
   const std::filesystem::path out_dir = std::filesystem::path(out_path).parent_path();
   std::error_code ec;
   if (!out_dir.empty()) std::filesystem::create_directories(out_dir, ec);

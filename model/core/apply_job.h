@@ -39,6 +39,14 @@ struct ApplyJob {
   std::string target_joint_map_path;
   MotionReadOptions source_options;
   MotionReadOptions target_options;
+  // The frame of each file to take its reference pose from (-1: found,
+  // reference_pose.h).
+  int source_reference_frame = -1;
+  int target_reference_frame = -1;
+  // Receives one line per side whose conventions are not the project's (how
+  // its reference pose, axes and unit were found; "DOUBTFUL" when no standing
+  // pose was found). May be empty.
+  std::function<void(const std::string&)> note;
   // Used for RetargetMethod::kModel (required then).
   ClipRetargeter model_retargeter;
   // Foot planting on the result (foot_planting.h), for every method; off

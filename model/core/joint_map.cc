@@ -47,6 +47,8 @@ std::string_view TrimSeparators(std::string_view s) {
   return s;
 }
 
+bool IsLimbBase(const std::string& base);
+
 ParsedName ParseName(std::string_view name) {
   std::string_view s = StripNamespace(name);
   // Rig prefixes that carry no meaning: glTF exports of Mixamo rigs drop the
@@ -54,6 +56,10 @@ ParsedName ParseName(std::string_view name) {
   for (std::string_view prefix : {"mixamorig", "CC_Base_", "Bip001", "Bip01"}) {
     if (StartsWith(s, prefix) && s.size() > prefix.size()) {
       s.remove_prefix(prefix.size());
+      // "mixamorig1_Hips", "mixamorig2:..." (a second character in one scene).
+      if (prefix == "mixamorig") {
+        while (s.size() > 1 && std::isdigit(static_cast<unsigned char>(s.front()))) s.remove_prefix(1);
+      }
       break;
     }
   }
@@ -78,8 +84,8 @@ ParsedName ParseName(std::string_view name) {
     out.side = 'R';
     s.remove_suffix(2);
   } else if (s.size() > 1 && (s[0] == 'l' || s[0] == 'r' || s[0] == 'L' || s[0] == 'R') &&
-             IsUpper(s[1])) {
-    // DAZ/Poser "lThigh", CMU "LHipJoint".
+             (IsUpper(s[1]) || IsLimbBase(Lower(s.substr(1))))) {
+    // DAZ/Poser "lThigh", CMU "LHipJoint", OptiTrack "LUArm", CMU ASF "lfemur".
     out.side = static_cast<char>(std::toupper(static_cast<unsigned char>(s[0])));
     s.remove_prefix(1);
   }
@@ -100,19 +106,33 @@ const std::vector<std::string_view>& Aliases(int canonical) {
     (*a)[kHead] = {"head"};
     for (int side = 0; side < 2; ++side) {
       const int leg = side == 0 ? kLeftUpLeg : kRightUpLeg;
-      (*a)[leg] = {"upleg", "upperleg", "thigh"};
-      (*a)[leg + 1] = {"leg", "lowerleg", "shin", "calf", "knee"};
+      // CMU ASF femur/tibia/humerus/radius; OptiTrack UArm/FArm.
+      (*a)[leg] = {"upleg", "upperleg", "thigh", "femur"};
+      (*a)[leg + 1] = {"leg", "lowerleg", "shin", "calf", "knee", "tibia"};
       (*a)[leg + 2] = {"foot", "ankle"};
       (*a)[leg + 3] = {"toebase", "toes", "toe", "ball"};
       const int arm = side == 0 ? kLeftShoulder : kRightShoulder;
       (*a)[arm] = {"shoulder", "collar", "clavicle"};
-      (*a)[arm + 1] = {"arm", "upperarm", "shldr"};
-      (*a)[arm + 2] = {"forearm", "lowerarm", "elbow"};
+      (*a)[arm + 1] = {"arm", "upperarm", "shldr", "humerus", "uarm"};
+      (*a)[arm + 2] = {"forearm", "lowerarm", "elbow", "radius", "farm"};
       (*a)[arm + 3] = {"hand", "wrist"};
     }
     return a;
   }();
   return (*kAliases)[canonical];
+}
+
+// Whether `base` names a limb joint (a sided alias), so that "lfemur" reads
+// as a left femur while "lowerback" stays a centre joint.
+bool IsLimbBase(const std::string& base) {
+  for (int c = kLeftUpLeg; c < kCanonicalJointCount; ++c) {
+    if (c >= kRightUpLeg && c <= kRightToeBase) continue;
+    if (c >= kRightShoulder) continue;
+    for (std::string_view alias : Aliases(c)) {
+      if (base == alias) return true;
+    }
+  }
+  return false;
 }
 
 char SideOf(int canonical) {
@@ -147,11 +167,11 @@ class Mapper {
 
   absl::StatusOr<JointMap> Run() {
     for (int c = 0; c < kCanonicalJointCount; ++c) map_.bindings[c].joint = forced_[c];
+    if (Bound(kHead) < 0) Set(kHead, Pick(kHead, -1, -1));
     MapArm(kLeftShoulder);
     MapArm(kRightShoulder);
     MapLeg(kLeftUpLeg);
     MapLeg(kRightUpLeg);
-    if (Bound(kHead) < 0) Set(kHead, Pick(kHead, -1, -1));
     MapTorso();
     RETURN_IF_ERROR(CheckComplete());
     RETURN_IF_ERROR(CheckStructure());
@@ -196,13 +216,54 @@ class Mapper {
     return -1;
   }
 
-  // Shoulder, arm, forearm, hand: from the hand up, each must lie above the next.
+  // Shoulder, arm, forearm, hand: from the hand up, each must lie above the
+  // next. A middle joint no name matches is the parent of the one below it
+  // (CMU's LeftShoulder is the upper arm under LeftCollar); a shoulder the
+  // file lacks (the arm hangs from the chest) is synthesized at the arm.
   void MapArm(int shoulder) {
     int below = -1;
     for (int c = shoulder + 3; c >= shoulder; --c) {
       if (Bound(c) < 0) Set(c, Pick(c, below, -1));
+      if (Bound(c) < 0 && below >= 0 && c != shoulder) SetParentOf(c, below);
       if (Bound(c) >= 0) below = Bound(c);
     }
+    const int arm = Bound(shoulder + 1);
+    if (Bound(shoulder) >= 0 || arm < 0) return;
+    const int parent = skeleton_.joints[arm].parent;
+    if (parent < 0) return;
+    if (!IsTrunk(parent)) {
+      SetParentOf(shoulder, arm);
+    } else {
+      Synthesize(shoulder, parent, rest_[arm].translation,
+                 absl::StrCat("at '", skeleton_.joints[arm].name, "' (the file has no clavicle)"));
+    }
+  }
+
+  // The joints where limbs and the spine branch: the head below it, or joints
+  // of both sides (a twist bone beside a limb joint leaves it a limb joint).
+  bool IsTrunk(int joint) const {
+    const int head = Bound(kHead);
+    if (head >= 0 && (head == joint || IsAncestor(joint, head))) return true;
+    bool left = false;
+    bool right = false;
+    for (int j = 0; j < skeleton_.size(); ++j) {
+      if (j != joint && !IsAncestor(joint, j)) continue;
+      left = left || parsed_[j].side == 'L';
+      right = right || parsed_[j].side == 'R';
+    }
+    return left && right;
+  }
+
+  // Binds c to the parent of `below` when that parent is a free limb joint.
+  void SetParentOf(int c, int below) {
+    const int parent = skeleton_.joints[below].parent;
+    if (parent < 0 || IsTrunk(parent)) return;
+    for (const CanonicalBinding& b : map_.bindings) {
+      if (b.joint == parent) return;
+    }
+    Set(c, parent);
+    map_.notes.push_back(absl::StrCat(CName(c), " is '", skeleton_.joints[parent].name,
+                                      "', the parent of '", skeleton_.joints[below].name, "'"));
   }
 
   // Upper leg, leg, foot from the foot up; then the toe below the foot, or one
@@ -211,6 +272,7 @@ class Mapper {
     int below = -1;
     for (int c = upleg + 2; c >= upleg; --c) {
       if (Bound(c) < 0) Set(c, Pick(c, below, -1));
+      if (Bound(c) < 0 && below >= 0) SetParentOf(c, below);
       if (Bound(c) >= 0) below = Bound(c);
     }
     const int toe = upleg + 3;

@@ -31,8 +31,9 @@ RecurrentState HostState(const RecurrentState& state) {
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
-    std::shared_ptr<const RetargetModel> model, const Skeleton& source, const JointMap& source_map,
-    const Skeleton& target, const JointMap& target_map, const RetargetStreamOptions& options) {
+    std::shared_ptr<const RetargetModel> model, const Skeleton& source_original,
+    const JointMap& source_original_map, const Skeleton& target_original,
+    const JointMap& target_original_map, const RetargetStreamOptions& options) {
   if (model == nullptr) return absl::InvalidArgumentError("RetargetStream: no model");
   if (!(options.fps > 0.0) || !std::isfinite(options.fps)) {
     return absl::InvalidArgumentError(
@@ -41,8 +42,22 @@ absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
   if (!(options.facing_time_constant_s >= 0.0)) {
     return absl::InvalidArgumentError("RetargetStream: facing_time_constant_s must be >= 0");
   }
-  RETURN_IF_ERROR(ValidateJointMap(source, source_map, "source"));
-  RETURN_IF_ERROR(ValidateJointMap(target, target_map, "target"));
+  RETURN_IF_ERROR(ValidateJointMap(source_original, source_original_map, "source"));
+  RETURN_IF_ERROR(ValidateJointMap(target_original, target_original_map, "target"));
+  auto side = [](const Skeleton& skeleton, const JointMap& map,
+                 const std::optional<ReferencePose>& given,
+                 const char* label) -> absl::StatusOr<ConformedSkeleton> {
+    if (given.has_value()) return ConformedSkeleton::Create(skeleton, map, *given);
+    return ConformSkeleton(skeleton, map, nullptr, {}, label);
+  };
+  ASSIGN_OR_RETURN(ConformedSkeleton source_side,
+                   side(source_original, source_original_map, options.source_reference, "source"));
+  ASSIGN_OR_RETURN(ConformedSkeleton target_side,
+                   side(target_original, target_original_map, options.target_reference, "target"));
+  const Skeleton& source = source_side.skeleton();
+  const JointMap& source_map = source_side.map();
+  const Skeleton& target = target_side.skeleton();
+  const JointMap& target_map = target_side.map();
   ASSIGN_OR_RETURN(const RootScale scale,
                    ComputeRootScale(CanonicalRestTransforms(source, source_map),
                                     CanonicalRestTransforms(target, target_map)));
@@ -57,8 +72,8 @@ absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
       SkeletonVector(CanonicalRestTransforms(target, target_map));
   ASSIGN_OR_RETURN(const PairTrust trust,
                    TrustOfPair(model->config(), source_vector.data(), target_vector.data()));
-  std::unique_ptr<RetargetStream> stream(new RetargetStream(std::move(model), source, source_map,
-                                                            target, target_map, effective, scale));
+  std::unique_ptr<RetargetStream> stream(new RetargetStream(
+      std::move(model), std::move(source_side), std::move(target_side), effective, scale));
   stream->trust_ = trust;
   auto skeleton_row = [&](const std::vector<float>& s) {
     return SkeletonRow(s).to(stream->model_->device());
@@ -86,15 +101,16 @@ absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
   return stream;
 }
 
-RetargetStream::RetargetStream(std::shared_ptr<const RetargetModel> model, const Skeleton& source,
-                               const JointMap& source_map, const Skeleton& target,
-                               const JointMap& target_map, const RetargetStreamOptions& options,
-                               const RootScale& scale)
+RetargetStream::RetargetStream(std::shared_ptr<const RetargetModel> model,
+                               ConformedSkeleton source, ConformedSkeleton target,
+                               const RetargetStreamOptions& options, const RootScale& scale)
     : model_(std::move(model)),
-      source_(source),
-      source_map_(source_map),
-      target_(target),
-      target_map_(target_map),
+      source_side_(std::move(source)),
+      target_side_(std::move(target)),
+      source_(source_side_.skeleton()),
+      source_map_(source_side_.map()),
+      target_(target_side_.skeleton()),
+      target_map_(target_side_.map()),
       options_(options),
       scale_(scale),
       features_(FeatureOptions{options.fps, options.facing_time_constant_s}),
@@ -102,7 +118,9 @@ RetargetStream::RetargetStream(std::shared_ptr<const RetargetModel> model, const
   source_rest_ = CanonicalRestTransforms(source_, source_map_);
   if (model_->fps() > 0.0) velocity_scale_ = static_cast<float>(model_->fps() / options_.fps);
   state_ = HostState(model_->InitialState(1));
-  output_ = RestMotion(target_, 1, options_.fps);
+  output_ = RestMotion(target_side_.original(), 1, options_.fps);
+  conformed_output_ = RestMotion(target_, 1, options_.fps);
+  conformed_input_ = RestMotion(source_, 1, options_.fps);
 }
 
 void RetargetStream::Reset() {
@@ -111,7 +129,8 @@ void RetargetStream::Reset() {
   root_.Reset(RootPose());
   if (planter_.has_value()) planter_->Reset();
   pending_.reset();
-  output_ = RestMotion(target_, 1, options_.fps);
+  output_ = RestMotion(target_side_.original(), 1, options_.fps);
+  conformed_output_ = RestMotion(target_, 1, options_.fps);
   frames_done_ = 0;
   frames_skipped_ = 0;
   root_started_ = false;
@@ -136,7 +155,12 @@ absl::Status RetargetStream::Prepare(const Motion& source, int frame) {
     return absl::InvalidArgumentError(absl::StrFormat(
         "source frame %d out of range (the motion has %d frames)", frame, source.frame_count()));
   }
-  FrameWorld(source_, source, frame, &world_scratch_);
+  if (source_side_.identity()) {
+    FrameWorld(source_, source, frame, &world_scratch_);
+  } else {
+    source_side_.ConformFrame(source, frame, &conformed_input_, 0);
+    FrameWorld(source_, conformed_input_, 0, &world_scratch_);
+  }
   std::array<Transform, kCanonicalJointCount> canonical;
   CanonicalFromWorld(source_map_, world_scratch_, canonical.data());
   ASSIGN_OR_RETURN(const FeatureFrame features, features_.Push(canonical.data()));
@@ -209,8 +233,11 @@ void RetargetStream::Finish(const StepRow& row) {
     same_name_.Deltas(world_scratch_, &other_deltas_);  // still Prepare's frame
     others = &other_deltas_;
   }
-  writer_->Write(pose, others, 0, &output_);
-  if (planter_.has_value()) planter_->Step(pending.source_canonical.data(), 0, &output_);
+  // The identity side writes straight into output_ (bit for bit as before).
+  Motion* out = target_side_.identity() ? &output_ : &conformed_output_;
+  writer_->Write(pose, others, 0, out);
+  if (planter_.has_value()) planter_->Step(pending.source_canonical.data(), 0, out);
+  if (out != &output_) target_side_.RestoreFrame(*out, 0, &output_, 0);
   pending_.reset();
   ++frames_done_;
 }

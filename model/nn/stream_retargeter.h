@@ -30,6 +30,7 @@
 #include "absl/types/span.h"
 #include "model/core/animation.h"
 #include "model/core/canonical_pose.h"
+#include "model/core/conformed_skeleton.h"
 #include "model/core/copy_prior.h"
 #include "model/core/copy_retarget.h"
 #include "model/core/features.h"
@@ -57,6 +58,12 @@ struct RetargetStreamOptions {
   // the planted clip bit for bit. Off: the output is untouched.
   bool plant_feet = false;
   FootPlantingOptions planting;
+  // Each skeleton's reference pose and conventions (reference_pose.h): frames
+  // in are conformed to the source's, frames out restored from the target's,
+  // so a capture file's skeleton streams as it is. Unset: found from the
+  // skeleton's zero pose alone (FindReferencePose without a motion).
+  std::optional<ReferencePose> source_reference;
+  std::optional<ReferencePose> target_reference;
 };
 
 class RetargetStream {
@@ -109,8 +116,12 @@ class RetargetStream {
 
   const RetargetModel& model() const { return *model_; }
   const std::shared_ptr<const RetargetModel>& shared_model() const { return model_; }
-  const Skeleton& target() const { return target_; }
-  const Skeleton& source() const { return source_; }
+  // The skeletons as given (frames in and out are on these).
+  const Skeleton& target() const { return target_side_.original(); }
+  const Skeleton& source() const { return source_side_.original(); }
+  // Each side's conventions and reference pose.
+  const ConformedSkeleton& source_side() const { return source_side_; }
+  const ConformedSkeleton& target_side() const { return target_side_; }
   // The share of the model's learned correction this source/target pair gets
   // (1 without a trust region; 0 = copy) and why it is below 1
   // (NetworkConfig::trust_region).
@@ -134,9 +145,9 @@ class RetargetStream {
     float height;
   };
 
-  RetargetStream(std::shared_ptr<const RetargetModel> model, const Skeleton& source,
-                 const JointMap& source_map, const Skeleton& target, const JointMap& target_map,
-                 const RetargetStreamOptions& options, const RootScale& scale);
+  RetargetStream(std::shared_ptr<const RetargetModel> model, ConformedSkeleton source,
+                 ConformedSkeleton target, const RetargetStreamOptions& options,
+                 const RootScale& scale);
   // Turns the step's row for this stream into output_ and consumes pending_.
   void Finish(const StepRow& row);
   // Moves the root by `velocity` (v_t in the stream's rate), or for the first
@@ -144,10 +155,18 @@ class RetargetStream {
   RootPose AdvanceRoot(const Pending& pending, const float* velocity);
 
   std::shared_ptr<const RetargetModel> model_;
-  Skeleton source_;
-  JointMap source_map_;
-  Skeleton target_;
-  JointMap target_map_;
+  // Both sides, original and conformed; everything below works on the
+  // conformed skeletons (source_, target_ and their maps refer into these).
+  ConformedSkeleton source_side_;
+  ConformedSkeleton target_side_;
+  const Skeleton& source_;
+  const JointMap& source_map_;
+  const Skeleton& target_;
+  const JointMap& target_map_;
+  // A source frame conformed (when the source is not already conformed), and
+  // the output on the conformed target before it is restored into output_.
+  Motion conformed_input_;
+  Motion conformed_output_;
   RetargetStreamOptions options_;
   RootScale scale_;
   // Model fps / stream fps (1 when the model does not record its rate).

@@ -101,7 +101,8 @@ absl::Status RunApplyCommand(const std::vector<std::string>& args) {
   spec.value_flags = {"method",           "source",           "target", "out",
                       "source-joint-map", "target-joint-map", "fps",    "source-skin",
                       "source-animation", "target-skin",      "model",  "device",
-                      "precision",        "contacts"};
+                      "precision",        "contacts",         "source-reference-frame",
+                      "target-reference-frame"};
   spec.required = {"source", "target", "out"};
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
   ApplyJob job;
@@ -137,6 +138,13 @@ absl::Status RunApplyCommand(const std::vector<std::string>& args) {
   job.target_path = cl.Get("target");
   job.out_path = cl.Get("out");
   ASSIGN_OR_RETURN(job.plant_feet, cl.GetOnOff("contacts", kPlantFeetByDefault));
+  ASSIGN_OR_RETURN(job.source_reference_frame, cl.GetInt("source-reference-frame", -1));
+  ASSIGN_OR_RETURN(job.target_reference_frame, cl.GetInt("target-reference-frame", -1));
+  // How a file's reference pose and conventions were found, once per message
+  // (a folder of clips of one rig says it once).
+  job.note = [said = std::make_shared<std::set<std::string>>()](const std::string& line) {
+    if (said->insert(line).second) std::fprintf(stderr, "retarget apply: %s\n", line.c_str());
+  };
   job.source_joint_map_path = cl.Get("source-joint-map");
   job.target_joint_map_path = cl.Get("target-joint-map");
   ASSIGN_OR_RETURN(const double fps, cl.GetDouble("fps", 30.0));

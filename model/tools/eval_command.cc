@@ -8,7 +8,9 @@
 #include <nlohmann/json.hpp>
 
 #include "absl/strings/str_format.h"
+#include "model/core/apply_job.h"
 #include "model/core/metrics.h"
+#include "model/core/pose_fidelity.h"
 #include "model/core/motion_io.h"
 #include "model/core/status_macros.h"
 #include "model/tools/command_line.h"
@@ -94,17 +96,83 @@ void PrintTable(const ScoreSummary& s, int pairs, int skipped, const std::string
   }
 }
 
+// --source without --truth: how faithfully each result carries its source's
+// pose (pose_fidelity.h), pooled over the pairs by frame count.
+absl::Status RunSourceEval(const CommandLine& cl, const MotionReadOptions& options) {
+  ASSIGN_OR_RETURN(const std::vector<FilePair> pairs, PairInputs(cl.Get("pred"), cl.Get("source")));
+  MotionReadOptions pred_options = options;
+  pred_options.gltf.animation = cl.Get("pred-animation");
+  double frames = 0, mean = 0, p95 = 0, source_up = 0, result_up = 0, floor = 0;
+  nlohmann::json clips = nlohmann::json::array();
+  for (const FilePair& pair : pairs) {
+    ASSIGN_OR_RETURN(const Animation pred, ReadMotionFile(pair.pred, pred_options));
+    ASSIGN_OR_RETURN(const Animation source, ReadMotionFile(pair.truth, options));
+    ASSIGN_OR_RETURN(const JointMap pred_map,
+                     MapSkeleton(pred.skeleton, "", absl::StrFormat("'%s'", pair.pred)));
+    ASSIGN_OR_RETURN(const JointMap source_map,
+                     MapSkeleton(source.skeleton, "", absl::StrFormat("'%s'", pair.truth)));
+    absl::StatusOr<PoseFidelity> score = ScorePoseFidelity(source, source_map, pred, pred_map);
+    if (!score.ok()) {
+      return absl::Status(score.status().code(), absl::StrFormat("%s: %s", pair.pred,
+                                                                 score.status().message()));
+    }
+    const double n = score->frames;
+    frames += n;
+    mean += n * score->limb_error_mean_deg;
+    p95 = std::max(p95, score->limb_error_p95_deg);
+    source_up += n * score->source_upright;
+    result_up += n * score->result_upright;
+    floor += n * score->feet_on_floor;
+    clips.push_back({{"pred", pair.pred},
+                     {"limb_error_mean_deg", score->limb_error_mean_deg},
+                     {"limb_error_p95_deg", score->limb_error_p95_deg},
+                     {"source_upright", score->source_upright},
+                     {"result_upright", score->result_upright},
+                     {"feet_on_floor", score->feet_on_floor}});
+  }
+  if (cl.Switch("json")) {
+    std::printf("%s\n", nlohmann::json({{"limb_error_mean_deg", mean / frames},
+                                        {"limb_error_p95_deg_worst_clip", p95},
+                                        {"source_upright", source_up / frames},
+                                        {"result_upright", result_up / frames},
+                                        {"feet_on_floor", floor / frames},
+                                        {"pairs", pairs.size()},
+                                        {"clips", clips}})
+                             .dump()
+                             .c_str());
+    return absl::OkStatus();
+  }
+  std::printf("%zu pair(s), %.0f frames, scored against the source (no ground truth)\n",
+              pairs.size(), frames);
+  std::printf("  limb direction error  mean %.2f deg, 95th percentile %.2f deg (worst clip)\n",
+              mean / frames, p95);
+  std::printf("  upright               source %.3f, result %.3f of frames\n", source_up / frames,
+              result_up / frames);
+  std::printf("  feet on the floor     %.3f of the source's floor frames\n", floor / frames);
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status RunEvalCommand(const std::vector<std::string>& args) {
   FlagSpec spec;
-  spec.value_flags = {"pred", "truth", "fps", "pred-animation", "truth-animation", "unit"};
+  spec.value_flags = {"pred", "truth", "source", "fps", "pred-animation", "truth-animation",
+                      "unit"};
   spec.switch_flags = {"json", "trim"};
-  spec.required = {"pred", "truth"};
+  spec.required = {"pred"};
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
   MotionReadOptions options;
   ASSIGN_OR_RETURN(options.gltf.fps, cl.GetDouble("fps", 30.0));
   if (!(options.gltf.fps > 0.0)) return absl::InvalidArgumentError("--fps must be positive");
+  if (cl.Has("source") && cl.Has("truth")) {
+    return absl::InvalidArgumentError("give --truth (score against ground truth) or --source "
+                                      "(score against the source, no truth), not both");
+  }
+  if (cl.Has("source")) return RunSourceEval(cl, options);
+  if (!cl.Has("truth")) {
+    return absl::InvalidArgumentError(
+        "eval needs --truth T (ground truth) or --source S (the clip that was retargeted)");
+  }
   ASSIGN_OR_RETURN(const std::vector<FilePair> pairs, PairInputs(cl.Get("pred"), cl.Get("truth")));
   // glTF files hold several animations: a result written onto a REF that has
   // animations keeps them first, so the one to score is chosen by name or index.

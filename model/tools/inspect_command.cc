@@ -8,6 +8,7 @@
 #include "absl/strings/str_join.h"
 #include "model/core/forward_kinematics.h"
 #include "model/core/body_ratios.h"
+#include "model/core/conformed_skeleton.h"
 #include "model/core/features.h"
 #include "model/core/joint_map.h"
 #include "model/core/motion_io.h"
@@ -85,7 +86,7 @@ absl::Status PrintPositions(const Animation& animation, const std::string& forma
 
 absl::Status RunInspectCommand(const std::vector<std::string>& args) {
   FlagSpec spec;
-  spec.value_flags = {"fps", "skin", "animation", "joint-map", "positions"};
+  spec.value_flags = {"fps", "skin", "animation", "joint-map", "positions", "reference-frame"};
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
   if (cl.positional.size() != 1) {
     return absl::InvalidArgumentError("inspect takes exactly one FILE");
@@ -133,8 +134,24 @@ absl::Status RunInspectCommand(const std::vector<std::string>& args) {
                 b.synthesized ? " (synthesized)" : "");
   }
   for (const std::string& note : map->notes) std::printf("  note: %s\n", note.c_str());
+  // The reference pose and conventions every method works in
+  // (model/core/reference_pose.h); the body ratios are read in it.
+  ASSIGN_OR_RETURN(const int reference_frame, cl.GetInt("reference-frame", -1));
+  absl::StatusOr<ConformedSkeleton> conformed = ConformSkeleton(
+      animation.skeleton, *map, &animation.motion, {reference_frame}, "reference pose");
+  if (!conformed.ok()) {
+    std::printf("reference pose: none (%s)\n", std::string(conformed.status().message()).c_str());
+    return absl::OkStatus();
+  }
+  const ReferencePose& reference = conformed->reference();
+  std::printf("reference pose: %s\n", reference.description.c_str());
+  std::printf("  body height %.4g file units (%.1f cm)%s\n", reference.body_height,
+              reference.body_height * reference.centimetres_per_unit,
+              conformed->identity() ? "; the file's conventions are the project's: used as they are"
+                                    : "");
   // What a learned model's trust region compares (model/core/body_ratios.h).
-  const std::vector<float> s = SkeletonVector(CanonicalRestTransforms(animation.skeleton, *map));
+  const std::vector<float> s =
+      SkeletonVector(CanonicalRestTransforms(conformed->skeleton(), conformed->map()));
   absl::StatusOr<BodyRatios> ratios = BodyRatiosFromSkeletonVector(s.data());
   if (!ratios.ok()) {
     std::printf("body ratios: none (%s)\n", std::string(ratios.status().message()).c_str());

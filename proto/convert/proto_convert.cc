@@ -85,18 +85,52 @@ absl::Status AppendFrame(const FrameProto& proto, const Skeleton& skeleton, Moti
     }
     motion->rotations.push_back(*q);
   }
+  if (proto.joint_translations_size() >= skeleton.size() && proto.joint_translations_size() > 0) {
+    motion->rotations.resize(before);
+    return Invalid(field(), absl::StrFormat("joint_translations: %d entries for a skeleton of %d "
+                                            "joints (at most one per joint but the root)",
+                                            proto.joint_translations_size(), skeleton.size()));
+  }
+  const size_t first = motion->translations.size();
   for (int j = 0; j < skeleton.size(); ++j) {
     motion->translations.push_back(j == 0 ? *root : skeleton.joints[j].rest.translation);
+  }
+  for (int i = 0; i < proto.joint_translations_size(); ++i) {
+    const auto& entry = proto.joint_translations(i);
+    const int joint = entry.joint();
+    absl::StatusOr<glm::dvec3> t =
+        joint > 0 && joint < skeleton.size()
+            ? FromProto(entry.translation(),
+                        [&] { return absl::StrFormat("%s.joint_translations[%d]", field(), i); })
+            : absl::StatusOr<glm::dvec3>(Invalid(
+                  field(), absl::StrFormat("joint_translations[%d].joint: %d is not a joint of "
+                                           "the %d-joint skeleton other than the root",
+                                           i, joint, skeleton.size())));
+    if (!t.ok()) {
+      motion->rotations.resize(before);
+      motion->translations.resize(first);
+      return t.status();
+    }
+    motion->translations[first + joint] = *t;
   }
   return absl::OkStatus();
 }
 
 template <typename FrameProto>
-void FillFrame(const Motion& motion, int frame, FrameProto* out) {
+void FillFrame(const Motion& motion, int frame, const Skeleton* skeleton, FrameProto* out) {
   if (motion.joint_count > 0)
     ToProto(motion.translation(frame, 0), out->mutable_root_translation());
   for (int j = 0; j < motion.joint_count; ++j)
     ToProto(motion.rotation(frame, j), out->add_rotations());
+  out->mutable_joint_translations()->Clear();
+  if (skeleton == nullptr || skeleton->size() != motion.joint_count) return;
+  for (int j = 1; j < motion.joint_count; ++j) {
+    const glm::dvec3& t = motion.translation(frame, j);
+    if (t == skeleton->joints[j].rest.translation) continue;
+    auto* entry = out->add_joint_translations();
+    entry->set_joint(j);
+    ToProto(t, entry->mutable_translation());
+  }
 }
 
 }  // namespace
@@ -187,23 +221,25 @@ absl::StatusOr<Skeleton> SkeletonFromProto(const v1::Skeleton& proto, std::strin
   return skeleton;
 }
 
-v1::Frame FrameToProto(const Motion& motion, int frame, int64_t index, int64_t capture_time_us) {
+v1::Frame FrameToProto(const Motion& motion, int frame, int64_t index, int64_t capture_time_us,
+                       const Skeleton* skeleton) {
   v1::Frame out;
   out.set_index(index);
   out.set_capture_time_us(capture_time_us);
-  FillFrame(motion, frame, &out);
+  FillFrame(motion, frame, skeleton, &out);
   return out;
 }
 
 v1::RetargetedFrame RetargetedFrameToProto(const Motion& motion, int frame, int64_t input_index,
-                                           int64_t capture_time_us) {
+                                           int64_t capture_time_us, const Skeleton* skeleton) {
   v1::RetargetedFrame out;
-  RetargetedFrameToProto(motion, frame, input_index, capture_time_us, &out);
+  RetargetedFrameToProto(motion, frame, input_index, capture_time_us, &out, skeleton);
   return out;
 }
 
 void RetargetedFrameToProto(const Motion& motion, int frame, int64_t input_index,
-                            int64_t capture_time_us, v1::RetargetedFrame* out) {
+                            int64_t capture_time_us, v1::RetargetedFrame* out,
+                            const Skeleton* skeleton) {
   // Field by field rather than out->Clear(), which frees the root translation's
   // message (a singular message off an arena) and so costs an allocation an
   // answer; the rotations' messages are kept for add_rotations either way.
@@ -213,7 +249,7 @@ void RetargetedFrameToProto(const Motion& motion, int frame, int64_t input_index
   out->clear_skipped_input_indices();
   out->mutable_rotations()->Clear();
   if (motion.joint_count == 0) out->clear_root_translation();
-  FillFrame(motion, frame, out);
+  FillFrame(motion, frame, skeleton, out);
 }
 
 absl::Status FrameFromProto(const v1::Frame& proto, const Skeleton& skeleton, Motion* motion,

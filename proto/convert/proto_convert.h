@@ -44,7 +44,10 @@ absl::StatusOr<Skeleton> SkeletonFromProto(const v1::Skeleton& proto,
                                            std::string_view field = "skeleton");
 
 // Frame `frame` of `motion` (0 <= frame < motion.frame_count()).
-v1::Frame FrameToProto(const Motion& motion, int frame, int64_t index, int64_t capture_time_us);
+// With `skeleton` (the motion's), joints other than the root whose translation
+// leaves the rest travel too (Frame.joint_translations).
+v1::Frame FrameToProto(const Motion& motion, int frame, int64_t index, int64_t capture_time_us,
+                       const Skeleton* skeleton = nullptr);
 
 // Appends one frame to `motion` (which must have motion->joint_count ==
 // skeleton.size(); an empty Motion is set up for the skeleton). Errors are
@@ -63,10 +66,12 @@ absl::Status FrameFromProto(const v1::RetargetedFrame& proto, const Skeleton& sk
 
 // The answer's counterpart of FrameToProto (for servers and test doubles).
 v1::RetargetedFrame RetargetedFrameToProto(const Motion& motion, int frame, int64_t input_index,
-                                           int64_t capture_time_us);
+                                           int64_t capture_time_us,
+                                           const Skeleton* skeleton = nullptr);
 // The same into `out`, which is cleared first; its allocated rotations are
 // reused, so a stream answered into one message allocates nothing per frame.
 void RetargetedFrameToProto(const Motion& motion, int frame, int64_t input_index,
-                            int64_t capture_time_us, v1::RetargetedFrame* out);
+                            int64_t capture_time_us, v1::RetargetedFrame* out,
+                            const Skeleton* skeleton = nullptr);
 
 }  // namespace retarget

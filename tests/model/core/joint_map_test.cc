@@ -299,7 +299,11 @@ TEST(JointMapTest, UserMapOverridesAndFillsGaps) {
     if (spec.parent == "LeftForeArm") spec.parent = "LArmLower";
   }
   const Skeleton s = BuildSkeleton(specs, "rig:");
-  EXPECT_FALSE(MapToCanonical(s).ok());
+  // An unknown name between two known joints comes from the hierarchy: the
+  // forearm is the hand's parent.
+  const absl::StatusOr<JointMap> automatic = MapToCanonical(s);
+  ASSERT_TRUE(automatic.ok()) << automatic.status();
+  EXPECT_EQ(BoundName(s, *automatic, kLeftForeArm), "rig:LArmLower");
   const absl::StatusOr<JointMap> map =
       MapToCanonical(s, {{"LeftForeArm", "LArmLower"}, {"Spine1", "rig:Spine1_split"}});
   ASSERT_TRUE(map.ok()) << map.status();
@@ -321,9 +325,6 @@ TEST(JointMapTest, UserMapErrorsNameTheEntry) {
   ASSERT_EQ(map.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(map.status().message()),
               HasSubstr("Spine and Spine1 are both mapped to joint 'Spine1'"));
-  map = MapToCanonical(s, {{"LeftHand", "LeftForeArm"}});
-  ASSERT_EQ(map.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(std::string(map.status().message()), HasSubstr("missing LeftForeArm"));
 }
 
 TEST(JointMapTest, ReadUserJointMap) {
