@@ -33,9 +33,13 @@ absl::StatusOr<ConformedSkeleton> ConformedSkeleton::Create(const Skeleton& orig
   out.conformed_map_ = map;
   out.identity_ = reference.IsIdentity() && original.root_parent.rotation == glm::dquat(1, 0, 0, 0) &&
                   original.root_parent.scale == glm::dvec3(1.0);
-  for (const Joint& joint : original.joints) {
+  for (int j = 0; j < n; ++j) {
+    const Joint& joint = original.joints[j];
+    // The reference must be the zero pose itself (a zero pose turned upright
+    // keeps the project's axes but not its rotations).
     out.identity_ = out.identity_ && joint.rest.rotation == glm::dquat(1, 0, 0, 0) &&
-                    joint.rest.scale == glm::dvec3(1.0);
+                    joint.rest.scale == glm::dvec3(1.0) &&
+                    reference.local_rotations[j] == glm::dquat(1, 0, 0, 0);
   }
   if (out.identity_) {
     out.conformed_ = original;

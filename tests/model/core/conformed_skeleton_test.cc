@@ -118,6 +118,11 @@ std::vector<Convention> Conventions() {
                  });
                },
                Same});
+  c.push_back({"lying_zero_pose",
+               [](const Animation& a) {
+                 return Reorient(a, [](int) { return glm::angleAxis(-kPi / 2, glm::dvec3(1, 0, 0)); });
+               },
+               Same});
   c.push_back({"six_channels",
                [](const Animation& a) {
                  Animation out = a;
