@@ -1,5 +1,6 @@
 #include "model/core/conformed_skeleton.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "absl/strings/str_format.h"
@@ -13,6 +14,13 @@ namespace {
 bool IsUniform(const glm::dvec3& s) {
   // Float glTF scales (0.01 stored as 0.00999999977) are uniform to 1e-4.
   return std::abs(s.x - s.y) <= 1e-4 * std::abs(s.x) && std::abs(s.x - s.z) <= 1e-4 * std::abs(s.x);
+}
+
+// One frame as it is (the identity conversion).
+void CopyFrame(const Motion& in, int frame, Motion* out, int out_frame) {
+  const size_t n = static_cast<size_t>(in.joint_count);
+  std::copy_n(in.rotations.begin() + frame * n, n, out->rotations.begin() + out_frame * n);
+  std::copy_n(in.translations.begin() + frame * n, n, out->translations.begin() + out_frame * n);
 }
 
 }  // namespace
@@ -111,13 +119,9 @@ absl::StatusOr<ConformedSkeleton> ConformedSkeleton::Create(const Skeleton& orig
 
 void ConformedSkeleton::ConformFrame(const Motion& in, int frame, Motion* out,
                                      int out_frame) const {
+  if (identity_) return CopyFrame(in, frame, out, out_frame);
   const int n = original_.size();
   for (int j = 0; j < n; ++j) {
-    if (identity_) {
-      out->rotation(out_frame, j) = in.rotation(frame, j);
-      out->translation(out_frame, j) = in.translation(frame, j);
-      continue;
-    }
     out->rotation(out_frame, j) =
         glm::normalize(parent_turn_[j] * in.rotation(frame, j) * own_turn_inverse_[j]);
     out->translation(out_frame, j) =
@@ -128,13 +132,9 @@ void ConformedSkeleton::ConformFrame(const Motion& in, int frame, Motion* out,
 
 void ConformedSkeleton::RestoreFrame(const Motion& in, int frame, Motion* out,
                                      int out_frame) const {
+  if (identity_) return CopyFrame(in, frame, out, out_frame);
   const int n = original_.size();
   for (int j = 0; j < n; ++j) {
-    if (identity_) {
-      out->rotation(out_frame, j) = in.rotation(frame, j);
-      out->translation(out_frame, j) = in.translation(frame, j);
-      continue;
-    }
     out->rotation(out_frame, j) =
         glm::normalize(parent_turn_inverse_[j] * in.rotation(frame, j) * own_turn_[j]);
     const glm::dvec3 t = original_.joints[j].parent < 0 ? in.translation(frame, j) - floor_offset_

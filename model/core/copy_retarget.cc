@@ -13,12 +13,16 @@
 #include "model/core/status_macros.h"
 
 namespace retarget {
-double RestGround(const std::array<Transform, kCanonicalJointCount>& rest) {
-  double ground = rest[kLeftFoot].translation.y;
-  for (int c : {kLeftFoot, kLeftToeBase, kRightFoot, kRightToeBase}) {
-    ground = std::min(ground, rest[c].translation.y);
+double LowestFoot(const Transform* canonical, const glm::dvec3& up) {
+  double ground = glm::dot(canonical[kLeftFoot].translation, up);
+  for (int c : {kLeftToeBase, kRightFoot, kRightToeBase}) {
+    ground = std::min(ground, glm::dot(canonical[c].translation, up));
   }
   return ground;
+}
+
+double RestGround(const std::array<Transform, kCanonicalJointCount>& rest) {
+  return LowestFoot(rest.data(), glm::dvec3(0.0, 1.0, 0.0));
 }
 
 absl::StatusOr<RootScale> ComputeRootScale(

@@ -22,6 +22,9 @@ namespace retarget {
 // used by the learned model to place the target's root): ground = the lowest
 // rest height (Y) of the feet and toes; ratio = (rest hips height above ground,
 // target) / (the same, source).
+// The lowest height along `up` of the feet and toes among 22 canonical
+// transforms (one frame of CanonicalWorldTransforms, or a rest).
+double LowestFoot(const Transform* canonical, const glm::dvec3& up);
 // The lowest rest height (Y) of the feet and toes: the rest pose's ground.
 double RestGround(const std::array<Transform, kCanonicalJointCount>& rest);
 

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "absl/strings/str_format.h"
+#include "model/core/copy_retarget.h"
 #include "model/core/reference_pose.h"
 #include "model/core/status_macros.h"
 
@@ -86,14 +87,6 @@ struct Side {
   double floor = 0.0;  // along up
 };
 
-double Lowest(const Transform* c, const glm::dvec3& up) {
-  double low = glm::dot(c[kLeftFoot].translation, up);
-  for (int j : {kLeftToeBase, kRightFoot, kRightToeBase}) {
-    low = std::min(low, glm::dot(c[j].translation, up));
-  }
-  return low;
-}
-
 absl::StatusOr<Side> Measure(const Animation& animation, const JointMap& map, bool own_floor) {
   ASSIGN_OR_RETURN(const ReferencePose reference,
                    FindReferencePose(animation.skeleton, map, &animation.motion));
@@ -111,7 +104,7 @@ absl::StatusOr<Side> Measure(const Animation& animation, const JointMap& map, bo
   } else {
     std::vector<double> lows;
     for (size_t f = 0; f * kCanonicalJointCount < side.world.size(); ++f) {
-      lows.push_back(Lowest(&side.world[f * kCanonicalJointCount], side.up));
+      lows.push_back(LowestFoot(&side.world[f * kCanonicalJointCount], side.up));
     }
     std::sort(lows.begin(), lows.end());
     side.floor = lows.empty() ? 0.0 : lows[lows.size() / 20];
@@ -168,9 +161,9 @@ absl::StatusOr<PoseFidelity> ScorePoseFidelity(const Animation& source, const Jo
     const Transform* r = &res.world[static_cast<size_t>(f) * kCanonicalJointCount];
     source_up += glm::dot(s[kHead].translation - s[kHips].translation, src.up) > 0.0;
     result_up += glm::dot(r[kHead].translation - r[kHips].translation, res.up) > 0.0;
-    if (std::abs(Lowest(s, src.up) - src.floor) <= 0.1 * src.leg) {
+    if (std::abs(LowestFoot(s, src.up) - src.floor) <= 0.1 * src.leg) {
       ++on_floor;
-      both_on_floor += std::abs(Lowest(r, res.up) - res.floor) <= 0.1 * res.leg;
+      both_on_floor += std::abs(LowestFoot(r, res.up) - res.floor) <= 0.1 * res.leg;
     }
   }
   out.source_upright = static_cast<double>(source_up) / frames;

@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "model/core/canonical_skeleton.h"
+#include "model/core/copy_retarget.h"
 #include "model/core/forward_kinematics.h"
 #include "model/core/rotation.h"
 #include "model/core/status_macros.h"
@@ -108,9 +109,15 @@ std::vector<Transform> PoseWorld(const Skeleton& skeleton, const Pose& pose) {
   return world;
 }
 
-Positions CanonicalPositions(const JointMap& map, const std::vector<Transform>& world) {
+std::array<Transform, kCanonicalJointCount> CanonicalTransforms(
+    const JointMap& map, const std::vector<Transform>& world) {
   std::array<Transform, kCanonicalJointCount> canonical;
   CanonicalFromWorld(map, world, canonical.data());
+  return canonical;
+}
+
+Positions CanonicalPositions(const JointMap& map, const std::vector<Transform>& world) {
+  const std::array<Transform, kCanonicalJointCount> canonical = CanonicalTransforms(map, world);
   Positions out;
   for (int c = 0; c < kCanonicalJointCount; ++c) out[c] = canonical[c].translation;
   return out;
@@ -336,9 +343,20 @@ absl::StatusOr<ReferencePose> FindReferencePose(const Skeleton& skeleton, const 
   Pose pose;
   Stance stance;
   bool straighten = false;
+  bool turned_upright = false;
   const Pose zero = ZeroPose(skeleton);
   const Stance zero_stance = ClassifyPose(skeleton, map, zero);
   auto frame_stance = [&](int f) { return ClassifyPose(skeleton, map, FramePose(skeleton, *motion, f)); };
+  // The motion's first standing frame (-1: none), found once by whichever
+  // rule scans first.
+  int first_standing = -2;  // not yet known
+  auto first_standing_frame = [&] {
+    for (int f = 0; f < frames && first_standing == -2; ++f) {
+      if (frame_stance(f).standing) first_standing = f;
+    }
+    if (first_standing == -2) first_standing = -1;
+    return first_standing;
+  };
 
   if (options.frame >= 0) {
     pose = FramePose(skeleton, *motion, options.frame);
@@ -353,21 +371,19 @@ absl::StatusOr<ReferencePose> FindReferencePose(const Skeleton& skeleton, const 
     ref.source = ReferenceSource::kZeroPose;
     // A zero pose that lies in a world where the performer stands along
     // another axis is turned upright as a whole.
-    for (int f = 0; f < frames; ++f) {
+    if (const int f = first_standing_frame(); f >= 0) {
       const Stance s = frame_stance(f);
-      if (!s.standing) continue;
       if (s.up != zero_stance.up) {
         const glm::dquat turn = SmallestRotation(zero_stance.up, s.up);
-        const int root = 0;
         const glm::dquat rp = skeleton.root_parent.rotation;
-        pose.rotations[root] = glm::normalize(glm::inverse(rp) * turn * rp * pose.rotations[root]);
+        pose.rotations[0] = glm::normalize(glm::inverse(rp) * turn * rp * pose.rotations[0]);
         stance = ClassifyPose(skeleton, map, pose);
-        ref.source = ReferenceSource::kZeroPose;
-        ref.description = "the zero pose (turned upright: it lies in the motion's world), ";
+        turned_upright = true;
       }
-      break;
     }
   } else {
+    // A T-pose frame is a standing one, so this scan also finds the first
+    // standing frame when it stops early.
     int tpose_frame = -1;
     int standing_frame = -1;
     for (int f = 0; f < frames && tpose_frame < 0; ++f) {
@@ -375,6 +391,7 @@ absl::StatusOr<ReferencePose> FindReferencePose(const Skeleton& skeleton, const 
       if (s.strict_tpose) tpose_frame = f;
       if (s.standing && standing_frame < 0) standing_frame = f;
     }
+    first_standing = standing_frame;
     if (tpose_frame >= 0) {
       pose = FramePose(skeleton, *motion, tpose_frame);
       ref.source = ReferenceSource::kTPoseFrame;
@@ -413,12 +430,9 @@ absl::StatusOr<ReferencePose> FindReferencePose(const Skeleton& skeleton, const 
   ref.local_rotations = pose.rotations;
 
   // Height: the Head joint above the lowest foot or toe, along up.
-  const Positions p = CanonicalPositions(map, PoseWorld(skeleton, pose));
-  double ground = glm::dot(p[kLeftFoot], ref.up);
-  for (int c : {kLeftFoot, kLeftToeBase, kRightFoot, kRightToeBase}) {
-    ground = std::min(ground, glm::dot(p[c], ref.up));
-  }
-  const double head = glm::dot(p[kHead], ref.up) - ground;
+  const auto posed = CanonicalTransforms(map, PoseWorld(skeleton, pose));
+  const double ground = LowestFoot(posed.data(), ref.up);
+  const double head = glm::dot(posed[kHead].translation, ref.up) - ground;
   if (!(head > 0.0) || !std::isfinite(head)) {
     return absl::InvalidArgumentError(absl::StrFormat(
         "reference pose: the head is not above the feet (%g) in %s; name a standing frame "
@@ -426,23 +440,16 @@ absl::StatusOr<ReferencePose> FindReferencePose(const Skeleton& skeleton, const 
         head, ReferenceSourceName(ref.source)));
   }
   ref.body_height = head / kHeadHeightFraction;
-  ref.floor = ground;
-  ref.floor_frame = ref.frame;
-  for (int f = 0; f < frames && ref.floor_frame < 0; ++f) {
-    if (frame_stance(f).standing) ref.floor_frame = f;
-  }
-  if (ref.floor_frame >= 0) {
-    std::vector<Transform> world;
-    FrameWorld(skeleton, *motion, ref.floor_frame, &world);
-    const Positions q = CanonicalPositions(map, world);
-    ref.floor = glm::dot(q[kLeftFoot], ref.up);
-    for (int c : {kLeftToeBase, kRightFoot, kRightToeBase}) {
-      ref.floor = std::min(ref.floor, glm::dot(q[c], ref.up));
-    }
-  }
   const UnitGuess unit = GuessUnit(ref.body_height);
   ref.centimetres_per_unit = unit.centimetres_per_unit;
   ref.unit = unit.name;
+  ref.floor = ground;
+  ref.floor_frame = ref.frame >= 0 ? ref.frame : first_standing_frame();
+  if (ref.floor_frame >= 0) {
+    std::vector<Transform> world;
+    FrameWorld(skeleton, *motion, ref.floor_frame, &world);
+    ref.floor = LowestFoot(CanonicalTransforms(map, world).data(), ref.up);
+  }
 
   auto axis_name = [](const glm::dvec3& a) {
     static const char* kNames[] = {"X", "Y", "Z"};
@@ -453,6 +460,7 @@ absl::StatusOr<ReferencePose> FindReferencePose(const Skeleton& skeleton, const 
   };
   std::string from = ReferenceSourceName(ref.source);
   if (ref.frame >= 0) from += absl::StrFormat(" (frame %d)", ref.frame);
+  if (turned_upright) from += " turned upright (it lies in the motion's world)";
   absl::StrAppend(&ref.description, from, "; up ", axis_name(ref.up), ", facing ",
                   axis_name(ref.forward), ", unit ", ref.unit);
   if (ref.doubtful) {

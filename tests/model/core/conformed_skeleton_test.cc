@@ -253,6 +253,26 @@ TEST(ConformedSkeletonTest, TheProjectsOwnConventionsAreLeftAsTheyAre) {
   EXPECT_EQ(same.translations, walk.motion.translations);
 }
 
+TEST(ConformedSkeletonTest, TheUnitAndUpAxisAreFoundFromTheBody) {
+  const Animation walk = CalibratedWalk(HumanoidProportions());
+  const std::vector<Convention> conventions = Conventions();
+  const std::map<std::string, std::pair<std::string, double>> expected = {
+      {"z_up", {"cm", 1.0}}, {"metres", {"m", 100.0}}, {"inches", {"inch", 2.54}}};
+  for (const Convention& c : conventions) {
+    const auto it = expected.find(c.name);
+    if (it == expected.end()) continue;
+    SCOPED_TRACE(c.name);
+    const Animation converted = c.make(walk);
+    const JointMap map = *MapToCanonical(converted.skeleton);
+    absl::StatusOr<ReferencePose> reference =
+        FindReferencePose(converted.skeleton, map, &converted.motion);
+    ASSERT_TRUE(reference.ok()) << reference.status();
+    EXPECT_EQ(reference->unit, it->second.first);
+    EXPECT_EQ(reference->centimetres_per_unit, it->second.second);
+    EXPECT_EQ(reference->up, c.name == "z_up" ? glm::dvec3(0, 0, 1) : glm::dvec3(0, 1, 0));
+  }
+}
+
 TEST(ConformedSkeletonTest, AZeroPoseThatIsNoStandingPoseWithoutFramesIsDoubtful) {
   const Animation walk = CalibratedWalk(HumanoidProportions());
   // Every bone along X and no motion to find a pose in: the reference is the
