@@ -235,6 +235,7 @@ TEST(ClientProtoConvert, RetargetedFrameIntoAUsedMessageEqualsAFreshOne) {
   RetargetedFrameToProto(RestMotion(bigger, 1, 30.0), 0, 1, 2, &reused);
   reused.add_skipped_input_indices(5);
   reused.set_server_latency_us(77);
+  reused.add_joint_translations()->set_joint(1);
   // Every field is set before the reuse, so a field added to the message later
   // fails here until the reuse is shown to reset it too.
   const google::protobuf::Descriptor* descriptor = reused.GetDescriptor();
@@ -249,6 +250,7 @@ TEST(ClientProtoConvert, RetargetedFrameIntoAUsedMessageEqualsAFreshOne) {
   EXPECT_EQ(reused.SerializeAsString(), RetargetedFrameToProto(motion, 2, 7, 9).SerializeAsString());
   EXPECT_EQ(reused.rotations_size(), skeleton.size());
   EXPECT_EQ(reused.skipped_input_indices_size(), 0);
+  EXPECT_EQ(reused.joint_translations_size(), 0);
 }
 
 // The field's name made only for an error says the same as the one given whole.
@@ -272,6 +274,52 @@ TEST(ClientProtoConvert, FrameFieldNameMadeOnlyForAnError) {
   EXPECT_EQ(lazy, whole);
   EXPECT_THAT(std::string(lazy.message()),
               HasSubstr("frame[index 4].rotations[3] (joint '" + skeleton.joints[3].name + "')"));
+}
+
+// Joints other than the root whose translation leaves the rest (a 6-channel
+// BVH, hips under a ground root) travel with the skeleton given, and come back.
+TEST(ClientProtoConvert, JointTranslationsTravelWhereTheyLeaveTheRest) {
+  const Skeleton skeleton = Humanoid();
+  Motion moved = RestMotion(skeleton, 1, 30.0);
+  moved.translation(0, 3) += glm::dvec3(1.0, 2.0, 3.0);
+  EXPECT_EQ(FrameToProto(moved, 0, 0, 0).joint_translations_size(), 0);  // no skeleton: none
+  const v1::Frame frame = FrameToProto(moved, 0, 0, 0, &skeleton);
+  ASSERT_EQ(frame.joint_translations_size(), 1);
+  EXPECT_EQ(frame.joint_translations(0).joint(), 3);
+  Motion back;
+  ASSERT_TRUE(FrameFromProto(frame, skeleton, &back, "frame").ok());
+  EXPECT_NEAR(glm::length(back.translation(0, 3) - moved.translation(0, 3)), 0.0, 1e-5);
+  EXPECT_EQ(back.translation(0, 4), skeleton.joints[4].rest.translation);
+}
+
+TEST(ClientProtoConvert, BadJointTranslationsAreRefusedNamingTheEntry) {
+  const Skeleton skeleton = Humanoid();
+  v1::Frame frame = FrameToProto(RestMotion(skeleton, 1, 30.0), 0, 0, 0);
+  // The root's own (it has root_translation), one past the last joint, negative.
+  for (int joint : {0, skeleton.size(), -1}) {
+    v1::Frame bad = frame;
+    bad.add_joint_translations()->set_joint(joint);
+    Motion motion = RestMotion(skeleton, 1, 30.0);
+    const absl::Status status = FrameFromProto(bad, skeleton, &motion, "frames[5]");
+    EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(status.message()),
+                HasSubstr("frames[5]: joint_translations[0].joint: " + std::to_string(joint) +
+                          " is not a joint"));
+    EXPECT_EQ(motion.frame_count(), 1);  // left as it was
+    EXPECT_EQ(motion.translations.size(), static_cast<size_t>(skeleton.size()));
+  }
+  v1::Frame nan = frame;
+  auto* entry = nan.add_joint_translations();
+  entry->set_joint(2);
+  entry->mutable_translation()->set_y(std::nanf(""));
+  Motion motion;
+  EXPECT_THAT(std::string(FrameFromProto(nan, skeleton, &motion, "frames[5]").message()),
+              HasSubstr("frames[5].joint_translations[0]"));
+  // More entries than joints are refused before any is read.
+  v1::Frame many = frame;
+  for (int i = 0; i < skeleton.size(); ++i) many.add_joint_translations()->set_joint(1);
+  EXPECT_THAT(std::string(FrameFromProto(many, skeleton, &motion, "frames[5]").message()),
+              HasSubstr("22 entries for a skeleton of 22 joints"));
 }
 
 TEST(ClientProtoConvert, FrameWrongRotationCount) {
