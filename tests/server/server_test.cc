@@ -22,7 +22,10 @@
 #include "model/core/foot_planting.h"
 #include "model/core/joint_map.h"
 #include "model/core/motion_io.h"
+#include "model/core/procedural.h"
+#include "model/core/reference_pose.h"
 #include "reflection.pb.h"
+#include "tests/model/core/capture_conventions.h"
 #include "tests/model/nn/stream_test_util.h"
 #include "tests/server/server_test_util.h"
 #include "tests/test_data.h"
@@ -97,6 +100,84 @@ TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
   EXPECT_LT(worst, testing::kOfflineBvhTolerance);
   std::cout << "[ server vs retarget apply: max difference " << worst << ", rotations "
             << worst_rotation << " ]\n";
+  fs::remove_all(data);
+}
+
+// A capture-convention source (Z up, bones along X: its zero pose is a folded
+// figure) streams as `retarget apply` retargets it when the client sends the
+// file's reference frame (OpenSession.source_reference_pose, as
+// retarget-client does), stream and clip alike; without it the session still
+// answers and says its reference is doubtful.
+TEST_F(ServerTest, ServerRetargetsACaptureConventionSourceAsRetargetApplyDoes) {
+  ASSERT_TRUE(testing::SaveTinyModel(models_dir_, "calm", 7, 1, testing::kCalmWeightNoise).ok());
+  StartServer();
+  const std::string data = testing::MakeTempDir();
+  std::string log;
+  const std::string bin = testing::BinDir() + "/retarget";
+  ASSERT_EQ(testing::RunShell(bin + " generate --out " + data + " --frames 40", &log), 0) << log;
+  const std::vector<testing::Convention> conventions = testing::Conventions();
+  Animation capture = testing::CalibratedWalk(HumanoidProportions());
+  for (const testing::Convention& c : conventions) {
+    if (c.name == "bones_along_x" || c.name == "z_up") capture = c.make(capture);
+  }
+  const std::string source_path = data + "/capture.bvh";
+  ASSERT_TRUE(WriteMotionFile(capture, source_path).ok());
+  const std::string target_path = data + "/tall/squat.bvh";
+  const std::string out_path = data + "/out.bvh";
+  ASSERT_EQ(
+      testing::RunShell(bin + " apply --model " + models_dir_ + "/calm --source " + source_path +
+                            " --target " + target_path + " --out " + out_path + " --device cpu",
+                        &log),
+      0)
+      << log;
+  EXPECT_THAT(log, HasSubstr("reference pose a T-pose frame (frame 0); up +Z"));
+  absl::StatusOr<Animation> source = ReadMotionFile(source_path);
+  absl::StatusOr<Animation> target = ReadMotionFile(target_path);
+  absl::StatusOr<Animation> offline = ReadMotionFile(out_path);
+  ASSERT_TRUE(source.ok() && target.ok() && offline.ok());
+  const int frames = source->motion.frame_count();
+  absl::StatusOr<ReferencePose> reference =
+      FindReferencePose(source->skeleton, testing::MapOrDie(source->skeleton), &source->motion);
+  ASSERT_TRUE(reference.ok()) << reference.status();
+  ASSERT_GE(reference->frame, 0);
+
+  v1::OpenSession open = testing::MakeOpen("calm", *source, target->skeleton);
+  *open.mutable_source_reference_pose() = testing::MakeFrame(source->motion, reference->frame);
+  testing::StreamResult streamed = testing::RunStream(stub_.get(), open, source->motion, frames);
+  ASSERT_TRUE(streamed.status.ok()) << streamed.status.error_message();
+  EXPECT_THAT(streamed.opened.source_reference(), HasSubstr("the given frame"));
+  EXPECT_THAT(streamed.opened.source_reference(), HasSubstr("up +Z"));
+  EXPECT_EQ(streamed.opened.target_reference(), "");  // the procedural target is the project's
+  ASSERT_EQ(static_cast<int>(streamed.frames.size()), frames);
+  EXPECT_LT(testing::MaxDifferenceFromOffline(streamed.frames, offline->motion),
+            testing::kOfflineBvhTolerance);
+
+  v1::RetargetClipRequest clip_request;
+  *clip_request.mutable_session() = open;
+  for (int f = 0; f < frames; ++f)
+    *clip_request.add_frames() = testing::MakeFrame(source->motion, f);
+  v1::RetargetClipResponse clip;
+  grpc::ClientContext context;
+  ASSERT_TRUE(stub_->RetargetClip(&context, clip_request, &clip).ok());
+  ASSERT_EQ(clip.frames_size(), frames);
+  for (int j = 0; j < clip.frames(frames - 1).rotations_size(); ++j) {
+    EXPECT_EQ(clip.frames(frames - 1).rotations(j).SerializeAsString(),
+              streamed.frames[frames - 1].rotations(j).SerializeAsString());
+  }
+
+  const testing::StreamResult unsure = testing::RunStream(
+      stub_.get(), testing::MakeOpen("calm", *source, target->skeleton), source->motion, frames);
+  ASSERT_TRUE(unsure.status.ok()) << unsure.status.error_message();
+  EXPECT_THAT(unsure.opened.source_reference(), HasSubstr("DOUBTFUL"));
+  EXPECT_EQ(static_cast<int>(unsure.frames.size()), frames);
+
+  // A reference pose that does not fit the skeleton is refused naming the field.
+  v1::OpenSession bad = open;
+  bad.mutable_source_reference_pose()->mutable_rotations()->RemoveLast();
+  const testing::StreamResult refused =
+      testing::RunStream(stub_.get(), bad, source->motion, frames);
+  EXPECT_EQ(refused.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(refused.status.error_message(), HasSubstr("source_reference_pose"));
   fs::remove_all(data);
 }
 
