@@ -121,12 +121,22 @@ void ConformedSkeleton::ConformFrame(const Motion& in, int frame, Motion* out,
                                      int out_frame) const {
   if (identity_) return CopyFrame(in, frame, out, out_frame);
   const int n = original_.size();
+  const glm::dquat identity(1, 0, 0, 0);
   for (int j = 0; j < n; ++j) {
+    // A joint other than a root in its reference rotation or at its rest
+    // offset maps onto the conformed rest exactly (not up to the turns'
+    // rounding). A root's conformed rotation also carries the file's heading.
+    const bool root = original_.joints[j].parent < 0;
+    const glm::dquat& q = in.rotation(frame, j);
     out->rotation(out_frame, j) =
-        glm::normalize(parent_turn_[j] * in.rotation(frame, j) * own_turn_inverse_[j]);
+        !root && q == reference_.local_rotations[j]
+            ? identity
+            : glm::normalize(parent_turn_[j] * q * own_turn_inverse_[j]);
+    const glm::dvec3& t = in.translation(frame, j);
     out->translation(out_frame, j) =
-        translation_scale_[j] * (parent_turn_[j] * in.translation(frame, j));
-    if (original_.joints[j].parent < 0) out->translation(out_frame, j) += floor_offset_;
+        !root && t == original_.joints[j].rest.translation
+            ? conformed_.joints[j].rest.translation
+            : translation_scale_[j] * (parent_turn_[j] * t) + (root ? floor_offset_ : glm::dvec3(0.0));
   }
 }
 
@@ -134,12 +144,21 @@ void ConformedSkeleton::RestoreFrame(const Motion& in, int frame, Motion* out,
                                      int out_frame) const {
   if (identity_) return CopyFrame(in, frame, out, out_frame);
   const int n = original_.size();
+  const glm::dquat identity(1, 0, 0, 0);
   for (int j = 0; j < n; ++j) {
+    // The conformed rest of a joint other than a root comes back as its
+    // reference rotation and rest offset exactly (a joint no method moves
+    // keeps the file's values).
+    const bool root = original_.joints[j].parent < 0;
+    const glm::dquat& q = in.rotation(frame, j);
     out->rotation(out_frame, j) =
-        glm::normalize(parent_turn_inverse_[j] * in.rotation(frame, j) * own_turn_[j]);
-    const glm::dvec3 t = original_.joints[j].parent < 0 ? in.translation(frame, j) - floor_offset_
-                                                       : in.translation(frame, j);
-    out->translation(out_frame, j) = (parent_turn_inverse_[j] * t) / translation_scale_[j];
+        !root && q == identity ? reference_.local_rotations[j]
+                               : glm::normalize(parent_turn_inverse_[j] * q * own_turn_[j]);
+    const glm::dvec3& t = in.translation(frame, j);
+    out->translation(out_frame, j) =
+        !root && t == conformed_.joints[j].rest.translation
+            ? original_.joints[j].rest.translation
+            : (parent_turn_inverse_[j] * (root ? t - floor_offset_ : t)) / translation_scale_[j];
   }
 }
 
