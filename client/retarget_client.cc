@@ -11,10 +11,10 @@
 #include <grpcpp/generic/generic_stub.h>
 
 #include "absl/strings/str_format.h"
-#include "model/core/reference_pose.h"
 #include "absl/strings/strip.h"
 #include "client/pacing.h"
 #include "client/stream_recorder.h"
+#include "model/core/reference_pose.h"
 #include "model/core/status_macros.h"
 #include "proto/convert/proto_convert.h"
 

@@ -98,19 +98,21 @@ absl::Status AppendFrame(const FrameProto& proto, const Skeleton& skeleton, Moti
   for (int i = 0; i < proto.joint_translations_size(); ++i) {
     const auto& entry = proto.joint_translations(i);
     const int joint = entry.joint();
-    absl::StatusOr<glm::dvec3> t =
-        joint > 0 && joint < skeleton.size()
-            ? FromProto(entry.translation(),
-                        [&] { return absl::StrFormat("%s.joint_translations[%d]", field(), i); })
-            : absl::StatusOr<glm::dvec3>(Invalid(
-                  field(), absl::StrFormat("joint_translations[%d].joint: %d is not a joint of "
-                                           "the %d-joint skeleton other than the root",
-                                           i, joint, skeleton.size())));
-    if (!t.ok()) {
+    // A bad entry takes the whole frame back, as a bad rotation does.
+    auto refuse = [&](absl::Status status) {
       motion->rotations.resize(before);
       motion->translations.resize(first);
-      return t.status();
+      return status;
+    };
+    if (joint <= 0 || joint >= skeleton.size()) {
+      return refuse(Invalid(field(), absl::StrFormat("joint_translations[%d].joint: %d is not a "
+                                                     "joint of the %d-joint skeleton other than "
+                                                     "the root",
+                                                     i, joint, skeleton.size())));
     }
+    absl::StatusOr<glm::dvec3> t = FromProto(
+        entry.translation(), [&] { return absl::StrFormat("%s.joint_translations[%d]", field(), i); });
+    if (!t.ok()) return refuse(t.status());
     motion->translations[first + joint] = *t;
   }
   return absl::OkStatus();
