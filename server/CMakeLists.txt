@@ -18,7 +18,7 @@ add_library(retarget_server_lib STATIC
   arrival_estimate.cc background_worker.cc live_wire.cc metrics.cc model_repository.cc queue_policy.cc
   retargeter_service.cc
   server.cc session.cc
-  step_batcher.cc thread_policy.cc)
+  step_batcher.cc thread_policy.cc token_check.cc)
 target_include_directories(retarget_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(retarget_server_lib PUBLIC retarget_nn retarget_proto retarget_proto_convert
   retarget_session_request retarget_grpc_runtime retarget_proc_stat gRPC::grpc++

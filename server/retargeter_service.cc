@@ -17,6 +17,7 @@
 #include "server/queue_policy.h"
 #include "server/session.h"
 #include "server/step_batcher.h"
+#include "server/token_check.h"
 
 namespace retarget {
 
@@ -69,23 +70,15 @@ RetargeterService::~RetargeterService() {
 }
 
 grpc::Status RetargeterService::Admit(const grpc::CallbackServerContext* context) const {
+  // Checked before the call's first message by the server's credentials
+  // (token_check.h); again here, for a service served without them.
   if (!options_.token.empty()) {
     const auto& metadata = context->client_metadata();
     auto it = metadata.find("authorization");
-    const std::string expected = "Bearer " + options_.token;
-    // Constant time in the token's content: a wrong guess takes as long
-    // whichever byte is wrong (only the length may differ in timing).
-    bool same = it != metadata.end() && it->second.size() == expected.size();
-    if (same) {
-      unsigned char diff = 0;
-      for (size_t i = 0; i < expected.size(); ++i) {
-        diff |= static_cast<unsigned char>(it->second.data()[i] ^ expected[i]);
-      }
-      same = diff == 0;
-    }
-    if (!same) {
-      return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
-                          "authorization: missing or wrong bearer token");
+    if (it == metadata.end() ||
+        !BearerTokenMatches(absl::string_view(it->second.data(), it->second.size()),
+                            options_.token)) {
+      return grpc::Status(grpc::StatusCode::UNAUTHENTICATED, kBearerTokenError);
     }
   }
   if (!accepting_) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down");

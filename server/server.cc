@@ -1,5 +1,7 @@
 #include "server/server.h"
 
+#include <unistd.h>
+
 #include <cmath>
 #include <fstream>
 #include <iostream>
@@ -8,12 +10,15 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/resource_quota.h>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "server/metrics.h"
 #include "server/model_repository.h"
 #include "server/retargeter_service.h"
 #include "server/step_batcher.h"
+#include "server/token_check.h"
 
 namespace retarget {
 
@@ -52,6 +57,14 @@ absl::StatusOr<std::string> ReadFile(const std::string& path, const char* flag) 
 
 }  // namespace
 
+int64_t DefaultMaxMemoryBytes() {
+  int64_t total = static_cast<int64_t>(sysconf(_SC_PHYS_PAGES)) * sysconf(_SC_PAGE_SIZE);
+  std::ifstream cgroup("/sys/fs/cgroup/memory.max");  // "max" when unlimited
+  int64_t limit = 0;
+  if (cgroup >> limit && limit > 0 && limit < total) total = limit;
+  return total / 4;
+}
+
 RetargetServer::RetargetServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 
 RetargetServer::~RetargetServer() { Shutdown(std::chrono::milliseconds(0)); }
@@ -77,6 +90,9 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
   }
   if (!(options.answer_deadline_periods >= 0.0) || !std::isfinite(options.answer_deadline_periods)) {
     return absl::InvalidArgumentError("--answer-deadline-periods: must be >= 0 (0: never skip)");
+  }
+  if (options.max_memory_bytes < 0) {
+    return absl::InvalidArgumentError("--max-memory-bytes: must be >= 0 (0: the default)");
   }
   if (options.tls_cert_file.empty() != options.tls_key_file.empty()) {
     return absl::InvalidArgumentError("--tls-cert and --tls-key go together");
@@ -119,16 +135,24 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
   impl->service = std::make_unique<RetargeterService>(impl->repository.get(), impl->batcher.get(),
                                                       &impl->metrics, service_options);
 
-  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
+  std::string cert;
+  std::string key;
   if (!options.tls_cert_file.empty()) {
-    absl::StatusOr<std::string> cert = ReadFile(options.tls_cert_file, "--tls-cert");
-    if (!cert.ok()) return cert.status();
-    absl::StatusOr<std::string> key = ReadFile(options.tls_key_file, "--tls-key");
-    if (!key.ok()) return key.status();
-    grpc::SslServerCredentialsOptions ssl;
-    ssl.pem_key_cert_pairs.push_back({*key, *cert});
-    credentials = grpc::SslServerCredentials(ssl);
+    absl::StatusOr<std::string> read = ReadFile(options.tls_cert_file, "--tls-cert");
+    if (!read.ok()) return read.status();
+    cert = *std::move(read);
+    read = ReadFile(options.tls_key_file, "--tls-key");
+    if (!read.ok()) return read.status();
+    key = *std::move(read);
   }
+  // The token is checked on each call's metadata, before its messages are read.
+  const std::vector<std::string> exempt =
+      absl::StrSplit(options.token_exempt, ',', absl::SkipWhitespace());
+  std::shared_ptr<grpc::ServerCredentials> credentials =
+      TokenCheckedCredentials(cert, key, options.token, exempt);
+  grpc::ResourceQuota quota("retarget-server");
+  quota.Resize(static_cast<size_t>(options.max_memory_bytes > 0 ? options.max_memory_bytes
+                                                                : DefaultMaxMemoryBytes()));
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
@@ -136,6 +160,9 @@ absl::StatusOr<std::unique_ptr<RetargetServer>> RetargetServer::Start(
   builder.AddListeningPort(options.listen, credentials, &impl->port);
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
+  builder.SetResourceQuota(quota);
+  builder.SetCompressionAlgorithmSupportStatus(GRPC_COMPRESS_DEFLATE, options.accept_compression);
+  builder.SetCompressionAlgorithmSupportStatus(GRPC_COMPRESS_GZIP, options.accept_compression);
   builder.RegisterService(impl->service.get());
   impl->server = builder.BuildAndStart();
   if (impl->server == nullptr || impl->port == 0) {

@@ -13,6 +13,7 @@
 #include "server/queue_policy.h"
 #include "server/session_request.h"
 #include "server/step_batcher.h"
+#include "server/token_check.h"
 
 namespace retarget {
 
@@ -50,7 +51,23 @@ struct ServerOptions {
   std::string tls_cert_file;  // both or neither
   std::string tls_key_file;
   std::string token;  // bearer token; empty: none
+  // Services whose calls need no token (--token-exempt: full names, comma
+  // separated; "" for none): by default health (probes) and reflection.
+  std::string token_exempt = kDefaultTokenExempt;
+  // What gRPC's transport and calls may allocate (a grpc::ResourceQuota,
+  // --max-memory-bytes); 0: DefaultMaxMemoryBytes().
+  int64_t max_memory_bytes = 0;
+  // Whether gzip and deflate requests are taken (--accept-compression). Off: a
+  // compressed call is refused UNIMPLEMENTED at its metadata, because gRPC 1.51
+  // inflates a message whole before it compares the size with
+  // --max-message-bytes (RESOURCE_EXHAUSTED then): a gzip message at the limit
+  // can take about 1,000 times the limit while it is refused.
+  bool accept_compression = false;
 };
+
+// A quarter of the machine's memory, or of this process's cgroup limit
+// (/sys/fs/cgroup/memory.max) when that is smaller.
+int64_t DefaultMaxMemoryBytes();
 
 class RetargetServer {
  public:

@@ -10,6 +10,8 @@
 //     [--loader-nice 5] [--transport-policy batch|other]
 //     [--idle-timeout-s 60] [--write-timeout-s 10] [--grace-s 10] [--poll-ms 250]
 //     [--tls-cert FILE --tls-key FILE] [--token-file FILE]
+//     [--token-exempt grpc.health.v1.Health,grpc.reflection.v1alpha.ServerReflection | ""]
+//     [--max-memory-bytes N (0: a quarter of the memory)] [--accept-compression off|on]
 // SIGTERM/SIGINT (through a self-pipe): stop taking new calls, let open streams finish for
 // --grace-s, then exit 0 -- from the very start of the process: a signal that
 // came while this binary was being loaded is still blocked (the launcher's
@@ -26,6 +28,7 @@
 #include <chrono>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <sstream>
 #include <string>
@@ -89,7 +92,8 @@ int Usage(const std::string& error) {
          " [--answer-deadline-periods P] [--loader-nice N] [--transport-policy batch|other]"
          " [--idle-timeout-s S] [--write-timeout-s S]"
          " [--grace-s S] [--poll-ms MS] [--tls-cert FILE --tls-key FILE]"
-         " [--token-file FILE]\n";
+         " [--token-file FILE] [--token-exempt SERVICES] [--max-memory-bytes N]"
+         " [--accept-compression off|on]\n";
   return 2;
 }
 
@@ -115,10 +119,14 @@ int main(int argc, char** argv) {
   double grace_s = 10.0;
   retarget::ThreadPolicy transport_policy = retarget::ThreadPolicy::kBatch;
   for (const auto& [name, value] : flags) {
+    // A value that does not fit the option (--max-message-bytes 4294967296) is refused.
     auto as_int = [&](auto* out) {
+      using Int = std::remove_pointer_t<decltype(out)>;
       int64_t v = 0;
-      if (!absl::SimpleAtoi(value, &v) || v < 0) return false;
-      *out = static_cast<std::remove_pointer_t<decltype(out)>>(v);
+      if (!absl::SimpleAtoi(value, &v) || v < 0 || v > std::numeric_limits<Int>::max()) {
+        return false;
+      }
+      *out = static_cast<Int>(v);
       return true;
     };
     // A positive number of seconds, kept as milliseconds.
@@ -193,6 +201,13 @@ int main(int argc, char** argv) {
       text << in.rdbuf();
       options.token = std::string(absl::StripAsciiWhitespace(text.str()));
       if (options.token.empty()) return Usage("--token-file: '" + value + "' is empty");
+    } else if (name == "token-exempt") {
+      options.token_exempt = value;
+    } else if (name == "max-memory-bytes") {
+      ok = as_int(&options.max_memory_bytes);
+    } else if (name == "accept-compression") {
+      ok = value == "on" || value == "off";
+      options.accept_compression = value == "on";
     } else {
       return Usage("unknown flag --" + name);
     }
