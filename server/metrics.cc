@@ -118,6 +118,21 @@ absl::Status MetricsHttpServer::Start(const std::string& address) {
         absl::StrCat("--metrics-listen: '", address, "' is not HOST:PORT"));
   }
   const std::string host = address.substr(0, colon);
+  // Only GET and HEAD are served, and a request body is never read: anything
+  // else is answered 405 before its body (cpp-httplib would otherwise buffer
+  // a body of any size before routing it), and the connection is closed, since
+  // the unread body would be taken for the next request.
+  impl_->server.set_payload_max_length(kMetricsPayloadMaxBytes);
+  impl_->server.set_pre_routing_handler(
+      [](const httplib::Request& request, httplib::Response& response) {
+        if (request.method == "GET" || request.method == "HEAD") {
+          return httplib::Server::HandlerResponse::Unhandled;
+        }
+        response.status = 405;
+        response.set_header("Allow", "GET, HEAD");
+        response.set_header("Connection", "close");
+        return httplib::Server::HandlerResponse::Handled;
+      });
   impl_->server.Get("/metrics", [this](const httplib::Request&, httplib::Response& response) {
     response.set_content(metrics_->Render(), "text/plain; version=0.0.4");
   });

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <atomic>
+#include <cstddef>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -60,7 +61,12 @@ class Metrics {
   std::map<std::string, std::pair<int64_t, int64_t>> loads_;  // model -> (loads, failures)
 };
 
-// GET /metrics on `address` ("127.0.0.1:9090"; port 0 picks one).
+// The most of a request body the metrics endpoint reads (a GET has none):
+// a larger one is refused 413 without being buffered.
+inline constexpr size_t kMetricsPayloadMaxBytes = 4096;
+
+// GET /metrics on `address` ("127.0.0.1:9090"; port 0 picks one); any other
+// method is refused 405 without reading its body.
 class MetricsHttpServer {
  public:
   explicit MetricsHttpServer(const Metrics* metrics);
