@@ -3,15 +3,45 @@
 #include <cmath>
 #include <utility>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
+#include "model/core/canonical_skeleton.h"
 #include "model/core/foot_planting.h"
+#include "model/core/status_macros.h"
 #include "proto/convert/proto_convert.h"
 
 namespace retarget {
 
-absl::StatusOr<SessionRequest> DecodeSessionRequest(const v1::OpenSession& open,
-                                                    const std::string& field, int max_joints) {
+namespace {
+
+// ResourceExhausted naming `where` when `name` is longer than kMaxNameBytes.
+absl::Status CheckNameLength(absl::string_view name, const std::string& where) {
+  if (name.size() <= static_cast<size_t>(kMaxNameBytes)) return absl::OkStatus();
+  return absl::ResourceExhaustedError(absl::StrCat(where, ": ", QuoteClientString(name),
+                                                   " is longer than the limit of ",
+                                                   kMaxNameBytes, " bytes"));
+}
+
+// A joint map's size and strings, before it is copied or looked into.
+absl::Status CheckJointMap(const google::protobuf::Map<std::string, std::string>& map,
+                           const std::string& where) {
+  if (map.size() > static_cast<size_t>(kCanonicalJointCount)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(where, ": ", map.size(), " entries, more than the ", kCanonicalJointCount,
+                     " canonical joints a map can name"));
+  }
+  for (const auto& entry : map) {
+    RETURN_IF_ERROR(CheckNameLength(entry.first, where + " key"));
+    RETURN_IF_ERROR(CheckNameLength(
+        entry.second, absl::StrCat(where, "[", QuoteClientString(entry.first), "]")));
+  }
+  return absl::OkStatus();
+}
+
+// The sizes of everything the client named, before any of it is decoded.
+absl::Status CheckSessionSizes(const v1::OpenSession& open, const std::string& field,
+                               int max_joints) {
   for (const auto& [name, skeleton] :
        {std::pair{".source", &open.source()}, std::pair{".target", &open.target()}}) {
     if (skeleton->joints_size() > max_joints) {
@@ -19,7 +49,29 @@ absl::StatusOr<SessionRequest> DecodeSessionRequest(const v1::OpenSession& open,
                                                        " joints, more than the limit of ",
                                                        max_joints, " (--max-joints)"));
     }
+    for (int j = 0; j < skeleton->joints_size(); ++j) {
+      RETURN_IF_ERROR(CheckNameLength(skeleton->joints(j).name(),
+                                      absl::StrCat(field, name, ".joints[", j, "].name")));
+    }
   }
+  RETURN_IF_ERROR(CheckNameLength(open.model(), field + ".model"));
+  RETURN_IF_ERROR(CheckJointMap(open.source_joint_map(), field + ".source_joint_map"));
+  return CheckJointMap(open.target_joint_map(), field + ".target_joint_map");
+}
+
+}  // namespace
+
+std::string QuoteClientString(absl::string_view text) {
+  if (text.size() <= static_cast<size_t>(kMaxQuotedBytes)) {
+    return absl::StrCat("'", absl::CHexEscape(text), "'");
+  }
+  return absl::StrCat("'", absl::CHexEscape(text.substr(0, kMaxQuotedBytes)), "...' (",
+                      text.size(), " bytes)");
+}
+
+absl::StatusOr<SessionRequest> DecodeSessionRequest(const v1::OpenSession& open,
+                                                    const std::string& field, int max_joints) {
+  RETURN_IF_ERROR(CheckSessionSizes(open, field, max_joints));
   SessionRequest request;
   request.fps = open.fps() == 0.0 ? 30.0 : open.fps();
   if (!std::isfinite(request.fps) || request.fps <= 0.0 || request.fps > 1000.0) {

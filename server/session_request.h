@@ -8,6 +8,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "model/checkpoint/manifest.h"
 #include "model/core/joint_map.h"
 #include "model/core/skeleton.h"
@@ -18,6 +19,18 @@ namespace retarget {
 // --max-joints' default: a few hundred joints per skeleton (a game rig with
 // fingers and face has ~200; per-frame work is O(joints) on the shared thread).
 inline constexpr int kDefaultMaxJoints = 512;
+
+// The longest joint name, joint-map key or value and model name a client may
+// send, in bytes (a game rig's longest joint name is a few dozen): each is
+// copied into every skeleton an open stream keeps.
+inline constexpr int kMaxNameBytes = 256;
+// The most of a client's string a status quotes: a status travels as
+// metadata, which gRPC limits (8 KB), and must stay small whatever was sent.
+inline constexpr int kMaxQuotedBytes = 64;
+
+// `text` as a status quotes it: C-escaped, cut to kMaxQuotedBytes with the
+// full length said ("'mixamorig:Hi...' (15000 bytes)").
+std::string QuoteClientString(absl::string_view text);
 
 // How far |q| of an incoming rotation may be from 1 before it is refused;
 // accepted rotations are normalised.
@@ -35,7 +48,10 @@ struct SessionRequest {
 };
 
 // ResourceExhausted naming the limit for a skeleton of more than `max_joints`
-// joints (checked before it is decoded); InvalidArgument naming the field
+// joints, a joint name, joint-map key or value or model name of more than
+// kMaxNameBytes, and InvalidArgument for a joint map of more entries than
+// the canonical joints it can name (all checked before anything is decoded or
+// copied); InvalidArgument naming the field
 // (prefixed by `field`, "open" or "session") for a bad fps, skeleton,
 // contacts or queue_policy value.
 absl::StatusOr<SessionRequest> DecodeSessionRequest(const v1::OpenSession& open,

@@ -92,5 +92,68 @@ TEST(SessionRequestTest, MappingErrorsNameTheMessageFieldNotTheCliFlag) {
                   .ok());
 }
 
+// Names and joint maps are bounded before anything is decoded or copied, and
+// the errors name the field and the limit and quote a bounded part of the
+// client's string.
+TEST(SessionRequestTest, LongNamesAndLargeJointMapsAreRefusedNamingTheFieldAndTheLimit) {
+  const std::string long_name(15000, 'x');
+  const struct {
+    void (*spoil)(v1::OpenSession*, const std::string&);
+    absl::StatusCode code;
+    const char* field;
+    const char* limit;
+  } cases[] = {
+      {[](v1::OpenSession* o, const std::string& n) {
+         o->mutable_source()->mutable_joints(2)->set_name(n);
+       },
+       absl::StatusCode::kResourceExhausted, "open.source.joints[2].name", "256 bytes"},
+      {[](v1::OpenSession* o, const std::string& n) {
+         *o->mutable_target() = o->source();
+         o->mutable_target()->mutable_joints(0)->set_parent(5);  // bad too, but sizes come first
+         o->mutable_target()->mutable_joints(4)->set_name(n);
+       },
+       absl::StatusCode::kResourceExhausted, "open.target.joints[4].name", "256 bytes"},
+      {[](v1::OpenSession* o, const std::string& n) { o->set_model(n + n); },
+       absl::StatusCode::kResourceExhausted, "open.model", "256 bytes"},
+      {[](v1::OpenSession* o, const std::string& n) {
+         (*o->mutable_source_joint_map())[n] = "Hips";
+       },
+       absl::StatusCode::kResourceExhausted, "open.source_joint_map key", "256 bytes"},
+      {[](v1::OpenSession* o, const std::string& n) {
+         (*o->mutable_target_joint_map())["Head"] = n;
+       },
+       absl::StatusCode::kResourceExhausted, "open.target_joint_map['Head']", "256 bytes"},
+      {[](v1::OpenSession* o, const std::string&) {
+         for (int i = 0; i < 1000; ++i) {
+           (*o->mutable_source_joint_map())["joint" + std::to_string(i)] = "Hips";
+         }
+       },
+       absl::StatusCode::kInvalidArgument, "open.source_joint_map: 1000 entries",
+       "22 canonical joints"},
+  };
+  for (const auto& c : cases) {
+    v1::OpenSession open = HumanoidOpen();
+    c.spoil(&open, long_name);
+    const absl::StatusOr<SessionRequest> request = DecodeSessionRequest(open, "open", 512);
+    EXPECT_EQ(request.status().code(), c.code) << c.field << ": " << request.status();
+    const std::string message(request.status().message());
+    EXPECT_THAT(message, HasSubstr(c.field));
+    EXPECT_THAT(message, HasSubstr(c.limit));
+    EXPECT_LT(message.size(), 300u) << c.field;
+  }
+  // At the limit is fine.
+  v1::OpenSession open = HumanoidOpen();
+  open.mutable_source()->mutable_joints(2)->set_name(std::string(kMaxNameBytes, 'j'));
+  (*open.mutable_source_joint_map())["Head"] = std::string(kMaxNameBytes, 'h');
+  EXPECT_TRUE(DecodeSessionRequest(open, "open", 512).ok());
+}
+
+TEST(SessionRequestTest, QuotedClientStringsAreEscapedAndCut) {
+  EXPECT_EQ(QuoteClientString("Hips"), "'Hips'");
+  EXPECT_EQ(QuoteClientString("a\nb'"), "'a\\nb\\''");
+  const std::string quoted = QuoteClientString(std::string(100000, 'y'));
+  EXPECT_EQ(quoted, "'" + std::string(kMaxQuotedBytes, 'y') + "...' (100000 bytes)");
+}
+
 }  // namespace
 }  // namespace retarget
