@@ -49,7 +49,7 @@ get_filename_component(RETARGET_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/dat
 set(RETARGET_UNPACKED_DATA "${CMAKE_BINARY_DIR}/data")
 if(EXISTS "${RETARGET_SHARED_DATA}/mixamo.tar.gz")
   set(data_stamps)
-  foreach(archive mixamo peer-san)
+  foreach(archive mixamo peer-san foreign-mocap)
     set(stamp "${RETARGET_UNPACKED_DATA}/.${archive}.stamp")
     add_custom_command(
       OUTPUT "${stamp}"

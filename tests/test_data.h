@@ -7,7 +7,8 @@ namespace retarget::testing {
 
 // ../shared/data (plain files: bvh/, gltf/), or "" when absent.
 std::string SharedDataDir();
-// build/data (unpacked archives: mixamo/, peer-san/), or "" when absent.
+// build/data (unpacked archives: mixamo/, peer-san/, foreign-mocap/), or ""
+// when absent.
 std::string UnpackedDataDir();
 // A fresh empty directory under the system temp dir, unique per call.
 std::string MakeTempDir();

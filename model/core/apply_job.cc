@@ -37,15 +37,13 @@ absl::Status ApplyJob::Validate() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<JointMap> MapSkeleton(const Skeleton& skeleton, const std::string& joint_map_path,
+absl::StatusOr<JointMap> MapSkeleton(const Animation& animation, const std::string& joint_map_path,
                                      const std::string& label, const std::string& joint_map_flag) {
-  absl::StatusOr<JointMap> map;
-  if (joint_map_path.empty()) {
-    map = MapToCanonical(skeleton);
-  } else {
-    ASSIGN_OR_RETURN(const UserJointMap user_map, ReadUserJointMap(joint_map_path));
-    map = MapToCanonical(skeleton, user_map);
+  UserJointMap user_map;
+  if (!joint_map_path.empty()) {
+    ASSIGN_OR_RETURN(user_map, ReadUserJointMap(joint_map_path));
   }
+  absl::StatusOr<JointMap> map = MapToCanonical(animation.skeleton, user_map, &animation.motion);
   if (!map.ok()) {
     return absl::Status(map.status().code(),
                         absl::StrFormat("%s: %s", label,
@@ -61,22 +59,35 @@ absl::StatusOr<Animation> ApplyJob::Run() const {
   ASSIGN_OR_RETURN(const Animation target, ReadMotionFile(target_path, target_options));
   ASSIGN_OR_RETURN(
       const JointMap source_map,
-      MapSkeleton(source.skeleton, source_joint_map_path,
+      MapSkeleton(source, source_joint_map_path,
                   absl::StrFormat("source file '%s'", source_path), "--source-joint-map"));
   ASSIGN_OR_RETURN(
       const JointMap target_map,
-      MapSkeleton(target.skeleton, target_joint_map_path,
+      MapSkeleton(target, target_joint_map_path,
                   absl::StrFormat("target file '%s'", target_path), "--target-joint-map"));
   // Every method works in the project's conventions: both sides conformed to
   // their reference poses, the result restored onto the target's own rest.
   const std::string source_label = absl::StrFormat("source file '%s'", source_path);
   const std::string target_label = absl::StrFormat("target file '%s'", target_path);
-  ASSIGN_OR_RETURN(const ConformedSkeleton source_conformed,
-                   ConformSkeleton(source.skeleton, source_map, &source.motion,
-                                   {source_reference_frame}, source_label));
-  ASSIGN_OR_RETURN(const ConformedSkeleton target_conformed,
-                   ConformSkeleton(target.skeleton, target_map, &target.motion,
-                                   {target_reference_frame}, target_label));
+  const auto reference_of = [](const Animation& animation, const JointMap& map, int frame,
+                                const std::string& label) -> absl::StatusOr<ReferencePose> {
+    absl::StatusOr<ReferencePose> reference =
+        FindReferencePose(animation.skeleton, map, &animation.motion, {frame});
+    if (!reference.ok()) {
+      return absl::Status(reference.status().code(),
+                          absl::StrFormat("%s: %s", label, reference.status().message()));
+    }
+    return reference;
+  };
+  ASSIGN_OR_RETURN(const ReferencePose source_reference,
+                   reference_of(source, source_map, source_reference_frame, source_label));
+  ASSIGN_OR_RETURN(const ReferencePose target_reference,
+                   reference_of(target, target_map, target_reference_frame, target_label));
+  ASSIGN_OR_RETURN(const ConformedPair pair,
+                   ConformPair(source.skeleton, source_map, source_reference, target.skeleton,
+                               target_map, target_reference));
+  const ConformedSkeleton& source_conformed = pair.source;
+  const ConformedSkeleton& target_conformed = pair.target;
   for (const auto& [label, side] : {std::pair{&source_label, &source_conformed},
                                     std::pair{&target_label, &target_conformed}}) {
     if (note && !side->identity()) note(absl::StrCat(*label, ": reference pose ", side->reference().description));

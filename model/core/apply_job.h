@@ -60,10 +60,11 @@ struct ApplyJob {
   absl::StatusOr<Animation> Run() const;
 };
 
-// Maps a skeleton with an optional user map file (empty path = automatic only).
-// Errors are prefixed with `label`; the mapping's advice to pass a map with
-// "--joint-map" names `joint_map_flag` instead (apply has one per side).
-absl::StatusOr<JointMap> MapSkeleton(const Skeleton& skeleton, const std::string& joint_map_path,
+// Maps an animation's skeleton with an optional user map file (empty path =
+// automatic only; its motion shows the shape where neither names nor the rest
+// pose do). Errors are prefixed with `label`; the mapping's advice to pass a
+// map with "--joint-map" names `joint_map_flag` instead (apply has one per side).
+absl::StatusOr<JointMap> MapSkeleton(const Animation& animation, const std::string& joint_map_path,
                                      const std::string& label,
                                      const std::string& joint_map_flag = "--joint-map");
 

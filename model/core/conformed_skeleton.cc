@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "model/core/copy_retarget.h"
 #include "model/core/rotation.h"
@@ -190,6 +191,33 @@ absl::StatusOr<ConformedSkeleton> ConformSkeleton(const Skeleton& skeleton, cons
                         absl::StrFormat("%s: %s", label, conformed.status().message()));
   }
   return conformed;
+}
+
+absl::StatusOr<ConformedPair> ConformPair(const Skeleton& source, const JointMap& source_map,
+                                          const ReferencePose& source_reference,
+                                          const Skeleton& target, const JointMap& target_map,
+                                          const ReferencePose& target_reference) {
+  ASSIGN_OR_RETURN(ConformedSkeleton source_side,
+                   ConformedSkeleton::Create(source, source_map, source_reference));
+  ASSIGN_OR_RETURN(ConformedSkeleton target_side,
+                   ConformedSkeleton::Create(target, target_map, target_reference));
+  if (source_side.identity() && target_side.identity()) {
+    return ConformedPair{std::move(source_side), std::move(target_side)};
+  }
+  const auto straightened = [](const Skeleton& skeleton, const JointMap& map,
+                                const ReferencePose& reference, const char* other) {
+    return ConformedSkeleton::Create(
+        skeleton, map,
+        StraightenedReference(skeleton, map, reference,
+                              absl::StrCat("to the canonical directions, as the ", other, "'s")));
+  };
+  if (!source_reference.straightened) {
+    ASSIGN_OR_RETURN(source_side, straightened(source, source_map, source_reference, "target"));
+  }
+  if (!target_reference.straightened) {
+    ASSIGN_OR_RETURN(target_side, straightened(target, target_map, target_reference, "source"));
+  }
+  return ConformedPair{std::move(source_side), std::move(target_side)};
 }
 
 }  // namespace retarget

@@ -78,6 +78,23 @@ class ConformedSkeleton {
   glm::dvec3 floor_offset_{0.0};
 };
 
+// The two sides of a retarget, conformed so that their references agree. Two
+// skeletons already in the project's conventions (identity: Mixamo
+// characters, whose bind poses are the convention the paired ground truth
+// follows) keep their zero poses bit for bit. Otherwise a side whose
+// reference was taken as it is (a zero pose, a T-pose frame) is straightened
+// to the exact canonical directions as a derived one is: a creature's
+// bent-knee bind pose beside a capture's straightened stance would otherwise
+// bend the knees of every frame by the difference.
+struct ConformedPair {
+  ConformedSkeleton source;
+  ConformedSkeleton target;
+};
+absl::StatusOr<ConformedPair> ConformPair(const Skeleton& source, const JointMap& source_map,
+                                          const ReferencePose& source_reference,
+                                          const Skeleton& target, const JointMap& target_map,
+                                          const ReferencePose& target_reference);
+
 // FindReferencePose + Create; errors are prefixed with `label` ("source file
 // 'walk.bvh'").
 absl::StatusOr<ConformedSkeleton> ConformSkeleton(const Skeleton& skeleton, const JointMap& map,

@@ -13,6 +13,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "model/core/forward_kinematics.h"
+#include "model/core/humanoid_topology.h"
 #include "model/core/status_macros.h"
 
 namespace retarget {
@@ -52,8 +53,9 @@ bool IsLimbBase(const std::string& base);
 ParsedName ParseName(std::string_view name) {
   std::string_view s = StripNamespace(name);
   // Rig prefixes that carry no meaning: glTF exports of Mixamo rigs drop the
-  // colon ("mixamorigHips"); Reallusion CC3 ("CC_Base_Hip"); 3ds Max biped.
-  for (std::string_view prefix : {"mixamorig", "CC_Base_", "Bip001", "Bip01"}) {
+  // colon ("mixamorigHips"); Reallusion CC3 ("CC_Base_Hip"); 3ds Max biped;
+  // VRoid's VRM ("J_Bip_L_UpperLeg"); Blender Rigify's deform bones.
+  for (std::string_view prefix : {"mixamorig", "CC_Base_", "Bip001", "Bip01", "J_Bip_", "DEF-"}) {
     if (StartsWith(s, prefix) && s.size() > prefix.size()) {
       s.remove_prefix(prefix.size());
       // "mixamorig1_Hips", "mixamorig2:..." (a second character in one scene).
@@ -66,7 +68,9 @@ ParsedName ParseName(std::string_view name) {
   s = TrimSeparators(s);
   ParsedName out;
   const std::string lower = Lower(s);
-  if (StartsWith(lower, "left")) {
+  if (s.size() > 2 && s[0] == 'C' && s[1] == '_') {  // VRoid's centre joints
+    s.remove_prefix(2);
+  } else if (StartsWith(lower, "left")) {
     out.side = 'L';
     s.remove_prefix(4);
   } else if (StartsWith(lower, "right")) {
@@ -89,7 +93,11 @@ ParsedName ParseName(std::string_view name) {
     out.side = static_cast<char>(std::toupper(static_cast<unsigned char>(s[0])));
     s.remove_prefix(1);
   }
-  out.base = Lower(TrimSeparators(s));
+  // Separators inside carry no meaning: Unreal's "spine_01", Blender's
+  // "upper_arm", "Neck Twist 01".
+  for (char c : Lower(TrimSeparators(s))) {
+    if (c != '_' && c != ' ' && c != '.' && c != '-') out.base.push_back(c);
+  }
   return out;
 }
 
@@ -159,15 +167,26 @@ glm::dvec3 InverseApply(const Transform& t, const glm::dvec3& point) {
 
 class Mapper {
  public:
-  Mapper(const Skeleton& skeleton, const std::array<int, kCanonicalJointCount>& forced)
-      : skeleton_(skeleton), forced_(forced), rest_(RestWorld(skeleton)) {
+  // `forced` joints (-1: none) are bound first, each by its `forced_rule`.
+  Mapper(const Skeleton& skeleton, const std::array<int, kCanonicalJointCount>& forced,
+         const std::array<const char*, kCanonicalJointCount>& forced_rule)
+      : skeleton_(skeleton), forced_(forced), forced_rule_(forced_rule), rest_(RestWorld(skeleton)) {
     parsed_.reserve(skeleton.joints.size());
     for (const Joint& joint : skeleton.joints) parsed_.push_back(ParseName(joint.name));
   }
 
+  // Per joint, the side its name says ('L', 'R' or 0).
+  std::vector<char> NameSides() const {
+    std::vector<char> sides;
+    for (const ParsedName& parsed : parsed_) sides.push_back(parsed.side);
+    return sides;
+  }
+
   absl::StatusOr<JointMap> Run() {
-    for (int c = 0; c < kCanonicalJointCount; ++c) map_.bindings[c].joint = forced_[c];
-    if (Bound(kHead) < 0) Set(kHead, Pick(kHead, -1, -1));
+    for (int c = 0; c < kCanonicalJointCount; ++c) {
+      if (forced_[c] >= 0) Set(c, forced_[c], forced_rule_[c]);
+    }
+    if (Bound(kHead) < 0) Set(kHead, Pick(kHead, -1, -1), kByName);
     MapArm(kLeftShoulder);
     MapArm(kRightShoulder);
     MapLeg(kLeftUpLeg);
@@ -180,16 +199,21 @@ class Mapper {
   }
 
  private:
+  static constexpr const char* kByName = "name";
+  static constexpr const char* kByHierarchy = "hierarchy";
+
   int Bound(int c) const { return map_.bindings[c].joint; }
-  void Set(int c, int joint) {
+  void Set(int c, int joint, const char* rule) {
     map_.bindings[c].joint = joint;
     map_.bindings[c].local_offset = glm::dvec3(0.0);
     map_.bindings[c].synthesized = false;
+    map_.bindings[c].rule = joint >= 0 ? rule : "";
   }
   void Synthesize(int c, int joint, const glm::dvec3& world_point, const std::string& why) {
     map_.bindings[c].joint = joint;
     map_.bindings[c].local_offset = InverseApply(rest_[joint], world_point);
     map_.bindings[c].synthesized = true;
+    map_.bindings[c].rule = "synthesized";
     map_.notes.push_back(absl::StrCat("synthesized ", CName(c), " ", why));
   }
 
@@ -223,7 +247,7 @@ class Mapper {
   void MapArm(int shoulder) {
     int below = -1;
     for (int c = shoulder + 3; c >= shoulder; --c) {
-      if (Bound(c) < 0) Set(c, Pick(c, below, -1));
+      if (Bound(c) < 0) Set(c, Pick(c, below, -1), kByName);
       if (Bound(c) < 0 && below >= 0 && c != shoulder) SetParentOf(c, below);
       if (Bound(c) >= 0) below = Bound(c);
     }
@@ -261,7 +285,7 @@ class Mapper {
     for (const CanonicalBinding& b : map_.bindings) {
       if (b.joint == parent) return;
     }
-    Set(c, parent);
+    Set(c, parent, "parent of the joint below");
     map_.notes.push_back(absl::StrCat(CName(c), " is '", skeleton_.joints[parent].name,
                                       "', the parent of '", skeleton_.joints[below].name, "'"));
   }
@@ -271,21 +295,21 @@ class Mapper {
   void MapLeg(int upleg) {
     int below = -1;
     for (int c = upleg + 2; c >= upleg; --c) {
-      if (Bound(c) < 0) Set(c, Pick(c, below, -1));
+      if (Bound(c) < 0) Set(c, Pick(c, below, -1), kByName);
       if (Bound(c) < 0 && below >= 0) SetParentOf(c, below);
       if (Bound(c) >= 0) below = Bound(c);
     }
     const int toe = upleg + 3;
     const int foot = Bound(upleg + 2);
     if (Bound(toe) >= 0 || foot < 0) return;
-    Set(toe, Pick(toe, -1, foot));
+    Set(toe, Pick(toe, -1, foot), kByName);
     if (Bound(toe) >= 0) return;
     const std::vector<int> children = skeleton_.Children(foot);
     if (skeleton_.joints[foot].end_site) {
       Synthesize(toe, foot, rest_[foot].Apply(*skeleton_.joints[foot].end_site),
                  absl::StrCat("at the End Site of '", skeleton_.joints[foot].name, "'"));
     } else if (children.size() == 1) {
-      Set(toe, children[0]);
+      Set(toe, children[0], kByHierarchy);
       map_.notes.push_back(absl::StrCat(CName(toe), " is '", skeleton_.joints[children[0]].name,
                                         "', the only child of the foot"));
     }
@@ -322,14 +346,14 @@ class Mapper {
       const int chest = CommonAncestor({Bound(kHead), Bound(kLeftShoulder), Bound(kRightShoulder)});
       if (chest >= 0 && chest != Bound(kHead) && chest != Bound(kLeftShoulder) &&
           chest != Bound(kRightShoulder)) {
-        Set(kSpine2, chest);
+        Set(kSpine2, chest, kByHierarchy);
       }
     }
     const int chest = Bound(kSpine2);
     if (Bound(kHips) < 0) {
       const int hips = CommonAncestor({Bound(kLeftUpLeg), Bound(kRightUpLeg), chest});
       if (hips >= 0 && hips != chest && hips != Bound(kLeftUpLeg) && hips != Bound(kRightUpLeg)) {
-        Set(kHips, hips);
+        Set(kHips, hips, kByHierarchy);
       }
     }
     const int hips = Bound(kHips);
@@ -346,9 +370,10 @@ class Mapper {
           if (neck < 0 && parsed_[j].side == 0 && parsed_[j].base == alias) neck = j;
         }
       }
+      const char* rule = neck >= 0 ? kByName : kByHierarchy;
       if (neck < 0 && !path.empty()) neck = path.front();
       if (neck >= 0) {
-        Set(kNeck, neck);
+        Set(kNeck, neck, rule);
       } else {
         Synthesize(kNeck, chest, 0.5 * (rest_[chest].translation + rest_[head].translation),
                    "half way between the chest and the head");
@@ -386,12 +411,12 @@ class Mapper {
       spine1 = chain[i1];
     }
     if (spine >= 0) {
-      if (Bound(kSpine) < 0) Set(kSpine, spine);
-      if (Bound(kSpine1) < 0) Set(kSpine1, spine1);
+      if (Bound(kSpine) < 0) Set(kSpine, spine, kByHierarchy);
+      if (Bound(kSpine1) < 0) Set(kSpine1, spine1, kByHierarchy);
       return;
     }
     if (n == 2) {
-      if (Bound(kSpine) < 0) Set(kSpine, chain[0]);
+      if (Bound(kSpine) < 0) Set(kSpine, chain[0], kByHierarchy);
       if (Bound(kSpine1) < 0) {
         Synthesize(
             kSpine1, chain[0], 0.5 * (rest_[chain[0]].translation + rest_[chain[1]].translation),
@@ -487,6 +512,7 @@ class Mapper {
 
   const Skeleton& skeleton_;
   const std::array<int, kCanonicalJointCount>& forced_;
+  const std::array<const char*, kCanonicalJointCount>& forced_rule_;
   const std::vector<Transform> rest_;
   std::vector<ParsedName> parsed_;
   JointMap map_;
@@ -499,6 +525,11 @@ absl::StatusOr<JointMap> MapToCanonical(const Skeleton& skeleton) {
 }
 
 absl::StatusOr<JointMap> MapToCanonical(const Skeleton& skeleton, const UserJointMap& user_map) {
+  return MapToCanonical(skeleton, user_map, nullptr);
+}
+
+absl::StatusOr<JointMap> MapToCanonical(const Skeleton& skeleton, const UserJointMap& user_map,
+                                        const Motion* motion) {
   RETURN_IF_ERROR(skeleton.Validate());
   std::array<int, kCanonicalJointCount> forced;
   forced.fill(-1);
@@ -529,8 +560,37 @@ absl::StatusOr<JointMap> MapToCanonical(const Skeleton& skeleton, const UserJoin
     }
     forced[c] = joint;
   }
-  Mapper mapper(skeleton, forced);
-  ASSIGN_OR_RETURN(JointMap map, mapper.Run());
+  std::array<const char*, kCanonicalJointCount> forced_rule;
+  forced_rule.fill("user map");
+  Mapper by_name(skeleton, forced, forced_rule);
+  absl::StatusOr<JointMap> named = by_name.Run();
+  if (!named.ok()) {
+    // Names no rule knows: the shape of the hierarchy binds what the user's
+    // map does not, and the name and hierarchy rules do the rest.
+    absl::StatusOr<TopologyBindings> shape = BindByTopology(skeleton, by_name.NameSides(), motion);
+    if (!shape.ok()) {
+      return absl::Status(named.status().code(),
+                          absl::StrCat(named.status().message(),
+                                       ". Nor does its shape map: ", shape.status().message()));
+    }
+    for (int c = 0; c < kCanonicalJointCount; ++c) {
+      if (forced[c] < 0 && shape->joints[c] >= 0) {
+        forced[c] = shape->joints[c];
+        forced_rule[c] = "shape";
+      }
+    }
+    Mapper by_shape(skeleton, forced, forced_rule);
+    absl::StatusOr<JointMap> shaped = by_shape.Run();
+    if (!shaped.ok()) {
+      return absl::Status(named.status().code(),
+                          absl::StrCat(named.status().message(), ". Its shape maps the main joints (",
+                                       shape->notes.front(), ") but not the rest: ",
+                                       shaped.status().message()));
+    }
+    shaped->notes.insert(shaped->notes.begin(), shape->notes.begin(), shape->notes.end());
+    named = std::move(shaped);
+  }
+  JointMap map = *std::move(named);
   if (!user_map.empty()) {
     map.notes.insert(map.notes.begin(),
                      absl::StrFormat("%d joints given by the user joint map", user_map.size()));

@@ -25,6 +25,11 @@ struct CanonicalBinding {
   // at the foot's End Site) the synthesized position.
   glm::dvec3 local_offset{0.0};
   bool synthesized = false;
+  // Which rule chose the joint, for `retarget inspect`: "user map", "name",
+  // "shape" (model/core/humanoid_topology.h), "parent of the joint below",
+  // "hierarchy" (where limbs and spine branch, the chain between) or
+  // "synthesized".
+  std::string rule;
 };
 
 struct JointMap {
@@ -33,16 +38,23 @@ struct JointMap {
   std::vector<std::string> notes;
 };
 
-// Maps a humanoid skeleton automatically (Mixamo with or without namespace,
-// CMU-style, Bandai, Reallusion CC3, pirouette/DAZ-style names). A skeleton that
-// cannot be mapped gives InvalidArgument listing the missing canonical joints
-// and how to pass a JSON map.
+// Maps a humanoid skeleton automatically: by name (Mixamo with any prefix,
+// CMU cgspeed and ASF, Bandai, Xsens MVN, OptiTrack, Unreal, Unity, VRM,
+// Reallusion CC3, DAZ, 3ds Max biped), and where the names do not
+// map it, by its shape (model/core/humanoid_topology.h). A skeleton that
+// cannot be mapped gives InvalidArgument listing the missing canonical joints,
+// why its shape is not a humanoid's, and how to pass a JSON map.
 absl::StatusOr<JointMap> MapToCanonical(const Skeleton& skeleton);
 
 // A user map: canonical name -> joint name in the file. Joints not named fall
 // back to the automatic rules.
 using UserJointMap = std::map<std::string, std::string>;
 absl::StatusOr<JointMap> MapToCanonical(const Skeleton& skeleton, const UserJointMap& user_map);
+// The same, where the names do not map and the rest pose shows no humanoid
+// (bones along their X axes), reading the shape in frames of `motion` too
+// (nullptr: the rest pose only).
+absl::StatusOr<JointMap> MapToCanonical(const Skeleton& skeleton, const UserJointMap& user_map,
+                                        const Motion* motion);
 
 // OK when every binding of `map` names a joint of `skeleton`; otherwise
 // InvalidArgument naming the canonical joint, with `which` ("source", "target")

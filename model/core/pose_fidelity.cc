@@ -11,9 +11,15 @@
 #include "model/core/status_macros.h"
 
 namespace retarget {
+
+const std::array<const char*, kFidelitySegmentCount> kFidelitySegmentNames = {
+    "left thigh",     "left shin",       "left foot",  "right thigh",   "right shin",
+    "right foot",     "left upper arm",  "left forearm", "right upper arm", "right forearm",
+    "hips to neck",   "neck to head"};
+
 namespace {
 
-constexpr std::array<std::pair<int, int>, 12> kSegments = {{
+constexpr std::array<std::pair<int, int>, kFidelitySegmentCount> kSegments = {{
     {kLeftUpLeg, kLeftLeg},     {kLeftLeg, kLeftFoot},       {kLeftFoot, kLeftToeBase},
     {kRightUpLeg, kRightLeg},   {kRightLeg, kRightFoot},     {kRightFoot, kRightToeBase},
     {kLeftArm, kLeftForeArm},   {kLeftForeArm, kLeftHand},   {kRightArm, kRightForeArm},
@@ -80,6 +86,11 @@ glm::dquat BestRotation(const std::vector<glm::dvec3>& s, const std::vector<glm:
   return glm::normalize(glm::dquat(q[0], q[1], q[2], q[3]));
 }
 
+// A foot moving along its floor slower than this is planted: a walking
+// foot's stance drifts well under a tenth of a leg per second, its swing
+// moves at several legs per second.
+constexpr double kPlantedLegsPerSecond = 0.5;
+
 struct Side {
   std::vector<Transform> world;  // canonical, frame-major
   glm::dvec3 up;
@@ -128,15 +139,18 @@ absl::StatusOr<PoseFidelity> ScorePoseFidelity(const Animation& source, const Jo
   ASSIGN_OR_RETURN(const Side src, Measure(source, source_map, /*own_floor=*/false));
   ASSIGN_OR_RETURN(const Side res, Measure(result, result_map, /*own_floor=*/true));
   std::vector<glm::dvec3> s_dirs, r_dirs;
+  std::vector<int> segment_of;
   for (int f = 0; f < frames; ++f) {
     const Transform* s = &src.world[static_cast<size_t>(f) * kCanonicalJointCount];
     const Transform* r = &res.world[static_cast<size_t>(f) * kCanonicalJointCount];
-    for (const auto& [a, b] : kSegments) {
+    for (int k = 0; k < kFidelitySegmentCount; ++k) {
+      const auto& [a, b] = kSegments[k];
       const glm::dvec3 sd = s[b].translation - s[a].translation;
       const glm::dvec3 rd = r[b].translation - r[a].translation;
       if (!(glm::length(sd) > 0.0) || !(glm::length(rd) > 0.0)) continue;
       s_dirs.push_back(glm::normalize(sd));
       r_dirs.push_back(glm::normalize(rd));
+      segment_of.push_back(k);
     }
   }
   PoseFidelity out;
@@ -145,10 +159,16 @@ absl::StatusOr<PoseFidelity> ScorePoseFidelity(const Animation& source, const Jo
   std::vector<double> errors;
   errors.reserve(s_dirs.size());
   double sum = 0.0;
+  std::array<int, kFidelitySegmentCount> segment_count{};
   for (size_t i = 0; i < s_dirs.size(); ++i) {
     const double c = std::clamp(glm::dot(align * s_dirs[i], r_dirs[i]), -1.0, 1.0);
     errors.push_back(std::acos(c) * 180.0 / 3.14159265358979323846);
     sum += errors.back();
+    out.segment_error_mean_deg[segment_of[i]] += errors.back();
+    ++segment_count[segment_of[i]];
+  }
+  for (int k = 0; k < kFidelitySegmentCount; ++k) {
+    if (segment_count[k] > 0) out.segment_error_mean_deg[k] /= segment_count[k];
   }
   if (!errors.empty()) {
     out.limb_error_mean_deg = sum / static_cast<double>(errors.size());
@@ -165,6 +185,35 @@ absl::StatusOr<PoseFidelity> ScorePoseFidelity(const Animation& source, const Jo
       ++on_floor;
       both_on_floor += std::abs(LowestFoot(r, res.up) - res.floor) <= 0.1 * res.leg;
     }
+  }
+  // Contact slide: where a source foot is planted (on its floor and still),
+  // how fast the result's same foot moves along its floor.
+  const double fps = source.motion.fps > 0.0 ? source.motion.fps : 30.0;
+  const auto along_floor = [](const glm::dvec3& d, const glm::dvec3& up) {
+    return glm::length(d - glm::dot(d, up) * up);
+  };
+  double source_slide = 0.0, result_slide = 0.0;
+  int contact_steps = 0;
+  for (int f = 1; f < frames; ++f) {
+    const Transform* s0 = &src.world[static_cast<size_t>(f - 1) * kCanonicalJointCount];
+    const Transform* s1 = &src.world[static_cast<size_t>(f) * kCanonicalJointCount];
+    const Transform* r0 = &res.world[static_cast<size_t>(f - 1) * kCanonicalJointCount];
+    const Transform* r1 = &res.world[static_cast<size_t>(f) * kCanonicalJointCount];
+    for (const auto& [foot, toe] : {std::pair{kLeftFoot, kLeftToeBase}, {kRightFoot, kRightToeBase}}) {
+      const double low = std::min(glm::dot(s1[foot].translation, src.up),
+                                  glm::dot(s1[toe].translation, src.up));
+      const double s_speed =
+          along_floor(s1[foot].translation - s0[foot].translation, src.up) * fps / src.leg;
+      if (low - src.floor > 0.1 * src.leg || s_speed > kPlantedLegsPerSecond) continue;
+      source_slide += s_speed;
+      result_slide +=
+          along_floor(r1[foot].translation - r0[foot].translation, res.up) * fps / res.leg;
+      ++contact_steps;
+    }
+  }
+  if (contact_steps > 0) {
+    out.source_contact_slide = source_slide / contact_steps;
+    out.result_contact_slide = result_slide / contact_steps;
   }
   out.source_upright = static_cast<double>(source_up) / frames;
   out.result_upright = static_cast<double>(result_up) / frames;

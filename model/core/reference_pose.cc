@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <optional>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -153,7 +155,19 @@ Stance Classify(const Positions& p) {
                                    AngleDeg(p[kRightHand] - p[kRightArm], -l));
   s.tpose = s.standing && spine_deg <= kTPoseSpineDeg && legs_deg <= kTPoseSpineDeg &&
             arms_deg <= kTPoseArmDeg;
-  s.strict_tpose = s.tpose && std::max({spine_deg, legs_deg, arms_deg}) <= kTPoseFrameDeg;
+  // A frame taken as it is must have each bone straight, not only each limb's
+  // line: a dance's arms-out frame with a bent knee under the hip keeps its
+  // hip-to-ankle line vertical while the thigh is 27 degrees off.
+  double bones_deg = 0.0;
+  for (const int upleg : {kLeftUpLeg, kRightUpLeg}) {
+    bones_deg = std::max({bones_deg, AngleDeg(p[upleg + 1] - p[upleg], -s.up),
+                          AngleDeg(p[upleg + 2] - p[upleg + 1], -s.up)});
+  }
+  for (const auto& [arm, out] : {std::pair{kLeftArm, l}, std::pair{kRightArm, -l}}) {
+    bones_deg = std::max({bones_deg, AngleDeg(p[arm + 1] - p[arm], out),
+                          AngleDeg(p[arm + 2] - p[arm + 1], out)});
+  }
+  s.strict_tpose = s.tpose && std::max({spine_deg, legs_deg, arms_deg, bones_deg}) <= kTPoseFrameDeg;
   return s;
 }
 
@@ -161,21 +175,68 @@ Stance ClassifyPose(const Skeleton& skeleton, const JointMap& map, const Pose& p
   return Classify(CanonicalPositions(map, PoseWorld(skeleton, pose)));
 }
 
+// Per side (left, right), the median pitch of the ankle-to-toe line above the
+// floor plane (radians along `up`; negative: the toe below the ankle) over the
+// frames where that foot is planted: its lower end within a tenth of a leg of
+// the clip's floor (the 5th percentile of the lowest foot) and its ankle
+// moving along the floor under half a leg per second. A capture's standing
+// frame can catch a foot on its toes or heel; its planted frames show how the
+// file's foot lies flat. None where the foot is never planted.
+std::array<std::optional<double>, 2> PlantedFootPitch(const Skeleton& skeleton,
+                                                      const JointMap& map, const Motion& motion,
+                                                      const glm::dvec3& up) {
+  std::array<std::optional<double>, 2> out;
+  const int frames = motion.frame_count();
+  if (frames < 2) return out;
+  const std::vector<Transform> world = CanonicalWorldTransforms(skeleton, map, motion);
+  const auto at = [&](int f, int c) {
+    return world[static_cast<size_t>(f) * kCanonicalJointCount + c].translation;
+  };
+  const double leg = glm::length(at(0, kLeftLeg) - at(0, kLeftUpLeg)) +
+                     glm::length(at(0, kLeftFoot) - at(0, kLeftLeg));
+  if (!(leg > 0.0)) return out;
+  std::vector<double> lows(frames);
+  for (int f = 0; f < frames; ++f) {
+    lows[f] = LowestFoot(&world[static_cast<size_t>(f) * kCanonicalJointCount], up);
+  }
+  std::nth_element(lows.begin(), lows.begin() + frames / 20, lows.end());
+  const double floor = lows[frames / 20];
+  const double fps = motion.fps > 0.0 ? motion.fps : 30.0;
+  for (int side = 0; side < 2; ++side) {
+    const int foot = side == 0 ? kLeftFoot : kRightFoot;
+    std::vector<double> pitches;
+    for (int f = 1; f < frames; ++f) {
+      const double low = std::min(glm::dot(at(f, foot), up), glm::dot(at(f, foot + 1), up));
+      const double speed = glm::length(Horizontal(at(f, foot) - at(f - 1, foot), up)) * fps;
+      const glm::dvec3 toe = at(f, foot + 1) - at(f, foot);
+      if (low - floor > 0.1 * leg || speed > 0.5 * leg || !(glm::length(toe) > 0.0)) continue;
+      pitches.push_back(std::asin(std::clamp(glm::dot(glm::normalize(toe), up), -1.0, 1.0)));
+    }
+    if (pitches.empty()) continue;
+    std::nth_element(pitches.begin(), pitches.begin() + pitches.size() / 2, pitches.end());
+    out[side] = pitches[pitches.size() / 2];
+  }
+  return out;
+}
+
 // Turns a pose into a standing T-pose along `up`, facing `forward` (both file
 // world axes): the hips and the chest by their up and left lines, every other
 // canonical bone by the smallest rotation onto its canonical direction, the
-// feet turned about the up axis only (their pitch, flat on the floor in a
-// standing frame, is kept). Joints that are not canonical keep their local
+// feet turned to face forward at `foot_pitch` where one is given (how the foot
+// lies flat, PlantedFootPitch), else with the pose's own pitch (flat on the
+// floor in a standing frame). Joints that are not canonical keep their local
 // rotations.
 class Straightener {
  public:
   Straightener(const Skeleton& skeleton, const JointMap& map, Pose pose, const glm::dvec3& up,
-               const glm::dvec3& forward)
+               const glm::dvec3& forward,
+               const std::array<std::optional<double>, 2>& foot_pitch = {})
       : skeleton_(skeleton),
         map_(map),
         pose_(std::move(pose)),
         up_(up),
         forward_(forward),
+        foot_pitch_(foot_pitch),
         left_(glm::cross(up, forward)),
         start_(CanonicalPositions(map, PoseWorld(skeleton, pose_))),
         done_(skeleton.size(), false) {}
@@ -193,7 +254,9 @@ class Straightener {
       Swing(upleg + 1, upleg + 2, -up_);
       const glm::dvec3 foot = start_[upleg + 3] - start_[upleg + 2];
       const glm::dvec3 flat = Horizontal(foot, up_);
-      if (glm::length(flat) > 1e-6 * glm::length(foot)) {
+      if (const std::optional<double> pitch = foot_pitch_[side]) {
+        Swing(upleg + 2, upleg + 3, forward_ * std::cos(*pitch) + up_ * std::sin(*pitch));
+      } else if (glm::length(flat) > 1e-6 * glm::length(foot)) {
         Swing(upleg + 2, upleg + 3,
               glm::normalize(forward_ * glm::length(flat) + up_ * glm::dot(foot, up_)));
       }
@@ -272,7 +335,9 @@ class Straightener {
   const Skeleton& skeleton_;
   const JointMap& map_;
   Pose pose_;
-  const glm::dvec3 up_, forward_, left_;
+  const glm::dvec3 up_, forward_;
+  const std::array<std::optional<double>, 2> foot_pitch_;  // per side, or the pose's
+  const glm::dvec3 left_;
   const Positions start_;  // the pose's canonical positions before any turn
   std::vector<bool> done_;
   std::vector<Transform> world_;
@@ -423,11 +488,15 @@ absl::StatusOr<ReferencePose> FindReferencePose(const Skeleton& skeleton, const 
     ref.forward = NearestAxis(glm::cross(ref.up, glm::dvec3(ref.up.y, ref.up.z, ref.up.x)));
   }
   if (straighten) {
-    pose = Straightener(skeleton, map, std::move(pose), ref.up, ref.forward).Run();
+    const std::array<std::optional<double>, 2> foot_pitch =
+        frames > 0 ? PlantedFootPitch(skeleton, map, *motion, ref.up)
+                   : std::array<std::optional<double>, 2>{};
+    pose = Straightener(skeleton, map, std::move(pose), ref.up, ref.forward, foot_pitch).Run();
   } else if (stance.has_facing && AngleDeg(facing, ref.forward) > kAxisSnapDeg) {
     ref.forward = glm::normalize(facing);  // the pose's own facing, exactly
   }
   ref.local_rotations = pose.rotations;
+  ref.straightened = straighten;
 
   // Height: the Head joint above the lowest foot or toe, along up.
   const auto posed = CanonicalTransforms(map, PoseWorld(skeleton, pose));
@@ -469,6 +538,22 @@ absl::StatusOr<ReferencePose> FindReferencePose(const Skeleton& skeleton, const 
                     "performer's T-pose (name one with --source-reference-frame N)");
   }
   return ref;
+}
+
+ReferencePose StraightenedReference(const Skeleton& skeleton, const JointMap& map,
+                                    const ReferencePose& reference, const std::string& why) {
+  ReferencePose out = reference;
+  if (reference.straightened) return out;
+  Pose pose = ZeroPose(skeleton);
+  pose.rotations = reference.local_rotations;
+  pose = Straightener(skeleton, map, std::move(pose), reference.up, reference.forward).Run();
+  out.local_rotations = pose.rotations;
+  out.straightened = true;
+  if (out.floor_frame < 0) {
+    out.floor = LowestFoot(CanonicalTransforms(map, PoseWorld(skeleton, pose)).data(), out.up);
+  }
+  absl::StrAppend(&out.description, "; straightened ", why);
+  return out;
 }
 
 }  // namespace retarget

@@ -79,6 +79,9 @@ struct ReferencePose {
   bool doubtful = false;
   // One line: how it was found and what was assumed.
   std::string description;
+  // True when every canonical bone points exactly along its canonical
+  // direction (the derived sources, and StraightenedReference).
+  bool straightened = false;
 
   // True when the project's conventions already hold: the zero pose is the
   // reference, Y up, facing +Z, centimetres (Mixamo): nothing to convert.
@@ -96,6 +99,13 @@ struct ReferenceOptions {
 absl::StatusOr<ReferencePose> FindReferencePose(const Skeleton& skeleton, const JointMap& map,
                                                 const Motion* motion,
                                                 const ReferenceOptions& options = {});
+
+// `reference` turned to the exact canonical directions as a derived one is
+// (its bones by the smallest rotations, its feet facing forward with their
+// pitch kept); up, facing and unit are kept, and a floor read from the pose
+// itself is read again. `why` is appended to the description.
+ReferencePose StraightenedReference(const Skeleton& skeleton, const JointMap& map,
+                                    const ReferencePose& reference, const std::string& why);
 
 // "zero pose", "frame 12", ... for messages.
 std::string ReferenceSourceName(ReferenceSource source);

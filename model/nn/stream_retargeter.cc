@@ -44,16 +44,28 @@ absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
   }
   RETURN_IF_ERROR(ValidateJointMap(source_original, source_original_map, "source"));
   RETURN_IF_ERROR(ValidateJointMap(target_original, target_original_map, "target"));
-  auto side = [](const Skeleton& skeleton, const JointMap& map,
-                 const std::optional<ReferencePose>& given,
-                 const char* label) -> absl::StatusOr<ConformedSkeleton> {
-    if (given.has_value()) return ConformedSkeleton::Create(skeleton, map, *given);
-    return ConformSkeleton(skeleton, map, nullptr, {}, label);
+  auto reference_of = [](const Skeleton& skeleton, const JointMap& map,
+                         const std::optional<ReferencePose>& given,
+                         const char* label) -> absl::StatusOr<ReferencePose> {
+    if (given.has_value()) return *given;
+    absl::StatusOr<ReferencePose> found = FindReferencePose(skeleton, map, nullptr);
+    if (!found.ok()) {
+      return absl::Status(found.status().code(),
+                          absl::StrFormat("%s: %s", label, found.status().message()));
+    }
+    return found;
   };
-  ASSIGN_OR_RETURN(ConformedSkeleton source_side,
-                   side(source_original, source_original_map, options.source_reference, "source"));
-  ASSIGN_OR_RETURN(ConformedSkeleton target_side,
-                   side(target_original, target_original_map, options.target_reference, "target"));
+  ASSIGN_OR_RETURN(const ReferencePose source_reference,
+                   reference_of(source_original, source_original_map, options.source_reference,
+                                "source"));
+  ASSIGN_OR_RETURN(const ReferencePose target_reference,
+                   reference_of(target_original, target_original_map, options.target_reference,
+                                "target"));
+  ASSIGN_OR_RETURN(ConformedPair pair,
+                   ConformPair(source_original, source_original_map, source_reference,
+                               target_original, target_original_map, target_reference));
+  ConformedSkeleton source_side = std::move(pair.source);
+  ConformedSkeleton target_side = std::move(pair.target);
   const Skeleton& source = source_side.skeleton();
   const JointMap& source_map = source_side.map();
   const Skeleton& target = target_side.skeleton();

@@ -103,14 +103,19 @@ absl::Status RunSourceEval(const CommandLine& cl, const MotionReadOptions& optio
   MotionReadOptions pred_options = options;
   pred_options.gltf.animation = cl.Get("pred-animation");
   double frames = 0, mean = 0, p95 = 0, source_up = 0, result_up = 0, floor = 0;
+  double source_slide = 0, result_slide = 0;
   nlohmann::json clips = nlohmann::json::array();
   for (const FilePair& pair : pairs) {
-    ASSIGN_OR_RETURN(const Animation pred, ReadMotionFile(pair.pred, pred_options));
     ASSIGN_OR_RETURN(const Animation source, ReadMotionFile(pair.truth, options));
+    // A glTF result is sampled at the source's rate unless --fps says otherwise
+    // (a 119.88 fps capture read back at 120 would lose its last frame).
+    MotionReadOptions pred_read = pred_options;
+    if (!cl.Has("fps")) pred_read.gltf.fps = source.motion.fps;
+    ASSIGN_OR_RETURN(const Animation pred, ReadMotionFile(pair.pred, pred_read));
     ASSIGN_OR_RETURN(const JointMap pred_map,
-                     MapSkeleton(pred.skeleton, "", absl::StrFormat("'%s'", pair.pred)));
+                     MapSkeleton(pred, "", absl::StrFormat("'%s'", pair.pred)));
     ASSIGN_OR_RETURN(const JointMap source_map,
-                     MapSkeleton(source.skeleton, "", absl::StrFormat("'%s'", pair.truth)));
+                     MapSkeleton(source, "", absl::StrFormat("'%s'", pair.truth)));
     absl::StatusOr<PoseFidelity> score = ScorePoseFidelity(source, source_map, pred, pred_map);
     if (!score.ok()) {
       return absl::Status(score.status().code(), absl::StrFormat("%s: %s", pair.pred,
@@ -123,12 +128,21 @@ absl::Status RunSourceEval(const CommandLine& cl, const MotionReadOptions& optio
     source_up += n * score->source_upright;
     result_up += n * score->result_upright;
     floor += n * score->feet_on_floor;
+    source_slide += n * score->source_contact_slide;
+    result_slide += n * score->result_contact_slide;
+    nlohmann::json segments = nlohmann::json::object();
+    for (int k = 0; k < kFidelitySegmentCount; ++k) {
+      segments[kFidelitySegmentNames[k]] = score->segment_error_mean_deg[k];
+    }
     clips.push_back({{"pred", pair.pred},
                      {"limb_error_mean_deg", score->limb_error_mean_deg},
+                     {"segment_error_mean_deg", segments},
                      {"limb_error_p95_deg", score->limb_error_p95_deg},
                      {"source_upright", score->source_upright},
                      {"result_upright", score->result_upright},
-                     {"feet_on_floor", score->feet_on_floor}});
+                     {"feet_on_floor", score->feet_on_floor},
+                     {"source_contact_slide", score->source_contact_slide},
+                     {"result_contact_slide", score->result_contact_slide}});
   }
   if (cl.Switch("json")) {
     std::printf("%s\n", nlohmann::json({{"limb_error_mean_deg", mean / frames},
@@ -136,6 +150,8 @@ absl::Status RunSourceEval(const CommandLine& cl, const MotionReadOptions& optio
                                         {"source_upright", source_up / frames},
                                         {"result_upright", result_up / frames},
                                         {"feet_on_floor", floor / frames},
+                                        {"source_contact_slide", source_slide / frames},
+                                        {"result_contact_slide", result_slide / frames},
                                         {"pairs", pairs.size()},
                                         {"clips", clips}})
                              .dump()
@@ -149,6 +165,8 @@ absl::Status RunSourceEval(const CommandLine& cl, const MotionReadOptions& optio
   std::printf("  upright               source %.3f, result %.3f of frames\n", source_up / frames,
               result_up / frames);
   std::printf("  feet on the floor     %.3f of the source's floor frames\n", floor / frames);
+  std::printf("  contact slide         source %.3f, result %.3f leg lengths per second\n",
+              source_slide / frames, result_slide / frames);
   return absl::OkStatus();
 }
 

@@ -114,13 +114,12 @@ absl::Status RunInspectCommand(const std::vector<std::string>& args) {
                 ChannelList(joint).c_str());
   }
 
-  absl::StatusOr<JointMap> map;
+  UserJointMap user_map;
   if (cl.Has("joint-map")) {
-    ASSIGN_OR_RETURN(const UserJointMap user_map, ReadUserJointMap(cl.Get("joint-map")));
-    map = MapToCanonical(animation.skeleton, user_map);
-  } else {
-    map = MapToCanonical(animation.skeleton);
+    ASSIGN_OR_RETURN(user_map, ReadUserJointMap(cl.Get("joint-map")));
   }
+  const absl::StatusOr<JointMap> map =
+      MapToCanonical(animation.skeleton, user_map, &animation.motion);
   if (!map.ok()) {
     std::printf("mapping to canonical joints: not possible\n  %s\n",
                 std::string(map.status().message()).c_str());
@@ -129,9 +128,8 @@ absl::Status RunInspectCommand(const std::vector<std::string>& args) {
   std::printf("mapping to canonical joints:\n");
   for (int c = 0; c < kCanonicalJointCount; ++c) {
     const CanonicalBinding& b = map->bindings[c];
-    std::printf("  %-14s <- %s%s\n", std::string(kCanonicalNames[c]).c_str(),
-                animation.skeleton.joints[b.joint].name.c_str(),
-                b.synthesized ? " (synthesized)" : "");
+    std::printf("  %-14s <- %-32s by %s\n", std::string(kCanonicalNames[c]).c_str(),
+                animation.skeleton.joints[b.joint].name.c_str(), b.rule.c_str());
   }
   for (const std::string& note : map->notes) std::printf("  note: %s\n", note.c_str());
   // The reference pose and conventions every method works in

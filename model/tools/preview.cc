@@ -46,7 +46,7 @@ const glm::dvec3& At(const LoadedClip& clip, int frame, int joint) {
 absl::StatusOr<LoadedClip> Load(const PreviewClip& spec) {
   ASSIGN_OR_RETURN(const Animation animation, ReadMotionFile(spec.path, spec.options));
   ASSIGN_OR_RETURN(const JointMap map,
-                   MapSkeleton(animation.skeleton, "", absl::StrCat(spec.label, " '", spec.path, "'")));
+                   MapSkeleton(animation, "", absl::StrCat(spec.label, " '", spec.path, "'")));
   LoadedClip clip;
   clip.canonical.world = CanonicalWorldTransforms(animation.skeleton, map, animation.motion);
   clip.canonical.rest = CanonicalRestTransforms(animation.skeleton, map);

@@ -276,22 +276,49 @@ TEST_F(ServerTest, ServerPlantsTheFeetWhenAskedStreamAndClipAlike) {
   EXPECT_THAT(bad.status.error_message(), HasSubstr("contacts: unknown value 7"));
 }
 
-// A rig whose joint names nobody recognises: refused with an error naming the
-// OpenSession field to send; with source_joint_map (canonical -> name) it is
-// served exactly like the same rig with Mixamo names.
+// A rig whose joint names nobody recognises is mapped by its shape and served
+// exactly like the same rig with Mixamo names. One whose shape does not show
+// either (bones along X: its rest pose is a line, and an open carries no
+// motion) is refused with an error naming the OpenSession field to send; with
+// source_joint_map (canonical -> name) it is served exactly like the named one.
 TEST_F(ServerTest, ServerTakesJointMapsFromOpenSession) {
   StartServer();
   const Animation source = testing::ProceduralClip("average", "walk", 20);
   const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
-  Animation renamed = source;
-  v1::OpenSession open = testing::MakeOpen("tiny", source, target);
-  testing::StreamResult named = testing::RunStream(stub_.get(), open, source.motion, 20);
+  const auto rename = [](Animation a) {
+    for (int j = 0; j < a.skeleton.size(); ++j) a.skeleton.joints[j].name = "j" + std::to_string(j);
+    return a;
+  };
+  const auto same_pose = [](const testing::StreamResult& a, const testing::StreamResult& b) {
+    ASSERT_EQ(a.frames.size(), b.frames.size());
+    for (size_t f = 0; f < a.frames.size(); ++f) {
+      // (Whole frames differ in server_latency_us; the pose must not.)
+      EXPECT_EQ(a.frames[f].root_translation().SerializeAsString(),
+                b.frames[f].root_translation().SerializeAsString());
+      for (int j = 0; j < a.frames[f].rotations_size(); ++j) {
+        EXPECT_EQ(a.frames[f].rotations(j).SerializeAsString(),
+                  b.frames[f].rotations(j).SerializeAsString());
+      }
+    }
+  };
+  testing::StreamResult named =
+      testing::RunStream(stub_.get(), testing::MakeOpen("tiny", source, target), source.motion, 20);
   ASSERT_TRUE(named.status.ok()) << named.status.error_message();
-  for (int j = 0; j < renamed.skeleton.size(); ++j) {
-    renamed.skeleton.joints[j].name = "j" + std::to_string(j);
+  testing::StreamResult by_shape = testing::RunStream(
+      stub_.get(), testing::MakeOpen("tiny", rename(source), target), source.motion, 20);
+  ASSERT_TRUE(by_shape.status.ok()) << by_shape.status.error_message();
+  same_pose(by_shape, named);
+
+  Animation along_x;
+  for (const testing::Convention& convention : testing::Conventions()) {
+    if (convention.name == "bones_along_x") along_x = convention.make(source);
   }
-  open = testing::MakeOpen("tiny", renamed, target);
-  testing::StreamResult refused = testing::RunStream(stub_.get(), open, source.motion, 1);
+  ASSERT_GT(along_x.skeleton.size(), 0);
+  testing::StreamResult named_along_x = testing::RunStream(
+      stub_.get(), testing::MakeOpen("tiny", along_x, target), along_x.motion, 20);
+  ASSERT_TRUE(named_along_x.status.ok()) << named_along_x.status.error_message();
+  v1::OpenSession open = testing::MakeOpen("tiny", rename(along_x), target);
+  testing::StreamResult refused = testing::RunStream(stub_.get(), open, along_x.motion, 1);
   EXPECT_EQ(refused.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(refused.status.error_message(), HasSubstr("source_joint_map, a map"));
   EXPECT_THAT(refused.status.error_message(), ::testing::Not(HasSubstr("--joint-map")));
@@ -299,20 +326,11 @@ TEST_F(ServerTest, ServerTakesJointMapsFromOpenSession) {
   for (int c = 0; c < kCanonicalJointCount; ++c) {
     (*open.mutable_source_joint_map())[std::string(kCanonicalNames[c])] = "j" + std::to_string(c);
   }
-  testing::StreamResult mapped = testing::RunStream(stub_.get(), open, source.motion, 20);
+  testing::StreamResult mapped = testing::RunStream(stub_.get(), open, along_x.motion, 20);
   ASSERT_TRUE(mapped.status.ok()) << mapped.status.error_message();
-  ASSERT_EQ(mapped.frames.size(), named.frames.size());
-  for (size_t f = 0; f < mapped.frames.size(); ++f) {
-    // (Whole frames differ in server_latency_us; the pose must not.)
-    EXPECT_EQ(mapped.frames[f].root_translation().SerializeAsString(),
-              named.frames[f].root_translation().SerializeAsString());
-    for (int j = 0; j < mapped.frames[f].rotations_size(); ++j) {
-      EXPECT_EQ(mapped.frames[f].rotations(j).SerializeAsString(),
-                named.frames[f].rotations(j).SerializeAsString());
-    }
-  }
+  same_pose(mapped, named_along_x);
   (*open.mutable_source_joint_map())["Hips"] = "no_such_joint";
-  testing::StreamResult bad = testing::RunStream(stub_.get(), open, source.motion, 1);
+  testing::StreamResult bad = testing::RunStream(stub_.get(), open, along_x.motion, 1);
   EXPECT_EQ(bad.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(bad.status.error_message(), HasSubstr("no_such_joint"));
 }

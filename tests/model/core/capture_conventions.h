@@ -71,9 +71,39 @@ struct Convention {
   std::function<Animation(const Animation&)> make;
   // Maps the convention's world positions back into the original's.
   std::function<glm::dvec3(const glm::dvec3&)> to_original;
+  // A joint's name in the original (conventions that rename joints).
+  std::function<std::string(const std::string&)> original_name = [](const std::string& n) {
+    return n;
+  };
 };
 
 inline glm::dvec3 Same(const glm::dvec3& p) { return p; }
+
+// A naming dialect no rule knows, reversible: "Knochen_" and the name's bytes
+// in hex ("LeftUpLeg" -> "Knochen_4c6566745570...").
+inline std::string UnknownName(const std::string& name) {
+  static const char* const kHex = "0123456789abcdef";
+  std::string out = "Knochen_";
+  for (unsigned char c : name) {
+    out.push_back(kHex[c >> 4]);
+    out.push_back(kHex[c & 15]);
+  }
+  return out;
+}
+inline std::string KnownName(const std::string& unknown) {  // other names unchanged
+  if (unknown.rfind("Knochen_", 0) != 0) return unknown;
+  const std::string hex = unknown.substr(8);
+  std::string out;
+  for (size_t i = 0; i + 1 < hex.size(); i += 2) {
+    out.push_back(static_cast<char>(std::stoi(hex.substr(i, 2), nullptr, 16)));
+  }
+  return out;
+}
+inline Animation Renamed(const Animation& a) {
+  Animation out = a;
+  for (Joint& joint : out.skeleton.joints) joint.name = UnknownName(joint.name);
+  return out;
+}
 
 inline std::vector<Convention> Conventions() {
   const glm::dquat z_up = glm::angleAxis(glm::pi<double>() / 2, glm::dvec3(1, 0, 0));  // +Y -> +Z
@@ -84,18 +114,22 @@ inline std::vector<Convention> Conventions() {
                [](const glm::dvec3& p) { return p / 0.01; }});
   c.push_back({"inches", [](const Animation& a) { return World(a, glm::dquat(1, 0, 0, 0), 1 / 2.54); },
                [](const glm::dvec3& p) { return p * 2.54; }});
-  c.push_back({"bones_along_x",
-               [](const Animation& a) {
-                 return Reorient(a, [&](int j) {
-                   // Each joint's local X along its bone to its first child.
-                   const std::vector<int> children = a.skeleton.Children(j);
-                   glm::dvec3 bone = children.empty() ? glm::dvec3(0, 1, 0)
-                                                      : a.skeleton.joints[children[0]].rest.translation;
-                   if (glm::length(bone) < 1e-9) bone = glm::dvec3(0, 1, 0);
-                   return SmallestRotation(glm::dvec3(1, 0, 0), glm::normalize(bone));
-                 });
-               },
-               Same});
+  const auto bones_along_x = [](const Animation& a) {
+    return Reorient(a, [&](int j) {
+      // Each joint's local X along its bone to its first child.
+      const std::vector<int> children = a.skeleton.Children(j);
+      glm::dvec3 bone = children.empty() ? glm::dvec3(0, 1, 0)
+                                         : a.skeleton.joints[children[0]].rest.translation;
+      if (glm::length(bone) < 1e-9) bone = glm::dvec3(0, 1, 0);
+      return SmallestRotation(glm::dvec3(1, 0, 0), glm::normalize(bone));
+    });
+  };
+  c.push_back({"bones_along_x", bones_along_x, Same});
+  // Names no rule knows: mapped by the skeleton's shape, in the rest pose or,
+  // with bones along X, in the motion's first frame.
+  c.push_back({"unknown_names", Renamed, Same, KnownName});
+  c.push_back({"unknown_names_bones_along_x",
+               [=](const Animation& a) { return Renamed(bones_along_x(a)); }, Same, KnownName});
   c.push_back({"a_pose_rest",
                [](const Animation& a) {
                  return Reorient(a, [&](int j) {

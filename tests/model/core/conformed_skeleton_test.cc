@@ -1,7 +1,7 @@
 // The same motion on the same body written in each capture convention (Z up,
 // metres, inches, bones along X with their orients in the rotations, an
 // A-pose rest, a lying zero pose, six channels on every joint, a ground-level
-// root above the hips, CMU names) must retarget through `retarget apply`'s
+// root above the hips, names no rule knows) must retarget through `retarget apply`'s
 // path to the motion itself, as source and as target.
 #include "model/core/conformed_skeleton.h"
 
@@ -78,7 +78,7 @@ TEST_P(ConventionsTest, TheSameBodyInAnyConventionReproducesTheMotionBothWays) {
     double worst = 0.0;
     int compared = 0;
     for (int j = 0; j < m; ++j) {
-      const int o = original.skeleton.Find(result.skeleton.joints[j].name);
+      const int o = original.skeleton.Find(convention.original_name(result.skeleton.joints[j].name));
       if (o < 0) continue;
       ++compared;
       for (int f = 0; f < original.motion.frame_count(); ++f) {
@@ -96,7 +96,7 @@ TEST_P(ConventionsTest, TheSameBodyInAnyConventionReproducesTheMotionBothWays) {
   EXPECT_LT(worst_error(onto_converted, convention.to_original), 1e-3 * height) << "as target";
 
   // The no-truth score agrees: limbs where the performer's are.
-  absl::StatusOr<JointMap> source_map = MapToCanonical(converted.skeleton);
+  absl::StatusOr<JointMap> source_map = MapToCanonical(converted.skeleton, {}, &converted.motion);
   absl::StatusOr<JointMap> result_map = MapToCanonical(onto_original.skeleton);
   ASSERT_TRUE(source_map.ok() && result_map.ok());
   absl::StatusOr<PoseFidelity> score =
@@ -105,6 +105,8 @@ TEST_P(ConventionsTest, TheSameBodyInAnyConventionReproducesTheMotionBothWays) {
   EXPECT_LT(score->limb_error_mean_deg, 0.1);
   EXPECT_EQ(score->result_upright, score->source_upright);
   EXPECT_EQ(score->feet_on_floor, 1.0);
+  EXPECT_GT(score->source_contact_slide, 0.0);  // the walk has planted steps
+  EXPECT_NEAR(score->result_contact_slide, score->source_contact_slide, 1e-6);
 }
 
 INSTANTIATE_TEST_SUITE_P(AllConventions, ConventionsTest,

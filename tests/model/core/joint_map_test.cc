@@ -2,10 +2,12 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "absl/strings/str_cat.h"
 #include "model/core/bvh.h"
 #include "model/core/forward_kinematics.h"
 #include "model/core/gltf.h"
@@ -277,6 +279,162 @@ TEST(JointMapTest, QuadrupedIsRefusedWithTheMissingJoints) {
   EXPECT_THAT(map.status().message(), HasSubstr("does not look like a humanoid"));
   EXPECT_THAT(map.status().message(), HasSubstr("--joint-map FILE.json"));
   EXPECT_THAT(map.status().message(), HasSubstr("LeftToeBase"));
+  EXPECT_THAT(map.status().message(), HasSubstr("Nor does its shape map"));
+}
+
+// The skeleton of `specs` with each joint renamed by `rename` (Mixamo name ->
+// new name); joints it does not list become "Bone_<index>", a name no rule knows.
+Skeleton Renamed(std::vector<JointSpec> specs, const std::map<std::string, std::string>& rename,
+                 bool random_rest_rotations = false) {
+  std::map<std::string, std::string> name_of;
+  for (size_t i = 0; i < specs.size(); ++i) {
+    const auto it = rename.find(specs[i].name);
+    name_of[specs[i].name] = it != rename.end() ? it->second : absl::StrCat("Bone_", i);
+  }
+  for (JointSpec& spec : specs) {
+    spec.name = name_of[spec.name];
+    if (!spec.parent.empty()) spec.parent = name_of[spec.parent];
+  }
+  return BuildSkeleton(specs, "", random_rest_rotations);
+}
+
+void ExpectSameBindings(const JointMap& expected, const JointMap& actual, const std::string& what) {
+  for (int c = 0; c < kCanonicalJointCount; ++c) {
+    EXPECT_EQ(actual.bindings[c].joint, expected.bindings[c].joint)
+        << what << ": " << kCanonicalNames[c];
+    EXPECT_EQ(actual.bindings[c].synthesized, expected.bindings[c].synthesized)
+        << what << ": " << kCanonicalNames[c];
+  }
+}
+
+TEST(JointMapTest, NamesNoRuleKnowsMapByShape) {
+  struct Case {
+    std::string what;
+    std::vector<JointSpec> specs;
+    bool random_rest_rotations;
+  };
+  const std::vector<Case> cases = {
+      {"Mixamo", MixamoSpecs(), false},
+      {"Mixamo with rest rotations (glTF-like)", MixamoSpecs(), true},
+      {"Mixamo with a pelvis under the hips", MixamoSpecs(/*pelvis=*/true), false},
+      {"CMU (hip joints, two necks)", CmuSpecs(), false},
+  };
+  for (const Case& test : cases) {
+    const absl::StatusOr<JointMap> by_name = MapToCanonical(BuildSkeleton(test.specs));
+    ASSERT_TRUE(by_name.ok()) << test.what << ": " << by_name.status();
+    Skeleton unnamed = Renamed(test.specs, {}, test.random_rest_rotations);
+    if (test.what.rfind("CMU", 0) == 0) {  // a BVH: every leaf ends in an End Site
+      for (int j = 0; j < unnamed.size(); ++j) {
+        if (unnamed.Children(j).empty()) unnamed.joints[j].end_site = glm::dvec3(0, 5, 0);
+      }
+    }
+    const absl::StatusOr<JointMap> by_shape = MapToCanonical(unnamed);
+    ASSERT_TRUE(by_shape.ok()) << test.what << ": " << by_shape.status();
+    ExpectSameBindings(*by_name, *by_shape, test.what);
+    EXPECT_EQ(by_shape->bindings[kLeftUpLeg].rule, "shape") << test.what;
+    EXPECT_EQ(by_shape->bindings[kHips].rule, "shape") << test.what;
+    EXPECT_THAT(Notes(*by_shape), HasSubstr("mapped by its shape")) << test.what;
+    EXPECT_THAT(Notes(*by_shape), HasSubstr("left and right from the facing in the rest pose"))
+        << test.what;
+  }
+}
+
+TEST(JointMapTest, ShapeTakesLeftAndRightFromNamesThatSayThem) {
+  // Sided names in a language no rule knows, on a body mirrored so that its
+  // facing says the opposite: the names win.
+  std::vector<JointSpec> specs = MixamoSpecs();
+  std::map<std::string, std::string> rename;
+  for (size_t i = 0; i < specs.size(); ++i) {
+    const std::string& name = specs[i].name;
+    const bool left = name.rfind("Left", 0) == 0;
+    const bool right = name.rfind("Right", 0) == 0;
+    rename[name] = absl::StrCat(left ? "L_" : (right ? "R_" : ""), "Knochen", i);
+  }
+  for (JointSpec& spec : specs) spec.offset.x = -spec.offset.x;
+  const Skeleton s = Renamed(specs, rename);
+  const absl::StatusOr<JointMap> map = MapToCanonical(s);
+  ASSERT_TRUE(map.ok()) << map.status();
+  for (int c : {kLeftUpLeg, kLeftFoot, kLeftShoulder, kLeftArm, kLeftHand}) {
+    EXPECT_EQ(BoundName(s, *map, c).substr(0, 2), "L_") << kCanonicalNames[c];
+  }
+  for (int c : {kRightUpLeg, kRightFoot, kRightArm, kRightHand}) {
+    EXPECT_EQ(BoundName(s, *map, c).substr(0, 2), "R_") << kCanonicalNames[c];
+  }
+  EXPECT_THAT(Notes(*map), HasSubstr("left and right as the names say"));
+}
+
+TEST(JointMapTest, ShapeMappingRefusesALevelSpineAndFeetAlongTheSpine) {
+  // A humanoid's hierarchy lying on its front in the rest pose still maps...
+  std::vector<JointSpec> lying = MixamoSpecs();
+  for (JointSpec& spec : lying) spec.offset = glm::dvec3(spec.offset.x, -spec.offset.z, spec.offset.y);
+  EXPECT_TRUE(MapToCanonical(Renamed(lying, {})).ok());
+  // ...but legs at right angles to the spine do not (a quadruped's).
+  std::vector<JointSpec> level = MixamoSpecs();
+  for (JointSpec& spec : level) {
+    if (spec.name == "Spine" || spec.name == "Spine1" || spec.name == "Spine1_split" ||
+        spec.name == "Spine2") {
+      spec.offset = glm::dvec3(0, 0, glm::length(spec.offset));
+    }
+  }
+  const absl::StatusOr<JointMap> map = MapToCanonical(Renamed(level, {}));
+  ASSERT_EQ(map.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(map.status().message(), HasSubstr("do not point away from the spine"));
+  EXPECT_THAT(map.status().message(), HasSubstr("--joint-map FILE.json"));
+}
+
+TEST(JointMapTest, CommonDialectsMapByName) {
+  const std::vector<std::string> mixamo = {
+      "Hips",         "Spine",       "Spine1",      "Spine1_split", "Spine2",        "Neck",
+      "Head",         "LeftShoulder", "LeftArm",     "LeftForeArm",  "LeftHand",      "RightShoulder",
+      "RightArm",     "RightForeArm", "RightHand",   "LeftUpLeg",    "LeftLeg",       "LeftFoot",
+      "LeftToeBase",  "RightUpLeg",  "RightLeg",    "RightFoot",    "RightToeBase"};
+  // Each dialect's names for the joints above, in that order.
+  const std::map<std::string, std::vector<std::string>> dialects = {
+      {"Unreal mannequin",
+       {"pelvis", "spine_01", "spine_02", "spine_025", "spine_03", "neck_01", "head",
+        "clavicle_l", "upperarm_l", "lowerarm_l", "hand_l", "clavicle_r", "upperarm_r",
+        "lowerarm_r", "hand_r", "thigh_l", "calf_l", "foot_l", "ball_l", "thigh_r", "calf_r",
+        "foot_r", "ball_r"}},
+      {"Xsens MVN",
+       {"Pelvis", "L5", "L3", "T12", "T8", "Neck", "Head", "LeftShoulder", "LeftUpperArm",
+        "LeftForeArm", "LeftHand", "RightShoulder", "RightUpperArm", "RightForeArm", "RightHand",
+        "LeftUpperLeg", "LeftLowerLeg", "LeftFoot", "LeftToe", "RightUpperLeg", "RightLowerLeg",
+        "RightFoot", "RightToe"}},
+      {"VRoid VRM",
+       {"J_Bip_C_Hips", "J_Bip_C_Spine", "J_Bip_C_Chest", "J_Bip_C_Chest_2",
+        "J_Bip_C_UpperChest", "J_Bip_C_Neck", "J_Bip_C_Head", "J_Bip_L_Shoulder",
+        "J_Bip_L_UpperArm", "J_Bip_L_LowerArm", "J_Bip_L_Hand", "J_Bip_R_Shoulder",
+        "J_Bip_R_UpperArm", "J_Bip_R_LowerArm", "J_Bip_R_Hand", "J_Bip_L_UpperLeg",
+        "J_Bip_L_LowerLeg", "J_Bip_L_Foot", "J_Bip_L_ToeBase", "J_Bip_R_UpperLeg",
+        "J_Bip_R_LowerLeg", "J_Bip_R_Foot", "J_Bip_R_ToeBase"}},
+      {"Unity humanoid",
+       {"Hips", "Spine", "Chest", "Chest2", "UpperChest", "Neck", "Head", "LeftShoulder",
+        "LeftUpperArm", "LeftLowerArm", "LeftHand", "RightShoulder", "RightUpperArm",
+        "RightLowerArm", "RightHand", "LeftUpperLeg", "LeftLowerLeg", "LeftFoot", "LeftToes",
+        "RightUpperLeg", "RightLowerLeg", "RightFoot", "RightToes"}},
+      {"3ds Max biped",
+       {"Bip01 Pelvis", "Bip01 Spine", "Bip01 Spine1", "Bip01 Spine1b", "Bip01 Spine2",
+        "Bip01 Neck", "Bip01 Head", "Bip01 L Clavicle", "Bip01 L UpperArm", "Bip01 L Forearm",
+        "Bip01 L Hand", "Bip01 R Clavicle", "Bip01 R UpperArm", "Bip01 R Forearm",
+        "Bip01 R Hand", "Bip01 L Thigh", "Bip01 L Calf", "Bip01 L Foot", "Bip01 L Toe0",
+        "Bip01 R Thigh", "Bip01 R Calf", "Bip01 R Foot", "Bip01 R Toe0"}},
+  };
+  const absl::StatusOr<JointMap> mixamo_map = MapToCanonical(BuildSkeleton(MixamoSpecs()));
+  ASSERT_TRUE(mixamo_map.ok()) << mixamo_map.status();
+  for (const auto& [dialect, names] : dialects) {
+    ASSERT_EQ(names.size(), mixamo.size()) << dialect;
+    std::map<std::string, std::string> rename;
+    for (size_t i = 0; i < names.size(); ++i) rename[mixamo[i]] = names[i];
+    const Skeleton s = Renamed(MixamoSpecs(), rename);
+    const absl::StatusOr<JointMap> map = MapToCanonical(s);
+    ASSERT_TRUE(map.ok()) << dialect << ": " << map.status();
+    ExpectSameBindings(*mixamo_map, *map, dialect);
+    for (int c = 0; c < kCanonicalJointCount; ++c) {
+      EXPECT_NE(map->bindings[c].rule, "shape") << dialect << ": " << kCanonicalNames[c];
+    }
+    EXPECT_EQ(map->bindings[kLeftUpLeg].rule, "name") << dialect;
+    EXPECT_EQ(map->bindings[kSpine2].rule, "hierarchy") << dialect;
+  }
 }
 
 TEST(JointMapTest, MissingJointsAreListedExactly) {

@@ -71,7 +71,12 @@ TEST(ScoreAnimationsTest, MismatchedFramesAreInvalid) {
 
 TEST(ScoreAnimationsTest, UnmappableSkeletonNamesTheClip) {
   Animation pred = Procedural("average", "wave", 10);
-  for (Joint& joint : pred.skeleton.joints) joint.name = "bone_" + joint.name;
+  // Names no rule knows on a star of bones (every joint on the root): neither
+  // the names nor the shape map it.
+  for (int j = 0; j < pred.skeleton.size(); ++j) {
+    pred.skeleton.joints[j].name = "bone_" + pred.skeleton.joints[j].name;
+    pred.skeleton.joints[j].parent = j == 0 ? -1 : 0;
+  }
   pred.source = "odd.bvh";
   const absl::StatusOr<std::vector<WindowScores>> windows =
       ScoreAnimations(pred, Procedural("average", "wave", 10));
