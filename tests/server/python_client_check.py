@@ -7,7 +7,9 @@ IN.json: {"model", "fps", "source", "target", "frames"} in the module's plain
 data conventions. OUT.json: {"models": list_models(), "clip": retarget_clip(),
 "stream_opened": the stream's first item, "stream": its answers, and the same
 with contacts=True as "planted_clip", "planted_stream_opened", "planted_stream", and
-"mapped_clip": the clip of a renamed source with source_joint_map}.
+"mapped_clip": the clip of a renamed source with source_joint_map, and
+"referenced_clip" / "referenced_stream": with the first frame as the source's
+reference pose}.
 IN.json also names the source's canonical joints in order ("canonical_names").
 """
 
@@ -46,6 +48,13 @@ def main():
         mapped = retarget_client.retarget_clip(
             client, job["model"], renamed, job["target"], job["frames"], fps=job["fps"],
             source_joint_map=joint_map)
+        # The clip's first frame as the source's reference pose, both ways.
+        referenced = retarget_client.retarget_clip(
+            client, job["model"], job["source"], job["target"], job["frames"], fps=job["fps"],
+            source_reference_frame=0)
+        referenced_stream = list(retarget_client.stream(
+            client, job["model"], job["source"], job["target"], job["frames"], fps=job["fps"],
+            pace=False, queue_policy="answer_all", source_reference_pose=job["frames"][0]))
         planted_stream = list(retarget_client.stream(
             client, job["model"], job["source"], job["target"], job["frames"], fps=job["fps"],
             pace=False, contacts=True, queue_policy="answer_all"))
@@ -55,7 +64,9 @@ def main():
                    "planted_stream_opened": planted_stream[0].get("opened"),
                    "planted_stream": planted_stream[1:],
                    "skipping_stream_opened": skipping[0].get("opened"),
-                   "skipping_stream": skipping[1:]}, f)
+                   "skipping_stream": skipping[1:], "referenced_clip": referenced,
+                   "referenced_stream_opened": referenced_stream[0].get("opened"),
+                   "referenced_stream": referenced_stream[1:]}, f)
     return 0
 
 

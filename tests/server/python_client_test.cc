@@ -169,6 +169,31 @@ TEST_F(ServerPythonClientTest, ServerPythonClientClipAndStream) {
     EXPECT_EQ(mapped[f]["rotations"], clip["frames"][f]["rotations"]) << f;
     EXPECT_EQ(mapped[f]["root_translation"], clip["frames"][f]["root_translation"]) << f;
   }
+  // The first frame as the source's reference pose (source_reference_frame=0
+  // in a clip, source_reference_pose in a stream): the answers of a C++ call
+  // sending the same OpenSession.source_reference_pose.
+  v1::RetargetClipRequest referenced_request = reference_request;
+  *referenced_request.mutable_session()->mutable_source_reference_pose() =
+      testing::MakeFrame(source.motion, 0);
+  v1::RetargetClipResponse referenced_expected;
+  {
+    grpc::ClientContext context;
+    ASSERT_TRUE(stub_->RetargetClip(&context, referenced_request, &referenced_expected).ok());
+  }
+  const json& referenced = result.at("referenced_clip");
+  EXPECT_EQ(referenced["source_reference"], referenced_expected.session().source_reference());
+  EXPECT_EQ(result["referenced_stream_opened"]["source_reference"],
+            referenced_expected.session().source_reference());
+  EXPECT_THAT(referenced["source_reference"].get<std::string>(), ::testing::HasSubstr("frame 0"));
+  ASSERT_EQ(referenced["frames"].size(), static_cast<size_t>(frames));
+  ASSERT_EQ(result["referenced_stream"].size(), static_cast<size_t>(frames));
+  double referenced_worst = 0.0;
+  for (int f = 0; f < frames; ++f) {
+    referenced_worst = std::max(
+        {referenced_worst, AnswerDifference(referenced["frames"][f], referenced_expected.frames(f)),
+         AnswerDifference(result["referenced_stream"][f], referenced_expected.frames(f))});
+  }
+  EXPECT_LT(referenced_worst, 1e-6);
   fs::remove_all(dir);
 }
 

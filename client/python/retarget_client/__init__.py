@@ -13,9 +13,20 @@ Plain-data conventions (dicts and lists, no numpy):
                           "rest_scale": [x, y, z]}, ...]}       # optional
              (parents precede children; units as the skeleton's, cm for Mixamo)
   frame    = {"root_translation": [x, y, z],
-              "rotations": [[w, x, y, z], ...]}  # one local rotation per joint
+              "rotations": [[w, x, y, z], ...],  # one local rotation per joint
+              "joint_translations": {j: [x, y, z]}}  # optional: joints j > 0 whose
+              # translation is animated (6-channel BVH: hips under a ground root)
   answer   = {"index": i, "root_translation": [...], "rotations": [[w,x,y,z], ...],
+              "joint_translations": {j: [x, y, z]},     # where the target has them
               "server_latency_us": n, "latency_ms": t}   # latency_ms: stream only
+
+Reference ("retarget") poses: the server retargets motion relative to each
+skeleton's reference pose. A rig whose zero pose is a T-pose needs nothing; for
+a capture whose zero pose is not one (bones along X, an A-pose), send a frame in
+which the performer stands as source_reference_pose (retarget_clip also takes
+source_reference_frame=N, a frame of the clip). The answers say how each was
+found ("source_reference", "target_reference"; "DOUBTFUL" when no standing pose
+was found).
 
 Calls carry "authorization: Bearer <token>" metadata when a token is given.
 """
@@ -88,11 +99,14 @@ def skeleton_to_proto(skeleton):
     return out
 
 
-def frame_to_proto(frame, index, capture_time_us=0):
+def frame_to_proto(frame, index=0, capture_time_us=0):
     out = pb.Frame(index=index, capture_time_us=capture_time_us)
     _vec3(out.root_translation, frame.get("root_translation", (0, 0, 0)))
     for q in frame["rotations"]:
         _quat(out.rotations.add(), q)
+    for joint, t in sorted((int(j), t) for j, t in frame.get("joint_translations", {}).items()):
+        entry = out.joint_translations.add(joint=joint)
+        _vec3(entry.translation, t)
     return out
 
 
@@ -102,6 +116,8 @@ def answer_to_dict(answer):
         "index": answer.input_index,
         "root_translation": [t.x, t.y, t.z],
         "rotations": [[q.w, q.x, q.y, q.z] for q in answer.rotations],
+        "joint_translations": {e.joint: [e.translation.x, e.translation.y, e.translation.z]
+                               for e in answer.joint_translations},
         "server_latency_us": answer.server_latency_us,
         # Input frames before this one the server skipped (overloaded; see
         # stream()'s queue_policy).
@@ -114,7 +130,8 @@ _QUEUE_POLICIES = {None: pb.QUEUE_POLICY_DEFAULT, "skip_late": pb.QUEUE_POLICY_S
 
 
 def _open_session(model, source, target, fps, version, contacts=None, source_joint_map=None,
-                  target_joint_map=None, queue_policy=None):
+                  target_joint_map=None, queue_policy=None, source_reference_pose=None,
+                  target_reference_pose=None):
     if queue_policy not in _QUEUE_POLICIES:
         raise ValueError("queue_policy must be None, 'skip_late' or 'answer_all', not %r"
                          % (queue_policy,))
@@ -127,7 +144,19 @@ def _open_session(model, source, target, fps, version, contacts=None, source_joi
     session.source.CopyFrom(skeleton_to_proto(source))
     if target is not None:
         session.target.CopyFrom(skeleton_to_proto(target))
+    if source_reference_pose is not None:
+        session.source_reference_pose.CopyFrom(frame_to_proto(source_reference_pose))
+    if target_reference_pose is not None:
+        session.target_reference_pose.CopyFrom(frame_to_proto(target_reference_pose))
     return session
+
+
+def _opened_dict(opened):
+    return {"model": opened.model, "version": opened.version, "device": opened.device,
+            "feet_planted": opened.feet_planted,
+            "source_reference": opened.source_reference,
+            "target_reference": opened.target_reference,
+            "target_joints": [j.name for j in opened.target.joints]}
 
 
 def list_models(client, timeout=30.0):
@@ -150,32 +179,42 @@ def list_models(client, timeout=30.0):
 
 
 def retarget_clip(client, model, source, target, frames, fps=30.0, version=0, timeout=300.0,
-                  contacts=None, source_joint_map=None, target_joint_map=None):
+                  contacts=None, source_joint_map=None, target_joint_map=None,
+                  source_reference_pose=None, target_reference_pose=None,
+                  source_reference_frame=None):
     """Retargets a whole clip in one RetargetClip call. Returns
     {"model", "version", "device", "feet_planted", "target_joints": [names],
     "frames": [answer dicts]} with one answer per input frame, rotations in the
     target skeleton's order. contacts: True/False plants the feet or not (None:
     the server's default; "feet_planted" says what was done). source_joint_map /
     target_joint_map: {canonical joint: joint name} for rigs whose joint names
-    the server does not recognise (e.g. {"Hips": "pelvis", "LeftHand": "hand_l"})."""
+    the server does not recognise (e.g. {"Hips": "pelvis", "LeftHand": "hand_l"}).
+    source_reference_pose / target_reference_pose: a frame dict in which the
+    skeleton stands (see the module doc); source_reference_frame=N takes frame
+    N of `frames` as the source's. The result also says how each reference was
+    found ("source_reference", "target_reference")."""
+    frames = list(frames)
+    if source_reference_frame is not None:
+        if source_reference_pose is not None:
+            raise ValueError("give source_reference_pose or source_reference_frame, not both")
+        if not 0 <= source_reference_frame < len(frames):
+            raise ValueError("source_reference_frame %r is not a frame of the %d-frame clip"
+                             % (source_reference_frame, len(frames)))
+        source_reference_pose = frames[source_reference_frame]
     request = pb.RetargetClipRequest(session=_open_session(
-        model, source, target, fps, version, contacts, source_joint_map, target_joint_map))
+        model, source, target, fps, version, contacts, source_joint_map, target_joint_map,
+        source_reference_pose=source_reference_pose, target_reference_pose=target_reference_pose))
     for i, frame in enumerate(frames):
         request.frames.append(frame_to_proto(frame, i))
     response = client.stub.RetargetClip(request, timeout=timeout, metadata=client.metadata)
-    return {
-        "model": response.session.model,
-        "version": response.session.version,
-        "device": response.session.device,
-        "feet_planted": response.session.feet_planted,
-        "target_joints": [j.name for j in response.session.target.joints],
-        "frames": [answer_to_dict(f) for f in response.frames],
-    }
+    out = _opened_dict(response.session)
+    out["frames"] = [answer_to_dict(f) for f in response.frames]
+    return out
 
 
 def stream(client, model, source, target, frames, fps=30.0, version=0, pace=True,
            timeout=None, contacts=None, source_joint_map=None, target_joint_map=None,
-           queue_policy=None):
+           queue_policy=None, source_reference_pose=None, target_reference_pose=None):
     """Streams `frames` (any iterable of frame dicts, e.g. a live capture) and
     yields one answer dict per frame, in order, as they arrive. A server that
     falls behind skips frames that waited too long (live capture: an old frame
@@ -188,15 +227,18 @@ def stream(client, model, source, target, frames, fps=30.0, version=0, pace=True
     pass pace=False when the iterator itself blocks on a live source. Each
     answer's "latency_ms" is the time from sending the frame to its answer
     (from the capture_time_us the server echoes).
-    contacts, source_joint_map, target_joint_map: as retarget_clip's.
+    contacts, source_joint_map, target_joint_map, source_reference_pose,
+    target_reference_pose: as retarget_clip's (a live capture sends its
+    calibration frame as source_reference_pose).
     The first item yielded is {"opened": {"model", "version", "device",
-    "feet_planted", "target_joints"}}."""
+    "feet_planted", "answer_deadline_us", "source_reference",
+    "target_reference", "target_joints"}}."""
     start = [None]
 
     def requests():
-        yield pb.StreamRequest(open=_open_session(model, source, target, fps, version, contacts,
-                                                  source_joint_map, target_joint_map,
-                                                  queue_policy))
+        yield pb.StreamRequest(open=_open_session(
+            model, source, target, fps, version, contacts, source_joint_map, target_joint_map,
+            queue_policy, source_reference_pose, target_reference_pose))
         start[0] = time.monotonic()
         for i, frame in enumerate(frames):
             if pace:
@@ -208,11 +250,9 @@ def stream(client, model, source, target, frames, fps=30.0, version=0, pace=True
 
     for response in client.stub.Stream(requests(), timeout=timeout, metadata=client.metadata):
         if response.HasField("opened"):
-            o = response.opened
-            yield {"opened": {"model": o.model, "version": o.version, "device": o.device,
-                              "feet_planted": o.feet_planted,
-                              "answer_deadline_us": o.answer_deadline_us,
-                              "target_joints": [j.name for j in o.target.joints]}}
+            opened = _opened_dict(response.opened)
+            opened["answer_deadline_us"] = response.opened.answer_deadline_us
+            yield {"opened": opened}
         else:
             answer = answer_to_dict(response.frame)
             answer["latency_ms"] = (time.monotonic() * 1e6 - response.frame.capture_time_us) / 1e3
