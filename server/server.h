@@ -63,6 +63,25 @@ struct ServerOptions {
   // --max-message-bytes (RESOURCE_EXHAUSTED then): a gzip message at the limit
   // can take about 1,000 times the limit while it is refused.
   bool accept_compression = false;
+  // Per connection (HTTP/2 settings and gRPC channel arguments), so that one
+  // client's connection cannot take every place or be held forever:
+  //   max_streams_per_connection: calls in flight on one connection
+  //     (--max-streams-per-connection); a client's further calls wait for one
+  //     to end; a stage is one call whatever its performers;
+  //   keepalive: the server pings a silent connection every keepalive_time and
+  //     drops it when no answer comes within keepalive_timeout (a vanished
+  //     peer gives its places back); a client pinging more often than
+  //     min_client_ping_interval is sent GOAWAY;
+  //   max_connection_idle: a connection with no call for this long is closed;
+  //   max_connection_age: after it a connection takes no new calls (GOAWAY;
+  //     a client reconnects, to another replica behind a balancer); calls in
+  //     flight, a live stream of hours included, go on to their end.
+  int max_streams_per_connection = 100;
+  std::chrono::milliseconds keepalive_time{60000};
+  std::chrono::milliseconds keepalive_timeout{20000};
+  std::chrono::milliseconds min_client_ping_interval{10000};
+  std::chrono::milliseconds max_connection_idle{300000};
+  std::chrono::milliseconds max_connection_age{1800000};
 };
 
 // A quarter of the machine's memory, or of this process's cgroup limit

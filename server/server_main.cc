@@ -12,6 +12,8 @@
 //     [--tls-cert FILE --tls-key FILE] [--token-file FILE]
 //     [--token-exempt grpc.health.v1.Health,grpc.reflection.v1alpha.ServerReflection | ""]
 //     [--max-memory-bytes N (0: a quarter of the memory)] [--accept-compression off|on]
+//     [--max-streams-per-connection 100] [--keepalive-s 60] [--keepalive-timeout-s 20]
+//     [--min-client-ping-s 10] [--max-connection-idle-s 300] [--max-connection-age-s 1800]
 // SIGTERM/SIGINT (through a self-pipe): stop taking new calls, let open streams finish for
 // --grace-s, then exit 0 -- from the very start of the process: a signal that
 // came while this binary was being loaded is still blocked (the launcher's
@@ -93,7 +95,9 @@ int Usage(const std::string& error) {
          " [--idle-timeout-s S] [--write-timeout-s S]"
          " [--grace-s S] [--poll-ms MS] [--tls-cert FILE --tls-key FILE]"
          " [--token-file FILE] [--token-exempt SERVICES] [--max-memory-bytes N]"
-         " [--accept-compression off|on]\n";
+         " [--accept-compression off|on] [--max-streams-per-connection N] [--keepalive-s S]"
+         " [--keepalive-timeout-s S] [--min-client-ping-s S] [--max-connection-idle-s S]"
+         " [--max-connection-age-s S]\n";
   return 2;
 }
 
@@ -172,6 +176,18 @@ int main(int argc, char** argv) {
       ok = as_int(&options.max_joints);
     } else if (name == "max-clips") {
       ok = as_int(&options.max_clips);
+    } else if (name == "max-streams-per-connection") {
+      ok = as_int(&options.max_streams_per_connection) && options.max_streams_per_connection >= 1;
+    } else if (name == "keepalive-s") {
+      ok = as_seconds(&options.keepalive_time);
+    } else if (name == "keepalive-timeout-s") {
+      ok = as_seconds(&options.keepalive_timeout);
+    } else if (name == "min-client-ping-s") {
+      ok = as_seconds(&options.min_client_ping_interval);
+    } else if (name == "max-connection-idle-s") {
+      ok = as_seconds(&options.max_connection_idle);
+    } else if (name == "max-connection-age-s") {
+      ok = as_seconds(&options.max_connection_age);
     } else if (name == "loader-nice") {
       ok = as_int(&options.loader_nice);
     } else if (name == "transport-policy") {

@@ -74,9 +74,11 @@ absl::StatusOr<SessionRequest> DecodeSessionRequest(const v1::OpenSession& open,
   RETURN_IF_ERROR(CheckSessionSizes(open, field, max_joints));
   SessionRequest request;
   request.fps = open.fps() == 0.0 ? 30.0 : open.fps();
-  if (!std::isfinite(request.fps) || request.fps <= 0.0 || request.fps > 1000.0) {
+  // At least 1: the answer deadline is periods of 1 / fps in integer
+  // microseconds (a tiny fps overflowed it into a 1 us deadline).
+  if (!std::isfinite(request.fps) || request.fps < 1.0 || request.fps > 1000.0) {
     return absl::InvalidArgumentError(
-        absl::StrCat(field, ".fps: ", open.fps(), " is not in (0, 1000]"));
+        absl::StrCat(field, ".fps: ", open.fps(), " is not in [1, 1000] frames per second"));
   }
   absl::StatusOr<Skeleton> source = SkeletonFromProto(open.source(), field + ".source");
   if (!source.ok()) return source.status();

@@ -1010,6 +1010,67 @@ TEST_F(ServerTest, ServerServesOverTls) {
   fs::remove_all(dir);
 }
 
+// --max-streams-per-connection: one connection holds at most that many calls;
+// a further call on it waits (here past its deadline) while another
+// connection still opens; when a held call ends the waiting one goes through.
+TEST_F(ServerTest, ServerLimitsTheCallsOfOneConnection) {
+  ServerOptions options;
+  options.max_streams = 16;
+  options.max_streams_per_connection = 2;
+  StartServer(options);
+  const Animation source = testing::ProceduralClip("average", "walk", 3);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  const v1::OpenSession open = testing::MakeOpen("tiny", source, target);
+  auto held = std::make_unique<testing::ClientStream>(stub_.get(), open);
+  testing::ClientStream second(stub_.get(), open);
+  ASSERT_TRUE(held->is_open() && second.is_open());
+  {
+    testing::ClientStream third(stub_.get(), open, std::chrono::milliseconds(1500));
+    EXPECT_FALSE(third.is_open());
+    EXPECT_EQ(third.Finish().error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  }
+  // Another connection (a channel argument of its own keeps gRPC from sharing
+  // the first one's) is not held back.
+  grpc::ChannelArguments separate;
+  separate.SetInt("retarget.test.connection", 2);
+  auto other = v1::Retargeter::NewStub(grpc::CreateCustomChannel(
+      "127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials(),
+      separate));
+  testing::ClientStream elsewhere(other.get(), open, std::chrono::seconds(10));
+  EXPECT_TRUE(elsewhere.is_open());
+  EXPECT_TRUE(held->Finish().ok());
+  held.reset();
+  testing::ClientStream after(stub_.get(), open, std::chrono::seconds(10));
+  EXPECT_TRUE(after.is_open());
+}
+
+// A client pinging far more often than --min-client-ping-s is sent GOAWAY
+// (too many pings) and its connection closed: its open stream ends UNAVAILABLE.
+TEST_F(ServerTest, ServerDropsAConnectionThatFloodsPings) {
+  ServerOptions options;
+  options.min_client_ping_interval = std::chrono::seconds(10);
+  StartServer(options);
+  const Animation source = testing::ProceduralClip("average", "walk", 3);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  grpc::ChannelArguments pinging;
+  pinging.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 100);
+  pinging.SetInt(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  pinging.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
+  auto stub = v1::Retargeter::NewStub(grpc::CreateCustomChannel(
+      "127.0.0.1:" + std::to_string(server_->port()), grpc::InsecureChannelCredentials(),
+      pinging));
+  testing::ClientStream stream(stub.get(), testing::MakeOpen("tiny", source, target),
+                               std::chrono::seconds(20));
+  ASSERT_TRUE(stream.is_open());
+  v1::RetargetedFrame answer;
+  const auto start = std::chrono::steady_clock::now();
+  while (stream.Receive(&answer)) {
+  }
+  const grpc::Status status = stream.Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAVAILABLE) << status.error_message();
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(10));
+}
+
 TEST_F(ServerTest, ServerOpensAndCloses200StreamsWithoutLeaking) {
   ServerOptions options;
   options.max_streams = 16;

@@ -56,6 +56,9 @@ TEST(SessionRequestTest, BadValuesNameTheirField) {
   } cases[] = {
       {[](v1::OpenSession* o) { o->set_fps(-1.0); }, "session.fps"},
       {[](v1::OpenSession* o) { o->set_fps(5000.0); }, "session.fps"},
+      // A tiny rate overflowed the answer deadline (1 / fps in microseconds).
+      {[](v1::OpenSession* o) { o->set_fps(1e-300); }, "session.fps"},
+      {[](v1::OpenSession* o) { o->set_fps(0.5); }, "session.fps"},
       {[](v1::OpenSession* o) { o->set_contacts(static_cast<v1::FootContacts>(9)); },
        "session.contacts"},
       {[](v1::OpenSession* o) { o->set_queue_policy(static_cast<v1::QueuePolicy>(7)); },
