@@ -79,6 +79,9 @@ int ParseHealthResponse(const std::string& bytes) {
     int shift = 0;
     while (i < bytes.size()) {
       const unsigned char b = static_cast<unsigned char>(bytes[i++]);
+      // A varint holds at most 64 bits (10 bytes): a longer one is malformed,
+      // and shifting by 64 or more is undefined.
+      if (shift >= 64) return 0;
       value |= static_cast<uint64_t>(b & 0x7f) << shift;
       shift += 7;
       if ((b & 0x80) == 0) break;

@@ -109,11 +109,20 @@ class LiveReactor final
   }
 
   void OnReadDone(bool ok) override {
+    const LiveMessage kind = ok ? LiveMessageOf(*request_) : LiveMessage::kEmpty;
+    // A reset of sessions already at their start (nothing read since the open
+    // or the last reset) changes nothing: it is not stepped and is not
+    // activity, so a flood of resets costs the server little and does not keep
+    // an idle stream open.
+    const bool needless_reset = kind == LiveMessage::kReset && at_start_;
+    if (kind == LiveMessage::kFrame) at_start_ = false;
+    if (kind == LiveMessage::kReset) at_start_ = true;
     {
       std::lock_guard<std::mutex> lock(mu_);
       reading_ = false;
       if (finished_) return;
-      last_activity_ = Clock::now();
+      keep_idle_clock_ = needless_reset;
+      if (!needless_reset) last_activity_ = Clock::now();
       // The client half-closed (or cancelled): what waits is answered, then OK.
       if (!ok) half_closed_ = true;
     }
@@ -131,6 +140,7 @@ class LiveReactor final
       case LiveMessage::kReset: {
         Waiting reset;
         reset.reset = true;
+        reset.needless = needless_reset;
         if (sessions_.empty()) {
           reset.error = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                                      "reset: sent before the open message");
@@ -240,6 +250,7 @@ class LiveReactor final
     // it, estimated from the capture times (arrival_estimate.h).
     Clock::time_point arrived;
     bool reset = false;
+    bool needless = false;  // a reset of sessions already at their start
     grpc::Status error;
   };
 
@@ -255,7 +266,8 @@ class LiveReactor final
       if (finished_) return;
       reading_ = true;
       read_starting_ = true;
-      last_activity_ = Clock::now();
+      if (!keep_idle_clock_) last_activity_ = Clock::now();
+      keep_idle_clock_ = false;
     }
     // No read is in flight here, so nothing points into the arena.
     if (read_arena_.SpaceUsed() > kReadArenaBytes) {
@@ -551,7 +563,9 @@ class LiveReactor final
         return;
       }
       if (next.reset) {
-        for (Session& session : sessions_) session.stream->Reset();
+        if (!next.needless) {
+          for (Session& session : sessions_) session.stream->Reset();
+        }
         std::lock_guard<std::mutex> lock(mu_);
         busy_ = false;
         continue;
@@ -679,6 +693,10 @@ class LiveReactor final
   bool read_starting_ = false;
   bool writing_ = false;
   Clock::time_point last_activity_ = Clock::now();
+  // Read order only (the gRPC read callbacks): whether the sessions are at
+  // their start, nothing read since the open or the last reset.
+  bool at_start_ = true;
+  bool keep_idle_clock_ = false;  // the next read does not restart the idle clock
   Clock::time_point write_started_;
 };
 

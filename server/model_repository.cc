@@ -11,6 +11,7 @@
 #include <torch/torch.h>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_replace.h"
 #include "model/checkpoint/checkpoint_store.h"
 #include "model/core/features.h"
 #include "model/core/joint_map.h"
@@ -71,11 +72,12 @@ absl::Status CheckModel(const RetargetModel& model) {
 std::string FolderStamp(const std::string& path) {
   std::error_code ec;
   std::set<std::string> rows;
-  for (const auto& entry : std::filesystem::directory_iterator(path, ec)) {
+  for (std::filesystem::directory_iterator it(path, ec), end; !ec && it != end;
+       it.increment(ec)) {
     std::error_code size_ec, time_ec;
-    const auto size = entry.file_size(size_ec);
-    const auto time = entry.last_write_time(time_ec);
-    rows.insert(absl::StrCat(entry.path().filename().string(), " ", size_ec ? 0 : size, " ",
+    const auto size = it->file_size(size_ec);
+    const auto time = it->last_write_time(time_ec);
+    rows.insert(absl::StrCat(it->path().filename().string(), " ", size_ec ? 0 : size, " ",
                              time_ec ? 0 : time.time_since_epoch().count(), ";"));
   }
   std::string stamp = ec ? "unreadable" : "";
@@ -149,6 +151,14 @@ void ModelRepository::ScanLocked() {
   }
   // Drop versions that left the disk; note the new ones as loading.
   std::vector<std::pair<std::string, int64_t>> to_load;
+  struct Failed {
+    std::string name;
+    int64_t version;
+    std::string stamp;
+    Clock::time_point at;
+    int failures;
+  };
+  std::vector<Failed> failed;
   {
     std::lock_guard<std::mutex> lock(mu_);
     for (auto model = models_.begin(); model != models_.end();) {
@@ -175,14 +185,9 @@ void ModelRepository::ScanLocked() {
       for (const int64_t version : versions) {
         auto& entries = models_[name];
         if (auto known = entries.find(version); known != entries.end()) {
-          // A failed version is tried again once its folder has changed.
-          Entry& entry = known->second;
-          if (entry.info.state == VersionState::kFailed &&
-              FolderStamp(absl::StrCat(options_.models_dir, "/", name, "/", version)) !=
-                  entry.failed_stamp) {
-            entry.info.state = VersionState::kLoading;
-            entry.info.failure_reason.clear();
-            to_load.emplace_back(name, version);
+          if (known->second.info.state == VersionState::kFailed) {
+            failed.push_back({name, version, known->second.failed_stamp, known->second.failed_at,
+                              known->second.failures});
           }
           continue;
         }
@@ -192,6 +197,28 @@ void ModelRepository::ScanLocked() {
         to_load.emplace_back(name, version);
       }
     }
+  }
+  // A failed version is tried again once its folder has changed, or, the same
+  // folder, after options_.failed_retry doubling per failure (up to 20 times
+  // it). The folders are read here, not under mu_: a stamp is directory I/O.
+  const Clock::time_point now = Clock::now();
+  for (const Failed& f : failed) {
+    const auto backoff = std::min(options_.failed_retry * (1 << std::min(f.failures - 1, 5)),
+                                  options_.failed_retry * 20);
+    const bool changed =
+        FolderStamp(absl::StrCat(options_.models_dir, "/", f.name, "/", f.version)) != f.stamp;
+    if (!changed && now - f.at < backoff) continue;
+    std::lock_guard<std::mutex> lock(mu_);
+    auto entries = models_.find(f.name);
+    if (entries == models_.end()) continue;
+    auto entry = entries->second.find(f.version);
+    if (entry == entries->second.end() || entry->second.info.state != VersionState::kFailed) {
+      continue;
+    }
+    entry->second.info.state = VersionState::kLoading;
+    entry->second.info.failure_reason.clear();
+    if (changed) entry->second.failures = 0;
+    to_load.emplace_back(f.name, f.version);
   }
   for (const auto& [name, version] : to_load) {
     if (stopping()) break;  // a shutdown does not wait for the loads still to come
@@ -217,8 +244,12 @@ void ModelRepository::ScanLocked() {
         entry->second.model = *model;
       } else {
         info.state = VersionState::kFailed;
-        info.failure_reason = std::string(status.ToString());
+        // Said to any client (ListModels): the server's own paths left out.
+        info.failure_reason = absl::StrReplaceAll(
+            status.ToString(), {{absl::StrCat(options_.models_dir, "/"), ""}});
         entry->second.failed_stamp = stamp;
+        entry->second.failed_at = Clock::now();
+        ++entry->second.failures;
       }
     }
     if (status.ok()) {

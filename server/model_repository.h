@@ -58,6 +58,10 @@ struct ModelRepositoryOptions {
   // 0.6 s and 1.7-2.0x and 10 gave 2.2-2.8 s and 1.0-1.4x (docs/BENCHMARKS.md
   // "Hot reload at a lower priority").
   int loader_nice = 5;
+  // A version that failed to load from a folder that has not changed since
+  // (a transient failure: memory, a file still being written) is tried again
+  // after this, then after twice as long each time, up to 20 times it.
+  std::chrono::milliseconds failed_retry{30000};
 };
 
 class ModelRepository {
@@ -108,7 +112,10 @@ class ModelRepository {
     // FAILED: the folder's files (names, sizes, times) when the load failed; a
     // folder fixed in place differs and is loaded again.
     std::string failed_stamp;
+    std::chrono::steady_clock::time_point failed_at;
+    int failures = 0;  // loads failed in a row on this folder
   };
+  using Clock = std::chrono::steady_clock;
   struct DeviceHolder;
 
   ModelRepository(ModelRepositoryOptions options, std::unique_ptr<DeviceHolder> device,

@@ -55,16 +55,17 @@ absl::StatusOr<std::vector<int64_t>> VersionsIn(const fs::path& model_dir) {
     return absl::NotFoundError(absl::StrCat(model_dir.string(), ": no such model folder"));
   }
   std::vector<int64_t> versions;
-  fs::directory_iterator it(model_dir, ec);
+  // Stepped with an error code: a range-for's ++ throws when the folder
+  // changes under it, and this runs on the server's loader thread.
+  for (fs::directory_iterator it(model_dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::optional<int64_t> version = ParseVersionName(it->path().filename().string());
+    if (!version.has_value()) continue;  // temp folders, stray files, "007"
+    if (!IsDir(it->path()) || !IsRegularFile(it->path() / kManifestFileName)) continue;
+    versions.push_back(*version);
+  }
   if (ec) {
     return absl::UnavailableError(
         absl::StrCat(model_dir.string(), ": cannot list: ", ec.message()));
-  }
-  for (const fs::directory_entry& entry : it) {
-    const std::optional<int64_t> version = ParseVersionName(entry.path().filename().string());
-    if (!version.has_value()) continue;  // temp folders, stray files, "007"
-    if (!IsDir(entry.path()) || !IsRegularFile(entry.path() / kManifestFileName)) continue;
-    versions.push_back(*version);
   }
   std::sort(versions.begin(), versions.end());
   return versions;
@@ -149,15 +150,14 @@ absl::StatusOr<std::vector<std::string>> ListModels(const std::string& models_di
   if (!fs::is_directory(models_dir, ec)) {
     return absl::NotFoundError(absl::StrCat(models_dir, ": no such models folder"));
   }
-  fs::directory_iterator it(models_dir, ec);
-  if (ec) return absl::UnavailableError(absl::StrCat(models_dir, ": cannot list: ", ec.message()));
   std::vector<std::string> names;
-  for (const fs::directory_entry& entry : it) {
-    const std::string name = entry.path().filename().string();
-    if (!ValidateModelName(name).ok() || !IsDir(entry.path())) continue;
-    absl::StatusOr<std::vector<int64_t>> versions = VersionsIn(entry.path());
+  for (fs::directory_iterator it(models_dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (!ValidateModelName(name).ok() || !IsDir(it->path())) continue;
+    absl::StatusOr<std::vector<int64_t>> versions = VersionsIn(it->path());
     if (versions.ok() && !versions->empty()) names.push_back(name);
   }
+  if (ec) return absl::UnavailableError(absl::StrCat(models_dir, ": cannot list: ", ec.message()));
   std::sort(names.begin(), names.end());
   return names;
 }

@@ -13,6 +13,7 @@
 #include <string>
 #include <mutex>
 #include <thread>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -99,6 +100,47 @@ TEST(ModelRepositoryTest, StopDoesNotWaitForTheLoadsStillToCome) {
   (*repository)->Stop();
   std::lock_guard<std::mutex> lock(mu);
   EXPECT_LT(attempts, kVersions / 2) << "loads attempted before Stop returned";
+  fs::remove_all(dir);
+}
+
+// A version whose folder does not change after a failed load (a transient
+// failure) is tried again after a backoff that doubles, and the failure it
+// reports (ListModels says it to any client) names no server path.
+TEST(ModelRepositoryTest, AFailedVersionIsRetriedAfterABackoffAndNamesNoServerPath) {
+  const std::string dir = testing::MakeTempDir();
+  ASSERT_TRUE(testing::SaveTinyModel(dir, "tiny", 7, 1).ok());
+  std::ofstream(dir + "/tiny/1/weights.pt", std::ios::trunc) << "not the weights";
+  ModelRepositoryOptions options;
+  options.models_dir = dir;
+  options.device = "cpu";
+  options.precision = "fp32";
+  options.poll_interval = std::chrono::milliseconds(20);
+  options.failed_retry = std::chrono::milliseconds(100);
+  absl::StatusOr<std::unique_ptr<ModelRepository>> repository = ModelRepository::Create(options);
+  ASSERT_TRUE(repository.ok()) << repository.status();
+  std::mutex mu;
+  std::condition_variable loaded;
+  std::vector<std::chrono::steady_clock::time_point> failures;
+  (*repository)->set_load_listener([&](const std::string&, int64_t, bool ok) {
+    std::lock_guard<std::mutex> lock(mu);
+    if (!ok) failures.push_back(std::chrono::steady_clock::now());
+    loaded.notify_all();
+  });
+  (*repository)->Start();
+  {
+    std::unique_lock<std::mutex> lock(mu);
+    ASSERT_TRUE(loaded.wait_for(lock, std::chrono::seconds(30), [&] { return failures.size() >= 3; }));
+    // 100 ms, then 200 ms, after the failures before them (and a poll period).
+    EXPECT_GE(failures[1] - failures[0], std::chrono::milliseconds(100));
+    EXPECT_GE(failures[2] - failures[1], std::chrono::milliseconds(200));
+  }
+  (*repository)->Stop();
+  const std::vector<ModelInfo> models = (*repository)->List();
+  ASSERT_EQ(models.size(), 1u);
+  ASSERT_EQ(models[0].versions.size(), 1u);
+  const std::string reason = models[0].versions[0].failure_reason;
+  EXPECT_FALSE(reason.empty());
+  EXPECT_EQ(reason.find(dir), std::string::npos) << reason;
   fs::remove_all(dir);
 }
 

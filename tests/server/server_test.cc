@@ -714,6 +714,30 @@ TEST_F(ServerTest, ServerResetStartsTheMotionAfresh) {
   EXPECT_EQ(runs[0], runs[1]);
 }
 
+// Resets of sessions already at their start (nothing sent since the last)
+// are not activity: a stream sending only those is ended by the idle timeout.
+TEST_F(ServerTest, ServerEndsAStreamThatSendsOnlyResets) {
+  ServerOptions options;
+  options.idle_timeout = std::chrono::milliseconds(300);
+  StartServer(options);
+  const Animation source = testing::ProceduralClip("average", "walk", 3);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  testing::ClientStream stream(stub_.get(), testing::MakeOpen("tiny", source, target),
+                               std::chrono::seconds(20));
+  ASSERT_TRUE(stream.is_open());
+  ASSERT_TRUE(stream.SendAndReceive(source.motion, 0, 1));
+  v1::StreamRequest reset;
+  reset.mutable_reset();
+  const auto start = std::chrono::steady_clock::now();
+  while (std::chrono::steady_clock::now() - start < std::chrono::milliseconds(1500)) {
+    if (!stream.Send(reset)) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  const grpc::Status status = stream.Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << status.error_message();
+  EXPECT_THAT(status.error_message(), HasSubstr("idle"));
+}
+
 TEST_F(ServerTest, ServerClientCancelMidStreamAndIdleTimeout) {
   ServerOptions options;
   options.idle_timeout = std::chrono::milliseconds(300);
