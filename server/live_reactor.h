@@ -329,22 +329,31 @@ class LiveReactor final
   // The open message in request_: the sessions, their answer, the first read.
   void Open() {
     const ServiceOptions& options = service_->options_;
+    // A call cancelled (or past its deadline) while its open waited for the
+    // opener thread: its open is not done.
+    if (context_->IsCancelled()) {
+      End(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled before its open ran"));
+      return;
+    }
+    // Each performer beyond the first takes one more of --max-streams,
+    // reserved before any of them is opened: a stage that cannot have its
+    // places costs no opens (FinishWith gives the reservation back).
+    const int performers = Wire::Performers(*request_);
+    const int more = performers - 1;
+    if (more > 0 && performers <= options.max_streams && !service_->ReserveStreams(more)) {
+      End(grpc::Status(
+          grpc::StatusCode::RESOURCE_EXHAUSTED,
+          absl::StrCat("too many open streams (limit ", options.max_streams, "): the stage's ",
+                       performers, " performers are one stream each")));
+      return;
+    }
+    if (more > 0 && performers <= options.max_streams) reserved_performers_ = more;
     absl::StatusOr<std::vector<Session>> sessions =
         Wire::Open(*service_->repository_, *request_, options.max_joints, options.max_streams);
     if (!sessions.ok()) {
       End(live_internal::ToGrpc(sessions.status()));
       return;
     }
-    // Each performer beyond the first takes one more of --max-streams.
-    const int more = static_cast<int>(sessions->size()) - 1;
-    if (more > 0 && !service_->ReserveStreams(more)) {
-      End(grpc::Status(
-          grpc::StatusCode::RESOURCE_EXHAUSTED,
-          absl::StrCat("too many open streams (limit ", options.max_streams, "): the stage's ",
-                       sessions->size(), " performers are one stream each")));
-      return;
-    }
-    reserved_performers_ = more;
     sessions_ = *std::move(sessions);
     answer_deadline_ = AnswerDeadline(sessions_.front().queue_policy, sessions_.front().fps,
                                       options.answer_deadline_periods);

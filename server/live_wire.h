@@ -45,6 +45,8 @@ struct StreamWire {
                                                    const Request& request, int max_joints,
                                                    int max_performers);
   static void SetOpened(const std::vector<Session>& sessions, Response* response);
+  // The performers an open message asks for (before any is opened).
+  static int Performers(const Request& /*request*/) { return 1; }
   // The frames a frame message holds (one per performer) and where each
   // performer's is; the field an error in performer p's frame names.
   static int Frames(const Request& /*request*/) { return 1; }
@@ -73,6 +75,7 @@ struct StageWire {
                                                    const Request& request, int max_joints,
                                                    int max_performers);
   static void SetOpened(const std::vector<Session>& sessions, Response* response);
+  static int Performers(const Request& request) { return request.open().performers_size(); }
   static int Frames(const Request& request) { return request.frame().performers_size(); }
   static const v1::Frame& FrameAt(const Request& request, int performer) {
     return request.frame().performers(performer);

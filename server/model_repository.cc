@@ -303,27 +303,27 @@ void ModelRepository::Stop() {
   if (watcher_.joinable()) watcher_.join();
 }
 
-absl::StatusOr<std::shared_ptr<const RetargetModel>> ModelRepository::Get(const std::string& name,
-                                                                          int64_t version) const {
+absl::StatusOr<std::shared_ptr<const RetargetModel>> ModelRepository::Get(
+    const std::string& name, int64_t version, const std::string& field) const {
   std::lock_guard<std::mutex> lock(mu_);
   auto entries = models_.find(name);
   if (entries == models_.end()) {
-    return absl::NotFoundError(absl::StrCat("open.model: unknown model '", name, "'"));
+    return absl::NotFoundError(absl::StrCat(field, ".model: unknown model '", name, "'"));
   }
   if (version == 0) {
     for (auto it = entries->second.rbegin(); it != entries->second.rend(); ++it) {
       if (it->second.model != nullptr) return it->second.model;
     }
-    return absl::NotFoundError(absl::StrCat("open.model: model '", name, "' has no ready version"));
+    return absl::NotFoundError(absl::StrCat(field, ".model: model '", name, "' has no ready version"));
   }
   auto entry = entries->second.find(version);
   if (entry == entries->second.end()) {
     return absl::NotFoundError(
-        absl::StrCat("open.version: model '", name, "' has no version ", version));
+        absl::StrCat(field, ".version: model '", name, "' has no version ", version));
   }
   if (entry->second.model == nullptr) {
     return absl::NotFoundError(
-        absl::StrCat("open.version: model '", name, "' version ", version, " is not ready",
+        absl::StrCat(field, ".version: model '", name, "' version ", version, " is not ready",
                      entry->second.info.state == VersionState::kFailed
                          ? absl::StrCat(" (failed: ", entry->second.info.failure_reason, ")")
                          : std::string(" (loading)")));

@@ -88,9 +88,11 @@ class ModelRepository {
   void Stop();
 
   // `version` 0: the newest READY version. NotFound for an unknown model or a
-  // version that is not ready (the message says which, and why if it failed).
+  // version that is not ready (the message says which, and why if it failed),
+  // naming the request's field: `field`.model or `field`.version.
   absl::StatusOr<std::shared_ptr<const RetargetModel>> Get(const std::string& name,
-                                                           int64_t version) const;
+                                                           int64_t version,
+                                                           const std::string& field = "open") const;
   // The newest ready version of every model, by name.
   std::vector<std::pair<std::string, std::shared_ptr<const RetargetModel>>> NewestReady() const;
 

@@ -50,7 +50,7 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
 
   if (!open.model().empty()) {
     absl::StatusOr<std::shared_ptr<const RetargetModel>> model =
-        repository.Get(open.model(), open.version());
+        repository.Get(open.model(), open.version(), field);
     if (!model.ok()) return model.status();
     session.model = *model;
     session.model_name = open.model();

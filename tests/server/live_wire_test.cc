@@ -176,6 +176,7 @@ TEST_F(StageTest, BadOpensAndFramesAreRefusedNamingThem) {
                "open.performers[1].queue_policy: QUEUE_POLICY_ANSWER_ALL");
   v1::StageRequest unknown = open;
   unknown.mutable_open()->mutable_performers(1)->set_model("nope");
+  expect_error({unknown}, grpc::StatusCode::NOT_FOUND, "open.performers[1].model: ");
   expect_error({unknown}, grpc::StatusCode::NOT_FOUND, "nope");
   v1::StageRequest no_target = open;
   no_target.mutable_open()->mutable_performers(2)->clear_target();
@@ -186,6 +187,18 @@ TEST_F(StageTest, BadOpensAndFramesAreRefusedNamingThem) {
   for (int p = 0; p < 2; ++p) *five.mutable_open()->add_performers() = cast.opens[p];
   expect_error({five}, grpc::StatusCode::RESOURCE_EXHAUSTED,
                "5 performers, more than the server's limit of 4 streams");
+
+  // The places are checked before any performer is opened: with one place
+  // held, a 4-performer stage is refused for its places, not for the unknown
+  // model of its last performer (which an open would have found).
+  {
+    testing::ClientStream held(stub_.get(), cast.opens[0] /* a Stream's open */);
+    ASSERT_TRUE(held.is_open());
+    v1::StageRequest four = open;
+    *four.mutable_open()->add_performers() = cast.opens[0];
+    four.mutable_open()->mutable_performers(3)->set_model("nope");
+    expect_error({four}, grpc::StatusCode::RESOURCE_EXHAUSTED, "the stage's 4 performers");
+  }
 
   // The answers before a bad tick come first.
   v1::StageRequest short_tick = TickRequest(cast.sources, 1);
