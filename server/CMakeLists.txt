@@ -15,7 +15,7 @@ target_include_directories(retarget_proc_stat PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(retarget_proc_stat PUBLIC absl::status absl::statusor absl::strings)
 
 add_library(retarget_server_lib STATIC
-  arrival_estimate.cc background_worker.cc live_wire.cc metrics.cc model_repository.cc queue_policy.cc
+  arrival_estimate.cc background_worker.cc clip_call.cc live_wire.cc metrics.cc model_repository.cc queue_policy.cc
   retargeter_service.cc
   server.cc session.cc
   step_batcher.cc thread_policy.cc token_check.cc)

@@ -40,6 +40,7 @@
 #include "model/nn/stream_retargeter.h"
 #include "proto/convert/proto_convert.h"
 #include "server/arrival_estimate.h"
+#include "server/live_call.h"
 #include "server/live_wire.h"
 #include "server/metrics.h"
 #include "server/queue_policy.h"
@@ -48,21 +49,6 @@
 #include "server/step_batcher.h"
 
 namespace retarget {
-
-// What the service's sweeper asks of every live call, whatever its wire.
-class LiveCall {
- public:
-  using Clock = std::chrono::steady_clock;
-  virtual ~LiveCall() = default;
-  // Claims the finish of a call idle in a read (nothing of it waiting or in
-  // flight) for `timeout`.
-  virtual bool ClaimIdle(Clock::time_point now, std::chrono::milliseconds timeout) = 0;
-  virtual void FinishClaimed(const grpc::Status& status) = 0;
-  // Claims the finish of a call whose answer has waited in a write for
-  // `timeout` (the client does not read).
-  virtual bool ClaimStalled(Clock::time_point now, std::chrono::milliseconds timeout) = 0;
-  virtual void CancelClaimed(const grpc::Status& status) = 0;
-};
 
 namespace live_internal {
 

@@ -11,6 +11,7 @@
 #include "model/nn/retarget_model.h"
 #include "model/nn/stream_retargeter.h"
 #include "proto/convert/proto_convert.h"
+#include "server/clip_call.h"
 #include "server/live_reactor.h"
 #include "server/metrics.h"
 #include "server/model_repository.h"
@@ -185,19 +186,23 @@ grpc::ServerBidiReactor<v1::StageRequest, v1::StageResponse>* RetargeterService:
 grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerContext* context,
                                                           const v1::RetargetClipRequest* request,
                                                           v1::RetargetClipResponse* response) {
-  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   const Clock::time_point received = Clock::now();
   if (grpc::Status admitted = Admit(context); !admitted.ok()) {
-    reactor->Finish(admitted);
-    return reactor;
+    grpc::ServerUnaryReactor* refused = context->DefaultReactor();
+    refused->Finish(admitted);
+    return refused;
   }
-  // From here on the clip is open work (Shutdown's drain waits for it) until
-  // `finish` has run, exactly once, on every path.
+  // From here on the clip is open work (Shutdown's drain waits for it) and
+  // holds its --max-clips place until the call is done, its answer sent or
+  // cancelled (ClipCall: the sweeper cancels an answer not taken within
+  // --write-timeout-s); `finish` runs exactly once, on every path.
   const int clips = open_clips_.fetch_add(1) + 1;
-  const ClipFinish finish = [this, reactor](const grpc::Status& status) {
-    reactor->Finish(status);
+  auto* reactor = new ClipCall(context, [this](ClipCall* call) {
+    Unregister(call);
     ClipDone();
-  };
+  });
+  Register(reactor);
+  const ClipFinish finish = [reactor](const grpc::Status& status) { reactor->FinishWith(status); };
   if (clips > options_.max_clips) {
     finish(grpc::Status(
         grpc::StatusCode::RESOURCE_EXHAUSTED,

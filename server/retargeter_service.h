@@ -104,9 +104,10 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
   // taken) when they would exceed --max-streams.
   bool ReserveStreams(int more);
   void SweepIdle();
-  // A clip admitted by RetargetClip is finished: counted off, waiters woken.
+  // A clip admitted by RetargetClip is done (its call's OnDone): counted
+  // off, waiters woken.
   void ClipDone();
-  // Answers the clip and calls ClipDone, exactly once.
+  // Answers the clip, exactly once (ClipDone follows when the call is done).
   using ClipFinish = std::function<void(const grpc::Status&)>;
   // On the opener thread: a RetargetClip's session opened, its answer bounded,
   // then its frames decoded and stepped in slices on the inference thread.

@@ -120,6 +120,7 @@ if(TARGET retarget_server_lib)
   set(server_suite_args
     LIBS retarget_server_lib retarget_test_grpc_stubs nlohmann_json::nlohmann_json
     SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/server/server_test_util.cc
+            ${CMAKE_CURRENT_SOURCE_DIR}/server/raw_http2_client.cc
             ${CMAKE_CURRENT_SOURCE_DIR}/model/nn/stream_test_util.cc
     DEPENDS retarget retarget-server retarget-client ${python_client_target}
     DEFINITIONS RETARGET_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -27,6 +27,7 @@
 #include "reflection.pb.h"
 #include "tests/model/core/capture_conventions.h"
 #include "tests/model/nn/stream_test_util.h"
+#include "tests/server/raw_http2_client.h"
 #include "tests/server/server_test_util.h"
 #include "tests/test_data.h"
 
@@ -712,6 +713,48 @@ TEST_F(ServerTest, ServerResetStartsTheMotionAfresh) {
   }
   EXPECT_TRUE(stream.Finish().ok());
   EXPECT_EQ(runs[0], runs[1]);
+}
+
+// A clip's --max-clips place is held until its answer has gone out, and an
+// answer the client does not take (a raw HTTP/2 client granting no window) is
+// cancelled after --write-timeout-s, giving the place back.
+TEST_F(ServerTest, ServerHoldsAClipPlaceUntilItsAnswerIsTakenAndCancelsAnUnreadOne) {
+  ServerOptions options;
+  options.max_clips = 1;
+  options.write_timeout = std::chrono::milliseconds(700);
+  StartServer(options);
+  const Animation source = testing::ProceduralClip("average", "walk", 10);
+  const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
+  v1::RetargetClipRequest request;
+  *request.mutable_session() = testing::MakeOpen("tiny", source, target);
+  for (int f = 0; f < 10; ++f) *request.add_frames() = testing::MakeFrame(source.motion, f);
+  auto clip = [&] {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    v1::RetargetClipResponse response;
+    return stub_->RetargetClip(&context, request, &response);
+  };
+  ASSERT_TRUE(clip().ok());
+  testing::WindowlessCall unread(server_->port(), "/retarget.v1.Retargeter/RetargetClip",
+                                 request.SerializeAsString());
+  ASSERT_TRUE(unread.ok());
+  // Its place taken (the call reached the handler), answered, not taken.
+  for (int i = 0; i < 200 && server_->open_clips() == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(server_->open_clips(), 1);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  ASSERT_EQ(server_->open_clips(), 1);  // still held: its answer cannot go out
+  const grpc::Status held = clip();
+  EXPECT_EQ(held.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << held.error_message();
+  EXPECT_THAT(held.error_message(), HasSubstr("--max-clips"));
+  EXPECT_TRUE(unread.WaitForReset(5000)) << "the unread answer was not cancelled";
+  grpc::Status after = clip();
+  for (int i = 0; i < 20 && !after.ok(); ++i) {  // the place comes back at OnDone
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    after = clip();
+  }
+  EXPECT_TRUE(after.ok()) << after.error_message();
 }
 
 // Resets of sessions already at their start (nothing sent since the last)
