@@ -1,6 +1,7 @@
 #include "model/core/apply_job.h"
 
 #include <filesystem>
+#include <tuple>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -34,7 +35,38 @@ absl::Status ApplyJob::Validate() const {
     return absl::InvalidArgumentError("method 'model' needs a model (--model MODELS_DIR/<name>)");
   }
   RETURN_IF_ERROR(FormatOfPath(out_path).status());
+  for (const auto& [side, frame, pose] :
+       {std::tuple{"source", source_reference_frame, &source_reference_pose_path},
+        std::tuple{"target", target_reference_frame, &target_reference_pose_path}}) {
+    if (frame >= 0 && !pose->empty()) {
+      return absl::InvalidArgumentError(absl::StrCat("give the ", side, "'s reference frame or its "
+                                                     "reference pose file, not both"));
+    }
+  }
   return absl::OkStatus();
+}
+
+absl::StatusOr<Motion> ReferencePoseFromFile(const Skeleton& skeleton, const std::string& path,
+                                             const MotionReadOptions& options) {
+  ASSIGN_OR_RETURN(const Animation file, ReadMotionFile(path, options));
+  const auto refuse = [&](const std::string& why) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("reference pose file '", path, "': ", why));
+  };
+  if (file.skeleton.size() != skeleton.size()) {
+    return refuse(absl::StrCat("its skeleton has ", file.skeleton.size(), " joints, the file's ",
+                               skeleton.size(), " (it must be the same rig)"));
+  }
+  for (int j = 0; j < skeleton.size(); ++j) {
+    if (file.skeleton.joints[j].name != skeleton.joints[j].name) {
+      return refuse(absl::StrCat("joint ", j, " is '", file.skeleton.joints[j].name, "', not '",
+                                 skeleton.joints[j].name, "' (it must be the same rig)"));
+    }
+  }
+  if (file.motion.frame_count() == 0) return refuse("it has no frame");
+  Motion pose = file.motion;
+  TruncateFrames(&pose, 1);
+  return pose;
 }
 
 absl::StatusOr<JointMap> MapSkeleton(const Animation& animation, const std::string& joint_map_path,
@@ -70,9 +102,19 @@ absl::StatusOr<Animation> ApplyJob::Run() const {
   const std::string source_label = absl::StrFormat("source file '%s'", source_path);
   const std::string target_label = absl::StrFormat("target file '%s'", target_path);
   const auto reference_of = [](const Animation& animation, const JointMap& map, int frame,
+                                const std::string& pose_path, const MotionReadOptions& options,
                                 const std::string& label) -> absl::StatusOr<ReferencePose> {
-    absl::StatusOr<ReferencePose> reference =
-        FindReferencePose(animation.skeleton, map, &animation.motion, {frame});
+    absl::StatusOr<ReferencePose> reference;
+    if (!pose_path.empty()) {
+      // The file's pose; the clip still gives its floor and how its feet lie flat.
+      absl::StatusOr<Motion> pose = ReferencePoseFromFile(animation.skeleton, pose_path, options);
+      ReferenceOptions given;
+      given.pose = pose.ok() ? &*pose : nullptr;
+      reference = pose.ok() ? FindReferencePose(animation.skeleton, map, &animation.motion, given)
+                            : absl::StatusOr<ReferencePose>(pose.status());
+    } else {
+      reference = FindReferencePose(animation.skeleton, map, &animation.motion, {frame});
+    }
     if (!reference.ok()) {
       return absl::Status(reference.status().code(),
                           absl::StrFormat("%s: %s", label, reference.status().message()));
@@ -80,9 +122,11 @@ absl::StatusOr<Animation> ApplyJob::Run() const {
     return reference;
   };
   ASSIGN_OR_RETURN(const ReferencePose source_reference,
-                   reference_of(source, source_map, source_reference_frame, source_label));
+                   reference_of(source, source_map, source_reference_frame,
+                                source_reference_pose_path, source_options, source_label));
   ASSIGN_OR_RETURN(const ReferencePose target_reference,
-                   reference_of(target, target_map, target_reference_frame, target_label));
+                   reference_of(target, target_map, target_reference_frame,
+                                target_reference_pose_path, target_options, target_label));
   ASSIGN_OR_RETURN(const ConformedPair pair,
                    ConformPair(source.skeleton, source_map, source_reference, target.skeleton,
                                target_map, target_reference));

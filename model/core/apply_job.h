@@ -43,6 +43,11 @@ struct ApplyJob {
   // reference_pose.h).
   int source_reference_frame = -1;
   int target_reference_frame = -1;
+  // Or a file holding the reference pose: its first frame, on a skeleton with
+  // the same joints as the side's file (a calibration take of the same rig);
+  // empty: none. Not with the side's reference frame.
+  std::string source_reference_pose_path;
+  std::string target_reference_pose_path;
   // Receives one line per side whose conventions are not the project's (how
   // its reference pose, axes and unit were found; "DOUBTFUL" when no standing
   // pose was found). May be empty.
@@ -59,6 +64,12 @@ struct ApplyJob {
   // Runs the job and returns the retargeted animation (already written to out_path).
   absl::StatusOr<Animation> Run() const;
 };
+
+// The first frame of the file at `path` as a one-frame motion on `skeleton`,
+// for its reference pose; InvalidArgument naming the file when its skeleton's
+// joints are not `skeleton`'s (names in order) or it has no frame.
+absl::StatusOr<Motion> ReferencePoseFromFile(const Skeleton& skeleton, const std::string& path,
+                                             const MotionReadOptions& options);
 
 // Maps an animation's skeleton with an optional user map file (empty path =
 // automatic only; its motion shows the shape where neither names nor the rest

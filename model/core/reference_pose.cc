@@ -399,6 +399,14 @@ absl::StatusOr<ReferencePose> FindReferencePose(const Skeleton& skeleton, const 
         "reference pose: the motion has %d joints, the skeleton %d", motion->joint_count,
         skeleton.size()));
   }
+  if (options.pose != nullptr &&
+      (options.frame >= 0 || options.pose->joint_count != skeleton.size() ||
+       options.pose->frame_count() == 0)) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "reference pose: a given pose needs one frame of the %d-joint skeleton and no reference "
+        "frame beside it",
+        skeleton.size()));
+  }
   if (options.frame >= 0 && options.frame >= frames) {
     return absl::InvalidArgumentError(absl::StrFormat(
         "reference frame %d does not exist: the motion has %d frames", options.frame, frames));
@@ -423,8 +431,9 @@ absl::StatusOr<ReferencePose> FindReferencePose(const Skeleton& skeleton, const 
     return first_standing;
   };
 
-  if (options.frame >= 0) {
-    pose = FramePose(skeleton, *motion, options.frame);
+  if (options.frame >= 0 || options.pose != nullptr) {
+    pose = options.pose != nullptr ? FramePose(skeleton, *options.pose, 0)
+                                   : FramePose(skeleton, *motion, options.frame);
     stance = ClassifyPose(skeleton, map, pose);
     ref.frame = options.frame;
     straighten = !stance.strict_tpose;
@@ -529,6 +538,7 @@ absl::StatusOr<ReferencePose> FindReferencePose(const Skeleton& skeleton, const 
   };
   std::string from = ReferenceSourceName(ref.source);
   if (ref.frame >= 0) from += absl::StrFormat(" (frame %d)", ref.frame);
+  if (options.pose != nullptr) from += " (a pose file's first frame)";
   if (turned_upright) from += " turned upright (it lies in the motion's world)";
   absl::StrAppend(&ref.description, from, "; up ", axis_name(ref.up), ", facing ",
                   axis_name(ref.forward), ", unit ", ref.unit);

@@ -91,6 +91,10 @@ struct ReferencePose {
 struct ReferenceOptions {
   // A motion frame to take the reference pose from (-1: find one).
   int frame = -1;
+  // Or a pose given apart from the motion: the first frame of `pose` (on the
+  // same skeleton; a reference pose file), taken as a named frame is; the
+  // motion still gives the floor and how the feet lie flat. Not with `frame`.
+  const Motion* pose = nullptr;
 };
 
 // `motion` may be null (a skeleton alone: only the zero pose can be used) or

@@ -102,7 +102,8 @@ absl::Status RunApplyCommand(const std::vector<std::string>& args) {
                       "source-joint-map", "target-joint-map", "fps",    "source-skin",
                       "source-animation", "target-skin",      "model",  "device",
                       "precision",        "contacts",         "source-reference-frame",
-                      "target-reference-frame"};
+                      "target-reference-frame", "source-reference-pose",
+                      "target-reference-pose"};
   spec.required = {"source", "target", "out"};
   ASSIGN_OR_RETURN(const CommandLine cl, ParseCommandLine(args, spec));
   ApplyJob job;
@@ -140,6 +141,8 @@ absl::Status RunApplyCommand(const std::vector<std::string>& args) {
   ASSIGN_OR_RETURN(job.plant_feet, cl.GetOnOff("contacts", kPlantFeetByDefault));
   ASSIGN_OR_RETURN(job.source_reference_frame, cl.GetInt("source-reference-frame", -1));
   ASSIGN_OR_RETURN(job.target_reference_frame, cl.GetInt("target-reference-frame", -1));
+  job.source_reference_pose_path = cl.Get("source-reference-pose");
+  job.target_reference_pose_path = cl.Get("target-reference-pose");
   // How a file's reference pose and conventions were found, once per message
   // (a folder of clips of one rig says it once).
   job.note = [said = std::make_shared<std::set<std::string>>()](const std::string& line) {

@@ -175,3 +175,56 @@ TEST(ConformedSkeletonTest, ANamedReferenceFrameThatDoesNotExistIsRefused) {
 
 }  // namespace
 }  // namespace retarget
+
+namespace retarget {
+namespace {
+
+// A reference pose given as a file (a calibration take of the same rig): its
+// first frame is taken as a named frame of the clip is; another rig's file,
+// or a frame and a file for one side, is refused naming what is wrong.
+TEST(ReferencePoseFileTest, AFilesFirstFrameIsTakenAsTheClipsOwnFrameWouldBe) {
+  const std::string dir = testing::MakeTempDir();
+  const Animation original = CalibratedWalk(HumanoidProportions());
+  Animation converted;
+  for (const Convention& convention : Conventions()) {
+    if (convention.name == "bones_along_x") converted = convention.make(original);
+  }
+  ASSERT_GT(converted.skeleton.size(), 0);
+  Animation calibration = converted;
+  TruncateFrames(&calibration.motion, 1);
+  ASSERT_TRUE(WriteMotionFile(converted, dir + "/capture.bvh").ok());
+  ASSERT_TRUE(WriteMotionFile(calibration, dir + "/calibration.bvh").ok());
+  ASSERT_TRUE(WriteMotionFile(original, dir + "/character.bvh").ok());
+  const auto apply = [&](int frame, const std::string& pose) {
+    ApplyJob job;
+    job.source_path = dir + "/capture.bvh";
+    job.target_path = dir + "/character.bvh";
+    job.out_path = dir + "/out.bvh";
+    job.source_reference_frame = frame;
+    job.source_reference_pose_path = pose;
+    return job.Run();
+  };
+  const absl::StatusOr<Animation> by_frame = apply(0, "");
+  const absl::StatusOr<Animation> by_file = apply(-1, dir + "/calibration.bvh");
+  ASSERT_TRUE(by_frame.ok()) << by_frame.status();
+  ASSERT_TRUE(by_file.ok()) << by_file.status();
+  const std::vector<glm::dvec3> a = WorldPositions(by_frame->skeleton, by_frame->motion);
+  const std::vector<glm::dvec3> b = WorldPositions(by_file->skeleton, by_file->motion);
+  ASSERT_EQ(a.size(), b.size());
+  double worst = 0.0;
+  for (size_t i = 0; i < a.size(); ++i) worst = std::max(worst, glm::length(a[i] - b[i]));
+  EXPECT_LT(worst, 1e-9);  // the same pose, floor and feet: the same arithmetic
+
+  ASSERT_TRUE(WriteMotionFile(testing::Renamed(calibration), dir + "/other_rig.bvh").ok());
+  const absl::StatusOr<Animation> other_rig = apply(-1, dir + "/other_rig.bvh");
+  EXPECT_EQ(other_rig.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(other_rig.status().message(), HasSubstr("other_rig.bvh"));
+  EXPECT_THAT(other_rig.status().message(), HasSubstr("same rig"));
+  const absl::StatusOr<Animation> both = apply(0, dir + "/calibration.bvh");
+  EXPECT_EQ(both.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(both.status().message(), HasSubstr("not both"));
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace retarget
