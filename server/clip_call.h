@@ -1,10 +1,11 @@
-// One RetargetClip call as its own reactor, so that what it holds (its
-// --max-clips place) is given back when the call is done (OnDone: its answer
-// has gone out or the call was cancelled), not when the answer is handed to
-// gRPC; and so that the service's sweeper can cancel an answer the client
-// does not take within --write-timeout-s (a client that grants no
-// flow-control window would otherwise hold its place and its answer for
-// ever). Deletes itself once done and no claim of the sweeper is left.
+// One RetargetClip call as its own reactor, so that the service knows when
+// the call is done (OnDone: its answer has gone out or the call was
+// cancelled), not only when the answer is handed to gRPC: an answer waiting
+// to be taken holds one of the service's answer places until then, and the
+// service's sweeper cancels an answer the client does not take within
+// --write-timeout-s (a client that grants no flow-control window would
+// otherwise hold its answer for ever). Deletes itself once done and no claim
+// of the sweeper is left.
 #pragma once
 
 #include <atomic>

@@ -193,20 +193,34 @@ grpc::ServerUnaryReactor* RetargeterService::RetargetClip(grpc::CallbackServerCo
     return refused;
   }
   // From here on the clip is open work (Shutdown's drain waits for it) and
-  // holds its --max-clips place until the call is done, its answer sent or
-  // cancelled (ClipCall: the sweeper cancels an answer not taken within
-  // --write-timeout-s); `finish` runs exactly once, on every path.
+  // holds its --max-clips place until `finish` has run (exactly once, on
+  // every path: a client that has read its answer can send the next clip in
+  // its place). Its answer, once finished, waits to be taken in one of
+  // 2 x --max-clips answer places until the call is done (ClipCall: the
+  // sweeper cancels an answer not taken within --write-timeout-s), so clients
+  // that do not read hold a bounded number of answers, for a bounded time.
   const int clips = open_clips_.fetch_add(1) + 1;
+  const int answers = unsent_answers_.fetch_add(1) + 1;
   auto* reactor = new ClipCall(context, [this](ClipCall* call) {
     Unregister(call);
-    ClipDone();
+    unsent_answers_.fetch_sub(1);
   });
   Register(reactor);
-  const ClipFinish finish = [reactor](const grpc::Status& status) { reactor->FinishWith(status); };
+  const ClipFinish finish = [this, reactor](const grpc::Status& status) {
+    reactor->FinishWith(status);
+    ClipDone();
+  };
   if (clips > options_.max_clips) {
     finish(grpc::Status(
         grpc::StatusCode::RESOURCE_EXHAUSTED,
         absl::StrCat("too many clips in progress (limit ", options_.max_clips, ", --max-clips)")));
+    return reactor;
+  }
+  if (answers > 2 * options_.max_clips) {
+    finish(grpc::Status(
+        grpc::StatusCode::RESOURCE_EXHAUSTED,
+        absl::StrCat("too many clip answers not yet taken by their clients (limit ",
+                     2 * options_.max_clips, ", twice --max-clips)")));
     return reactor;
   }
   const int frames = request->frames_size();

@@ -80,6 +80,7 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
   void StopAccepting() { accepting_ = false; }
   int open_streams() const { return open_streams_.load(); }
   int open_clips() const { return open_clips_.load(); }
+  int unsent_clip_answers() const { return unsent_answers_.load(); }
   // Waits until no stream is open and no clip in progress, or `deadline`;
   // true when none is left (a drain lets clips finish as it lets streams).
   bool WaitForStreams(std::chrono::steady_clock::time_point deadline);
@@ -104,10 +105,9 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
   // taken) when they would exceed --max-streams.
   bool ReserveStreams(int more);
   void SweepIdle();
-  // A clip admitted by RetargetClip is done (its call's OnDone): counted
-  // off, waiters woken.
+  // A clip admitted by RetargetClip is finished: counted off, waiters woken.
   void ClipDone();
-  // Answers the clip, exactly once (ClipDone follows when the call is done).
+  // Answers the clip and calls ClipDone, exactly once.
   using ClipFinish = std::function<void(const grpc::Status&)>;
   // On the opener thread: a RetargetClip's session opened, its answer bounded,
   // then its frames decoded and stepped in slices on the inference thread.
@@ -122,6 +122,8 @@ class RetargeterService final : public v1::Retargeter::CallbackService {
   std::atomic<bool> accepting_{true};
   std::atomic<int> open_streams_{0};
   std::atomic<int> open_clips_{0};
+  // Clip calls not yet done (their answers not yet taken), RetargetClip's.
+  std::atomic<int> unsent_answers_{0};
 
   std::mutex mu_;
   std::condition_variable cv_;

@@ -75,6 +75,9 @@ int RetargetServer::port() const { return impl_->port; }
 int RetargetServer::open_streams() const { return impl_->service->open_streams(); }
 
 int RetargetServer::open_clips() const { return impl_->service->open_clips(); }
+int RetargetServer::unsent_clip_answers() const {
+  return impl_->service->unsent_clip_answers();
+}
 Precision RetargetServer::precision() const { return impl_->repository->precision(); }
 int RetargetServer::metrics_port() const {
   return impl_->http == nullptr ? 0 : impl_->http->port();

@@ -101,6 +101,8 @@ class RetargetServer {
   Precision precision() const;
   int open_streams() const;
   int open_clips() const;
+  // RetargetClip calls whose answers their clients have not yet taken.
+  int unsent_clip_answers() const;
 
   // Health NOT_SERVING and new calls refused; open streams may finish until
   // `grace` has passed, then the rest are cancelled and everything stops.

@@ -715,13 +715,15 @@ TEST_F(ServerTest, ServerResetStartsTheMotionAfresh) {
   EXPECT_EQ(runs[0], runs[1]);
 }
 
-// A clip's --max-clips place is held until its answer has gone out, and an
-// answer the client does not take (a raw HTTP/2 client granting no window) is
-// cancelled after --write-timeout-s, giving the place back.
-TEST_F(ServerTest, ServerHoldsAClipPlaceUntilItsAnswerIsTakenAndCancelsAnUnreadOne) {
+// Clip answers a client does not take (a raw HTTP/2 client granting no
+// window) hold one of 2 x --max-clips answer places each, not a --max-clips
+// place: other clients' clips go on; when all are held a clip is refused
+// naming them, and after --write-timeout-s the unread ones are cancelled and
+// their places come back.
+TEST_F(ServerTest, ServerBoundsClipAnswersNotTakenAndCancelsThem) {
   ServerOptions options;
   options.max_clips = 1;
-  options.write_timeout = std::chrono::milliseconds(700);
+  options.write_timeout = std::chrono::milliseconds(2000);
   StartServer(options);
   const Animation source = testing::ProceduralClip("average", "walk", 10);
   const Skeleton target = testing::ProceduralClip("tall", "walk", 1).skeleton;
@@ -734,27 +736,33 @@ TEST_F(ServerTest, ServerHoldsAClipPlaceUntilItsAnswerIsTakenAndCancelsAnUnreadO
     v1::RetargetClipResponse response;
     return stub_->RetargetClip(&context, request, &response);
   };
+  // Until `answers` wait to be taken and no clip is being computed.
+  auto wait_for = [&](int answers) {
+    const auto settled = [&] {
+      return server_->unsent_clip_answers() == answers && server_->open_clips() == 0;
+    };
+    for (int i = 0; i < 500 && !settled(); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return settled();
+  };
   ASSERT_TRUE(clip().ok());
-  testing::WindowlessCall unread(server_->port(), "/retarget.v1.Retargeter/RetargetClip",
+  ASSERT_TRUE(wait_for(0));
+  testing::WindowlessCall first(server_->port(), "/retarget.v1.Retargeter/RetargetClip",
+                                request.SerializeAsString());
+  ASSERT_TRUE(first.ok() && wait_for(1));  // answered: its --max-clips place is back
+  EXPECT_TRUE(clip().ok());                 // so another client's clip goes on
+  ASSERT_TRUE(wait_for(1));
+  testing::WindowlessCall second(server_->port(), "/retarget.v1.Retargeter/RetargetClip",
                                  request.SerializeAsString());
-  ASSERT_TRUE(unread.ok());
-  // Its place taken (the call reached the handler), answered, not taken.
-  for (int i = 0; i < 200 && server_->open_clips() == 0; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  ASSERT_EQ(server_->open_clips(), 1);
-  std::this_thread::sleep_for(std::chrono::milliseconds(200));
-  ASSERT_EQ(server_->open_clips(), 1);  // still held: its answer cannot go out
+  ASSERT_TRUE(second.ok() && wait_for(2));
   const grpc::Status held = clip();
   EXPECT_EQ(held.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << held.error_message();
-  EXPECT_THAT(held.error_message(), HasSubstr("--max-clips"));
-  EXPECT_TRUE(unread.WaitForReset(5000)) << "the unread answer was not cancelled";
-  grpc::Status after = clip();
-  for (int i = 0; i < 20 && !after.ok(); ++i) {  // the place comes back at OnDone
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    after = clip();
-  }
-  EXPECT_TRUE(after.ok()) << after.error_message();
+  EXPECT_THAT(held.error_message(), HasSubstr("not yet taken"));
+  EXPECT_TRUE(first.WaitForReset(8000)) << "the unread answer was not cancelled";
+  EXPECT_TRUE(second.WaitForReset(8000)) << "the unread answer was not cancelled";
+  EXPECT_TRUE(wait_for(0));
+  EXPECT_TRUE(clip().ok());
 }
 
 // Resets of sessions already at their start (nothing sent since the last)
