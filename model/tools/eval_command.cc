@@ -1,4 +1,5 @@
 #include <algorithm>
+#include <array>
 #include <cstdio>
 #include <filesystem>
 #include <map>
@@ -104,6 +105,7 @@ absl::Status RunSourceEval(const CommandLine& cl, const MotionReadOptions& optio
   pred_options.gltf.animation = cl.Get("pred-animation");
   double frames = 0, mean = 0, p95 = 0, source_up = 0, result_up = 0, floor = 0;
   double source_slide = 0, result_slide = 0;
+  std::array<double, kFidelitySegmentCount> segments{};  // frame-weighted sums
   nlohmann::json clips = nlohmann::json::array();
   for (const FilePair& pair : pairs) {
     ASSIGN_OR_RETURN(const Animation source, ReadMotionFile(pair.truth, options));
@@ -129,6 +131,9 @@ absl::Status RunSourceEval(const CommandLine& cl, const MotionReadOptions& optio
     result_up += n * score->result_upright;
     floor += n * score->feet_on_floor;
     source_slide += n * score->source_contact_slide;
+    for (int k = 0; k < kFidelitySegmentCount; ++k) {
+      segments[k] += n * score->segment_error_mean_deg[k];
+    }
     result_slide += n * score->result_contact_slide;
     nlohmann::json segments = nlohmann::json::object();
     for (int k = 0; k < kFidelitySegmentCount; ++k) {
@@ -167,6 +172,14 @@ absl::Status RunSourceEval(const CommandLine& cl, const MotionReadOptions& optio
   std::printf("  feet on the floor     %.3f of the source's floor frames\n", floor / frames);
   std::printf("  contact slide         source %.3f, result %.3f leg lengths per second\n",
               source_slide / frames, result_slide / frames);
+  // Which limbs are off: the three segments with the largest mean error.
+  std::array<int, kFidelitySegmentCount> order;
+  for (int k = 0; k < kFidelitySegmentCount; ++k) order[k] = k;
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return segments[a] > segments[b]; });
+  std::printf("  worst segments        %s %.1f, %s %.1f, %s %.1f deg (mean)\n",
+              kFidelitySegmentNames[order[0]], segments[order[0]] / frames,
+              kFidelitySegmentNames[order[1]], segments[order[1]] / frames,
+              kFidelitySegmentNames[order[2]], segments[order[2]] / frames);
   return absl::OkStatus();
 }
 
