@@ -1,5 +1,6 @@
 #include "model/core/apply_job.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <tuple>
 
@@ -132,6 +133,13 @@ absl::StatusOr<Animation> ApplyJob::Run() const {
                                target_map, target_reference));
   const ConformedSkeleton& source_conformed = pair.source;
   const ConformedSkeleton& target_conformed = pair.target;
+  // A skeleton mapped by its shape is an assumption the user should see.
+  for (const auto& [label, map] :
+       {std::pair{&source_label, &source_map}, std::pair{&target_label, &target_map}}) {
+    const bool by_shape = std::any_of(map->bindings.begin(), map->bindings.end(),
+                                      [](const CanonicalBinding& b) { return b.rule == "shape"; });
+    if (note && by_shape && !map->notes.empty()) note(absl::StrCat(*label, ": ", map->notes.front()));
+  }
   for (const auto& [label, side] : {std::pair{&source_label, &source_conformed},
                                     std::pair{&target_label, &target_conformed}}) {
     if (note && !side->identity()) note(absl::StrCat(*label, ": reference pose ", side->reference().description));

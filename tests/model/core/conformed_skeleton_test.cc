@@ -228,3 +228,29 @@ TEST(ReferencePoseFileTest, AFilesFirstFrameIsTakenAsTheClipsOwnFrameWouldBe) {
 
 }  // namespace
 }  // namespace retarget
+
+namespace retarget {
+namespace {
+
+// A skeleton mapped by its shape is said, as an assumed reference pose is.
+TEST(ApplyNotesTest, AMappingByShapeIsSaid) {
+  const std::string dir = testing::MakeTempDir();
+  const Animation original = CalibratedWalk(HumanoidProportions());
+  ASSERT_TRUE(WriteMotionFile(testing::Renamed(original), dir + "/unknown.bvh").ok());
+  ASSERT_TRUE(WriteMotionFile(original, dir + "/named.bvh").ok());
+  std::vector<std::string> notes;
+  ApplyJob job;
+  job.source_path = dir + "/unknown.bvh";
+  job.target_path = dir + "/named.bvh";
+  job.out_path = dir + "/out.bvh";
+  job.note = [&](const std::string& line) { notes.push_back(line); };
+  ASSERT_TRUE(job.Run().ok());
+  ASSERT_FALSE(notes.empty());
+  EXPECT_THAT(notes[0], HasSubstr("unknown.bvh"));
+  EXPECT_THAT(notes[0], HasSubstr("mapped by its shape"));
+  for (const std::string& line : notes) EXPECT_THAT(line, ::testing::Not(HasSubstr("named.bvh': no naming")));
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace retarget
