@@ -92,35 +92,45 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
                                                    session.model_name,
                                                    "' is conditioned on the target skeleton"));
   }
+  // The reference poses the client sent, decoded first: a skeleton whose
+  // names no rule knows is read by its shape in them too (bones along X make
+  // its rest pose a line).
+  std::optional<Motion> source_pose, target_pose;
+  for (const auto& [name, given, pose, skeleton, motion] :
+       {std::tuple{".source_reference_pose", open.has_source_reference_pose(),
+                   &open.source_reference_pose(), &session.source, &source_pose},
+        std::tuple{".target_reference_pose", open.has_target_reference_pose(),
+                   &open.target_reference_pose(), &session.target, &target_pose}}) {
+    if (!given) continue;
+    Motion decoded;
+    if (absl::Status s = FrameFromProto(*pose, *skeleton, &decoded, field + name); !s.ok()) {
+      return s;
+    }
+    *motion = std::move(decoded);
+  }
   absl::StatusOr<JointMap> source_map =
       MapSessionSkeleton(session.source, manifest.source, open.source_joint_map(),
-                         field + ".source", field + ".source_joint_map");
+                         field + ".source", field + ".source_joint_map",
+                         source_pose ? &*source_pose : nullptr);
   if (!source_map.ok()) return source_map.status();
   absl::StatusOr<JointMap> target_map =
       MapSessionSkeleton(session.target, manifest.target, open.target_joint_map(),
-                         field + ".target", field + ".target_joint_map");
+                         field + ".target", field + ".target_joint_map",
+                         target_pose ? &*target_pose : nullptr);
   if (!target_map.ok()) return target_map.status();
   RetargetStreamOptions options;
   options.fps = session.fps;
   options.plant_feet = request->plant_feet;
   // Reference poses from the poses the client sent (else the stream finds
   // them from the zero poses).
-  const std::tuple<const char*, bool, const v1::Frame*, const Skeleton*, const JointMap*,
-                   std::optional<ReferencePose>*>
-      sides[] = {{".source_reference_pose", open.has_source_reference_pose(),
-                  &open.source_reference_pose(), &session.source, &*source_map,
-                  &options.source_reference},
-                 {".target_reference_pose", open.has_target_reference_pose(),
-                  &open.target_reference_pose(), &session.target, &*target_map,
-                  &options.target_reference}};
-  for (const auto& [name, given, pose, skeleton, map, reference] : sides) {
-    if (!given) continue;
-    Motion motion;
-    if (absl::Status s = FrameFromProto(*pose, *skeleton, &motion, field + name); !s.ok()) {
-      return s;
-    }
+  for (const auto& [name, motion, skeleton, map, reference] :
+       {std::tuple{".source_reference_pose", &source_pose, &session.source, &*source_map,
+                   &options.source_reference},
+        std::tuple{".target_reference_pose", &target_pose, &session.target, &*target_map,
+                   &options.target_reference}}) {
+    if (!motion->has_value()) continue;
     absl::StatusOr<ReferencePose> found =
-        FindReferencePose(*skeleton, *map, &motion, ReferenceOptions{0});
+        FindReferencePose(*skeleton, *map, &**motion, ReferenceOptions{0});
     if (!found.ok()) {
       return absl::InvalidArgumentError(absl::StrCat(field, name, ": ", found.status().message()));
     }
@@ -145,6 +155,8 @@ absl::StatusOr<Session> OpenRetargetSession(const ModelRepository& repository,
   if (!session.stream->source_side().identity()) {
     session.opened.set_source_reference(session.stream->source_side().reference().description);
   }
+  session.opened.set_source_mapping(ShapeMappingNote(*source_map));
+  session.opened.set_target_mapping(ShapeMappingNote(*target_map));
   if (!session.stream->target_side().identity()) {
     session.opened.set_target_reference(session.stream->target_side().reference().description);
   }

@@ -115,14 +115,14 @@ absl::StatusOr<SessionRequest> DecodeSessionRequest(const v1::OpenSession& open,
 absl::StatusOr<JointMap> MapSessionSkeleton(
     const Skeleton& skeleton, const SkeletonSpec& spec,
     const google::protobuf::Map<std::string, std::string>& sent, const std::string& field,
-    const std::string& map_field) {
+    const std::string& map_field, const Motion* reference_pose) {
   absl::StatusOr<JointMap> map;
   if (!sent.empty()) {
-    map = MapToCanonical(skeleton, UserJointMap(sent.begin(), sent.end()));
+    map = MapToCanonical(skeleton, UserJointMap(sent.begin(), sent.end()), reference_pose);
   } else if (spec.any || spec.joint_map.empty()) {
-    map = MapToCanonical(skeleton);
+    map = MapToCanonical(skeleton, UserJointMap{}, reference_pose);
   } else {
-    map = MapToCanonical(skeleton, spec.joint_map);
+    map = MapToCanonical(skeleton, spec.joint_map, reference_pose);
   }
   if (!map.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -133,6 +133,13 @@ absl::StatusOr<JointMap> MapSessionSkeleton(
                              {"--joint-map file", map_field}})));
   }
   return map;
+}
+
+std::string ShapeMappingNote(const JointMap& map) {
+  for (const CanonicalBinding& binding : map.bindings) {
+    if (binding.rule == "shape") return map.notes.empty() ? "mapped by its shape" : map.notes.front();
+  }
+  return "";
 }
 
 int64_t ClipResponseBytesBound(const v1::SessionOpened& opened, int64_t frames,

@@ -59,12 +59,19 @@ absl::StatusOr<SessionRequest> DecodeSessionRequest(const v1::OpenSession& open,
 
 // The joint map of one side of a session: `sent` (the caller's map from
 // OpenSession) wins when given; else the model's own map for a fixed skeleton
-// (`spec`); else automatic. Errors are InvalidArgument prefixed by `field` and
-// name the message field a gRPC caller can send (`map_field`), not the CLI's flag.
+// (`spec`); else automatic, names no rule knows read from the skeleton's shape
+// in its rest pose or in `reference_pose` (the side's OpenSession reference
+// pose as a one-frame motion; may be null). Errors are InvalidArgument
+// prefixed by `field` and name the message field a gRPC caller can send
+// (`map_field`), not the CLI's flag.
 absl::StatusOr<JointMap> MapSessionSkeleton(
     const Skeleton& skeleton, const SkeletonSpec& spec,
     const google::protobuf::Map<std::string, std::string>& sent, const std::string& field,
-    const std::string& map_field);
+    const std::string& map_field, const Motion* reference_pose = nullptr);
+
+// The mapping's note for SessionOpened when a skeleton was mapped by its
+// shape (humanoid_topology.h), else "".
+std::string ShapeMappingNote(const JointMap& map);
 
 // An upper bound of the serialized size of a RetargetClipResponse holding
 // `opened` and `frames` frames of `target_joints` rotations: what a clip's

@@ -309,6 +309,8 @@ TEST_F(ServerTest, ServerTakesJointMapsFromOpenSession) {
       stub_.get(), testing::MakeOpen("tiny", rename(source), target), source.motion, 20);
   ASSERT_TRUE(by_shape.status.ok()) << by_shape.status.error_message();
   same_pose(by_shape, named);
+  EXPECT_THAT(by_shape.opened.source_mapping(), HasSubstr("mapped by its shape"));
+  EXPECT_EQ(named.opened.source_mapping(), "");
 
   Animation along_x;
   for (const testing::Convention& convention : testing::Conventions()) {
@@ -330,6 +332,18 @@ TEST_F(ServerTest, ServerTakesJointMapsFromOpenSession) {
   testing::StreamResult mapped = testing::RunStream(stub_.get(), open, along_x.motion, 20);
   ASSERT_TRUE(mapped.status.ok()) << mapped.status.error_message();
   same_pose(mapped, named_along_x);
+  // Or, with no map, the reference pose the client sends shows the shape.
+  v1::OpenSession with_pose = testing::MakeOpen("tiny", rename(along_x), target);
+  v1::OpenSession named_with_pose = testing::MakeOpen("tiny", along_x, target);
+  *with_pose.mutable_source_reference_pose() = testing::MakeFrame(along_x.motion, 0);
+  *named_with_pose.mutable_source_reference_pose() = testing::MakeFrame(along_x.motion, 0);
+  testing::StreamResult posed = testing::RunStream(stub_.get(), with_pose, along_x.motion, 20);
+  ASSERT_TRUE(posed.status.ok()) << posed.status.error_message();
+  EXPECT_THAT(posed.opened.source_mapping(), HasSubstr("mapped by its shape"));
+  testing::StreamResult named_posed =
+      testing::RunStream(stub_.get(), named_with_pose, along_x.motion, 20);
+  ASSERT_TRUE(named_posed.status.ok()) << named_posed.status.error_message();
+  same_pose(posed, named_posed);
   (*open.mutable_source_joint_map())["Hips"] = "no_such_joint";
   testing::StreamResult bad = testing::RunStream(stub_.get(), open, along_x.motion, 1);
   EXPECT_EQ(bad.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);

@@ -156,6 +156,8 @@ def _opened_dict(opened):
             "feet_planted": opened.feet_planted,
             "source_reference": opened.source_reference,
             "target_reference": opened.target_reference,
+            "source_mapping": opened.source_mapping,
+            "target_mapping": opened.target_mapping,
             "target_joints": [j.name for j in opened.target.joints]}
 
 
