@@ -1,6 +1,7 @@
 #include "client/retarget_client.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <fstream>
 #include <future>
@@ -14,6 +15,8 @@
 #include "absl/strings/strip.h"
 #include "client/pacing.h"
 #include "client/stream_recorder.h"
+#include "model/core/copy_retarget.h"
+#include "model/core/forward_kinematics.h"
 #include "model/core/reference_pose.h"
 #include "model/core/status_macros.h"
 #include "proto/convert/proto_convert.h"
@@ -238,7 +241,8 @@ void ReferencePosesOf(const Motion& source, const Motion* target, int source_fra
                       int target_frame, SessionSpec* spec) {
   auto pose_of = [](const Skeleton& skeleton, const UserJointMap& user_map, const Motion& motion,
                     int frame) -> std::optional<Motion> {
-    absl::StatusOr<JointMap> map = MapToCanonical(skeleton, user_map);
+    // The motion shows the shape of a rig whose names no rule knows.
+    absl::StatusOr<JointMap> map = MapToCanonical(skeleton, user_map, &motion);
     if (!map.ok()) return std::nullopt;
     absl::StatusOr<ReferencePose> reference =
         FindReferencePose(skeleton, *map, &motion, ReferenceOptions{frame});
@@ -249,6 +253,23 @@ void ReferencePosesOf(const Motion& source, const Motion* target, int source_fra
     for (int j = 0; j < motion.joint_count; ++j) {
       pose.rotations.push_back(motion.rotation(reference->frame, j));
       pose.translations.push_back(motion.translation(reference->frame, j));
+    }
+    if (!reference->straightened) return pose;
+    // A reference straightened here used the whole clip (how its feet lie
+    // flat); the server has only the pose it is sent. So it is sent the
+    // straightened pose itself (a T-pose the server takes as it is), its
+    // roots moved along up so that its lowest foot lies on the frame's floor,
+    // which is where the server reads the floor from.
+    pose.rotations = reference->local_rotations;
+    std::vector<Transform> world;
+    FrameWorld(skeleton, pose, 0, &world);
+    std::array<Transform, kCanonicalJointCount> canonical;
+    CanonicalFromWorld(*map, world, canonical.data());
+    const glm::dvec3 lift = reference->up * (reference->floor - LowestFoot(canonical.data(), reference->up));
+    for (int j = 0; j < skeleton.size(); ++j) {
+      if (skeleton.joints[j].parent >= 0) continue;
+      const Transform& space = skeleton.root_parent;
+      pose.translations[j] += (glm::inverse(space.rotation) * lift) / space.scale;
     }
     return pose;
   };

@@ -53,7 +53,9 @@ TEST(ClientPacing, SendsAtTheFrameRate) {
   for (int i = 0; i < frames; ++i) EXPECT_GE(sent[i], schedule.CaptureTime(i)) << i;
   const double total = std::chrono::duration<double>(sent.back() - sent.front()).count();
   EXPECT_GE(total, (frames - 1) / fps);
-  EXPECT_LT(total, (frames - 1) / fps + 0.2);  // generous: shared CI cores
+  // Generous: on two shared cores a parallel test can stall this one for a few
+  // hundred ms (measured once at +0.2 s under ctest -j2).
+  EXPECT_LT(total, (frames - 1) / fps + 0.5);
 }
 
 TEST(ClientPacing, FallingBehindDoesNotShiftTheSchedule) {

@@ -264,11 +264,10 @@ TEST_F(StageTest, BadOpensAndFramesAreRefusedNamingThem) {
 // each reported as a stream, every frame answered; performer 0 writes OUT.
 TEST_F(StageTest, TheClientStreamsAStageOverOneCall) {
   StartServer();
-  const std::string data = testing::MakeTempDir();
   std::string log;
+  const std::string data = testing::GeneratedClipsDir(&log);
+  ASSERT_FALSE(data.empty()) << log;
   const std::string bin = testing::BinDir();
-  ASSERT_EQ(testing::RunShell(bin + "/retarget generate --out " + data + " --frames 40", &log), 0)
-      << log;
   const std::string command =
       bin + "/retarget-client --server 127.0.0.1:" + std::to_string(server_->port()) +
       " stream --model tiny --source " + data + "/average/walk.bvh --target " + data +

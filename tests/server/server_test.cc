@@ -20,6 +20,7 @@
 #include "model/core/copy_retarget.h"
 #include "model/core/features.h"
 #include "model/core/foot_planting.h"
+#include "model/core/forward_kinematics.h"
 #include "model/core/joint_map.h"
 #include "model/core/motion_io.h"
 #include "model/core/procedural.h"
@@ -101,6 +102,73 @@ TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
   EXPECT_LT(worst, testing::kOfflineBvhTolerance);
   std::cout << "[ server vs retarget apply: max difference " << worst << ", rotations "
             << worst_rotation << " ]\n";
+  fs::remove_all(data);
+}
+
+// A capture whose reference pose is derived (no T-pose in it: a standing frame
+// straightened, its feet at the pitch they lie flat with over the clip)
+// through `retarget-client clip` gives what `retarget apply` gives: the client
+// sends the straightened pose, the server has no clip to read the feet from.
+TEST_F(ServerTest, ServerRetargetsADerivedReferenceThroughTheClientAsRetargetApplyDoes) {
+  ASSERT_TRUE(testing::SaveTinyModel(models_dir_, "calm", 7, 1, testing::kCalmWeightNoise).ok());
+  StartServer();
+  std::string log;
+  const std::string data = testing::GeneratedClipsDir(&log);
+  ASSERT_FALSE(data.empty()) << log;
+  const std::string bin = testing::BinDir();
+  Animation capture = testing::CalibratedWalk(HumanoidProportions());
+  for (const testing::Convention& c : testing::Conventions()) {
+    if (c.name == "bones_along_x" || c.name == "z_up") capture = c.make(capture);
+  }
+  // Without its calibration frame the walk has no T-pose.
+  Motion walk = capture.motion;
+  walk.rotations.erase(walk.rotations.begin(), walk.rotations.begin() + walk.joint_count);
+  walk.translations.erase(walk.translations.begin(), walk.translations.begin() + walk.joint_count);
+  capture.motion = walk;
+  const std::string source_path = data + "/capture.bvh";
+  ASSERT_TRUE(WriteMotionFile(capture, source_path).ok());
+  // `retarget apply` and `retarget-client clip` of one pair: the worst joint
+  // distance between their results.
+  const auto worst_difference = [&](const std::string& source, const std::string& target) {
+    std::string log;
+    EXPECT_EQ(testing::RunShell(bin + "/retarget apply --model " + models_dir_ + "/calm --source " +
+                                    source + " --target " + target + " --out " + data +
+                                    "/apply.bvh --device cpu",
+                                &log),
+              0)
+        << log;
+    EXPECT_THAT(log, HasSubstr("a standing frame, straightened")) << source;
+    EXPECT_EQ(testing::RunShell(bin + "/retarget-client --server 127.0.0.1:" +
+                                    std::to_string(server_->port()) +
+                                    " clip --model calm --source " + source + " --target " +
+                                    target + " --out " + data + "/client.bvh",
+                                &log),
+              0)
+        << log;
+    const absl::StatusOr<Animation> offline = ReadMotionFile(data + "/apply.bvh");
+    const absl::StatusOr<Animation> served = ReadMotionFile(data + "/client.bvh");
+    if (!offline.ok() || !served.ok()) return 1e9;
+    const std::vector<glm::dvec3> a = WorldPositions(offline->skeleton, offline->motion);
+    const std::vector<glm::dvec3> b = WorldPositions(served->skeleton, served->motion);
+    if (a.size() != b.size()) return 1e9;
+    double worst = 0.0;
+    for (size_t i = 0; i < a.size(); ++i) worst = std::max(worst, glm::length(a[i] - b[i]));
+    std::cout << "[ " << source << ": client clip vs retarget apply, max position difference "
+              << worst << " ]\n";
+    return worst;
+  };
+  // BVH text and float32 on the wire, on bodies of about 170 cm.
+  EXPECT_LT(worst_difference(source_path, data + "/tall/squat.bvh"), 0.1);
+  // A real capture whose first standing frame has a foot off flat. The client
+  // used to send that raw frame, and the server straightened it with the
+  // frame's own foot pitch: 30.5 cm apart. Measured now 0.14 cm, the learned
+  // model's answer to float32 inputs on a 162 cm body; bounded at 0.5 cm.
+  if (!testing::UnpackedDataDir().empty()) {
+    const std::string unpacked = testing::UnpackedDataDir();
+    EXPECT_LT(worst_difference(unpacked + "/foreign-mocap/bandai/dataset-1_walk_normal_001.bvh",
+                               unpacked + "/mixamo/rest/Aj.bvh"),
+              0.5);
+  }
   fs::remove_all(data);
 }
 

@@ -237,6 +237,12 @@ int RunShell(const std::string& command, std::string* output) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
+std::string GeneratedClipsDir(std::string* log) {
+  const std::string dir = MakeTempDir();
+  const std::string command = BinDir() + "/retarget generate --out " + dir + " --frames 40";
+  return RunShell(command, log) == 0 ? dir : "";
+}
+
 int FreePort() {
   const int fd = socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in address{};

@@ -136,6 +136,9 @@ std::string StageCorruptVersion(const std::string& version_dir, const std::strin
 // Runs `command` with /bin/sh, stdout and stderr into *output; the exit code,
 // or -1 when it could not run or was killed.
 int RunShell(const std::string& command, std::string* output);
+// A fresh temporary folder holding `retarget generate --frames 40`'s clips
+// (its log appended to *log); "" when the command failed.
+std::string GeneratedClipsDir(std::string* log);
 
 // A free loopback TCP port (bound once, then released).
 int FreePort();
