@@ -105,21 +105,17 @@ absl::StatusOr<Animation> ApplyJob::Run() const {
   const auto reference_of = [](const Animation& animation, const JointMap& map, int frame,
                                 const std::string& pose_path, const MotionReadOptions& options,
                                 const std::string& label) -> absl::StatusOr<ReferencePose> {
-    absl::StatusOr<ReferencePose> reference;
+    ReferenceOptions reference_options{frame};
+    absl::StatusOr<Motion> pose;
     if (!pose_path.empty()) {
       // The file's pose; the clip still gives its floor and how its feet lie flat.
-      absl::StatusOr<Motion> pose = ReferencePoseFromFile(animation.skeleton, pose_path, options);
-      ReferenceOptions given;
-      given.pose = pose.ok() ? &*pose : nullptr;
-      reference = pose.ok() ? FindReferencePose(animation.skeleton, map, &animation.motion, given)
-                            : absl::StatusOr<ReferencePose>(pose.status());
-    } else {
-      reference = FindReferencePose(animation.skeleton, map, &animation.motion, {frame});
+      pose = ReferencePoseFromFile(animation.skeleton, pose_path, options);
+      if (!pose.ok()) return Prefixed(pose.status(), label);
+      reference_options.pose = &*pose;
     }
-    if (!reference.ok()) {
-      return absl::Status(reference.status().code(),
-                          absl::StrFormat("%s: %s", label, reference.status().message()));
-    }
+    absl::StatusOr<ReferencePose> reference =
+        FindReferencePose(animation.skeleton, map, &animation.motion, reference_options);
+    if (!reference.ok()) return Prefixed(reference.status(), label);
     return reference;
   };
   ASSIGN_OR_RETURN(const ReferencePose source_reference,

@@ -186,10 +186,7 @@ absl::StatusOr<ConformedSkeleton> ConformSkeleton(const Skeleton& skeleton, cons
   absl::StatusOr<ConformedSkeleton> conformed =
       reference.ok() ? ConformedSkeleton::Create(skeleton, map, *reference)
                      : absl::StatusOr<ConformedSkeleton>(reference.status());
-  if (!conformed.ok()) {
-    return absl::Status(conformed.status().code(),
-                        absl::StrFormat("%s: %s", label, conformed.status().message()));
-  }
+  if (!conformed.ok()) return Prefixed(conformed.status(), label);
   return conformed;
 }
 

@@ -62,4 +62,26 @@ std::vector<bool> DetectFootContacts(const std::vector<Transform>& world,
   return contacts;
 }
 
+double ClipFloor(const std::vector<Transform>& world, const glm::dvec3& up) {
+  std::vector<double> lows;
+  lows.reserve(world.size() / kCanonicalJointCount);
+  for (size_t f = 0; f + kCanonicalJointCount <= world.size(); f += kCanonicalJointCount) {
+    lows.push_back(LowestFoot(&world[f], up));
+  }
+  if (lows.empty()) return 0.0;
+  std::nth_element(lows.begin(), lows.begin() + lows.size() / 20, lows.end());
+  return lows[lows.size() / 20];
+}
+
+std::optional<double> PlantedFootSpeed(const Transform* previous, const Transform* current,
+                                       int foot, const glm::dvec3& up, double floor, double leg,
+                                       double fps) {
+  const double low = std::min(glm::dot(current[foot].translation, up),
+                              glm::dot(current[foot + 1].translation, up));
+  const glm::dvec3 moved = current[foot].translation - previous[foot].translation;
+  const double speed = glm::length(moved - glm::dot(moved, up) * up) * fps / leg;
+  if (low - floor > kOnFloorLegs * leg || speed > kPlantedLegsPerSecond) return std::nullopt;
+  return speed;
+}
+
 }  // namespace retarget

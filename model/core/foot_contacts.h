@@ -77,4 +77,26 @@ std::vector<bool> DetectFootContacts(const std::vector<Transform>& world,
                                      double fps,
                                      const FootContactOptions& options = FootContactOptions());
 
+// The same question asked of a whole clip after the fact, in a file's own
+// axes (any up axis, any unit) and without hysteresis: what the reference
+// pose (how a foot lies flat) and the no-truth score (pose_fidelity.h) read.
+// The clip's floor: the 5th percentile over its frames of the lowest foot or
+// toe along `up`; `world` holds canonical world transforms, frame-major
+// (CanonicalWorldTransforms). 0 for an empty clip.
+double ClipFloor(const std::vector<Transform>& world, const glm::dvec3& up);
+// A foot within this many leg lengths of the floor is on it.
+inline constexpr double kOnFloorLegs = 0.1;
+// A foot moving along its floor slower than this is planted: a walking
+// foot's stance drifts well under a tenth of a leg per second, its swing
+// moves at several legs per second.
+inline constexpr double kPlantedLegsPerSecond = 0.5;
+// When canonical foot `foot` (kLeftFoot or kRightFoot; its toe is foot + 1)
+// is planted at `current`: its lower end (ankle or toe) within kOnFloorLegs
+// of `floor` and its ankle moving along the floor since `previous` under
+// kPlantedLegsPerSecond. Then its speed along the floor in leg lengths per
+// second, else none.
+std::optional<double> PlantedFootSpeed(const Transform* previous, const Transform* current,
+                                       int foot, const glm::dvec3& up, double floor, double leg,
+                                       double fps);
+
 }  // namespace retarget

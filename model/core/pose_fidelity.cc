@@ -3,10 +3,12 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <optional>
 #include <vector>
 
 #include "absl/strings/str_format.h"
 #include "model/core/copy_retarget.h"
+#include "model/core/foot_contacts.h"
 #include "model/core/reference_pose.h"
 #include "model/core/status_macros.h"
 
@@ -86,11 +88,6 @@ glm::dquat BestRotation(const std::vector<glm::dvec3>& s, const std::vector<glm:
   return glm::normalize(glm::dquat(q[0], q[1], q[2], q[3]));
 }
 
-// A foot moving along its floor slower than this is planted: a walking
-// foot's stance drifts well under a tenth of a leg per second, its swing
-// moves at several legs per second.
-constexpr double kPlantedLegsPerSecond = 0.5;
-
 struct Side {
   std::vector<Transform> world;  // canonical, frame-major
   glm::dvec3 up;
@@ -113,12 +110,7 @@ absl::StatusOr<Side> Measure(const Animation& animation, const JointMap& map, bo
   if (own_floor) {
     side.floor = reference.floor;
   } else {
-    std::vector<double> lows;
-    for (size_t f = 0; f * kCanonicalJointCount < side.world.size(); ++f) {
-      lows.push_back(LowestFoot(&side.world[f * kCanonicalJointCount], side.up));
-    }
-    std::sort(lows.begin(), lows.end());
-    side.floor = lows.empty() ? 0.0 : lows[lows.size() / 20];
+    side.floor = ClipFloor(side.world, side.up);
   }
   return side;
 }
@@ -181,17 +173,14 @@ absl::StatusOr<PoseFidelity> ScorePoseFidelity(const Animation& source, const Jo
     const Transform* r = &res.world[static_cast<size_t>(f) * kCanonicalJointCount];
     source_up += glm::dot(s[kHead].translation - s[kHips].translation, src.up) > 0.0;
     result_up += glm::dot(r[kHead].translation - r[kHips].translation, res.up) > 0.0;
-    if (std::abs(LowestFoot(s, src.up) - src.floor) <= 0.1 * src.leg) {
+    if (std::abs(LowestFoot(s, src.up) - src.floor) <= kOnFloorLegs * src.leg) {
       ++on_floor;
-      both_on_floor += std::abs(LowestFoot(r, res.up) - res.floor) <= 0.1 * res.leg;
+      both_on_floor += std::abs(LowestFoot(r, res.up) - res.floor) <= kOnFloorLegs * res.leg;
     }
   }
   // Contact slide: where a source foot is planted (on its floor and still),
   // how fast the result's same foot moves along its floor.
   const double fps = source.motion.fps > 0.0 ? source.motion.fps : 30.0;
-  const auto along_floor = [](const glm::dvec3& d, const glm::dvec3& up) {
-    return glm::length(d - glm::dot(d, up) * up);
-  };
   double source_slide = 0.0, result_slide = 0.0;
   int contact_steps = 0;
   for (int f = 1; f < frames; ++f) {
@@ -199,15 +188,13 @@ absl::StatusOr<PoseFidelity> ScorePoseFidelity(const Animation& source, const Jo
     const Transform* s1 = &src.world[static_cast<size_t>(f) * kCanonicalJointCount];
     const Transform* r0 = &res.world[static_cast<size_t>(f - 1) * kCanonicalJointCount];
     const Transform* r1 = &res.world[static_cast<size_t>(f) * kCanonicalJointCount];
-    for (const auto& [foot, toe] : {std::pair{kLeftFoot, kLeftToeBase}, {kRightFoot, kRightToeBase}}) {
-      const double low = std::min(glm::dot(s1[foot].translation, src.up),
-                                  glm::dot(s1[toe].translation, src.up));
-      const double s_speed =
-          along_floor(s1[foot].translation - s0[foot].translation, src.up) * fps / src.leg;
-      if (low - src.floor > 0.1 * src.leg || s_speed > kPlantedLegsPerSecond) continue;
-      source_slide += s_speed;
-      result_slide +=
-          along_floor(r1[foot].translation - r0[foot].translation, res.up) * fps / res.leg;
+    for (const int foot : {kLeftFoot, kRightFoot}) {
+      const std::optional<double> planted =
+          PlantedFootSpeed(s0, s1, foot, src.up, src.floor, src.leg, fps);
+      if (!planted) continue;
+      source_slide += *planted;
+      const glm::dvec3 moved = r1[foot].translation - r0[foot].translation;
+      result_slide += glm::length(moved - glm::dot(moved, res.up) * res.up) * fps / res.leg;
       ++contact_steps;
     }
   }

@@ -10,6 +10,7 @@
 #include "absl/strings/str_format.h"
 #include "model/core/canonical_skeleton.h"
 #include "model/core/copy_retarget.h"
+#include "model/core/foot_contacts.h"
 #include "model/core/forward_kinematics.h"
 #include "model/core/rotation.h"
 #include "model/core/status_macros.h"
@@ -177,9 +178,8 @@ Stance ClassifyPose(const Skeleton& skeleton, const JointMap& map, const Pose& p
 
 // Per side (left, right), the median pitch of the ankle-to-toe line above the
 // floor plane (radians along `up`; negative: the toe below the ankle) over the
-// frames where that foot is planted: its lower end within a tenth of a leg of
-// the clip's floor (the 5th percentile of the lowest foot) and its ankle
-// moving along the floor under half a leg per second. A capture's standing
+// frames where that foot is planted (PlantedFootSpeed on the clip's floor,
+// foot_contacts.h). A capture's standing
 // frame can catch a foot on its toes or heel; its planted frames show how the
 // file's foot lies flat. None where the foot is never planted.
 std::array<std::optional<double>, 2> PlantedFootPitch(const Skeleton& skeleton,
@@ -195,21 +195,18 @@ std::array<std::optional<double>, 2> PlantedFootPitch(const Skeleton& skeleton,
   const double leg = glm::length(at(0, kLeftLeg) - at(0, kLeftUpLeg)) +
                      glm::length(at(0, kLeftFoot) - at(0, kLeftLeg));
   if (!(leg > 0.0)) return out;
-  std::vector<double> lows(frames);
-  for (int f = 0; f < frames; ++f) {
-    lows[f] = LowestFoot(&world[static_cast<size_t>(f) * kCanonicalJointCount], up);
-  }
-  std::nth_element(lows.begin(), lows.begin() + frames / 20, lows.end());
-  const double floor = lows[frames / 20];
+  const double floor = ClipFloor(world, up);
   const double fps = motion.fps > 0.0 ? motion.fps : 30.0;
+  const auto frame = [&](int f) { return &world[static_cast<size_t>(f) * kCanonicalJointCount]; };
   for (int side = 0; side < 2; ++side) {
     const int foot = side == 0 ? kLeftFoot : kRightFoot;
     std::vector<double> pitches;
     for (int f = 1; f < frames; ++f) {
-      const double low = std::min(glm::dot(at(f, foot), up), glm::dot(at(f, foot + 1), up));
-      const double speed = glm::length(Horizontal(at(f, foot) - at(f - 1, foot), up)) * fps;
       const glm::dvec3 toe = at(f, foot + 1) - at(f, foot);
-      if (low - floor > 0.1 * leg || speed > 0.5 * leg || !(glm::length(toe) > 0.0)) continue;
+      if (!PlantedFootSpeed(frame(f - 1), frame(f), foot, up, floor, leg, fps) ||
+          !(glm::length(toe) > 0.0)) {
+        continue;
+      }
       pitches.push_back(std::asin(std::clamp(glm::dot(glm::normalize(toe), up), -1.0, 1.0)));
     }
     if (pitches.empty()) continue;

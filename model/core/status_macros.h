@@ -2,8 +2,11 @@
 // so the project carries its own two.
 #pragma once
 
+#include <string>
+
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/str_cat.h"
 
 #define RETARGET_CONCAT_INNER_(a, b) a##b
 #define RETARGET_CONCAT_(a, b) RETARGET_CONCAT_INNER_(a, b)
@@ -23,3 +26,14 @@
   auto statusor = (expr);                                  \
   if (!statusor.ok()) return std::move(statusor).status(); \
   lhs = std::move(statusor).value()
+
+namespace retarget {
+
+// `status` with "`label`: " before its message and its code kept (OK stays
+// OK): an error that says which file or side it is about.
+inline absl::Status Prefixed(const absl::Status& status, const std::string& label) {
+  if (status.ok()) return status;
+  return absl::Status(status.code(), absl::StrCat(label, ": ", status.message()));
+}
+
+}  // namespace retarget

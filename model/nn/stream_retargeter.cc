@@ -49,10 +49,7 @@ absl::StatusOr<std::unique_ptr<RetargetStream>> RetargetStream::Create(
                          const char* label) -> absl::StatusOr<ReferencePose> {
     if (given.has_value()) return *given;
     absl::StatusOr<ReferencePose> found = FindReferencePose(skeleton, map, nullptr);
-    if (!found.ok()) {
-      return absl::Status(found.status().code(),
-                          absl::StrFormat("%s: %s", label, found.status().message()));
-    }
+    if (!found.ok()) return Prefixed(found.status(), label);
     return found;
   };
   ASSIGN_OR_RETURN(const ReferencePose source_reference,

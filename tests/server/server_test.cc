@@ -48,10 +48,10 @@ TEST_F(ServerTest, ServerStreamAndClipEqualRetargetApply) {
   // A contractive network, so that the offline bound holds over the whole clip.
   ASSERT_TRUE(testing::SaveTinyModel(models_dir_, "calm", 7, 1, testing::kCalmWeightNoise).ok());
   StartServer();
-  const std::string data = testing::MakeTempDir();
   std::string log;
+  const std::string data = testing::GeneratedClipsDir(&log);
+  ASSERT_FALSE(data.empty()) << log;
   const std::string bin = testing::BinDir() + "/retarget";
-  ASSERT_EQ(testing::RunShell(bin + " generate --out " + data + " --frames 40", &log), 0) << log;
   const std::string source_path = data + "/average/walk.bvh";
   const std::string target_path = data + "/tall/squat.bvh";
   const std::string out_path = data + "/out.bvh";
@@ -180,10 +180,10 @@ TEST_F(ServerTest, ServerRetargetsADerivedReferenceThroughTheClientAsRetargetApp
 TEST_F(ServerTest, ServerRetargetsACaptureConventionSourceAsRetargetApplyDoes) {
   ASSERT_TRUE(testing::SaveTinyModel(models_dir_, "calm", 7, 1, testing::kCalmWeightNoise).ok());
   StartServer();
-  const std::string data = testing::MakeTempDir();
   std::string log;
+  const std::string data = testing::GeneratedClipsDir(&log);
+  ASSERT_FALSE(data.empty()) << log;
   const std::string bin = testing::BinDir() + "/retarget";
-  ASSERT_EQ(testing::RunShell(bin + " generate --out " + data + " --frames 40", &log), 0) << log;
   const std::vector<testing::Convention> conventions = testing::Conventions();
   Animation capture = testing::CalibratedWalk(HumanoidProportions());
   for (const testing::Convention& c : conventions) {
